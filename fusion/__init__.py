@@ -1,0 +1,1 @@
+"""Obstacle-map fusion and target tracking with filterpy, and the zenoh message schemas."""

@@ -1,0 +1,108 @@
+"""The deterministic harness: every vehicle of a scenario stepped in one process on a fixed clock.
+
+No sockets and no wall clock. Each vehicle is the same :class:`~sitl.vehicle.SimVehicle` the
+``coopnav sitl`` process runs; its MAVLink traffic is packed to bytes and parsed back through the
+real codec on an in-memory link, and :meth:`Harness.link` gives a ground-station link with the
+same interface as a socket one, whose ``recv`` advances the simulation while it waits. A given
+scenario, seed and sequence of commands always produce the same run.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Mapping
+
+import numpy as np
+
+from vehicles.mavlink import (AUTOPILOT_COMPONENT, GCS_COMPONENT, GCS_SYSID, Codec,
+                              MAVLinkMessage)
+from vehicles.scenario import Scenario
+from sitl.autopilot import AutopilotConfig
+from sitl.vehicle import DEFAULT_DT_S, SimVehicle
+
+
+def default_sysids(scenario: Scenario) -> dict[str, int]:
+    """System ids in scenario order: the first vehicle is 1, the next 2, ..."""
+    return {name: i + 1 for i, name in enumerate(scenario.vehicles)}
+
+
+class HarnessLink:
+    """The ground station's end of one vehicle's in-memory MAVLink link."""
+
+    def __init__(self, harness: "Harness", name: str, sysid: int) -> None:
+        self.harness = harness
+        self.name = name
+        self.gcs_codec = Codec(GCS_SYSID, GCS_COMPONENT)
+        self.vehicle_codec = Codec(sysid, AUTOPILOT_COMPONENT)
+        self.to_vehicle: deque[bytes] = deque()
+        self.to_gcs: deque[MAVLinkMessage] = deque()
+
+    def now(self) -> float:
+        return self.harness.t_s
+
+    def send(self, msg: MAVLinkMessage) -> None:
+        self.to_vehicle.append(self.gcs_codec.encode(msg))
+
+    def send_raw(self, data: bytes) -> None:
+        """Inject raw bytes (corrupt datagrams in tests)."""
+        self.to_vehicle.append(bytes(data))
+
+    def recv(self, timeout_s: float) -> MAVLinkMessage | None:
+        """The next message from the vehicle, stepping the simulation up to ``timeout_s``."""
+        deadline = self.harness.t_s + timeout_s
+        while not self.to_gcs and self.harness.t_s + 1e-9 < deadline:
+            self.harness.step()
+        return self.to_gcs.popleft() if self.to_gcs else None
+
+    def _deliver(self, vehicle: SimVehicle) -> list[MAVLinkMessage]:
+        out: list[MAVLinkMessage] = []
+        while self.to_vehicle:
+            for msg in self.vehicle_codec.decode(self.to_vehicle.popleft()):
+                out += vehicle.receive(msg)
+        vehicle.autopilot.bad_input_count = self.vehicle_codec.bad_data
+        return out
+
+    def _emit(self, msgs: list[MAVLinkMessage]) -> None:
+        for msg in msgs:
+            self.to_gcs.extend(self.gcs_codec.decode(self.vehicle_codec.encode(msg)))
+
+
+class Harness:
+    """All vehicles of ``scenario`` on one fixed clock of ``dt_s`` simulated seconds."""
+
+    def __init__(self, scenario: Scenario, seed: int | None = None,
+                 configs: Mapping[str, AutopilotConfig] | None = None,
+                 dt_s: float = DEFAULT_DT_S) -> None:
+        self.scenario = scenario
+        self.dt_s = dt_s
+        self.steps = 0
+        sysids = default_sysids(scenario)
+        seeds = np.random.SeedSequence(scenario.mission.seed if seed is None else seed)
+        self.vehicles: dict[str, SimVehicle] = {}
+        self.links: dict[str, HarnessLink] = {}
+        for (name, spec), child in zip(scenario.vehicles.items(), seeds.spawn(len(sysids))):
+            config = (configs or {}).get(name) or AutopilotConfig(sysid=sysids[name])
+            self.vehicles[name] = SimVehicle(spec, scenario, config, np.random.default_rng(child),
+                                             dt_s)
+            self.links[name] = HarnessLink(self, name, config.sysid)
+
+    @property
+    def t_s(self) -> float:
+        return self.steps * self.dt_s
+
+    def link(self, name: str) -> HarnessLink:
+        return self.links[name]
+
+    def step(self) -> None:
+        """One fixed step of every vehicle: deliver what was sent, then advance the physics."""
+        for name, vehicle in self.vehicles.items():
+            link = self.links[name]
+            out = link._deliver(vehicle)
+            out += vehicle.step()
+            link._emit(out)
+        self.steps += 1
+
+    def run_for(self, duration_s: float) -> None:
+        end = self.t_s + duration_s
+        while self.t_s + 1e-9 < end:
+            self.step()

@@ -1,0 +1,1 @@
+"""Scenario files shipped with coopnav; ``--scenario NAME`` names one of them."""

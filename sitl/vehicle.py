@@ -1,0 +1,156 @@
+"""One simulated vehicle: autopilot, vehicle model and world truth stepped on a fixed clock.
+
+This is the core that both the deterministic harness and the ``coopnav sitl`` process run. It
+takes decoded MAVLink messages, advances the physics in fixed steps of ``dt_s`` simulated seconds
+and returns the MAVLink messages the autopilot sends.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from vehicles import quadrotor, rover
+from vehicles.geometry import DiskGeometry, ObstacleField
+from vehicles.mavlink import MAVLinkMessage
+from vehicles.scenario import Scenario, VehicleKind, VehicleSpec
+from sitl.autopilot import Autopilot, AutopilotConfig, NavState, Setpoint, SetpointKind
+
+DEFAULT_DT_S = 0.02
+LAND_SPEED_MPS = 0.4
+
+
+@dataclass(frozen=True)
+class CollisionEvent:
+    t_s: float
+    pos_m: tuple[float, float]
+    obstacles: tuple[int, ...]
+
+
+class SimVehicle:
+    """A vehicle of the scenario with its autopilot; ``t_s`` is its simulated time."""
+
+    def __init__(self, spec: VehicleSpec, scenario: Scenario, config: AutopilotConfig,
+                 rng: np.random.Generator, dt_s: float = DEFAULT_DT_S) -> None:
+        self.spec = spec
+        self.scenario = scenario
+        self.dt_s = dt_s
+        self.rng = rng
+        self.t_s = 0.0
+        self.steps = 0
+        self.autopilot = Autopilot(spec, scenario.world, config)
+        self.geometry = DiskGeometry(spec.radius_m)
+        self.obstacles = ObstacleField(scenario.obstacles)
+        self.collisions: list[CollisionEvent] = []
+        self.in_contact = False
+        x, y = spec.start_m
+        if spec.kind is VehicleKind.QUADROTOR:
+            self.quad_params = quadrotor.QuadrotorParams(max_speed_mps=spec.max_speed_mps)
+            self.state: quadrotor.QuadrotorState | rover.RoverState = quadrotor.QuadrotorState(
+                (x, y, 0.0), yaw_rad=spec.start_yaw_rad)
+        else:
+            self.rover_params = rover.RoverParams(max_speed_mps=spec.max_speed_mps,
+                                                  max_yaw_rate_radps=spec.max_yaw_rate_radps
+                                                  or math.radians(90.0))
+            self.state = rover.RoverState(x, y, spec.start_yaw_rad)
+
+    @property
+    def is_copter(self) -> bool:
+        return self.spec.kind is VehicleKind.QUADROTOR
+
+    def nav(self) -> NavState:
+        s = self.state
+        if isinstance(s, quadrotor.QuadrotorState):
+            return NavState(s.pos_enu_m, s.vel_enu_mps, s.yaw_rad, s.yaw_rate_radps, s.on_ground)
+        vx, vy = s.speed_mps * math.cos(s.yaw_rad), s.speed_mps * math.sin(s.yaw_rad)
+        return NavState((s.x_m, s.y_m, 0.0), (vx, vy, 0.0), s.yaw_rad, s.yaw_rate_radps, True)
+
+    @property
+    def pose_m(self) -> tuple[float, float, float]:
+        """(x, y, yaw_rad) of the vehicle in the local frame."""
+        n = self.nav()
+        return n.pos_enu_m[0], n.pos_enu_m[1], n.yaw_rad
+
+    def receive(self, msg: MAVLinkMessage) -> list[MAVLinkMessage]:
+        """Hand one decoded message to the autopilot; returns its answers."""
+        return self.autopilot.handle(msg, self.t_s, self.nav())
+
+    def advance_to(self, t_s: float) -> list[MAVLinkMessage]:
+        """Step the physics until the vehicle's clock reaches ``t_s``; returns what it sends."""
+        out: list[MAVLinkMessage] = []
+        while self.t_s + self.dt_s <= t_s + 1e-9:
+            out += self.step()
+        return out
+
+    def step(self) -> list[MAVLinkMessage]:
+        """One fixed physics step: controller, model, world constraints, autopilot logic."""
+        nav = self.nav()
+        setpoint = self.autopilot.setpoint(self.t_s, nav)
+        before = self.state
+        self.state = self._constrain(self._step_model(setpoint))
+        self.steps += 1
+        self.t_s = self.steps * self.dt_s
+        nav = self.nav()
+        out = self._check_collision(before, nav)
+        out += self.autopilot.update(self.t_s, nav)
+        out += self.autopilot.telemetry(self.t_s, nav)
+        return out
+
+    def _step_model(self, sp: Setpoint):
+        if isinstance(self.state, quadrotor.QuadrotorState):
+            cmd = self._quad_command(sp, self.state)
+            if not self.autopilot.armed and self.state.on_ground:
+                return quadrotor.hold(self.state)
+            return quadrotor.step(self.state, cmd, self.dt_s, self.quad_params, self.rng)
+        cmd = self._rover_command(sp, self.state)
+        return rover.step(self.state, cmd, self.dt_s, self.rover_params, self.rng)
+
+    def _quad_command(self, sp: Setpoint, s: quadrotor.QuadrotorState) -> quadrotor.QuadrotorCommand:
+        p = self.quad_params
+        if sp.kind is SetpointKind.POSITION:
+            return quadrotor.position_controller(s, sp.target_enu_m, p, sp.speed_mps)
+        if sp.kind is SetpointKind.VELOCITY:
+            return quadrotor.velocity_controller(sp.vel_enu_mps, p)
+        if sp.kind is SetpointKind.LAND:
+            x, y, _ = sp.target_enu_m
+            c = quadrotor.position_controller(s, (x, y, s.pos_enu_m[2]), p)
+            return quadrotor.QuadrotorCommand((c.vel_enu_mps[0], c.vel_enu_mps[1], -LAND_SPEED_MPS))
+        descend = 0.0 if s.on_ground else -LAND_SPEED_MPS  # disarmed in the air: it falls
+        return quadrotor.QuadrotorCommand((0.0, 0.0, descend))
+
+    def _rover_command(self, sp: Setpoint, s: rover.RoverState) -> rover.RoverCommand:
+        p = self.rover_params
+        if sp.kind is SetpointKind.POSITION:
+            arrive = 0.5 * self.autopilot.config.wp_radius_m
+            return rover.waypoint_follower(s, sp.target_enu_m[:2], p, arrive, sp.speed_mps)
+        if sp.kind is SetpointKind.VELOCITY:
+            return rover.velocity_follower(s, sp.vel_enu_mps[:2], p)
+        return rover.STOP
+
+    def _constrain(self, s):
+        """The arena is a fence for both vehicles."""
+        w, h = self.scenario.world.size_m
+        if isinstance(s, quadrotor.QuadrotorState):
+            x, y, z = s.pos_enu_m
+            cx, cy = min(max(x, 0.0), w), min(max(y, 0.0), h)
+            return s if (cx, cy) == (x, y) else replace(s, pos_enu_m=(cx, cy, z))
+        cx, cy = min(max(s.x_m, 0.0), w), min(max(s.y_m, 0.0), h)
+        return s if (cx, cy) == (s.x_m, s.y_m) else replace(s, x_m=cx, y_m=cy, speed_mps=0.0)
+
+    def _check_collision(self, before, nav: NavState) -> list[MAVLinkMessage]:
+        """Rover disk A(q) against the true obstacles: a hit stops it where it was."""
+        if self.is_copter:
+            return []
+        hits = self.obstacles.colliding(nav.pos_enu_m[0], nav.pos_enu_m[1], self.spec.radius_m)
+        if not hits:
+            self.in_contact = False
+            return []
+        self.state = replace(self.state, x_m=before.x_m, y_m=before.y_m, speed_mps=0.0)
+        if self.in_contact:
+            return []
+        self.in_contact = True
+        pos = (before.x_m, before.y_m)
+        self.collisions.append(CollisionEvent(self.t_s, pos, hits))
+        return self.autopilot.collided(self.t_s, hits, self.nav())

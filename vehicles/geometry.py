@@ -1,0 +1,139 @@
+"""Vehicle geometry A_i, sensor field of view S_i and obstacle geometry (paper Section III-A).
+
+A_i is a disk of the vehicle's radius centred on its position; S_i is a circular sector of the
+sensor's range and angular width about a boresight fixed in the body frame (a full disk for a
+360-degree downward sensor). Obstacles are shapely polygons, circles kept analytic where exact
+distances matter.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+from shapely.geometry import Point, Polygon
+from shapely.geometry.base import BaseGeometry
+
+from vehicles.frames import wrap_pi
+from vehicles.scenario import CircleObstacle, Obstacle, SensorSpec
+
+_FULL_CIRCLE_RAD = 2.0 * math.pi - 1e-9
+
+
+@dataclass(frozen=True)
+class DiskGeometry:
+    """Vehicle geometry A_i: a disk of ``radius_m`` about the vehicle's position."""
+
+    radius_m: float
+
+    def footprint(self, x_m: float, y_m: float) -> Polygon:
+        return Point(x_m, y_m).buffer(self.radius_m, quad_segs=16)
+
+    def intersects(self, x_m: float, y_m: float, shape: BaseGeometry) -> bool:
+        """A(q) intersects ``shape``: its distance from the centre is below the radius."""
+        return shape.distance(Point(x_m, y_m)) < self.radius_m
+
+
+@dataclass(frozen=True)
+class FieldOfView:
+    """Sensor field of view S_i: a sector of ``range_m`` and width ``fov_rad`` about a boresight.
+
+    ``boresight_rad`` is measured from the body x axis (0: straight ahead).
+    """
+
+    range_m: float
+    fov_rad: float
+    boresight_rad: float = 0.0
+
+    @classmethod
+    def from_sensor(cls, sensor: SensorSpec, boresight_rad: float = 0.0) -> "FieldOfView":
+        return cls(sensor.range_m, sensor.fov_rad, boresight_rad)
+
+    @property
+    def is_full_circle(self) -> bool:
+        return self.fov_rad >= _FULL_CIRCLE_RAD
+
+    def polygon(self, x_m: float, y_m: float, yaw_rad: float, segments: int = 32) -> Polygon:
+        """S(q) as a polygon for the pose (x, y, yaw)."""
+        if self.is_full_circle:
+            return Point(x_m, y_m).buffer(self.range_m, quad_segs=max(segments // 4, 4))
+        centre = yaw_rad + self.boresight_rad
+        angles = np.linspace(centre - self.fov_rad / 2, centre + self.fov_rad / 2, segments + 1)
+        arc = np.column_stack([x_m + self.range_m * np.cos(angles),
+                               y_m + self.range_m * np.sin(angles)])
+        return Polygon(np.vstack([[x_m, y_m], arc]))
+
+    def contains(self, x_m: float, y_m: float, yaw_rad: float, points_m: np.ndarray) -> np.ndarray:
+        """Which of ``points_m`` (shape (N, 2)) lie in S(q); returns a bool array (N,)."""
+        pts = np.asarray(points_m, dtype=float).reshape(-1, 2)
+        d = pts - np.array([x_m, y_m])
+        in_range = np.einsum("ij,ij->i", d, d) <= self.range_m ** 2
+        if self.is_full_circle:
+            return in_range
+        bearing = np.arctan2(d[:, 1], d[:, 0]) - (yaw_rad + self.boresight_rad)
+        off = np.abs((bearing + np.pi) % (2 * np.pi) - np.pi)
+        return in_range & (off <= self.fov_rad / 2 + 1e-12)
+
+    def intersects(self, x_m: float, y_m: float, yaw_rad: float, shape: BaseGeometry) -> bool:
+        """S(q) intersects ``shape`` (an obstacle or a target geometry)."""
+        return self.polygon(x_m, y_m, yaw_rad).intersects(shape)
+
+    def bearing_in_view(self, yaw_rad: float, bearing_rad: float) -> bool:
+        return abs(wrap_pi(bearing_rad - yaw_rad - self.boresight_rad)) <= self.fov_rad / 2
+
+
+@dataclass(frozen=True)
+class ObstacleField:
+    """The true static obstacles, for collision and clearance queries.
+
+    Polygons and rectangles are exact shapely polygons; circles are exact (centre, radius).
+    """
+
+    obstacles: tuple[Obstacle, ...]
+    _polygons: tuple[BaseGeometry, ...] = field(init=False, repr=False, compare=False)
+    _poly_index: tuple[int, ...] = field(init=False, repr=False, compare=False)
+    _circles: np.ndarray = field(init=False, repr=False, compare=False)
+    _circle_index: tuple[int, ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        polys, pidx, circles, cidx = [], [], [], []
+        for i, ob in enumerate(self.obstacles):
+            if isinstance(ob, CircleObstacle):
+                circles.append((ob.center_m[0], ob.center_m[1], ob.radius_m))
+                cidx.append(i)
+            else:
+                poly = ob.polygon()
+                shapely.prepare(poly)
+                polys.append(poly)
+                pidx.append(i)
+        object.__setattr__(self, "_polygons", tuple(polys))
+        object.__setattr__(self, "_poly_index", tuple(pidx))
+        object.__setattr__(self, "_circles", np.array(circles, dtype=float).reshape(-1, 3))
+        object.__setattr__(self, "_circle_index", tuple(cidx))
+
+    def distances_m(self, x_m: float, y_m: float) -> np.ndarray:
+        """Distance from (x, y) to each obstacle, 0 inside; shape (n_obstacles,)."""
+        out = np.empty(len(self.obstacles))
+        if self._polygons:
+            out[list(self._poly_index)] = shapely.distance(np.array(self._polygons, dtype=object),
+                                                           Point(x_m, y_m))
+        if len(self._circles):
+            c = self._circles
+            d = np.hypot(c[:, 0] - x_m, c[:, 1] - y_m) - c[:, 2]
+            out[list(self._circle_index)] = np.maximum(d, 0.0)
+        return out
+
+    def clearance_m(self, x_m: float, y_m: float) -> float:
+        """Distance from (x, y) to the nearest obstacle (inf with no obstacles)."""
+        if not self.obstacles:
+            return math.inf
+        return float(self.distances_m(x_m, y_m).min())
+
+    def colliding(self, x_m: float, y_m: float, radius_m: float) -> tuple[int, ...]:
+        """Indices of the obstacles a disk of ``radius_m`` at (x, y) intersects."""
+        if not self.obstacles:
+            return ()
+        d = self.distances_m(x_m, y_m)
+        return tuple(int(i) for i in np.flatnonzero(d < radius_m))

@@ -1,0 +1,215 @@
+"""MAVLink conventions shared by the vehicles and the ground station.
+
+Imports pymavlink with MAVLink 2 and the ``ardupilotmega`` dialect (the one ArduPilot, MAVProxy
+and QGroundControl speak), and fixes the ArduPilot flight-mode numbers of DESIGN section 4.
+Everything that touches MAVLink imports the dialect from here, so both sides agree.
+"""
+
+from __future__ import annotations
+
+import enum
+import os
+
+os.environ["MAVLINK20"] = "1"  # must precede the first import of pymavlink.mavutil
+
+from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+
+from vehicles.scenario import VehicleKind  # noqa: E402
+
+mavutil.set_dialect("ardupilotmega")
+
+MAVLinkMessage = mavlink.MAVLink_message
+
+#: Default component ids: the autopilot of a vehicle, and a mission-planner GCS.
+AUTOPILOT_COMPONENT = mavlink.MAV_COMP_ID_AUTOPILOT1
+GCS_COMPONENT = mavlink.MAV_COMP_ID_MISSIONPLANNER
+GCS_SYSID = 255
+
+
+class CopterMode(enum.IntEnum):
+    """ArduPilot Copter custom_mode numbers (the subset this SITL flies)."""
+
+    STABILIZE = 0
+    AUTO = 3
+    GUIDED = 4
+    LOITER = 5
+    RTL = 6
+    LAND = 9
+    BRAKE = 17
+
+
+class RoverMode(enum.IntEnum):
+    """ArduPilot Rover custom_mode numbers (the subset this SITL drives)."""
+
+    MANUAL = 0
+    HOLD = 4
+    LOITER = 5
+    AUTO = 10
+    RTL = 11
+    GUIDED = 15
+
+
+ModeEnum = type[CopterMode] | type[RoverMode]
+
+
+def mode_enum(kind: VehicleKind) -> ModeEnum:
+    return CopterMode if kind is VehicleKind.QUADROTOR else RoverMode
+
+
+def mav_type(kind: VehicleKind) -> int:
+    """HEARTBEAT.type of a vehicle kind."""
+    if kind is VehicleKind.QUADROTOR:
+        return mavlink.MAV_TYPE_QUADROTOR
+    return mavlink.MAV_TYPE_GROUND_ROVER
+
+
+def mode_name(mav_type_id: int, custom_mode: int) -> str:
+    """The ArduPilot name of a custom mode for a HEARTBEAT.type, as pymavlink names it."""
+    mapping = mavutil.mode_mapping_bynumber(mav_type_id) or {}
+    return mapping.get(custom_mode, f"Mode({custom_mode})")
+
+
+def mode_number(mav_type_id: int, name: str) -> int | None:
+    """The ArduPilot custom mode number for a mode name (pymavlink's table), or None."""
+    mapping = mavutil.mode_mapping_byname(mav_type_id) or {}
+    return mapping.get(name.upper())
+
+
+def message_id(name: str) -> int:
+    """MAVLink message id of a message name such as ``GLOBAL_POSITION_INT``."""
+    return getattr(mavlink, f"MAVLINK_MSG_ID_{name}")
+
+
+def message_name(msg_id: int) -> str | None:
+    cls = mavlink.mavlink_map.get(msg_id)
+    return None if cls is None else cls.msgname
+
+
+class Codec:
+    """MAVLink 2 packing and parsing with no socket: bytes in, messages out.
+
+    Used where messages cross an in-memory link (the deterministic harness) so that they are
+    encoded and decoded exactly as on the wire. Corrupt input is counted in ``bad_data``.
+    """
+
+    class _Sink:
+        def __init__(self) -> None:
+            self.chunks: list[bytes] = []
+
+        def write(self, data: bytes) -> None:
+            self.chunks.append(bytes(data))
+
+    def __init__(self, source_system: int, source_component: int) -> None:
+        self._sink = Codec._Sink()
+        self.mav = mavlink.MAVLink(self._sink, srcSystem=source_system,
+                                   srcComponent=source_component)
+        self.mav.robust_parsing = True
+        self.bad_data = 0
+
+    def encode(self, msg: MAVLinkMessage) -> bytes:
+        self.mav.send(msg)
+        return self._sink.chunks.pop()
+
+    def decode(self, data: bytes) -> list[MAVLinkMessage]:
+        out = []
+        for m in self.mav.parse_buffer(data) or []:
+            if m.get_type() == "BAD_DATA":
+                self.bad_data += 1
+            else:
+                out.append(m)
+        return out
+
+
+class MavlinkEndpoint:
+    """A pymavlink connection (any connection string) with counted bad input.
+
+    ``poll()`` drains what has arrived; corrupt or foreign datagrams (BAD_DATA: bad prefix, CRC or
+    length, or a refused signature) are counted in ``bad_data`` and dropped, never raised. With a
+    ``signing_key`` outgoing messages are signed and unsigned or wrongly signed input refused.
+    This is the only socket code of the MAVLink side; vehicles and ground station both use it.
+    """
+
+    def __init__(self, connection: str, source_system: int, source_component: int,
+                 signing_key: bytes | None = None) -> None:
+        try:
+            self.conn = mavutil.mavlink_connection(connection, source_system=source_system,
+                                                   source_component=source_component,
+                                                   dialect="ardupilotmega", autoreconnect=True)
+        except (OSError, ValueError) as exc:
+            raise MavlinkConnectionError(connection, str(exc)) from None
+        self.connection = connection
+        self.conn.robust_parsing = True
+        self.conn.mav.robust_parsing = True
+        self.conn.first_byte = False  # stay on MAVLink 2 whatever arrives first
+        self.bad_data = 0
+        self.bad_reasons: dict[str, int] = {}
+        if signing_key is not None:
+            self.conn.setup_signing(signing_key, sign_outgoing=True,
+                                    allow_unsigned_callback=lambda mav, msg_id: False)
+
+    @property
+    def signature_rejects(self) -> int:
+        s = self.conn.mav.signing
+        return s.reject_count + s.badsig_count if s.secret_key is not None else 0
+
+    def poll(self, limit: int = 1000) -> list[MAVLinkMessage]:
+        """Every message that has arrived (at most ``limit``), without blocking."""
+        out: list[MAVLinkMessage] = []
+        for _ in range(limit):
+            try:
+                m = self.conn.recv_msg()
+            except (OSError, mavlink.MAVError) as exc:
+                self._count_bad(type(exc).__name__)
+                continue
+            if m is None:
+                if not self.readable(0.0):
+                    break
+                continue
+            if m.get_type() == "BAD_DATA":
+                self._count_bad(str(getattr(m, "reason", "bad data")).split(" in ")[0])
+                continue
+            out.append(m)
+        return out
+
+    def _count_bad(self, reason: str) -> None:
+        self.bad_data += 1
+        self.bad_reasons[reason] = self.bad_reasons.get(reason, 0) + 1
+
+    def readable(self, timeout_s: float) -> bool:
+        """Wait up to ``timeout_s`` wall seconds for input; True when some is there."""
+        import select
+
+        fd = getattr(self.conn, "fd", None)
+        if fd is None:
+            return False
+        try:
+            ready, _, _ = select.select([fd], [], [], max(timeout_s, 0.0))
+        except (OSError, ValueError):
+            return False
+        return bool(ready)
+
+    def send(self, msg: MAVLinkMessage) -> None:
+        try:
+            self.conn.mav.send(msg)
+        except OSError:
+            pass  # nobody listening yet (udpout, tcp reconnecting): MAVLink is lossy anyway
+
+    def close(self) -> None:
+        try:
+            self.conn.close()
+        except OSError:
+            pass
+
+    def __enter__(self) -> "MavlinkEndpoint":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class MavlinkConnectionError(OSError):
+    """A connection string that could not be opened."""
+
+    def __init__(self, connection: str, reason: str) -> None:
+        super().__init__(f"MAVLink connection {connection!r}: {reason}")
