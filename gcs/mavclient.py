@@ -187,6 +187,7 @@ class VehicleClient:
         self._next_heartbeat_s = -math.inf
         self._state = VehicleState(sysid=sysid or 0)
         self._texts: deque[tuple[int, str]] = deque(maxlen=50)
+        self._chunks: dict[int, list[str]] = {}
         self._listeners: list[Callable[[MAVLinkMessage], None]] = []
 
     # -- pumping ----------------------------------------------------------------------------
@@ -283,11 +284,25 @@ class VehicleClient:
         elif kind == "SYS_STATUS":
             s = replace(s, errors_comm=msg.errors_comm)
         elif kind == "STATUSTEXT":
-            text = msg.text if isinstance(msg.text, str) else msg.text.decode("utf-8", "replace")
-            self._texts.append((msg.severity, text.rstrip("\x00")))
-            s = replace(s, statustexts=tuple(self._texts))
-            log.info("vehicle %d: %s", self.sysid, text)
+            text = self._statustext(msg)
+            if text is not None:
+                self._texts.append((msg.severity, text))
+                s = replace(s, statustexts=tuple(self._texts))
+                log.info("vehicle %d: %s", self.sysid, text)
         self._state = s
+
+    def _statustext(self, msg: MAVLinkMessage) -> str | None:
+        """The text of a STATUSTEXT, reassembling chunked ones (id != 0); None until complete."""
+        raw = msg.text if isinstance(msg.text, str) else msg.text.decode("utf-8", "replace")
+        text = raw.rstrip("\x00")
+        ident = getattr(msg, "id", 0)
+        if not ident:
+            return text
+        parts = self._chunks.setdefault(ident, [])
+        parts.append(text)
+        if len(raw.encode("utf-8")) >= 50 and len(parts) < 20:
+            return None
+        return "".join(self._chunks.pop(ident))
 
     def wait_for(self, predicate: Callable[[MAVLinkMessage], bool],
                  timeout_s: float) -> MAVLinkMessage | None:

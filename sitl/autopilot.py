@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import enum
 import math
+import zlib
 from dataclasses import dataclass, field
 
 from vehicles.frames import (enu_to_geodetic, enu_to_ned, geodetic_to_enu, ned_to_enu,
@@ -107,9 +108,11 @@ def statustext(severity: int, text: str) -> list[MAVLinkMessage]:
     data = text.encode("utf-8", "replace")
     if len(data) <= 50:
         return [mavlink.MAVLink_statustext_message(severity, data)]
-    ident = (hash(text) & 0xFFFE) + 1
-    return [mavlink.MAVLink_statustext_message(severity, data[i:i + 50], ident, n)
-            for n, i in enumerate(range(0, len(data), 50))]
+    ident = (zlib.crc32(data) & 0xFFFE) + 1
+    chunks = [data[i:i + 50] for i in range(0, len(data), 50)]
+    if len(chunks[-1]) == 50:
+        chunks.append(b"")  # a full last chunk is followed by an empty one that ends the text
+    return [mavlink.MAVLink_statustext_message(severity, c, ident, n) for n, c in enumerate(chunks)]
 
 
 @dataclass
@@ -189,8 +192,8 @@ class Autopilot:
         if kind == "SET_MODE":
             ok, note = self.set_mode(int(msg.custom_mode), t_s, nav)
             result = mavlink.MAV_RESULT_ACCEPTED if ok else mavlink.MAV_RESULT_FAILED
-            out = [mavlink.MAVLink_command_ack_message(mavlink.MAVLINK_MSG_ID_SET_MODE, result)]
-            return out + self._note(note, ok)
+            ack = mavlink.MAVLink_command_ack_message(mavlink.MAVLINK_MSG_ID_SET_MODE, result)
+            return self._note(note, ok) + [ack]
         if kind in ("MISSION_ITEM_INT", "MISSION_ITEM") and msg.current == 2 \
                 and not self.mission.uploading:
             return self._guided_mission_item(msg, t_s, nav)
@@ -273,7 +276,9 @@ class Autopilot:
             self.counters.unsupported_commands += 1
         ack = mavlink.MAVLink_command_ack_message(cmd, result, 0, 0, msg.get_srcSystem(),
                                                   msg.get_srcComponent())
-        return [ack] + extra
+        texts = [m for m in extra if m.get_type() == "STATUSTEXT"]  # the reason before the ACK,
+        rest = [m for m in extra if m.get_type() != "STATUSTEXT"]   # as ArduPilot sends it
+        return texts + [ack] + rest
 
     def _command(self, cmd: int, p: list[float], pos: tuple[float, float, float, int], t_s: float,
                  nav: NavState) -> tuple[int, list[MAVLinkMessage]]:
@@ -518,7 +523,7 @@ class Autopilot:
         out, replaced, note = self.mission.handle(msg, t_s, self.home_enu_m, self.run.current_seq)
         if note:
             sev = mavlink.MAV_SEVERITY_INFO if replaced is not None else mavlink.MAV_SEVERITY_WARNING
-            out = out + statustext(sev, note)
+            out = statustext(sev, note) + out
         if replaced is not None:
             out = out + self._mission_replaced(t_s, nav)
         return out
@@ -739,12 +744,16 @@ class Autopilot:
 
     def collided(self, t_s: float, obstacle_indices: tuple[int, ...],
                  nav: NavState) -> list[MAVLinkMessage]:
-        """A collision began: count it and say so (severity CRITICAL)."""
+        """A collision began: count it, say so (severity CRITICAL); a rover goes to HOLD."""
         self.counters.collisions += 1
         x, y, _ = nav.pos_enu_m
         names = ",".join(str(i) for i in obstacle_indices)
-        return statustext(mavlink.MAV_SEVERITY_CRITICAL,
-                          f"Collision: obstacle {names} at ({x:.2f},{y:.2f})")
+        out = statustext(mavlink.MAV_SEVERITY_CRITICAL,
+                         f"Collision: obstacle {names} at ({x:.2f},{y:.2f})")
+        if not self.is_copter and self.mode != RoverMode.HOLD:  # as ArduPilot's crash check
+            ok, note = self.set_mode(RoverMode.HOLD, t_s, nav)
+            out += self._note(note, ok)
+        return out
 
     def take_reached(self) -> list[int]:
         """Mission items reached since the last call (for harness bookkeeping)."""

@@ -79,13 +79,13 @@ def item_from_message(msg: MAVLinkMessage, origin: GeoOrigin, world: World,
     frame, command = int(msg.frame), int(msg.command)
     if command not in NAV_COMMANDS[kind] | DO_COMMANDS:
         raise MissionItemError(mavlink.MAV_MISSION_UNSUPPORTED,
-                               f"Mission item {msg.seq}: command {command} not supported")
+                               f"Item {msg.seq}: command {command} unsupported")
     if frame not in SUPPORTED_FRAMES:
         raise MissionItemError(mavlink.MAV_MISSION_UNSUPPORTED_FRAME,
-                               f"Mission item {msg.seq}: frame {frame} not supported")
+                               f"Item {msg.seq}: frame {frame} unsupported")
     params = (float(msg.param1), float(msg.param2), float(msg.param3), float(msg.param4))
     if not all(math.isfinite(p) or math.isnan(p) for p in params) or not math.isfinite(msg.z):
-        raise MissionItemError(mavlink.MAV_MISSION_INVALID, f"Mission item {msg.seq}: bad value")
+        raise MissionItemError(mavlink.MAV_MISSION_INVALID, f"Item {msg.seq}: bad value")
     if frame in GLOBAL_FRAMES:
         x = int(msg.x) if is_int else int(round(float(msg.x) * 1e7))
         y = int(msg.y) if is_int else int(round(float(msg.y) * 1e7))
@@ -99,8 +99,8 @@ def item_from_message(msg: MAVLinkMessage, origin: GeoOrigin, world: World,
             w, h = world.size_m
             field = mavlink.MAV_MISSION_INVALID_PARAM5_X if not 0 <= target[1] <= h \
                 else mavlink.MAV_MISSION_INVALID_PARAM6_Y
-            raise MissionItemError(field, f"Mission item {msg.seq}: ({target[0]:.1f}, "
-                                          f"{target[1]:.1f}) m outside arena {w:g}x{h:g}")
+            raise MissionItemError(field, f"Item {msg.seq} outside arena "
+                                          f"({target[0]:.1f},{target[1]:.1f})")
     return MissionItem(int(msg.seq), frame, command, int(msg.autocontinue), params, x, y, z, target)
 
 

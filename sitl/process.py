@@ -80,9 +80,12 @@ def run_sitl(opts: SitlOptions) -> int:
             receive_commands(link, vehicle)
             step_to_present(link, vehicle, clock)
             wait_for_input_or_next_step(link, vehicle, clock)
-        log.info("%s stopped at t=%.2f s: %d bad datagrams %s, %d collisions",
-                 vehicle.spec.name, vehicle.t_s, link.bad_data, link.bad_reasons or "",
+        log.info("%s stopped at t=%.2f s, %d collisions", vehicle.spec.name, vehicle.t_s,
                  vehicle.autopilot.counters.collisions)
+        if link.bad_data:
+            reasons = ", ".join(f"{r}: {n}" for r, n in sorted(link.bad_reasons.items()))
+            log.warning("%s ignored %d bad datagrams (%s)", vehicle.spec.name, link.bad_data,
+                        reasons)
     return 0
 
 

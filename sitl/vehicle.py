@@ -20,6 +20,8 @@ from sitl.autopilot import Autopilot, AutopilotConfig, NavState, Setpoint, Setpo
 
 DEFAULT_DT_S = 0.02
 LAND_SPEED_MPS = 0.4
+#: A contact ends once the rover is this much farther than its radius from the obstacle.
+CONTACT_CLEAR_M = 0.01
 
 
 @dataclass(frozen=True)
@@ -140,12 +142,15 @@ class SimVehicle:
         return s if (cx, cy) == (s.x_m, s.y_m) else replace(s, x_m=cx, y_m=cy, speed_mps=0.0)
 
     def _check_collision(self, before, nav: NavState) -> list[MAVLinkMessage]:
-        """Rover disk A(q) against the true obstacles: a hit stops it where it was."""
+        """Rover disk A(q) against the true obstacles: a hit stops it where it was (and its
+        autopilot goes to HOLD); one contact counts once."""
         if self.is_copter:
             return []
         hits = self.obstacles.colliding(nav.pos_enu_m[0], nav.pos_enu_m[1], self.spec.radius_m)
         if not hits:
-            self.in_contact = False
+            if self.in_contact and not self.obstacles.colliding(
+                    nav.pos_enu_m[0], nav.pos_enu_m[1], self.spec.radius_m + CONTACT_CLEAR_M):
+                self.in_contact = False
             return []
         self.state = replace(self.state, x_m=before.x_m, y_m=before.y_m, speed_mps=0.0)
         if self.in_contact:

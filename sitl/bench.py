@@ -1,0 +1,134 @@
+"""``coopnav bench sitl``: how fast each SITL vehicle process can run and still fly the same.
+
+For each vehicle and each speedup, one ``coopnav sitl`` process flies the 4-waypoint mission
+against the ground-station client over loopback UDP. The position at each MISSION_ITEM_REACHED
+(LOCAL_POSITION_NED streamed every physics step) is compared with the run at the lowest speedup;
+the highest speedup whose mission completes with the same reached positions (within 1 cm) is
+reported with the process's CPU share (CPU seconds / wall seconds).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+from vehicles.clock import SimClock
+from vehicles.scenario import VehicleKind, load_scenario
+from gcs.link import EndpointLink
+from gcs.mavclient import VehicleClient, VehicleError, waypoints_from_enu
+from sitl.launcher import ProcessGroup, free_port, sitl_argv
+from sitl.vehicle import DEFAULT_DT_S
+
+BENCH_WAYPOINTS_M = ((1.0, 2.0), (2.2, 4.5), (3.8, 2.4), (1.5, 2.0))
+SAME_POSITION_M = 0.01
+
+
+@dataclass
+class SpeedupResult:
+    vehicle: str
+    speedup: float
+    completed: bool
+    reached_m: list[tuple[float, float]] = field(default_factory=list)
+    max_deviation_m: float | None = None
+    same: bool = False
+    cpu_share: float = math.nan
+    realtime_factor: float = math.nan
+    error: str = ""
+
+
+def fly_once(scenario_name: str, kind: VehicleKind, speedup: float) -> SpeedupResult:
+    """One process, one 4-waypoint mission at ``speedup``."""
+    scenario = load_scenario(scenario_name)
+    spec = scenario.vehicle_of_kind(kind)
+    alt = spec.altitude_m or 0.0
+    port = free_port()
+    clock = SimClock(speedup, time.time())
+    result = SpeedupResult(spec.name, speedup, completed=False)
+    reached_pos: dict[int, tuple[float, float]] = {}
+    pending: list[int] = []
+
+    def on_message(msg) -> None:
+        if msg.get_type() == "MISSION_ITEM_REACHED":
+            pending.append(msg.seq)
+        elif msg.get_type() == "LOCAL_POSITION_NED" and pending:
+            for seq in pending:
+                reached_pos.setdefault(seq, (msg.y, msg.x))
+            pending.clear()
+
+    with ProcessGroup() as procs:
+        proc = procs.start(spec.name, sitl_argv(kind, scenario_name, 1,
+                                                f"udpout:127.0.0.1:{port}", speedup,
+                                                clock.epoch_wall_s, gcs_timeout_s=30.0))
+        wall0, cpu_start = time.monotonic(), None
+        with EndpointLink(f"udpin:127.0.0.1:{port}", clock) as link:
+            client = VehicleClient(link, sysid=1)
+            client.add_listener(on_message)
+            try:
+                client.wait_heartbeat(timeout_s=max(20.0, 10.0 * speedup))
+                cpu_start, wall0, sim0 = proc.cpu_seconds(), time.monotonic(), clock.now()
+                client.set_message_interval("LOCAL_POSITION_NED", DEFAULT_DT_S)
+                client.upload_mission(waypoints_from_enu(scenario.world.origin, BENCH_WAYPOINTS_M,
+                                                         alt))
+                if kind is VehicleKind.QUADROTOR:
+                    client.set_mode("GUIDED")
+                    client.arm()
+                    client.takeoff(alt)
+                    client.wait_until(lambda s: (s.relative_alt_m or 0) > alt - 0.15, 30.0,
+                                      "take-off altitude")
+                else:
+                    client.arm()
+                client.set_mode("AUTO")
+                client.wait_reached(range(1, 5), timeout_s=scenario.mission.time_limit_s)
+                client.poll(0.1)
+                result.completed = len(reached_pos) == 4
+            except VehicleError as exc:
+                result.error = str(exc)
+            wall = time.monotonic() - wall0
+            if cpu_start is not None and wall > 0:
+                result.cpu_share = (proc.cpu_seconds() - cpu_start) / wall
+                result.realtime_factor = (clock.now() - sim0) / wall
+    result.reached_m = [reached_pos[s] for s in sorted(reached_pos)]
+    return result
+
+
+def bench_sitl(scenario_name: str, speedups: Sequence[float], json_path: Path | None) -> int:
+    results: list[SpeedupResult] = []
+    summary = {}
+    for kind in (VehicleKind.QUADROTOR, VehicleKind.ROVER):
+        reference: list[tuple[float, float]] | None = None
+        best = None
+        for k in sorted(speedups):
+            r = fly_once(scenario_name, kind, k)
+            if r.completed and reference is None:
+                reference = r.reached_m
+            if r.completed and reference is not None:
+                r.max_deviation_m = max(math.dist(a, b) for a, b in zip(r.reached_m, reference))
+                r.same = r.max_deviation_m <= SAME_POSITION_M
+            if r.same:
+                best = r
+            results.append(r)
+            _print_row(r)
+        summary[kind.value] = {"max_speedup": best.speedup if best else None,
+                               "cpu_share": best.cpu_share if best else None}
+    print()
+    print(f"{'vehicle':10s} {'max speedup':>12s} {'CPU share there':>16s}")
+    for name, s in summary.items():
+        ms = "none" if s["max_speedup"] is None else f"{s['max_speedup']:g}x"
+        cpu = "-" if s["cpu_share"] is None else f"{100 * s['cpu_share']:.0f}%"
+        print(f"{name:10s} {ms:>12s} {cpu:>16s}")
+    if json_path is not None:
+        json_path.write_text(json.dumps({"summary": summary,
+                                         "runs": [asdict(r) for r in results]}, indent=2))
+    return 0
+
+
+def _print_row(r: SpeedupResult) -> None:
+    dev = "-" if r.max_deviation_m is None else f"{100 * r.max_deviation_m:.2f} cm"
+    status = "same" if r.same else ("different" if r.completed else "failed")
+    print(f"{r.vehicle:4s} speedup {r.speedup:6g}x  {status:9s} deviation {dev:>9s}  "
+          f"CPU {100 * r.cpu_share:5.1f}%  achieved {r.realtime_factor:6.1f}x"
+          f"{'  (' + r.error + ')' if r.error else ''}", flush=True)

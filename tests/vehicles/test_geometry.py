@@ -1,0 +1,60 @@
+"""Vehicle geometry A_i, field of view S_i and true-obstacle distances."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from shapely.geometry import Point, box
+
+from vehicles.geometry import DiskGeometry, FieldOfView, ObstacleField
+from vehicles.scenario import CircleObstacle, PolygonObstacle, RectangleObstacle
+
+
+def test_disk_intersection():
+    disk = DiskGeometry(0.15)
+    square = box(1.0, 0.0, 2.0, 1.0)
+    assert disk.intersects(0.9, 0.5, square)
+    assert not disk.intersects(0.8, 0.5, square)
+    assert disk.footprint(0.0, 0.0).area == pytest.approx(math.pi * 0.15 ** 2, rel=0.01)
+
+
+def test_sector_contains_by_range_and_angle():
+    fov = FieldOfView(0.75, math.radians(45.0))
+    pts = np.array([[0.5, 0.0], [0.8, 0.0], [0.5, 0.5 * math.tan(math.radians(22.0))],
+                    [0.5, 0.5 * math.tan(math.radians(23.0))], [-0.5, 0.0]])
+    assert fov.contains(0.0, 0.0, 0.0, pts).tolist() == [True, False, True, False, False]
+    # rotated to face north
+    assert fov.contains(0.0, 0.0, math.pi / 2, np.array([[0.0, 0.5]])).tolist() == [True]
+
+
+def test_full_circle_and_polygon_intersection():
+    fov = FieldOfView(1.5, 2 * math.pi)
+    assert fov.is_full_circle
+    assert fov.contains(1.0, 1.0, 0.3, np.array([[1.0, -0.4], [1.0, -0.6]])).tolist() == \
+        [True, False]
+    ugv = FieldOfView(0.75, math.radians(45.0))
+    target = Point(0.0, 0.6).buffer(0.05)
+    assert not ugv.intersects(0.0, 0.0, 0.0, target)
+    assert ugv.intersects(0.0, 0.0, math.pi / 2, target)
+
+
+def test_obstacle_field_distances():
+    field = ObstacleField((RectangleObstacle((2.0, 2.0), (2.0, 1.0), 0.0),
+                           CircleObstacle((6.0, 6.0), 1.0),
+                           PolygonObstacle(((0.0, 8.0), (1.0, 8.0), (0.5, 9.0)))))
+    d = field.distances_m(2.0, 3.5)
+    assert d[0] == pytest.approx(1.0)
+    assert d[1] == pytest.approx(math.hypot(4.0, 2.5) - 1.0)
+    assert field.distances_m(6.0, 6.5)[1] == 0.0
+    assert field.clearance_m(4.0, 2.0) == pytest.approx(1.0)
+    assert field.colliding(3.1, 2.0, 0.15) == (0,)
+    assert field.colliding(3.2, 2.0, 0.15) == ()
+    assert ObstacleField(()).clearance_m(0.0, 0.0) == math.inf
+
+
+def test_rotated_rectangle_corners():
+    rect = RectangleObstacle((0.0, 0.0), (2.0, 1.0), math.radians(90.0)).polygon()
+    minx, miny, maxx, maxy = rect.bounds
+    assert (minx, miny, maxx, maxy) == pytest.approx((-0.5, -1.0, 0.5, 1.0))
