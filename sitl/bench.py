@@ -70,9 +70,9 @@ def fly_once(scenario_name: str, kind: VehicleKind, speedup: float) -> SpeedupRe
             try:
                 client.wait_heartbeat(timeout_s=max(20.0, 10.0 * speedup))
                 cpu_start, wall0, sim0 = proc.cpu_seconds(), time.monotonic(), clock.now()
-                client.set_message_interval("LOCAL_POSITION_NED", DEFAULT_DT_S)
                 client.upload_mission(waypoints_from_enu(scenario.world.origin, BENCH_WAYPOINTS_M,
                                                          alt))
+                client.set_message_interval("LOCAL_POSITION_NED", DEFAULT_DT_S)
                 if kind is VehicleKind.QUADROTOR:
                     client.set_mode("GUIDED")
                     client.arm()

@@ -84,17 +84,24 @@ class ProcessGroup:
     log_dir: Path | None = None
     processes: list[ManagedProcess] = field(default_factory=list)
 
-    def start(self, name: str, argv: list[str], env: dict[str, str] | None = None) -> ManagedProcess:
-        out = subprocess.DEVNULL
+    def start(self, name: str, argv: list[str], env: dict[str, str] | None = None,
+              interactive: bool = False) -> ManagedProcess:
+        """Start a child; its output goes to ``log_dir/NAME.log`` (or, ``interactive``, to
+        pipes the caller reads and writes as text)."""
         path = None
-        if self.log_dir is not None:
-            self.log_dir.mkdir(parents=True, exist_ok=True)
-            path = self.log_dir / f"{name}.log"
-            out = path.open("wb")
-        popen = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=out,
-                                 stderr=subprocess.STDOUT, env=env)
-        if out is not subprocess.DEVNULL:
-            out.close()
+        if interactive:
+            popen = subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, env=env, text=True, bufsize=1)
+        else:
+            out = subprocess.DEVNULL
+            if self.log_dir is not None:
+                self.log_dir.mkdir(parents=True, exist_ok=True)
+                path = self.log_dir / f"{name}.log"
+                out = path.open("wb")
+            popen = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=out,
+                                     stderr=subprocess.STDOUT, env=env)
+            if out is not subprocess.DEVNULL:
+                out.close()
         proc = ManagedProcess(name, popen, path)
         self.processes.append(proc)
         log.debug("started %s (pid %d): %s", name, popen.pid, " ".join(argv))

@@ -96,6 +96,10 @@ class ObstacleField:
     _poly_index: tuple[int, ...] = field(init=False, repr=False, compare=False)
     _circles: np.ndarray = field(init=False, repr=False, compare=False)
     _circle_index: tuple[int, ...] = field(init=False, repr=False, compare=False)
+    _circle_list: tuple[tuple[float, float, float], ...] = field(init=False, repr=False,
+                                                                 compare=False)
+    _bounds: tuple[tuple[float, float, float, float], ...] = field(init=False, repr=False,
+                                                                   compare=False)
 
     def __post_init__(self) -> None:
         polys, pidx, circles, cidx = [], [], [], []
@@ -112,6 +116,8 @@ class ObstacleField:
         object.__setattr__(self, "_poly_index", tuple(pidx))
         object.__setattr__(self, "_circles", np.array(circles, dtype=float).reshape(-1, 3))
         object.__setattr__(self, "_circle_index", tuple(cidx))
+        object.__setattr__(self, "_circle_list", tuple(circles))
+        object.__setattr__(self, "_bounds", tuple(p.bounds for p in polys))
 
     def distances_m(self, x_m: float, y_m: float) -> np.ndarray:
         """Distance from (x, y) to each obstacle, 0 inside; shape (n_obstacles,)."""
@@ -132,8 +138,23 @@ class ObstacleField:
         return float(self.distances_m(x_m, y_m).min())
 
     def colliding(self, x_m: float, y_m: float, radius_m: float) -> tuple[int, ...]:
-        """Indices of the obstacles a disk of ``radius_m`` at (x, y) intersects."""
-        if not self.obstacles:
-            return ()
-        d = self.distances_m(x_m, y_m)
-        return tuple(int(i) for i in np.flatnonzero(d < radius_m))
+        """Indices of the obstacles a disk of ``radius_m`` at (x, y) intersects.
+
+        A polygon is measured exactly only when its bounding box is nearer than the radius
+        (the distance to a box bounds the distance to what it contains from below).
+        """
+        hits = []
+        point = None
+        for i, (minx, miny, maxx, maxy), poly in zip(self._poly_index, self._bounds,
+                                                    self._polygons):
+            dx = max(minx - x_m, 0.0, x_m - maxx)
+            dy = max(miny - y_m, 0.0, y_m - maxy)
+            if dx * dx + dy * dy >= radius_m * radius_m:
+                continue
+            point = point or Point(x_m, y_m)
+            if poly.distance(point) < radius_m:
+                hits.append(i)
+        for i, (cx, cy, r) in zip(self._circle_index, self._circle_list):
+            if math.hypot(cx - x_m, cy - y_m) - r < radius_m:
+                hits.append(i)
+        return tuple(sorted(hits))

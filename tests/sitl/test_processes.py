@@ -91,6 +91,30 @@ def test_both_processes_fly_their_missions_and_report_positions(paper, start_veh
         assert math.dist(ned_to_enu(last.x, last.y, last.z)[:2], WAYPOINTS[-1]) < 0.2
 
 
+@pytest.mark.parametrize("vehicle_end,gcs_end,kind", [
+    ("tcpin:127.0.0.1:{port}", "tcp:127.0.0.1:{port}", socket.SOCK_STREAM),
+    ("udpin:127.0.0.1:{port}", "udpout:127.0.0.1:{port}", socket.SOCK_DGRAM)])
+def test_other_connection_strings(processes, vehicle_end, gcs_end, kind):
+    port = free_port(kind)
+    clock = SimClock(SPEEDUP, time.time())
+    processes.start("rover", sitl_argv(VehicleKind.ROVER, "paper", 2, vehicle_end.format(port=port),
+                                       SPEEDUP, clock.epoch_wall_s))
+    deadline = time.monotonic() + 20
+    while True:  # a tcp client needs the vehicle's listening socket first
+        try:
+            link = EndpointLink(gcs_end.format(port=port), clock)
+            break
+        except OSError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.1)
+    with link:
+        client = VehicleClient(link, sysid=2)
+        client.wait_heartbeat(60.0)
+        client.arm()
+        assert client.state.armed and client.state.mode == "MANUAL"
+
+
 def test_refusals_over_the_wire(paper, start_vehicle):
     proc, _, ugv = start_vehicle(VehicleKind.ROVER, 2)
     ugv.wait_heartbeat(20.0)
