@@ -115,8 +115,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _configure_logging(verbosity: int) -> None:
-    level = logging.WARNING if verbosity == 0 else logging.INFO if verbosity == 1 else logging.DEBUG
+def _configure_logging(verbosity: int, command: str) -> None:
+    quiet = logging.INFO if command == "sitl" else logging.WARNING  # a vehicle says what it is
+    level = quiet if verbosity == 0 else logging.INFO if verbosity == 1 else logging.DEBUG
     logging.basicConfig(level=level, format="%(asctime)s %(name)s %(levelname)s: %(message)s")
 
 
@@ -163,7 +164,7 @@ def _run_scenarios(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    _configure_logging(args.verbose)
+    _configure_logging(args.verbose, args.command)
     handlers = {"sitl": _run_sitl, "demo": _run_demo, "bench": _run_bench,
                 "scenarios": _run_scenarios}
     try:

@@ -18,7 +18,7 @@ import numpy as np
 
 from vehicles.clock import SimClock
 from vehicles.mavlink import MAVLinkMessage
-from vehicles.scenario import Scenario, VehicleKind, load_scenario
+from vehicles.scenario import GeoOrigin, Scenario, VehicleKind, load_scenario
 from gcs.link import EndpointLink
 from gcs.mavclient import ClientGroup, VehicleClient, VehicleError, waypoints_from_enu
 from gcs.plots import plot_run
@@ -106,21 +106,25 @@ def run_demo(scenario_name: str, speedup: float, out_dir: Path) -> int:
     return 0 if ok else 1
 
 
+def start_missions(origin: GeoOrigin, uav: VehicleClient, ugv: VehicleClient,
+                   waypoints_m, alt_m: float) -> None:
+    """Both vehicles flying ``waypoints_m`` in AUTO: upload to each, take the quadrotor off to
+    ``alt_m``, arm the rover, switch both to AUTO."""
+    uav.upload_mission(waypoints_from_enu(origin, waypoints_m, alt_m))
+    ugv.upload_mission(waypoints_from_enu(origin, waypoints_m, 0.0))
+    uav.take_off_to(alt_m)
+    ugv.arm()
+    uav.set_mode("AUTO")
+    ugv.set_mode("AUTO")
+
+
 def _fly(scenario: Scenario, clients: dict[str, VehicleClient], group: ClientGroup,
          waypoints, alt_m: float, procs: ProcessGroup) -> bool:
     uav, ugv = clients["uav"], clients["ugv"]
     n = len(waypoints)
     for c in clients.values():
         c.wait_heartbeat(timeout_s=30.0)
-    uav.upload_mission(waypoints_from_enu(scenario.world.origin, waypoints, alt_m))
-    ugv.upload_mission(waypoints_from_enu(scenario.world.origin, waypoints, 0.0))
-    uav.set_mode("GUIDED")
-    uav.arm()
-    uav.takeoff(alt_m)
-    uav.wait_until(lambda s: (s.relative_alt_m or 0.0) > alt_m - 0.15, 30.0, "take-off altitude")
-    ugv.arm()
-    uav.set_mode("AUTO")
-    ugv.set_mode("AUTO")
+    start_missions(scenario.world.origin, uav, ugv, waypoints, alt_m)
     limit_s = scenario.mission.time_limit_s
     next_report = [0.0]
 

@@ -385,6 +385,16 @@ class VehicleClient:
         """NAV_TAKEOFF to ``alt_m`` above home (the vehicle must be armed in GUIDED)."""
         self.command_ok(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, alt_m)
 
+    def take_off_to(self, alt_m: float, timeout_s: float = 30.0,
+                    tolerance_m: float = 0.15) -> VehicleState:
+        """A copter's take-off as a ground station does it: GUIDED, arm, NAV_TAKEOFF, and wait
+        until the relative altitude is within ``tolerance_m`` of ``alt_m``."""
+        self.set_mode("GUIDED")
+        self.arm()
+        self.takeoff(alt_m)
+        return self.wait_until(lambda s: (s.relative_alt_m or 0.0) > alt_m - tolerance_m,
+                               timeout_s, f"take-off to {alt_m:g} m")
+
     def set_message_interval(self, message: str, interval_s: float) -> None:
         """Stream ``message`` every ``interval_s`` (<= 0 stops it)."""
         mid = getattr(mavlink, f"MAVLINK_MSG_ID_{message}")
@@ -425,9 +435,13 @@ class VehicleClient:
         Raises MissionRefused with the vehicle's MAV_MISSION_RESULT, or VehicleTimeout.
         """
         if home is None:
-            s = self._state
-            home = MissionItemSpec(mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_FRAME_GLOBAL_INT,
-                                   *(s.home if s.home else (0.0, 0.0, 0.0)))
+            if self._state.home is None:  # item 0 carries the vehicle's own home, as QGC sends it
+                try:
+                    self.request_message("HOME_POSITION")
+                except VehicleError:
+                    log.warning("vehicle %d: no HOME_POSITION; item 0 sent empty", self._sysid())
+            h = self._state.home or (0.0, 0.0, 0.0)
+            home = MissionItemSpec(mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_FRAME_GLOBAL_INT, *h)
         all_items = [home, *items]
         sysid = self._sysid()
         last: MAVLinkMessage = mavlink.MAVLink_mission_count_message(

@@ -170,6 +170,7 @@ class Autopilot:
         self.counters = _Counters()
         self.intervals_s = {message_id(n): v for n, v in DEFAULT_INTERVALS_S.items()}
         self.next_due_s: dict[int, float] = {}
+        self._earliest_due_s = -math.inf
         self._reached_now: list[int] = []
         #: Corrupt datagrams the owner of the link counted (reported in SYS_STATUS.errors_comm).
         self.bad_input_count = 0
@@ -308,9 +309,9 @@ class Autopilot:
             mid = int(p[0])
             if message_name(mid) is None:
                 return R.MAV_RESULT_FAILED, []
-            iv = self.intervals_s.get(mid)
-            us = -1 if not iv else int(iv * 1e6)
-            return R.MAV_RESULT_ACCEPTED, [R.MAVLink_message_interval_message(mid, us if iv is not None else 0)]
+            iv = self.intervals_s.get(mid)  # MESSAGE_INTERVAL: -1 off, 0 not sent by this vehicle
+            us = 0 if iv is None else (-1 if iv <= 0 else int(iv * 1e6))
+            return R.MAV_RESULT_ACCEPTED, [R.MAVLink_message_interval_message(mid, us)]
         if cmd == R.MAV_CMD_REQUEST_MESSAGE:
             msg = self.build(int(p[0]), t_s, nav)
             return (R.MAV_RESULT_ACCEPTED, [msg]) if msg is not None else (R.MAV_RESULT_UNSUPPORTED, [])
@@ -400,6 +401,7 @@ class Autopilot:
         else:
             self.intervals_s[msg_id] = interval_us * 1e-6
         self.next_due_s[msg_id] = t_s
+        self._earliest_due_s = t_s
         return mavlink.MAV_RESULT_ACCEPTED
 
     def _on_request_data_stream(self, msg: MAVLinkMessage, t_s: float) -> None:
@@ -412,6 +414,7 @@ class Autopilot:
             else:
                 self.intervals_s[mid] = 1.0 / rate
                 self.next_due_s[mid] = t_s
+                self._earliest_due_s = t_s
 
     def _reposition(self, pos: tuple[float, float, float, int],
                     nav: NavState) -> tuple[int, list[MAVLinkMessage]]:
@@ -764,7 +767,10 @@ class Autopilot:
     # Telemetry
     def telemetry(self, t_s: float, nav: NavState) -> list[MAVLinkMessage]:
         """The streamed messages that are due at ``t_s``."""
+        if t_s + 1e-9 < self._earliest_due_s:
+            return []
         out = []
+        earliest = math.inf
         for mid, interval in self.intervals_s.items():
             if interval <= 0:
                 continue
@@ -773,7 +779,10 @@ class Autopilot:
                 msg = self.build(mid, t_s, nav)
                 if msg is not None:
                     out.append(msg)
-                self.next_due_s[mid] = due + interval if due + interval > t_s else t_s + interval
+                due = due + interval if due + interval > t_s else t_s + interval
+                self.next_due_s[mid] = due
+            earliest = min(earliest, due)
+        self._earliest_due_s = earliest
         return out
 
     def _buildable(self, msg_id: int) -> bool:

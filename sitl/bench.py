@@ -74,11 +74,7 @@ def fly_once(scenario_name: str, kind: VehicleKind, speedup: float) -> SpeedupRe
                                                          alt))
                 client.set_message_interval("LOCAL_POSITION_NED", DEFAULT_DT_S)
                 if kind is VehicleKind.QUADROTOR:
-                    client.set_mode("GUIDED")
-                    client.arm()
-                    client.takeoff(alt)
-                    client.wait_until(lambda s: (s.relative_alt_m or 0) > alt - 0.15, 30.0,
-                                      "take-off altitude")
+                    client.take_off_to(alt)
                 else:
                     client.arm()
                 client.set_mode("AUTO")

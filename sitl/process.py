@@ -22,6 +22,9 @@ from sitl.vehicle import DEFAULT_DT_S, SimVehicle
 
 log = logging.getLogger(__name__)
 
+#: The shortest sleep of the main loop (wall seconds) when no input arrives.
+MIN_WAKE_WALL_S = 0.002
+
 
 @dataclass(frozen=True)
 class SitlOptions:
@@ -91,17 +94,26 @@ def run_sitl(opts: SitlOptions) -> int:
 
 def receive_commands(link: MavlinkEndpoint, vehicle: SimVehicle) -> None:
     for msg in link.poll():
-        for answer in vehicle.receive(msg):
-            link.send(answer)
+        send_all(link, vehicle, vehicle.receive(msg))
     vehicle.autopilot.bad_input_count = link.bad_data
 
 
 def step_to_present(link: MavlinkEndpoint, vehicle: SimVehicle, clock: SimClock) -> None:
-    for msg in vehicle.advance_to(clock.now()):
+    send_all(link, vehicle, vehicle.advance_to(clock.now()))
+
+
+def send_all(link: MavlinkEndpoint, vehicle: SimVehicle, msgs: list) -> None:
+    """Send what the vehicle says; its STATUSTEXT events also go to the log."""
+    for msg in msgs:
         link.send(msg)
+        if msg.get_type() == "STATUSTEXT":
+            log.info("%s t=%.2f s: %s", vehicle.spec.name, vehicle.t_s,
+                     msg.text.decode("utf-8", "replace") if isinstance(msg.text, bytes) else msg.text)
 
 
 def wait_for_input_or_next_step(link: MavlinkEndpoint, vehicle: SimVehicle,
                                 clock: SimClock) -> None:
+    """Sleep until input arrives or the next step is due; at high speedups the steps due are
+    taken in batches, at most every MIN_WAKE_WALL_S, so the loop does not spin per step."""
     next_step_s = vehicle.t_s + vehicle.dt_s
-    link.readable(clock.wall_seconds(next_step_s - clock.now()))
+    link.readable(max(clock.wall_seconds(next_step_s - clock.now()), MIN_WAKE_WALL_S))

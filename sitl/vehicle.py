@@ -91,14 +91,22 @@ class SimVehicle:
         nav = self.nav()
         setpoint = self.autopilot.setpoint(self.t_s, nav)
         before = self.state
-        self.state = self._constrain(self._step_model(setpoint))
+        at_rest = setpoint.kind is SetpointKind.IDLE and self._at_rest()
+        if not at_rest:  # a vehicle at rest with nothing to do stays exactly where it is
+            self.state = self._constrain(self._step_model(setpoint))
         self.steps += 1
         self.t_s = self.steps * self.dt_s
         nav = self.nav()
-        out = self._check_collision(before, nav)
+        out = [] if at_rest else self._check_collision(before, nav)
         out += self.autopilot.update(self.t_s, nav)
         out += self.autopilot.telemetry(self.t_s, nav)
         return out
+
+    def _at_rest(self) -> bool:
+        s = self.state
+        if isinstance(s, quadrotor.QuadrotorState):
+            return s.on_ground and s.vel_enu_mps == (0.0, 0.0, 0.0)
+        return s.speed_mps == 0.0 and s.yaw_rate_radps == 0.0
 
     def _step_model(self, sp: Setpoint):
         if isinstance(self.state, quadrotor.QuadrotorState):

@@ -11,6 +11,7 @@ from vehicles.frames import geodetic_to_enu, ned_to_enu
 from vehicles.mavlink import mavlink
 from gcs.mavclient import (ClientGroup, CommandRefused, MissionRefused, VehicleClient,
                            waypoints_from_enu)
+from gcs.demo import start_missions
 from sitl.harness import Harness
 
 WAYPOINTS = ((1.0, 2.0), (2.2, 4.5), (3.8, 2.4), (1.5, 2.0))
@@ -30,20 +31,8 @@ def clients(harness):
     return out
 
 
-def take_off(uav, alt=2.0):
-    uav.set_mode("GUIDED")
-    uav.arm()
-    uav.takeoff(alt)
-    uav.wait_until(lambda s: s.relative_alt_m > alt - 0.15, 20.0, "altitude")
-
-
 def fly_mission(paper, uav, ugv):
-    uav.upload_mission(waypoints_from_enu(paper.world.origin, WAYPOINTS, 2.0))
-    ugv.upload_mission(waypoints_from_enu(paper.world.origin, WAYPOINTS, 0.0))
-    take_off(uav)
-    ugv.arm()
-    uav.set_mode("AUTO")
-    ugv.set_mode("AUTO")
+    start_missions(paper.world.origin, uav, ugv, WAYPOINTS, 2.0)
     uav.group.wait_until(lambda: set(uav.state.reached) >= {1, 2, 3, 4}
                          and set(ugv.state.reached) >= {1, 2, 3, 4}, 200.0, "mission")
 
@@ -90,7 +79,7 @@ def test_out_of_arena_mission_is_refused_and_previous_kept(paper, clients):
 
 def test_global_and_local_positions_agree(paper, harness, clients):
     uav = clients["uav"]
-    take_off(uav)
+    uav.take_off_to(2.0)
     uav.set_mode("GUIDED")
     pairs = {}
 
@@ -145,7 +134,7 @@ def test_gcs_failsafe_and_resume(paper, harness, clients, name, expected):
     other = clients["uav" if name == "ugv" else "ugv"]
     c.upload_mission(waypoints_from_enu(paper.world.origin, WAYPOINTS, 2.0 if name == "uav" else 0))
     if name == "uav":
-        take_off(c)
+        c.take_off_to(2.0)
     else:
         c.arm()
     c.set_mode("AUTO")
@@ -165,7 +154,7 @@ def test_gcs_failsafe_and_resume(paper, harness, clients, name, expected):
 
 def test_velocity_target_expires_after_3s(harness, clients):
     uav = clients["uav"]
-    take_off(uav)
+    uav.take_off_to(2.0)
     link = harness.link("uav")
     mask = 0b110111000111  # velocity only
     link.send(mavlink.MAVLink_set_position_target_local_ned_message(
@@ -180,7 +169,7 @@ def test_velocity_target_expires_after_3s(harness, clients):
 
 def test_guided_position_targets(paper, harness, clients):
     uav, ugv = clients["uav"], clients["ugv"]
-    take_off(uav)
+    uav.take_off_to(2.0)
     harness.link("uav").send(mavlink.MAVLink_set_position_target_local_ned_message(
         0, 1, 1, mavlink.MAV_FRAME_LOCAL_NED, 0b110111111000, 3.0, 2.0, -2.0, 0, 0, 0, 0, 0, 0, 0, 0))
     uav.wait_until(lambda s: math.dist(s.pos_enu_m, (2.0, 3.0, 2.0)) < 0.05, 20.0, "target")
@@ -196,7 +185,7 @@ def test_guided_position_targets(paper, harness, clients):
 
 def test_rtl_lands_and_disarms(paper, clients):
     uav = clients["uav"]
-    take_off(uav)
+    uav.take_off_to(2.0)
     uav.set_mode("GUIDED")
     uav.command_ok(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH)
     uav.wait_until(lambda s: not s.armed, 30.0, "landing")

@@ -117,3 +117,31 @@ def test_download_gives_home_first_and_clear(server, paper):
     out, replaced, _ = server.handle(wire(mavlink.MAVLink_mission_clear_all_message(2, 1, 0)), 0,
                                      (0, 0, 0), 1)
     assert out[0].type == mavlink.MAV_MISSION_ACCEPTED and replaced.items == () and server.count == 1
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from sitl.mission import item_from_message, item_message  # noqa: E402
+
+
+@settings(max_examples=100, deadline=None)
+@given(x=st.floats(0, 10), y=st.floats(0, 10), z=st.floats(0, 5),
+       frame=st.sampled_from([mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_FRAME_GLOBAL_INT,
+                              mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_ENU]))
+def test_stored_item_downloads_as_uploaded(paper, x, y, z, frame):
+    if frame in (mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_ENU):
+        ix, iy = (round(y * 1e4), round(x * 1e4)) if frame == mavlink.MAV_FRAME_LOCAL_NED \
+            else (round(x * 1e4), round(y * 1e4))
+        zz = -z if frame == mavlink.MAV_FRAME_LOCAL_NED else z
+    else:
+        lat, lon, _ = enu_to_geodetic(paper.world.origin, x, y)
+        ix, iy = round(lat * 1e7), round(lon * 1e7)
+        zz = z + (paper.world.origin.alt_m if frame == mavlink.MAV_FRAME_GLOBAL_INT else 0.0)
+    sent = wire(mavlink.MAVLink_mission_item_int_message(
+        1, 1, 3, frame, mavlink.MAV_CMD_NAV_WAYPOINT, 0, 1, 2.0, 0.3, 0, 0, ix, iy, zz, 0))
+    stored = item_from_message(sent, paper.world.origin, paper.world, VehicleKind.QUADROTOR)
+    assert stored.target_enu_m == pytest.approx((x, y, z), abs=0.02)
+    back = wire(item_message(stored, (255, 190), True, 0))
+    assert (back.x, back.y, back.z, back.frame, back.command, back.param1, back.param2) == \
+        (sent.x, sent.y, sent.z, sent.frame, sent.command, sent.param1, sent.param2)

@@ -18,6 +18,7 @@ from vehicles.scenario import VehicleKind
 from gcs.link import EndpointLink
 from gcs.mavclient import (ClientGroup, MissionRefused, VehicleClient, VehicleTimeout,
                            waypoints_from_enu)
+from gcs.demo import start_missions
 from sitl.launcher import coopnav_argv, free_port, sitl_argv
 
 pytestmark = pytest.mark.integration
@@ -65,15 +66,7 @@ def test_both_processes_fly_their_missions_and_report_positions(paper, start_veh
         o = c.request_message("GPS_GLOBAL_ORIGIN")
         assert (o.latitude * 1e-7, o.longitude * 1e-7, o.altitude * 1e-3) == pytest.approx(
             (origin.lat_deg, origin.lon_deg, origin.alt_m), abs=1e-7)
-    uav.upload_mission(waypoints_from_enu(origin, WAYPOINTS, 2.0))
-    ugv.upload_mission(waypoints_from_enu(origin, WAYPOINTS, 0.0))
-    uav.set_mode("GUIDED")
-    uav.arm()
-    uav.takeoff(2.0)
-    uav.wait_until(lambda s: s.relative_alt_m > 1.85, 30.0, "take-off")
-    ugv.arm()
-    uav.set_mode("AUTO")
-    ugv.set_mode("AUTO")
+    start_missions(paper.world.origin, uav, ugv, WAYPOINTS, 2.0)
     group.wait_until(lambda: set(uav.state.reached) >= {1, 2, 3, 4}
                      and set(ugv.state.reached) >= {1, 2, 3, 4}, 200.0, "both missions")
     assert uav.state.reached[:4] == (1, 2, 3, 4) and ugv.state.reached[:4] == (1, 2, 3, 4)
@@ -137,15 +130,7 @@ def test_gcs_failsafe_in_processes(paper, start_vehicle):
                               extra=("--gcs-timeout", "3"))
     for c in (uav, ugv):
         c.wait_heartbeat(20.0)
-    uav.upload_mission(waypoints_from_enu(paper.world.origin, WAYPOINTS, 2.0))
-    ugv.upload_mission(waypoints_from_enu(paper.world.origin, WAYPOINTS, 0.0))
-    uav.set_mode("GUIDED")
-    uav.arm()
-    uav.takeoff(2.0)
-    uav.wait_until(lambda s: s.relative_alt_m > 1.85, 30.0, "take-off")
-    ugv.arm()
-    uav.set_mode("AUTO")
-    ugv.set_mode("AUTO")
+    start_missions(paper.world.origin, uav, ugv, WAYPOINTS, 2.0)
     group.wait_until(lambda: True, 1.0)
     for c in (uav, ugv):
         c.send_heartbeats = False
