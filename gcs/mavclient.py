@@ -413,6 +413,26 @@ class VehicleClient:
     def set_current(self, seq: int) -> None:
         self.command_ok(mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, seq)
 
+    # -- parameters ---------------------------------------------------------------------------
+    def get_param(self, name: str) -> float:
+        """PARAM_REQUEST_READ by name; returns the value (VehicleTimeout if unknown)."""
+        req = mavlink.MAVLink_param_request_read_message(self._sysid(), self.target_component,
+                                                         name.encode(), -1)
+        return float(self._request(req, lambda m: _param_is(m, name), f"parameter {name}")
+                     .param_value)
+
+    def set_param(self, name: str, value: float) -> float:
+        """PARAM_SET and wait for the PARAM_VALUE echo; raises VehicleError if the vehicle kept
+        another value (read-only or out of range)."""
+        req = mavlink.MAVLink_param_set_message(self._sysid(), self.target_component,
+                                                name.encode(), value,
+                                                mavlink.MAV_PARAM_TYPE_REAL32)
+        now = float(self._request(req, lambda m: _param_is(m, name), f"parameter {name}")
+                    .param_value)
+        if not math.isclose(now, value, rel_tol=1e-6, abs_tol=1e-6):
+            raise VehicleError(f"vehicle {self._sysid()}: {name} stays {now:g} (asked {value:g})")
+        return now
+
     # -- missions -----------------------------------------------------------------------------
     def _mission_item(self, seq: int, item: MissionItemSpec, as_int: bool) -> MAVLinkMessage:
         p1, p2, p3, p4 = item.params
@@ -511,3 +531,9 @@ class VehicleClient:
         return self.wait_until(lambda s: wanted <= set(s.reached), timeout_s,
                                f"MISSION_ITEM_REACHED for {sorted(wanted)}")
 
+
+def _param_is(msg: MAVLinkMessage, name: str) -> bool:
+    if msg.get_type() != "PARAM_VALUE":
+        return False
+    pid = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode("ascii", "replace")
+    return pid.rstrip("\x00") == name

@@ -24,6 +24,7 @@ from vehicles.mavlink import (CopterMode, MAVLinkMessage, RoverMode, mav_type, m
                               message_id, message_name)
 from vehicles.scenario import GeoOrigin, VehicleKind, VehicleSpec, World
 from sitl.mission import MissionItem, MissionServer
+from sitl.params import ParamServer
 
 SW_VERSION = (0, 1, 0)
 FORCE_ARM_MAGIC = 21196
@@ -158,6 +159,11 @@ class Autopilot:
         self.armed = False
         self.home_enu_m = home_enu_m or (spec.start_m[0], spec.start_m[1], 0.0)
         self.mission = MissionServer(spec.kind, world, self.origin)
+        rtl_alt_m = config.rtl_alt_m or spec.altitude_m or 1.0
+        self.params = ParamServer(spec.kind, {
+            "SYSID_THISMAV": config.sysid, "FS_GCS_TIMEOUT": config.gcs_timeout_s,
+            "WPNAV_RADIUS": config.wp_radius_m * 100.0, "WP_RADIUS": config.wp_radius_m,
+            "RTL_ALT": rtl_alt_m * 100.0, "DISARM_DELAY": config.disarm_delay_s})
         self.run = _MissionRun()
         self.guided = _Guided()
         self.hold_enu_m: tuple[float, float, float] | None = None
@@ -174,6 +180,23 @@ class Autopilot:
         self._reached_now: list[int] = []
         #: Corrupt datagrams the owner of the link counted (reported in SYS_STATUS.errors_comm).
         self.bad_input_count = 0
+
+    # -- parameters in force ------------------------------------------------------------------
+    @property
+    def gcs_timeout_s(self) -> float:
+        return self.params["FS_GCS_TIMEOUT"]
+
+    @property
+    def wp_radius_m(self) -> float:
+        return self.params["WPNAV_RADIUS"] / 100.0 if self.is_copter else self.params["WP_RADIUS"]
+
+    @property
+    def disarm_delay_s(self) -> float:
+        return self.params["DISARM_DELAY"] if self.is_copter else 0.0
+
+    @property
+    def rtl_alt_m(self) -> float:
+        return self.params["RTL_ALT"] / 100.0 if self.is_copter else 0.0
 
     # ==========================================================================================
     # Inputs
@@ -200,6 +223,8 @@ class Autopilot:
             return self._guided_mission_item(msg, t_s, nav)
         if kind.startswith("MISSION_"):
             return self._on_mission(msg, t_s, nav)
+        if kind.startswith("PARAM_"):
+            return self.params.handle(msg)
         if kind == "SET_POSITION_TARGET_LOCAL_NED":
             return self._on_position_target_local(msg, t_s, nav)
         if kind == "SET_POSITION_TARGET_GLOBAL_INT":
@@ -574,8 +599,6 @@ class Autopilot:
             return Setpoint(SetpointKind.POSITION, g.target_enu_m, speed_mps=self.speed_override_mps)
         return self._hold_setpoint(nav)
 
-    def _rtl_alt(self) -> float:
-        return self.config.rtl_alt_m or self.spec.altitude_m or 1.0
 
     def _rtl_setpoint(self, nav: NavState) -> Setpoint:
         hx, hy, _ = self.home_enu_m
@@ -584,11 +607,11 @@ class Autopilot:
         if nav.on_ground:
             return IDLE
         if self.rtl_phase_land or math.hypot(nav.pos_enu_m[0] - hx, nav.pos_enu_m[1] - hy) \
-                <= self.config.wp_radius_m:
+                <= self.wp_radius_m:
             self.rtl_phase_land = True
             return Setpoint(SetpointKind.LAND, (hx, hy, 0.0))
-        alt = max(nav.pos_enu_m[2], self._rtl_alt()) if self.hold_enu_m is None \
-            else max(self.hold_enu_m[2], self._rtl_alt())
+        alt = max(nav.pos_enu_m[2], self.rtl_alt_m) if self.hold_enu_m is None \
+            else max(self.hold_enu_m[2], self.rtl_alt_m)
         return Setpoint(SetpointKind.POSITION, (hx, hy, alt))
 
     def _current_item(self) -> MissionItem | None:
@@ -631,7 +654,7 @@ class Autopilot:
         if cmd == R.MAV_CMD_NAV_LAND:
             x, y, z = self._item_target(item, nav)
             if self.run.landing or math.hypot(nav.pos_enu_m[0] - x, nav.pos_enu_m[1] - y) \
-                    <= self.config.wp_radius_m:
+                    <= self.wp_radius_m:
                 self.run.landing = True
                 return Setpoint(SetpointKind.LAND, (x, y, 0.0))
             return Setpoint(SetpointKind.POSITION, (x, y, nav.pos_enu_m[2]), speed_mps=speed)
@@ -673,7 +696,7 @@ class Autopilot:
             return []
         if cmd == R.MAV_CMD_NAV_WAYPOINT:
             tx, ty, tz = self._item_target(item, nav)
-            radius = item.params[1] if item.params[1] > 0 else self.config.wp_radius_m
+            radius = item.params[1] if item.params[1] > 0 else self.wp_radius_m
             if math.hypot(tx - x, ty - y) > radius or (self.is_copter and abs(tz - z) > 0.2):
                 return []
             if self.run.hold_until_s is None:
@@ -685,7 +708,7 @@ class Autopilot:
             hx, hy, _ = self.home_enu_m
             done = nav.on_ground and (self.run.landing or self.rtl_phase_land) if self.is_copter \
                 else cmd == R.MAV_CMD_NAV_RETURN_TO_LAUNCH and \
-                math.hypot(hx - x, hy - y) <= self.config.wp_radius_m
+                math.hypot(hx - x, hy - y) <= self.wp_radius_m
             return self._advance(t_s, nav) if done else []
         return []
 
@@ -723,13 +746,13 @@ class Autopilot:
             return self._disarm("Land complete: disarming")
         if self.landed_since_s is None:
             self.landed_since_s = t_s
-        if self.config.disarm_delay_s > 0 and t_s - self.landed_since_s >= self.config.disarm_delay_s:
+        if self.disarm_delay_s > 0 and t_s - self.landed_since_s >= self.disarm_delay_s:
             return self._disarm("Auto disarmed")
         return []
 
     def _gcs_failsafe(self, t_s: float, nav: NavState) -> list[MAVLinkMessage]:
         last = self.gcs_last_heartbeat_s
-        if self.failsafe or last is None or t_s - last <= self.config.gcs_timeout_s:
+        if self.failsafe or last is None or t_s - last <= self.gcs_timeout_s:
             return []
         self.failsafe = True
         self.counters.failsafes += 1
@@ -911,6 +934,7 @@ class Autopilot:
     def _msg_autopilot_version(self, t_s: float, nav: NavState) -> MAVLinkMessage:
         R = mavlink
         caps = (R.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | R.MAV_PROTOCOL_CAPABILITY_MISSION_INT |
+                R.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT |
                 R.MAV_PROTOCOL_CAPABILITY_COMMAND_INT |
                 R.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED |
                 R.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT |

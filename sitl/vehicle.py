@@ -133,7 +133,7 @@ class SimVehicle:
     def _rover_command(self, sp: Setpoint, s: rover.RoverState) -> rover.RoverCommand:
         p = self.rover_params
         if sp.kind is SetpointKind.POSITION:
-            arrive = 0.5 * self.autopilot.config.wp_radius_m
+            arrive = 0.5 * self.autopilot.wp_radius_m
             return rover.waypoint_follower(s, sp.target_enu_m[:2], p, arrive, sp.speed_mps)
         if sp.kind is SetpointKind.VELOCITY:
             return rover.velocity_follower(s, sp.vel_enu_mps[:2], p)

@@ -10,7 +10,7 @@ import pytest
 from vehicles.frames import geodetic_to_enu, ned_to_enu
 from vehicles.mavlink import mavlink
 from gcs.mavclient import (ClientGroup, CommandRefused, MissionRefused, VehicleClient,
-                           waypoints_from_enu)
+                           VehicleError, waypoints_from_enu)
 from gcs.demo import start_missions
 from sitl.harness import Harness
 
@@ -261,3 +261,25 @@ def _scripted_run(paper):
 
 def test_harness_is_deterministic(paper):
     assert _scripted_run(paper) == _scripted_run(paper)
+
+
+def test_parameters_list_read_and_set(harness, clients):
+    uav, ugv = clients["uav"], clients["ugv"]
+    values = []
+    ugv.add_listener(lambda m: m.get_type() == "PARAM_VALUE" and values.append(m))
+    harness.link("ugv").send(mavlink.MAVLink_param_request_list_message(2, 1))
+    ugv.poll(0.5)
+    assert {v.param_id for v in values} == {"SYSID_THISMAV", "FS_GCS_TIMEOUT", "WP_RADIUS"}
+    assert all(v.param_count == 3 for v in values)
+    assert uav.get_param("SYSID_THISMAV") == 1.0
+    assert uav.get_param("WPNAV_RADIUS") == pytest.approx(10.0)  # cm, as on ArduPilot Copter
+    with pytest.raises(VehicleError, match="SYSID_THISMAV stays 1"):
+        uav.set_param("SYSID_THISMAV", 7)
+    with pytest.raises(VehicleError, match="stays 5"):
+        ugv.set_param("FS_GCS_TIMEOUT", 0.5)  # below the minimum
+    assert ugv.set_param("FS_GCS_TIMEOUT", 2.0) == 2.0
+    ugv.arm()
+    ugv.send_heartbeats = False
+    silent_from = harness.t_s
+    ugv.wait_until(lambda s: s.mode == "HOLD", 4.0, "failsafe at the new timeout")
+    assert harness.t_s - silent_from <= 2.0 + 1.0 + 0.3
