@@ -1,0 +1,109 @@
+"""The sensor models: ray casting against each obstacle type, occlusion, footprint sampling,
+noise statistics and determinism."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from vehicles.scenario import CircleObstacle, PolygonObstacle, RectangleObstacle, SensorSpec
+from vehicles.sensors import Boundaries, FootprintSensor, RangeSensor, cast_rays
+
+UGV = SensorSpec(range_m=0.75, fov_rad=math.radians(45.0), sigma_m=0.05, rate_hz=5.0)
+UAV = SensorSpec(range_m=1.5, fov_rad=2 * math.pi, sigma_m=0.15, rate_hz=5.0)
+
+
+def ranges(obstacles, origin, angles_deg, max_range=10.0):
+    b = Boundaries.from_obstacles(tuple(obstacles))
+    r, ob = cast_rays(origin, np.radians(np.asarray(angles_deg, dtype=float)), max_range, b)
+    return r, ob
+
+
+def test_rectangle_distances():
+    rect = RectangleObstacle((2.0, 0.0), (1.0, 1.0), 0.0)
+    r, ob = ranges([rect], (0.0, 0.0), [0.0, 10.0, 90.0])
+    assert r[0] == pytest.approx(1.5)
+    assert r[1] == pytest.approx(1.5 / math.cos(math.radians(10.0)))
+    assert math.isinf(r[2]) and ob.tolist() == [0, 0, -1]
+    rotated = RectangleObstacle((2.0, 0.0), (1.0, 1.0), math.radians(45.0))
+    r, _ = ranges([rotated], (0.0, 0.0), [0.0])
+    assert r[0] == pytest.approx(2.0 - math.sqrt(0.5))  # a corner points at the origin
+
+
+def test_circle_distances_and_tangent_miss():
+    circle = CircleObstacle((3.0, 0.0), 1.0)
+    r, ob = ranges([circle], (0.0, 0.0), [0.0, math.degrees(math.asin(1 / 3)) + 0.5, 5.0])
+    assert r[0] == pytest.approx(2.0)
+    assert math.isinf(r[1]) and ob[1] == -1
+    d = 3 * math.cos(math.radians(5.0)) - math.sqrt(1 - (3 * math.sin(math.radians(5.0))) ** 2)
+    assert r[2] == pytest.approx(d)
+
+
+def test_polygon_cup_from_inside(paper):
+    cup = paper.obstacles[2]  # the C-shape, open to the west
+    r, ob = ranges([cup], (5.0, 4.5), [0.0, 90.0, 180.0, -90.0])
+    assert r[0] == pytest.approx(0.8)          # inner wall at x = 5.8
+    assert r[1] == pytest.approx(1.1)          # top arm's inner edge at y = 5.6
+    assert math.isinf(r[2])                    # out through the open side
+    assert r[3] == pytest.approx(1.1)          # bottom arm's inner edge at y = 3.4
+    assert set(ob[np.isfinite(r)]) == {0}
+
+
+def test_occlusion_by_a_nearer_obstacle():
+    near = CircleObstacle((2.0, 0.0), 0.5)
+    far = RectangleObstacle((4.0, 0.0), (1.0, 3.0), 0.0)
+    r, ob = ranges([far, near], (0.0, 0.0), [0.0, 20.0])
+    assert r[0] == pytest.approx(1.5) and ob[0] == 1
+    assert r[1] == pytest.approx(3.5 / math.cos(math.radians(20.0))) and ob[1] == 0
+
+
+def test_range_limit():
+    r, ob = ranges([RectangleObstacle((2.0, 0.0), (1.0, 1.0), 0.0)], (0.0, 0.0), [0.0], 1.0)
+    assert math.isinf(r[0]) and ob[0] == -1
+
+
+def test_range_sensor_rays_and_noise():
+    sensor = RangeSensor(UGV)
+    assert len(sensor.ray_offsets_rad) == 46
+    wall = Boundaries.from_obstacles((RectangleObstacle((1.0, 0.0), (0.2, 4.0), 0.0),))
+    exact = RangeSensor(replace(UGV, sigma_m=0.0)).measure(0.5, 0.0, 0.0, wall,
+                                                           np.random.default_rng(0))
+    assert len(exact.points_m) > 0 and np.allclose(exact.points_m[:, 0], 0.9)
+    rng = np.random.default_rng(42)
+    err = np.vstack([sensor.measure(0.5, 0.0, 0.0, wall, rng).points_m - exact.points_m
+                     for _ in range(400)])
+    assert np.abs(err.mean(axis=0)).max() < 0.004
+    assert np.cov(err.T) == pytest.approx(np.eye(2) * 0.05 ** 2, abs=2.5e-4)
+
+
+def test_footprint_sensor_samples_inside_the_circle(paper):
+    b = Boundaries.from_obstacles(paper.obstacles)
+    exact = FootprintSensor(replace(UAV, sigma_m=0.0), b)
+    reading = exact.measure(2.6, 1.2, 0.0, np.random.default_rng(0))
+    # rectangle 0 (1.0 x 0.6) lies wholly inside: its perimeter at 5 cm spacing
+    assert (reading.true_obstacle == 0).sum() == pytest.approx(2 * (1.0 + 0.6) / 0.05, abs=2)
+    assert np.all(np.hypot(*(reading.points_m - [2.6, 1.2]).T) <= 1.5)
+    noisy = FootprintSensor(UAV, b)
+    rng = np.random.default_rng(7)
+    err = np.vstack([noisy.measure(2.6, 1.2, 0.0, rng).points_m - reading.points_m
+                     for _ in range(100)])
+    assert np.abs(err.mean(axis=0)).max() < 0.01
+    assert np.cov(err.T) == pytest.approx(np.eye(2) * 0.15 ** 2, abs=1.5e-3)
+
+
+def test_scans_are_deterministic_for_a_seed(paper):
+    b = Boundaries.from_obstacles(paper.obstacles)
+    a = RangeSensor(UGV).measure(2.0, 0.5, 0.9, b, np.random.default_rng(3)).points_m
+    c = RangeSensor(UGV).measure(2.0, 0.5, 0.9, b, np.random.default_rng(3)).points_m
+    d = RangeSensor(UGV).measure(2.0, 0.5, 0.9, b, np.random.default_rng(4)).points_m
+    assert len(a) > 0 and np.array_equal(a, c) and not np.array_equal(a, d)
+
+
+def test_polygon_boundary_sampling_spacing():
+    tri = PolygonObstacle(((0.0, 0.0), (1.0, 0.0), (0.0, 1.0)))
+    pts, ob = Boundaries.from_obstacles((tri,)).sample(0.05)
+    perimeter = 2 + math.sqrt(2)
+    assert len(pts) == pytest.approx(perimeter / 0.05, abs=3) and set(ob) == {0}

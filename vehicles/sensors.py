@@ -1,0 +1,173 @@
+"""The robotic sensors' measurement models (paper Sections III-A and V).
+
+- UGV: forward-looking range sensor. Rays at a fixed angular step across the field of view S_i
+  are cast against the true obstacle boundaries; each ray returns its first hit only (occlusion),
+  displaced by N(0, sigma^2 I).
+- UAV: downward-looking sensor with a 360-degree footprint of radius ``range_m`` about its ground
+  projection. It returns points sampled along every obstacle boundary inside the footprint at a
+  fixed spacing, each displaced by N(0, sigma^2 I).
+
+Pure and vectorised with numpy: a scan is a function of (pose, boundaries, rng) only, and the
+same seed gives the same scan.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vehicles.scenario import CircleObstacle, Obstacle, SensorSpec
+
+DEFAULT_RAY_STEP_RAD = math.radians(1.0)
+DEFAULT_SAMPLE_SPACING_M = 0.05
+
+
+@dataclass(frozen=True)
+class Boundaries:
+    """Obstacle boundaries as line segments and exact circles, for ray casting and sampling.
+
+    ``segments``: (S, 4) rows x0, y0, x1, y1; ``circles``: (C, 3) rows cx, cy, r; the
+    ``*_obstacle`` arrays give each row's obstacle index.
+    """
+
+    segments: np.ndarray
+    segment_obstacle: np.ndarray
+    circles: np.ndarray
+    circle_obstacle: np.ndarray
+
+    @classmethod
+    def from_obstacles(cls, obstacles: tuple[Obstacle, ...]) -> "Boundaries":
+        segs, seg_ob, circ, circ_ob = [], [], [], []
+        for i, ob in enumerate(obstacles):
+            if isinstance(ob, CircleObstacle):
+                circ.append((*ob.center_m, ob.radius_m))
+                circ_ob.append(i)
+                continue
+            ring = np.asarray(ob.polygon().exterior.coords)  # closed: last == first
+            for a, b in zip(ring[:-1], ring[1:]):
+                segs.append((a[0], a[1], b[0], b[1]))
+                seg_ob.append(i)
+        return cls(np.array(segs, dtype=float).reshape(-1, 4), np.array(seg_ob, dtype=int),
+                   np.array(circ, dtype=float).reshape(-1, 3), np.array(circ_ob, dtype=int))
+
+    def sample(self, spacing_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """Points every ``spacing_m`` along every boundary: ((M, 2) points, (M,) obstacle)."""
+        pts, idx = [], []
+        for (x0, y0, x1, y1), ob in zip(self.segments, self.segment_obstacle):
+            n = max(int(math.ceil(math.hypot(x1 - x0, y1 - y0) / spacing_m)), 1)
+            s = np.arange(n) / n  # the end point is the next segment's start
+            pts.append(np.column_stack([x0 + s * (x1 - x0), y0 + s * (y1 - y0)]))
+            idx.append(np.full(n, ob))
+        for (cx, cy, r), ob in zip(self.circles, self.circle_obstacle):
+            n = max(int(math.ceil(2 * math.pi * r / spacing_m)), 3)
+            a = 2 * math.pi * np.arange(n) / n
+            pts.append(np.column_stack([cx + r * np.cos(a), cy + r * np.sin(a)]))
+            idx.append(np.full(n, ob))
+        if not pts:
+            return np.empty((0, 2)), np.empty(0, dtype=int)
+        return np.vstack(pts), np.concatenate(idx)
+
+
+def cast_rays(origin_m: tuple[float, float], angles_rad: np.ndarray, max_range_m: float,
+              boundaries: Boundaries) -> tuple[np.ndarray, np.ndarray]:
+    """First hit of each ray from ``origin_m`` at ``angles_rad`` (shape (R,)).
+
+    Returns (ranges (R,), inf where nothing is hit within ``max_range_m``; obstacle index (R,),
+    -1 where nothing is hit). Segments: o + t d = p + u e with
+    t = (w x e) / (d x e), u = (w x d) / (d x e), w = p - o, 0 <= u <= 1. Circles:
+    |o + t d - c|^2 = r^2, t = -b -/+ sqrt(b^2 - |o - c|^2 + r^2), b = d . (o - c).
+    """
+    ox, oy = origin_m
+    d = np.column_stack([np.cos(angles_rad), np.sin(angles_rad)])  # (R, 2)
+    best = np.full(len(angles_rad), np.inf)
+    best_ob = np.full(len(angles_rad), -1, dtype=int)
+    if len(boundaries.segments):
+        p = boundaries.segments[:, :2]
+        e = boundaries.segments[:, 2:] - p                           # (S, 2)
+        w = p - np.array([ox, oy])                                   # (S, 2)
+        denom = d[:, :1] * e[:, 1] - d[:, 1:] * e[:, 0]              # (R, S)
+        w_x_e = w[:, 0] * e[:, 1] - w[:, 1] * e[:, 0]                # (S,)
+        w_x_d = w[:, 0] * d[:, 1:] - w[:, 1] * d[:, :1]              # (R, S)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = w_x_e / denom
+            u = w_x_d / denom
+        ok = (np.abs(denom) > 1e-12) & (t >= 0) & (u >= 0) & (u <= 1)
+        t = np.where(ok, t, np.inf)
+        j = np.argmin(t, axis=1)
+        tj = t[np.arange(len(t)), j]
+        closer = tj < best
+        best = np.where(closer, tj, best)
+        best_ob = np.where(closer, boundaries.segment_obstacle[j], best_ob)
+    if len(boundaries.circles):
+        oc = np.array([ox, oy]) - boundaries.circles[:, :2]          # (C, 2)
+        b = d @ oc.T                                                 # (R, C)
+        cc = np.einsum("ij,ij->i", oc, oc) - boundaries.circles[:, 2] ** 2
+        disc = b * b - cc
+        root = np.sqrt(np.where(disc >= 0, disc, np.nan))
+        t1, t2 = -b - root, -b + root
+        t = np.where(t1 >= 0, t1, np.where(t2 >= 0, t2, np.inf))
+        t = np.where(np.isnan(t), np.inf, t)
+        j = np.argmin(t, axis=1)
+        tj = t[np.arange(len(t)), j]
+        closer = tj < best
+        best = np.where(closer, tj, best)
+        best_ob = np.where(closer, boundaries.circle_obstacle[j], best_ob)
+    miss = best > max_range_m
+    return np.where(miss, np.inf, best), np.where(miss, -1, best_ob)
+
+
+@dataclass(frozen=True)
+class SensorReading:
+    """The points one scan measured: (N, 2) in the local frame, and the true obstacle each point
+    came from (simulation bookkeeping, never sent to the ground station)."""
+
+    points_m: np.ndarray
+    true_obstacle: np.ndarray
+
+
+@dataclass(frozen=True)
+class RangeSensor:
+    """The UGV's forward-looking ray sensor."""
+
+    spec: SensorSpec
+    ray_step_rad: float = DEFAULT_RAY_STEP_RAD
+    boresight_rad: float = 0.0
+
+    @property
+    def ray_offsets_rad(self) -> np.ndarray:
+        n = max(int(round(self.spec.fov_rad / self.ray_step_rad)), 0) + 1
+        return self.boresight_rad + np.linspace(-self.spec.fov_rad / 2, self.spec.fov_rad / 2, n)
+
+    def measure(self, x_m: float, y_m: float, yaw_rad: float, boundaries: Boundaries,
+                rng: np.random.Generator) -> SensorReading:
+        angles = yaw_rad + self.ray_offsets_rad
+        ranges, obstacle = cast_rays((x_m, y_m), angles, self.spec.range_m, boundaries)
+        hit = np.isfinite(ranges)
+        r, a = ranges[hit], angles[hit]
+        true_pts = np.column_stack([x_m + r * np.cos(a), y_m + r * np.sin(a)])
+        noisy = true_pts + rng.normal(0.0, self.spec.sigma_m, true_pts.shape)
+        return SensorReading(noisy, obstacle[hit])
+
+
+@dataclass(frozen=True)
+class FootprintSensor:
+    """The UAV's downward-looking sensor: boundary samples inside its footprint circle."""
+
+    spec: SensorSpec
+    boundaries: Boundaries
+    spacing_m: float = DEFAULT_SAMPLE_SPACING_M
+    _samples: tuple[np.ndarray, np.ndarray] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_samples", self.boundaries.sample(self.spacing_m))
+
+    def measure(self, x_m: float, y_m: float, yaw_rad: float,
+                rng: np.random.Generator) -> SensorReading:
+        pts, obstacle = self._samples
+        d = pts - np.array([x_m, y_m])
+        inside = np.einsum("ij,ij->i", d, d) <= self.spec.range_m ** 2
+        true_pts = pts[inside]
+        noisy = true_pts + rng.normal(0.0, self.spec.sigma_m, true_pts.shape)
+        return SensorReading(noisy, obstacle[inside])
