@@ -14,6 +14,8 @@ import numpy as np
 
 from vehicles import quadrotor, rover
 from vehicles.geometry import DiskGeometry, ObstacleField
+from vehicles.sensors import (DOWNWARD_FOOTPRINT, FORWARD_RANGE, Boundaries, FootprintSensor,
+                              RangeSensor, Scan)
 from vehicles.mavlink import MAVLinkMessage
 from vehicles.scenario import Scenario, VehicleKind, VehicleSpec
 from sitl.autopilot import Autopilot, AutopilotConfig, NavState, Setpoint, SetpointKind
@@ -47,16 +49,26 @@ class SimVehicle:
         self.obstacles = ObstacleField(scenario.obstacles)
         self.collisions: list[CollisionEvent] = []
         self.in_contact = False
+        self.boundaries = Boundaries.from_obstacles(scenario.obstacles)
+        self.scan_period_s = 1.0 / spec.sensor.rate_hz
+        self.next_scan_s = self.scan_period_s
+        self.scan_seq = 0
+        self.scans: list[Scan] = []  # taken by the owner with take_scans()
         x, y = spec.start_m
         if spec.kind is VehicleKind.QUADROTOR:
             self.quad_params = quadrotor.QuadrotorParams(max_speed_mps=spec.max_speed_mps)
             self.state: quadrotor.QuadrotorState | rover.RoverState = quadrotor.QuadrotorState(
                 (x, y, 0.0), yaw_rad=spec.start_yaw_rad)
+            self.sensor: RangeSensor | FootprintSensor = FootprintSensor(spec.sensor,
+                                                                         self.boundaries)
+            self.sensor_name = DOWNWARD_FOOTPRINT
         else:
             self.rover_params = rover.RoverParams(max_speed_mps=spec.max_speed_mps,
                                                   max_yaw_rate_radps=spec.max_yaw_rate_radps
                                                   or math.radians(90.0))
             self.state = rover.RoverState(x, y, spec.start_yaw_rad)
+            self.sensor = RangeSensor(spec.sensor)
+            self.sensor_name = FORWARD_RANGE
 
     @property
     def is_copter(self) -> bool:
@@ -100,6 +112,25 @@ class SimVehicle:
         out = [] if at_rest else self._check_collision(before, nav)
         out += self.autopilot.update(self.t_s, nav)
         out += self.autopilot.telemetry(self.t_s, nav)
+        if self.t_s + 1e-9 >= self.next_scan_s:
+            self.next_scan_s += self.scan_period_s
+            self.scans.append(self.scan(nav))
+        return out
+
+    def scan(self, nav: NavState) -> Scan:
+        """One reading of the vehicle's sensor at its current pose."""
+        x, y, z = nav.pos_enu_m
+        if isinstance(self.sensor, RangeSensor):
+            reading = self.sensor.measure(x, y, nav.yaw_rad, self.boundaries, self.rng)
+        else:
+            reading = self.sensor.measure(x, y, nav.yaw_rad, self.rng)
+        self.scan_seq += 1
+        return Scan(self.spec.name, self.sensor_name, self.scan_seq, round(self.t_s, 6),
+                    (x, y, z, nav.yaw_rad), self.spec.sensor.sigma_m, reading.points_m)
+
+    def take_scans(self) -> list[Scan]:
+        """The scans made since the last call, oldest first."""
+        out, self.scans = self.scans, []
         return out
 
     def _at_rest(self) -> bool:

@@ -171,3 +171,29 @@ class FootprintSensor:
         true_pts = pts[inside]
         noisy = true_pts + rng.normal(0.0, self.spec.sigma_m, true_pts.shape)
         return SensorReading(noisy, obstacle[inside])
+
+
+@dataclass(frozen=True, eq=False)
+class Scan:
+    """One sensor scan as shared on the bus (DESIGN section 5).
+
+    ``pose`` is the sensor's (x_m, y_m, z_m, yaw_rad) in the local frame when it measured;
+    ``points_m`` is (N, 2); ``seq`` increases by one per scan of a vehicle.
+    """
+
+    vehicle: str
+    sensor: str
+    seq: int
+    stamp_s: float
+    pose: tuple[float, float, float, float]
+    sigma_m: float
+    points_m: np.ndarray
+
+    def same_as(self, other: "Scan") -> bool:
+        return (self.vehicle, self.sensor, self.seq, self.stamp_s, self.pose, self.sigma_m) == \
+            (other.vehicle, other.sensor, other.seq, other.stamp_s, other.pose, other.sigma_m) \
+            and np.array_equal(self.points_m, other.points_m)
+
+
+FORWARD_RANGE = "forward_range"
+DOWNWARD_FOOTPRINT = "downward_footprint"
