@@ -137,6 +137,19 @@ class ObstacleField:
             return math.inf
         return float(self.distances_m(x_m, y_m).min())
 
+    def boundary_distances_m(self, points_m: np.ndarray) -> np.ndarray:
+        """Distance of each point (N, 2) to the nearest true obstacle boundary (inside or
+        outside); shape (N,). Inf with no obstacles."""
+        pts = np.asarray(points_m, dtype=float).reshape(-1, 2)
+        best = np.full(len(pts), np.inf)
+        if self._polygons:
+            geoms = shapely.points(pts)
+            for poly in self._polygons:
+                best = np.minimum(best, shapely.distance(poly.exterior, geoms))
+        for cx, cy, r in self._circle_list:
+            best = np.minimum(best, np.abs(np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) - r))
+        return best
+
     def colliding(self, x_m: float, y_m: float, radius_m: float) -> tuple[int, ...]:
         """Indices of the obstacles a disk of ``radius_m`` at (x, y) intersects.
 

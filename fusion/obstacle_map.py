@@ -1,0 +1,328 @@
+"""The fused obstacle map: measured boundary points of both vehicles merged into point features
+with covariances (filterpy Kalman filters), and the paper's "last measurement only" rule as a
+second policy on identical inputs.
+
+Model. An obstacle feature is a static point of an obstacle boundary, x in R^2, observed directly:
+z = x + v, v ~ N(0, R), R = sigma^2 I of the sensor that measured it (H = I, F = I, Q = 0).
+For this model the Kalman update after n measurements is the information-weighted mean:
+
+    P^-1 = sum_i R_i^-1,        x = P sum_i R_i^-1 z_i                          (K1)
+
+which is what one filterpy ``KalmanFilter.update`` per measurement computes, in any order.
+
+Pipeline, so that the map is a function of the *set* of scans applied (duplicates and order do
+not matter):
+
+1. ``apply(scan)`` bins each measured point into a fixed grid cell of ``cell_m`` and adds its
+   information to the cell: I_c += 1/sigma^2, w_c += z/sigma^2, n_c += 1 (K1 is a sum, so this
+   commutes). The "last" policy keeps, per cell, the measurement of the most accurate sensor and,
+   among those, the latest (paper Section V).
+2. ``features()`` associates the cells, in a fixed order, to features: a cell's pseudo-measurement
+   z_c = w_c / I_c with R_c = I / I_c joins the feature with the smallest Mahalanobis distance
+
+       d^2 = (z_c - x)^T (P + R_c)^-1 (z_c - x)  <  gate (chi-square, 2 dof)        (K2)
+
+   within ``max_extent_m``, or starts a new feature; features whose estimates converge (K2 between
+   two features, with P_1 + P_2) are merged. Each feature's estimate is a filterpy KalmanFilter
+   updated with the information of its cells (K1).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from filterpy.kalman import KalmanFilter
+from scipy.spatial import cKDTree
+from shapely.geometry import Point
+from shapely.ops import unary_union
+
+from vehicles.sensors import Scan
+
+CHI2_2DOF_99 = 9.210340371976184
+
+
+class Policy(enum.Enum):
+    KALMAN = "kalman"
+    LAST = "last"
+
+
+@dataclass(frozen=True)
+class MapConfig:
+    cell_m: float = 0.05
+    gate_chi2: float = CHI2_2DOF_99
+    feature_spacing_m: float = 0.1
+
+
+@dataclass(frozen=True, eq=False)
+class Feature:
+    """One obstacle-boundary feature: its estimate, 2x2 covariance, measurement count and the
+    vehicles whose measurements it holds."""
+
+    feature_id: int
+    position_m: np.ndarray
+    covariance_m2: np.ndarray
+    count: int
+    sources: tuple[str, ...]
+
+    @property
+    def sigma_m(self) -> float:
+        """Standard deviation per axis: sqrt(trace(P) / 2)."""
+        return math.sqrt(float(np.trace(self.covariance_m2)) / 2.0)
+
+
+def feature_filter(z_m: np.ndarray, r_m2: float) -> KalmanFilter:
+    """A filterpy KalmanFilter of a static 2-D point feature, initialised from one (pseudo-)
+    measurement z with covariance r I: x = z, P = r I, F = H = I, Q = 0."""
+    kf = KalmanFilter(dim_x=2, dim_z=2)
+    kf.F = np.eye(2)
+    kf.H = np.eye(2)
+    kf.Q = np.zeros((2, 2))
+    kf.x = np.asarray(z_m, dtype=float).reshape(2, 1)
+    kf.P = np.eye(2) * r_m2
+    kf.R = np.eye(2) * r_m2
+    return kf
+
+
+@dataclass
+class _Cells:
+    """Grid cells with their accumulated information (arrays grow as cells appear)."""
+
+    index: dict[tuple[int, int], int] = field(default_factory=dict)
+    info: np.ndarray = field(default_factory=lambda: np.zeros(0))          # sum 1/sigma^2
+    weighted: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # sum z/sigma^2
+    count: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    sources: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # bitmask
+    last_key: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # -sigma, stamp, seq
+    last_z: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    last_sigma: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    def rows_for(self, keys: np.ndarray) -> np.ndarray:
+        """Row of each key (shape (K, 2) ints), creating rows for new keys."""
+        rows = np.empty(len(keys), dtype=np.int64)
+        new = 0
+        for i, k in enumerate(map(tuple, keys.tolist())):
+            row = self.index.get(k)
+            if row is None:
+                row = len(self.index)
+                self.index[k] = row
+                new += 1
+            rows[i] = row
+        if new:
+            self._grow(new)
+        return rows
+
+    def _grow(self, n: int) -> None:
+        self.info = np.concatenate([self.info, np.zeros(n)])
+        self.weighted = np.vstack([self.weighted, np.zeros((n, 2))])
+        self.count = np.concatenate([self.count, np.zeros(n, dtype=np.int64)])
+        self.sources = np.concatenate([self.sources, np.zeros(n, dtype=np.int64)])
+        self.last_key = np.vstack([self.last_key, np.full((n, 3), -np.inf)])
+        self.last_z = np.vstack([self.last_z, np.zeros((n, 2))])
+        self.last_sigma = np.concatenate([self.last_sigma, np.zeros(n)])
+
+
+class ObstacleMap:
+    """The fused obstacle map of DESIGN section 6, under one :class:`Policy`."""
+
+    def __init__(self, policy: Policy = Policy.KALMAN, config: MapConfig | None = None) -> None:
+        self.policy = policy
+        self.config = config or MapConfig()
+        self._cells = _Cells()
+        self._applied: set[tuple[str, str, int]] = set()
+        self._vehicles: list[str] = []
+        self._features: list[Feature] | None = None
+        self.points_applied = 0
+
+    # -- input -------------------------------------------------------------------------------
+    def apply(self, scan: Scan) -> bool:
+        """Fuse one scan; False (and no change) if this scan was applied before."""
+        key = (scan.vehicle, scan.sensor, scan.seq)
+        if key in self._applied:
+            return False
+        self._applied.add(key)
+        pts = np.asarray(scan.points_m, dtype=float).reshape(-1, 2)
+        pts = pts[np.all(np.isfinite(pts), axis=1)]
+        if not len(pts) or not scan.sigma_m > 0:
+            return True
+        if scan.vehicle not in self._vehicles:
+            self._vehicles.append(scan.vehicle)
+        bit = 1 << self._vehicles.index(scan.vehicle)
+        keys = np.floor(pts / self.config.cell_m).astype(np.int64)
+        uniq, inverse = np.unique(keys, axis=0, return_inverse=True)
+        inverse = inverse.reshape(-1)
+        rows = self._cells.rows_for(uniq)
+        c = self._cells
+        w = 1.0 / scan.sigma_m ** 2
+        # (K1) as sums: I_c += 1/sigma^2, w_c += z/sigma^2
+        np.add.at(c.info, rows[inverse], w)
+        np.add.at(c.weighted, rows[inverse], pts * w)
+        np.add.at(c.count, rows[inverse], 1)
+        c.sources[rows] |= bit
+        # "last measurement only": the most accurate sensor first, then the latest scan
+        scan_key = np.array([-scan.sigma_m, scan.stamp_s, scan.seq])
+        per_cell = np.zeros((len(uniq), 2))
+        np.add.at(per_cell, inverse, pts)
+        per_cell /= np.bincount(inverse, minlength=len(uniq))[:, None]
+        newer = _lexi_greater(scan_key, c.last_key[rows])
+        c.last_key[rows[newer]] = scan_key
+        c.last_z[rows[newer]] = per_cell[newer]
+        c.last_sigma[rows[newer]] = scan.sigma_m
+        self.points_applied += len(pts)
+        self._features = None
+        return True
+
+    # -- features ----------------------------------------------------------------------------
+    def features(self) -> list[Feature]:
+        """The map's features (computed once per change), in a fixed order."""
+        if self._features is None:
+            self._features = self._extract()
+        return self._features
+
+    def _extract(self) -> list[Feature]:
+        c = self._cells
+        if not c.index:
+            return []
+        # a fixed order (grid position), so the map does not depend on the order of the scans
+        keys = np.array(list(c.index.keys()), dtype=np.int64).reshape(-1, 2)
+        rows = np.array(list(c.index.values()), dtype=np.int64)[np.lexsort((keys[:, 1],
+                                                                            keys[:, 0]))]
+        info, weighted, count = c.info[rows], c.weighted[rows], c.count[rows]
+        z = weighted / info[:, None]
+        point_var = count / info  # the mean per-point variance sigma^2 of each cell
+        centres = _ridge_modes(z, info, point_var, self.config)
+        groups = _assign(z, 1.0 / info, point_var, centres, self.config)
+        out = []
+        for fid, members in enumerate(groups):
+            cells = rows[members]
+            sources = tuple(v for i, v in enumerate(self._vehicles)
+                            if np.any(c.sources[cells] & (1 << i)))
+            n = int(c.count[cells].sum())
+            if self.policy is Policy.KALMAN:
+                kf = feature_filter(c.weighted[cells[0]] / c.info[cells[0]],
+                                    1.0 / c.info[cells[0]])
+                if len(cells) > 1:  # the rest of its cells' information as one update (K1)
+                    rest = float(c.info[cells[1:]].sum())
+                    kf.update(c.weighted[cells[1:]].sum(axis=0) / rest, R=np.eye(2) / rest)
+                position, cov = kf.x.reshape(2).copy(), kf.P.copy()
+            else:
+                best = cells[_lexi_argmax(c.last_key[cells])]
+                position = c.last_z[best].copy()
+                cov = np.eye(2) * c.last_sigma[best] ** 2
+            out.append(Feature(fid, position, cov, n, sources))
+        return out
+
+    # -- queries for the planner -------------------------------------------------------------
+    def points(self) -> tuple[np.ndarray, np.ndarray]:
+        """Feature positions (N, 2) and covariances (N, 2, 2)."""
+        feats = self.features()
+        if not feats:
+            return np.empty((0, 2)), np.empty((0, 2, 2))
+        return (np.array([f.position_m for f in feats]),
+                np.array([f.covariance_m2 for f in feats]))
+
+    def nearest_distance_m(self, x_m: float, y_m: float) -> float:
+        """Distance from (x, y) to the nearest obstacle estimate (inf on an empty map)."""
+        pts, _ = self.points()
+        if not len(pts):
+            return math.inf
+        d, _ = cKDTree(pts).query([x_m, y_m])
+        return float(d)
+
+    def inflated(self, radius_m: float, k_sigma: float = 2.0, quad_segs: int = 8):
+        """The obstacle estimate inflated by ``radius_m`` plus ``k_sigma`` of each feature's own
+        standard deviation: the union of disks r + k sigma_f about every feature (shapely)."""
+        return unary_union([Point(f.position_m).buffer(radius_m + k_sigma * f.sigma_m,
+                                                       quad_segs=quad_segs)
+                            for f in self.features()])
+
+    @property
+    def scans_applied(self) -> int:
+        return len(self._applied)
+
+
+def _lexi_greater(key: np.ndarray, stored: np.ndarray) -> np.ndarray:
+    """Rows of ``stored`` (K, 3) that ``key`` (3,) is lexicographically greater than."""
+    greater = np.zeros(len(stored), dtype=bool)
+    equal = np.ones(len(stored), dtype=bool)
+    for j in range(stored.shape[1]):
+        greater |= equal & (key[j] > stored[:, j])
+        equal &= key[j] == stored[:, j]
+    return greater
+
+
+def _lexi_argmax(keys: np.ndarray) -> int:
+    return int(np.lexsort(keys.T[::-1])[-1])
+
+
+def _ridge_modes(z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
+                config: MapConfig, iterations: int = 20) -> np.ndarray:
+    """Feature centres on the ridge of measurement density, ``feature_spacing_m`` apart.
+
+    Subspace-constrained mean shift: seeds (one per ``feature_spacing_m`` square of cells) move
+    only across the local direction of the boundary, by the mean-shift vector
+    m(x) - x, m(x) = sum_c w_c K_c(x) z_c / sum_c w_c K_c(x), K_c(x) = exp(-|z_c - x|^2 / 2 s_c^2),
+    projected on the eigenvector of the smallest eigenvalue of the kernel-weighted covariance
+    about m(x) (the normal of the boundary), so a noise band collapses onto its boundary line
+    and the seeds keep their place along it. Seeds that end closer than the spacing merge.
+    """
+    tree = cKDTree(z)
+    reach = 3.0 * math.sqrt(float(point_var.max()))
+    coarse = np.floor(z / config.feature_spacing_m).astype(np.int64)
+    _, first = np.unique(coarse, axis=0, return_index=True)
+    seeds = z[np.sort(first)].copy()
+    for _ in range(iterations):
+        pairs = cKDTree(seeds).sparse_distance_matrix(tree, reach, output_type="coo_matrix")
+        s_idx, c_idx, dist = pairs.row, pairs.col, pairs.data
+        k = info[c_idx] * np.exp(-0.5 * dist ** 2 / point_var[c_idx])
+        n = len(seeds)
+        total = np.bincount(s_idx, weights=k, minlength=n)
+        ok = total > 0
+        total[~ok] = 1.0
+        mx = np.bincount(s_idx, weights=k * z[c_idx, 0], minlength=n) / total
+        my = np.bincount(s_idx, weights=k * z[c_idx, 1], minlength=n) / total
+        dx, dy = z[c_idx, 0] - mx[s_idx], z[c_idx, 1] - my[s_idx]
+        sxx = np.bincount(s_idx, weights=k * dx * dx, minlength=n) / total
+        sxy = np.bincount(s_idx, weights=k * dx * dy, minlength=n) / total
+        syy = np.bincount(s_idx, weights=k * dy * dy, minlength=n) / total
+        # normal = eigenvector of the smaller eigenvalue of [[sxx, sxy], [sxy, syy]]
+        theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)  # direction of the larger eigenvalue
+        nx, ny = -np.sin(theta), np.cos(theta)
+        step = (mx - seeds[:, 0]) * nx + (my - seeds[:, 1]) * ny
+        step[~ok] = 0.0
+        seeds = seeds + np.column_stack([step * nx, step * ny])
+        if np.max(np.abs(step), initial=0.0) < 1e-4:
+            break
+    density = np.bincount(cKDTree(seeds).sparse_distance_matrix(
+        tree, reach, output_type="coo_matrix").row, minlength=len(seeds)).astype(float)
+    order = np.lexsort((seeds[:, 1], seeds[:, 0], -density))
+    kept: list[int] = []
+    taken = np.zeros(len(seeds), dtype=bool)
+    seed_tree = cKDTree(seeds)
+    for i in order:
+        if taken[i]:
+            continue
+        kept.append(i)
+        taken[seed_tree.query_ball_point(seeds[i], 0.5 * config.feature_spacing_m)] = True
+    return seeds[np.array(kept, dtype=int)]
+
+
+def _assign(z: np.ndarray, r: np.ndarray, point_var: np.ndarray, centres: np.ndarray,
+            config: MapConfig) -> list[list[int]]:
+    """Each cell (pseudo-measurement z, variance r) to the nearest centre it passes the gate of,
+
+        d^2 = |z - x|^2 / sigma_c^2 < gate                                            (K2)
+
+    (sigma_c the cell's per-point sensor sigma); a cell no centre takes starts its own feature.
+    Returns the member cells of each non-empty feature, in a fixed order.
+    """
+    d, j = cKDTree(centres).query(z)
+    gated = d ** 2 / point_var < config.gate_chi2
+    groups: dict[int, list[int]] = {}
+    for i in np.flatnonzero(gated):
+        groups.setdefault(int(j[i]), []).append(int(i))
+    out = [groups[k] for k in sorted(groups)]
+    out += [[int(i)] for i in np.flatnonzero(~gated)]
+    return out

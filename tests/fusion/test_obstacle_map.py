@@ -1,0 +1,93 @@
+"""The fused obstacle map: Kalman values, gating, the "last measurement only" policy, and
+independence from duplicates and from the order of the scans."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from filterpy.kalman import KalmanFilter
+
+from fusion.obstacle_map import MapConfig, ObstacleMap, Policy
+from vehicles.sensors import Scan
+
+
+def scan(vehicle, seq, points, sigma, stamp=None):
+    return Scan(vehicle, "s", seq, float(seq if stamp is None else stamp), (0, 0, 0, 0), sigma,
+                np.asarray(points, dtype=float).reshape(-1, 2))
+
+
+def test_one_feature_matches_sequential_filterpy_updates():
+    zs = [(1.00, 2.00, 0.15), (1.10, 1.95, 0.15), (1.02, 2.03, 0.05), (0.98, 2.01, 0.05)]
+    m = ObstacleMap(Policy.KALMAN, MapConfig(cell_m=1.0, feature_spacing_m=1.0))
+    for i, (x, y, s) in enumerate(zs):
+        m.apply(scan("uav" if s > 0.1 else "ugv", i, [(x, y)], s))
+    (f,) = m.features()
+    kf = KalmanFilter(dim_x=2, dim_z=2)
+    kf.F, kf.H, kf.Q = np.eye(2), np.eye(2), np.zeros((2, 2))
+    kf.x = np.array([[zs[0][0]], [zs[0][1]]])
+    kf.P = np.eye(2) * zs[0][2] ** 2
+    for x, y, s in zs[1:]:
+        kf.update(np.array([x, y]), R=np.eye(2) * s ** 2)
+    assert f.position_m == pytest.approx(kf.x.ravel())
+    assert f.covariance_m2 == pytest.approx(kf.P)
+    # by hand: P = (2/0.15^2 + 2/0.05^2)^-1 I, x = P sum z_i / sigma_i^2
+    info = 2 / 0.15 ** 2 + 2 / 0.05 ** 2
+    x = sum(np.array([a, b]) / s ** 2 for a, b, s in zs) / info
+    assert f.position_m == pytest.approx(x) and f.covariance_m2 == pytest.approx(np.eye(2) / info)
+    assert f.count == 4 and f.sources == ("uav", "ugv")
+
+
+def test_gating_starts_a_new_feature_far_away():
+    m = ObstacleMap()
+    m.apply(scan("ugv", 1, [(1.0, 1.0)] * 3, 0.05))
+    m.apply(scan("ugv", 2, [(1.0, 1.0 + 3.5 * 0.05)], 0.05))  # beyond the 99 % gate
+    m.apply(scan("ugv", 3, [(1.0, 1.0 + 1.0 * 0.05)], 0.05))  # inside it
+    counts = sorted(f.count for f in m.features())
+    assert counts == [1, 4]
+
+
+def test_duplicates_are_applied_once():
+    m = ObstacleMap()
+    s = scan("uav", 7, [(2.0, 2.0), (2.1, 2.0)], 0.15)
+    assert m.apply(s) and not m.apply(s)
+    assert m.points_applied == 2 and m.scans_applied == 1
+
+
+def test_any_order_of_a_set_of_scans_gives_the_same_map():
+    rng = np.random.default_rng(5)
+    truth = np.column_stack([np.linspace(1, 3, 40), np.full(40, 2.0)])
+    scans = [scan("uav", i, truth + rng.normal(0, 0.15, truth.shape), 0.15) for i in range(3)]
+    scans += [scan("ugv", i, truth[10:20] + rng.normal(0, 0.05, (10, 2)), 0.05) for i in range(2)]
+    maps = []
+    for order in itertools.islice(itertools.permutations(scans), 0, 120, 17):
+        m = ObstacleMap()
+        for s in order + order[:2]:  # with duplicates too
+            m.apply(s)
+        maps.append(m.points())
+    for pts, cov in maps[1:]:
+        assert pts == pytest.approx(maps[0][0], abs=1e-12)
+        assert cov == pytest.approx(maps[0][1], abs=1e-15)
+
+
+def test_last_policy_prefers_the_accurate_sensor_then_the_latest():
+    m = ObstacleMap(Policy.LAST, MapConfig(cell_m=1.0, feature_spacing_m=1.0))
+    m.apply(scan("uav", 1, [(1.2, 1.2)], 0.15, stamp=1.0))
+    m.apply(scan("ugv", 1, [(1.1, 1.1)], 0.05, stamp=2.0))
+    m.apply(scan("uav", 2, [(1.3, 1.3)], 0.15, stamp=3.0))   # later, but coarser: ignored
+    m.apply(scan("ugv", 2, [(1.05, 1.05)], 0.05, stamp=4.0))  # later and as accurate: wins
+    (f,) = m.features()
+    assert f.position_m == pytest.approx((1.05, 1.05))
+    assert f.covariance_m2 == pytest.approx(np.eye(2) * 0.05 ** 2)
+
+
+def test_queries():
+    m = ObstacleMap()
+    m.apply(scan("ugv", 1, [(2.0, 2.0)] * 4, 0.05))
+    assert m.nearest_distance_m(2.0, 3.0) == pytest.approx(1.0)
+    blob = m.inflated(0.15, k_sigma=2.0)
+    sigma = 0.05 / 2
+    assert blob.contains(__import__("shapely").geometry.Point(2.0, 2.0 + 0.15 + 2 * sigma - 0.01))
+    assert not blob.contains(__import__("shapely").geometry.Point(2.0, 2.0 + 0.15 + 2 * sigma + 0.01))
+    assert ObstacleMap().nearest_distance_m(0, 0) == float("inf")
