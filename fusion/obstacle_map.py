@@ -42,6 +42,9 @@ from shapely.ops import unary_union
 from vehicles.sensors import Scan
 
 CHI2_2DOF_99 = 9.210340371976184
+#: mean-shift kernel width as a fraction of the sensor sigma: narrow enough to keep the two
+#: edges of a thin obstacle apart
+KERNEL_SCALE = 1.0
 
 
 class Policy(enum.Enum):
@@ -54,6 +57,8 @@ class MapConfig:
     cell_m: float = 0.05
     gate_chi2: float = CHI2_2DOF_99
     feature_spacing_m: float = 0.1
+    #: a feature is tentative (not in the published map) until it holds this many measurements
+    min_count: int = 3
 
 
 @dataclass(frozen=True, eq=False)
@@ -176,7 +181,7 @@ class ObstacleMap:
 
     # -- features ----------------------------------------------------------------------------
     def features(self) -> list[Feature]:
-        """The map's features (computed once per change), in a fixed order."""
+        """The map's confirmed features (computed once per change), in a fixed order."""
         if self._features is None:
             self._features = self._extract()
         return self._features
@@ -192,10 +197,10 @@ class ObstacleMap:
         info, weighted, count = c.info[rows], c.weighted[rows], c.count[rows]
         z = weighted / info[:, None]
         point_var = count / info  # the mean per-point variance sigma^2 of each cell
-        centres = _ridge_modes(z, info, point_var, self.config)
-        groups = _assign(z, 1.0 / info, point_var, centres, self.config)
+        centres, normals = _ridge_modes(z, info, point_var, self.config)
+        groups = _assign(z, point_var, centres, normals, self.config)
         out = []
-        for fid, members in enumerate(groups):
+        for members in groups:
             cells = rows[members]
             sources = tuple(v for i, v in enumerate(self._vehicles)
                             if np.any(c.sources[cells] & (1 << i)))
@@ -211,7 +216,8 @@ class ObstacleMap:
                 best = cells[_lexi_argmax(c.last_key[cells])]
                 position = c.last_z[best].copy()
                 cov = np.eye(2) * c.last_sigma[best] ** 2
-            out.append(Feature(fid, position, cov, n, sources))
+            if n >= self.config.min_count:
+                out.append(Feature(len(out), position, cov, n, sources))
         return out
 
     # -- queries for the planner -------------------------------------------------------------
@@ -269,14 +275,14 @@ def _ridge_modes(z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
     and the seeds keep their place along it. Seeds that end closer than the spacing merge.
     """
     tree = cKDTree(z)
-    reach = 3.0 * math.sqrt(float(point_var.max()))
+    reach = 2.5 * KERNEL_SCALE * math.sqrt(float(point_var.max()))
     coarse = np.floor(z / config.feature_spacing_m).astype(np.int64)
     _, first = np.unique(coarse, axis=0, return_index=True)
     seeds = z[np.sort(first)].copy()
     for _ in range(iterations):
         pairs = cKDTree(seeds).sparse_distance_matrix(tree, reach, output_type="coo_matrix")
         s_idx, c_idx, dist = pairs.row, pairs.col, pairs.data
-        k = info[c_idx] * np.exp(-0.5 * dist ** 2 / point_var[c_idx])
+        k = info[c_idx] * np.exp(-0.5 * dist ** 2 / (KERNEL_SCALE ** 2 * point_var[c_idx]))
         n = len(seeds)
         total = np.bincount(s_idx, weights=k, minlength=n)
         ok = total > 0
@@ -297,32 +303,49 @@ def _ridge_modes(z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
             break
     density = np.bincount(cKDTree(seeds).sparse_distance_matrix(
         tree, reach, output_type="coo_matrix").row, minlength=len(seeds)).astype(float)
+    # densest first, a kept seed absorbs the seeds within half the spacing along the boundary
+    # and within the noise band across it (seeds that had not yet reached the ridge)
     order = np.lexsort((seeds[:, 1], seeds[:, 0], -density))
     kept: list[int] = []
     taken = np.zeros(len(seeds), dtype=bool)
     seed_tree = cKDTree(seeds)
+    half = 0.5 * config.feature_spacing_m
     for i in order:
         if taken[i]:
             continue
         kept.append(i)
-        taken[seed_tree.query_ball_point(seeds[i], 0.5 * config.feature_spacing_m)] = True
-    return seeds[np.array(kept, dtype=int)]
+        near = np.array(seed_tree.query_ball_point(seeds[i], reach), dtype=int)
+        rel = seeds[near] - seeds[i]
+        along = np.abs(rel[:, 0] * -ny[i] + rel[:, 1] * nx[i])
+        taken[near[along <= half]] = True
+    keep = np.array(kept, dtype=int)
+    return seeds[keep], np.column_stack([nx[keep], ny[keep]])
 
 
-def _assign(z: np.ndarray, r: np.ndarray, point_var: np.ndarray, centres: np.ndarray,
-            config: MapConfig) -> list[list[int]]:
-    """Each cell (pseudo-measurement z, variance r) to the nearest centre it passes the gate of,
+def _assign(z: np.ndarray, point_var: np.ndarray, centres: np.ndarray, normals: np.ndarray,
+            config: MapConfig, candidates: int = 8) -> list[list[int]]:
+    """Each cell (pseudo-measurement z) to a feature centre that passes the gate
 
         d^2 = |z - x|^2 / sigma_c^2 < gate                                            (K2)
 
-    (sigma_c the cell's per-point sensor sigma); a cell no centre takes starts its own feature.
-    Returns the member cells of each non-empty feature, in a fixed order.
+    (sigma_c the cell's per-point sensor sigma): among the centres that pass, the nearest
+    *along* the boundary (the distance across it is the measurement error, and choosing by it
+    would bias every feature toward its own side of the noise band). A cell that no centre takes
+    starts its own feature. Returns the member cells of each feature, in a fixed order.
     """
-    d, j = cKDTree(centres).query(z)
-    gated = d ** 2 / point_var < config.gate_chi2
+    k = min(candidates, len(centres))
+    d, j = cKDTree(centres).query(z, k=k)
+    d, j = d.reshape(len(z), k), j.reshape(len(z), k)
+    rel = z[:, None, :] - centres[j]                                  # (N, k, 2)
+    n = normals[j]
+    along = rel[..., 0] * -n[..., 1] + rel[..., 1] * n[..., 0]
+    ok = d ** 2 / point_var[:, None] < config.gate_chi2
+    pick = np.argmin(np.where(ok, np.abs(along), np.inf), axis=1)
+    gated = ok[np.arange(len(z)), pick]
+    chosen = j[np.arange(len(z)), pick]
     groups: dict[int, list[int]] = {}
     for i in np.flatnonzero(gated):
-        groups.setdefault(int(j[i]), []).append(int(i))
-    out = [groups[k] for k in sorted(groups)]
+        groups.setdefault(int(chosen[i]), []).append(int(i))
+    out = [groups[g] for g in sorted(groups)]
     out += [[int(i)] for i in np.flatnonzero(~gated)]
     return out

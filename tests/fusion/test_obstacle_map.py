@@ -40,12 +40,16 @@ def test_one_feature_matches_sequential_filterpy_updates():
 
 
 def test_gating_starts_a_new_feature_far_away():
-    m = ObstacleMap()
+    m = ObstacleMap(config=MapConfig(min_count=1))
     m.apply(scan("ugv", 1, [(1.0, 1.0)] * 3, 0.05))
     m.apply(scan("ugv", 2, [(1.0, 1.0 + 3.5 * 0.05)], 0.05))  # beyond the 99 % gate
     m.apply(scan("ugv", 3, [(1.0, 1.0 + 1.0 * 0.05)], 0.05))  # inside it
     counts = sorted(f.count for f in m.features())
     assert counts == [1, 4]
+    tentative = ObstacleMap()  # by default a feature needs 3 measurements to be published
+    for sc in (scan("ugv", 1, [(1.0, 1.0)] * 3, 0.05), scan("ugv", 2, [(1.0, 1.175)], 0.05)):
+        tentative.apply(sc)
+    assert [f.count for f in tentative.features()] == [3]
 
 
 def test_duplicates_are_applied_once():

@@ -1,0 +1,414 @@
+"""The coopnav message bus: JSON dictionaries over zenoh publish/subscribe.
+
+A :class:`Bus` is one zenoh session. It publishes ``dict`` payloads as compact UTF-8 JSON
+(encoding ``application/json``) and hands every received payload to a callback as
+``callback(key, obj)``. It adds no protocol of its own: any zenoh application can read
+or write the same keys.
+
+Modes and endpoints
+-------------------
+``BusConfig.mode`` is the zenoh mode:
+
+* ``"peer"`` (the default): the session connects directly to other peers. It connects to the
+  ``connect`` endpoints, accepts connections on the ``listen`` endpoints, and learns about
+  further peers by gossip from the ones it reaches. Opening a peer session succeeds even when
+  nothing listens on a ``connect`` endpoint yet; zenoh keeps retrying in the background.
+* ``"client"``: the session keeps one connection to a router or peer from ``connect`` and
+  routes everything through it. Opening fails (:class:`BusError`) when none can be reached,
+  or when ``connect`` is empty and multicast scouting is off.
+
+Endpoints are zenoh locators such as ``"tcp/127.0.0.1:7447"`` (``<protocol>/<address>``).
+They are always given explicitly. A string without the ``<protocol>/<address>`` form is
+rejected as soon as the :class:`BusConfig` is built; an unsupported protocol (``"foo/bar"``),
+a missing port or a port already in use is rejected when the session opens. Both raise
+:class:`BusError`.
+
+When ``listen`` is empty, a peer listens on ``tcp/127.0.0.1:0``: an OS-chosen ephemeral port
+on loopback only (zenoh's own default would be every interface, ``tcp/[::]:0``); a client
+listens on nothing. Two such peers never collide, but no other session can be configured to
+connect to them: the session that others connect to needs an explicit ``listen`` endpoint,
+for example a free port on 127.0.0.1 picked at run time, and a peer that other machines must
+reach needs a listen address on their network.
+
+Multicast scouting is off by default
+------------------------------------
+zenoh can discover peers and routers by UDP multicast. In containers and CI
+multicast is often dropped or not routed, and where it works it lets unrelated sessions (two
+test runs, two developers on one LAN) find each other. ``multicast_scouting`` is therefore
+``False`` unless asked for: sessions find each other only through their endpoints.
+
+Scaling out
+-----------
+Across machines, run a zenoh router (``zenohd``) and point the sessions at it
+(``connect=("tcp/<router-host>:7447",)``, in peer or client mode). Routing, discovery and
+access control belong to zenoh; this module adds no relay or discovery of its own.
+
+Delivery and failures
+---------------------
+Callbacks run on zenoh's threads, never the caller's. A payload that is not UTF-8 JSON
+holding an object is dropped, counted per key in :attr:`Bus.malformed` (last reason in
+:attr:`Bus.malformed_reasons`) and logged as one warning. An exception raised by a callback is
+caught, counted per key in :attr:`Bus.callback_errors` and logged with its traceback; the
+subscriber keeps delivering later messages. Delete samples carry no payload and are skipped.
+
+:meth:`Bus.close` must be called (or the bus used as a context manager). zenoh-python runs each
+callback subscriber on a non-daemon Python thread; while a subscriber is declared, interpreter
+exit waits for that thread forever. ``close()`` undeclares every subscriber, then closes the
+session.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import re
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+from types import TracebackType
+from typing import Any, Literal, Self
+
+import numpy as np
+import zenoh
+
+__all__ = [
+    "Bus",
+    "BusConfig",
+    "BusError",
+    "MessageCallback",
+    "PayloadError",
+    "decode_payload",
+    "encode_payload",
+]
+
+log = logging.getLogger(__name__)
+
+MessageCallback = Callable[[str, dict[str, Any]], None]
+"""``callback(key, obj)``: the concrete key a message was put on and its decoded object."""
+
+Mode = Literal["peer", "client"]
+_MODES: tuple[str, ...] = ("peer", "client")
+
+
+#: Where a peer with no ``listen`` endpoint listens: an ephemeral port on loopback.
+LOOPBACK_LISTEN = "tcp/127.0.0.1:0"
+
+
+class BusError(Exception):
+    """A bus failure: invalid configuration or endpoint, a session that cannot open, an invalid
+    key expression, or use of a bus that is not open."""
+
+
+class PayloadError(BusError):
+    """A payload that cannot be encoded to, or decoded from, a JSON object."""
+
+
+# --------------------------------------------------------------------------- payloads
+
+
+def _json_default(obj: Any) -> Any:
+    """``json.dumps`` hook: numpy arrays become lists, numpy scalars Python scalars."""
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
+
+
+def encode_payload(payload: dict[str, Any]) -> bytes:
+    """``payload`` as compact UTF-8 JSON.
+
+    numpy arrays and scalars are converted. The JSON is strict (RFC 8259): NaN and infinities
+    are rejected, so encode a missing value as ``None``.
+
+    Raises:
+        PayloadError: ``payload`` is not a dict, or holds a value JSON cannot represent.
+    """
+    if not isinstance(payload, dict):
+        raise PayloadError(f"payload must be a dict, not {type(payload).__name__}")
+    try:
+        text = json.dumps(payload, separators=(",", ":"), ensure_ascii=False,
+                          allow_nan=False, default=_json_default)
+    except (TypeError, ValueError) as exc:
+        raise PayloadError(f"payload is not JSON serialisable: {exc}") from exc
+    return text.encode("utf-8")
+
+
+_JSON_TYPE_NAMES = {list: "array", str: "string", int: "number", float: "number",
+                    bool: "boolean", type(None): "null"}
+
+
+def decode_payload(data: bytes) -> dict[str, Any]:
+    """The JSON object in ``data`` (UTF-8).
+
+    Raises:
+        PayloadError: with a short reason, when ``data`` is not UTF-8, not JSON, or JSON that
+            is not an object.
+    """
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise PayloadError(f"not UTF-8 ({exc.reason} at byte {exc.start})") from exc
+    try:
+        obj = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise PayloadError(f"invalid JSON ({exc.msg} at char {exc.pos})") from exc
+    except RecursionError as exc:
+        raise PayloadError("invalid JSON (nested too deeply)") from exc
+    if not isinstance(obj, dict):
+        kind = _JSON_TYPE_NAMES.get(type(obj), type(obj).__name__)
+        raise PayloadError(f"JSON {kind} is not an object")
+    return obj
+
+
+# --------------------------------------------------------------------------- configuration
+
+
+@dataclass(frozen=True)
+class BusConfig:
+    """How a :class:`Bus` joins the zenoh network (see the module documentation).
+
+    Validated when built: an unknown ``mode`` or an endpoint that is not of the form
+    ``<protocol>/<address>`` raises :class:`BusError`. Lists are accepted for the endpoint
+    fields and stored as tuples.
+    """
+
+    mode: Mode = "peer"
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    multicast_scouting: bool = False
+
+    def __post_init__(self) -> None:
+        if self.mode not in _MODES:
+            raise BusError(f"mode must be one of {_MODES}, not {self.mode!r}")
+        for name in ("connect", "listen"):
+            value = getattr(self, name)
+            if isinstance(value, str):  # a bare string would become a tuple of characters
+                raise BusError(f"{name} must be a tuple of endpoint strings, not the string "
+                               f"{value!r}")
+            endpoints = tuple(value)
+            for endpoint in endpoints:
+                if not isinstance(endpoint, str):
+                    raise BusError(f"{name} endpoint must be a string, not {endpoint!r}")
+            object.__setattr__(self, name, endpoints)
+        self.to_zenoh()  # zenoh checks each endpoint's form
+
+    def to_zenoh(self) -> zenoh.Config:
+        """A fresh ``zenoh.Config`` with these settings.
+
+        Only the keys below are set; everything else keeps zenoh's defaults, except that a
+        peer with an empty ``listen`` listens on ``LOOPBACK_LISTEN`` (an ephemeral port on
+        127.0.0.1) rather than on every interface.
+
+        Raises:
+            BusError: zenoh rejects a value (e.g. an endpoint without ``<protocol>/``).
+        """
+        config = zenoh.Config()
+        # insert_json5 takes a JSON5 *text* (json.dumps of the value), not a Python object.
+        entries: list[tuple[str, Any]] = [
+            ("mode", self.mode),
+            ("scouting/multicast/enabled", self.multicast_scouting),
+        ]
+        if self.connect:
+            entries.append(("connect/endpoints", list(self.connect)))
+        listen = list(self.listen)
+        if not listen and self.mode == "peer":
+            listen = [LOOPBACK_LISTEN]  # not zenoh's all-interfaces default
+        if listen:
+            entries.append(("listen/endpoints", listen))
+        for key, value in entries:
+            try:
+                config.insert_json5(key, json.dumps(value))
+            except zenoh.ZError as exc:
+                raise BusError(f"invalid zenoh setting {key}={value!r}: "
+                               f"{_zenoh_reason(exc)}") from exc
+        return config
+
+
+def _zenoh_reason(exc: BaseException) -> str:
+    """A zenoh error as one short line: the message inside ``Json5Err(Message { msg: ... })``
+    if any, without the Rust source location (`` at /...rs:NN.``) zenoh appends."""
+    text = str(exc).strip()
+    found = re.search(r'msg: "(.*?)(?:"|\s+at /)', text)
+    if found:
+        text = found.group(1)
+    text = text.split(" at /", 1)[0].strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+# --------------------------------------------------------------------------- bus
+
+
+class Bus:
+    """One zenoh session publishing and subscribing JSON objects.
+
+    Use it as a context manager (``with Bus(cfg) as bus:``) or call :meth:`open` and
+    :meth:`close`. A bus is opened once; :meth:`open` on an open bus does nothing, and after
+    :meth:`close` a new :class:`Bus` is needed. :meth:`publish` and :meth:`subscribe` may be
+    called from any thread, including from inside a callback.
+    """
+
+    def __init__(self, config: BusConfig | None = None) -> None:
+        self.config: BusConfig = config if config is not None else BusConfig()
+        self._state_lock = threading.Lock()  # session and subscriber list
+        self._counter_lock = threading.Lock()  # the three counters below
+        self._session: zenoh.Session | None = None
+        self._subscribers: list[zenoh.Subscriber[None]] = []
+        self._closed = False
+        self._malformed: dict[str, int] = {}
+        self._malformed_reasons: dict[str, str] = {}
+        self._callback_errors: dict[str, int] = {}
+
+    # ---------------------------------------------------------------- lifecycle
+
+    def open(self) -> Self:
+        """Open the zenoh session; returns the bus.
+
+        Raises:
+            BusError: the bus was closed, or zenoh cannot open the session (endpoint protocol
+                unsupported, port in use, client without a reachable router, ...).
+        """
+        with self._state_lock:
+            if self._closed:
+                raise BusError("bus is closed; create a new Bus")
+            if self._session is None:
+                try:
+                    self._session = zenoh.open(self.config.to_zenoh())
+                except zenoh.ZError as exc:
+                    raise BusError(f"cannot open zenoh session ({self.config.mode}, "
+                                   f"connect={list(self.config.connect)}, "
+                                   f"listen={list(self.config.listen)}): "
+                                   f"{_zenoh_reason(exc)}") from exc
+        return self
+
+    def close(self) -> None:
+        """Undeclare every subscriber, then close the session. Idempotent; never raises.
+
+        Called from inside a callback it works too (zenoh runs callbacks on their own thread).
+        """
+        with self._state_lock:
+            session, self._session = self._session, None
+            subscribers, self._subscribers = self._subscribers, []
+            self._closed = True
+        if session is None:
+            return
+        for subscriber in subscribers:
+            try:
+                subscriber.undeclare()
+            except zenoh.ZError as exc:
+                log.warning("bus: undeclaring subscriber on %s failed: %s",
+                            subscriber.key_expr, _zenoh_reason(exc))
+        try:
+            session.close()
+        except zenoh.ZError as exc:
+            log.warning("bus: closing the zenoh session failed: %s", _zenoh_reason(exc))
+
+    @property
+    def is_open(self) -> bool:
+        return self._session is not None
+
+    @property
+    def session(self) -> zenoh.Session:
+        """The underlying zenoh session, for what this module does not wrap.
+
+        Raises:
+            BusError: the bus is not open.
+        """
+        session = self._session
+        if session is None:
+            raise BusError("bus is closed" if self._closed else "bus is not open")
+        return session
+
+    def __enter__(self) -> Self:
+        return self.open()
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+    # ---------------------------------------------------------------- publish / subscribe
+
+    def publish(self, key: str, payload: dict[str, Any]) -> None:
+        """Put ``payload`` as compact JSON on ``key`` (encoding ``application/json``).
+
+        Raises:
+            PayloadError: ``payload`` is not a dict or not JSON serialisable (see
+                :func:`encode_payload`).
+            BusError: the bus is not open, or ``key`` is not a valid zenoh key.
+        """
+        data = encode_payload(payload)
+        session = self.session
+        try:
+            session.put(key, data, encoding=zenoh.Encoding.APPLICATION_JSON)
+        except zenoh.ZError as exc:
+            raise BusError(f"cannot publish on {key!r}: {_zenoh_reason(exc)}") from exc
+
+    def subscribe(self, key_expr: str, callback: MessageCallback) -> None:
+        """Call ``callback(key, obj)`` for every JSON object put on a key matching ``key_expr``.
+
+        ``key_expr`` may use zenoh wildcards (``*`` one chunk, ``**`` any number). The callback
+        runs on a zenoh thread. Malformed payloads and callback exceptions are counted and
+        logged, never raised (see the module documentation). The subscriber lives until
+        :meth:`close`.
+
+        Raises:
+            BusError: the bus is not open, or ``key_expr`` is not a valid key expression.
+        """
+        with self._state_lock:
+            session = self.session
+            try:
+                subscriber = session.declare_subscriber(key_expr, self._handler(callback))
+            except zenoh.ZError as exc:
+                raise BusError(f"cannot subscribe to {key_expr!r}: "
+                               f"{_zenoh_reason(exc)}") from exc
+            self._subscribers.append(subscriber)
+
+    def _handler(self, callback: MessageCallback) -> Callable[[zenoh.Sample], None]:
+        def on_sample(sample: zenoh.Sample) -> None:
+            key = str(sample.key_expr)
+            if sample.kind != zenoh.SampleKind.PUT:
+                return
+            try:
+                obj = decode_payload(sample.payload.to_bytes())
+            except PayloadError as exc:
+                self._count_malformed(key, str(exc))
+                return
+            try:
+                callback(key, obj)
+            except Exception:
+                with self._counter_lock:
+                    self._callback_errors[key] = self._callback_errors.get(key, 0) + 1
+                log.exception("bus: callback %s raised on %s",
+                              getattr(callback, "__qualname__", repr(callback)), key)
+
+        return on_sample
+
+    def _count_malformed(self, key: str, reason: str) -> None:
+        with self._counter_lock:
+            self._malformed[key] = self._malformed.get(key, 0) + 1
+            self._malformed_reasons[key] = reason
+        log.warning("bus: dropped malformed payload on %s: %s", key, reason)
+
+    # ---------------------------------------------------------------- counters
+
+    @property
+    def malformed(self) -> dict[str, int]:
+        """Key -> number of payloads dropped as malformed (a snapshot copy)."""
+        with self._counter_lock:
+            return dict(self._malformed)
+
+    @property
+    def malformed_reasons(self) -> dict[str, str]:
+        """Key -> reason the last malformed payload on that key was dropped (a snapshot copy)."""
+        with self._counter_lock:
+            return dict(self._malformed_reasons)
+
+    @property
+    def callback_errors(self) -> dict[str, int]:
+        """Key -> number of exceptions raised by callbacks (a snapshot copy)."""
+        with self._counter_lock:
+            return dict(self._callback_errors)
+
+    def __repr__(self) -> str:
+        state = "open" if self.is_open else ("closed" if self._closed else "new")
+        return f"Bus({self.config!r}, {state})"
