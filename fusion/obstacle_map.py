@@ -279,11 +279,17 @@ def _ridge_modes(z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
     coarse = np.floor(z / config.feature_spacing_m).astype(np.int64)
     _, first = np.unique(coarse, axis=0, return_index=True)
     seeds = z[np.sort(first)].copy()
+    nx = np.zeros(len(seeds))
+    ny = np.ones(len(seeds))
+    active = np.arange(len(seeds))
     for _ in range(iterations):
-        pairs = cKDTree(seeds).sparse_distance_matrix(tree, reach, output_type="coo_matrix")
+        if not len(active):
+            break
+        pairs = cKDTree(seeds[active]).sparse_distance_matrix(tree, reach,
+                                                              output_type="coo_matrix")
         s_idx, c_idx, dist = pairs.row, pairs.col, pairs.data
         k = info[c_idx] * np.exp(-0.5 * dist ** 2 / (KERNEL_SCALE ** 2 * point_var[c_idx]))
-        n = len(seeds)
+        n = len(active)
         total = np.bincount(s_idx, weights=k, minlength=n)
         ok = total > 0
         total[~ok] = 1.0
@@ -295,12 +301,11 @@ def _ridge_modes(z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
         syy = np.bincount(s_idx, weights=k * dy * dy, minlength=n) / total
         # normal = eigenvector of the smaller eigenvalue of [[sxx, sxy], [sxy, syy]]
         theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)  # direction of the larger eigenvalue
-        nx, ny = -np.sin(theta), np.cos(theta)
-        step = (mx - seeds[:, 0]) * nx + (my - seeds[:, 1]) * ny
+        nx[active], ny[active] = -np.sin(theta), np.cos(theta)
+        step = (mx - seeds[active, 0]) * nx[active] + (my - seeds[active, 1]) * ny[active]
         step[~ok] = 0.0
-        seeds = seeds + np.column_stack([step * nx, step * ny])
-        if np.max(np.abs(step), initial=0.0) < 1e-4:
-            break
+        seeds[active] += np.column_stack([step * nx[active], step * ny[active]])
+        active = active[np.abs(step) >= 1e-3 * config.feature_spacing_m]
     density = np.bincount(cKDTree(seeds).sparse_distance_matrix(
         tree, reach, output_type="coo_matrix").row, minlength=len(seeds)).astype(float)
     # densest first, a kept seed absorbs the seeds within half the spacing along the boundary

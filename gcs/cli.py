@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Sequence
 
 from vehicles.mavlink import MavlinkConnectionError
+from fusion.bus import BusError
 from vehicles.scenario import ScenarioError, VehicleKind, builtin_scenarios, load_scenario
 
 from gcs.mavclient import VehicleError
@@ -70,6 +71,21 @@ def _speedups(text: str) -> tuple[float, ...]:
     return values
 
 
+def _zenoh_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT",
+                   help="zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    p.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT",
+                   help="zenoh endpoint to listen on (repeatable)")
+    p.add_argument("--zenoh-mode", choices=["peer", "client"], default="peer")
+
+
+def _bus_config(args: argparse.Namespace):
+    from fusion.bus import BusConfig
+
+    return BusConfig(mode=args.zenoh_mode, connect=tuple(args.zenoh_connect),
+                     listen=tuple(args.zenoh_listen))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="coopnav", description=__doc__.split("\n")[0])
     parser.add_argument("-v", "--verbose", action="count", default=0,
@@ -93,6 +109,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--signing-key", type=_hex_key, default=None,
                    help="MAVLink 2 signing key (64 hex digits): refuse unsigned input")
     p.add_argument("--seed", type=int, default=None, help="random seed (default: scenario's)")
+    _zenoh_arguments(p)
+
+    p = sub.add_parser("fusion", help="run the fusion node (zenoh)")
+    p.add_argument("--policy", choices=["kalman", "last"], default="kalman",
+                   help="kalman: filterpy fusion of every scan (default); last: the paper's "
+                        "last-measurement-only rule")
+    p.add_argument("--rate", type=_positive, default=2.0,
+                   help="map publications per simulated second (2)")
+    p.add_argument("--speedup", type=_positive, default=1.0)
+    p.add_argument("--epoch", type=float, default=None,
+                   help="wall-clock time (Unix s) of simulated t=0; default: now")
+    _zenoh_arguments(p)
 
     p = sub.add_parser("demo", help="fly the obstacle-free demonstration mission with both vehicles")
     p.add_argument("--scenario", default="paper")
@@ -106,6 +134,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--speedups", type=_speedups, default=(1, 5, 10, 20, 50, 100, 200))
     b.add_argument("--scenario", default="paper")
     b.add_argument("--json", type=Path, default=None, help="also write the results as JSON")
+    b = bench.add_parser("fusion", help="map error of kalman and last fusion against the "
+                                        "Cramer-Rao figure, and fusion throughput")
+    b.add_argument("--json", type=Path, default=None, help="also write the results as JSON")
 
     p = sub.add_parser("scenarios", help="list or check scenario files")
     sc = p.add_subparsers(dest="scenarios", required=True, metavar="ACTION")
@@ -116,7 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _configure_logging(verbosity: int, command: str) -> None:
-    quiet = logging.INFO if command == "sitl" else logging.WARNING  # a vehicle says what it is
+    quiet = logging.INFO if command in ("sitl", "fusion") else logging.WARNING  # say what it is
     level = quiet if verbosity == 0 else logging.INFO if verbosity == 1 else logging.DEBUG
     logging.basicConfig(level=level, format="%(asctime)s %(name)s %(levelname)s: %(message)s")
 
@@ -129,7 +160,17 @@ def _run_sitl(args: argparse.Namespace) -> int:
         kind=VehicleKind(args.vehicle), scenario=args.scenario, sysid=args.sysid,
         mavlink=args.mavlink, speedup=args.speedup, gcs_timeout_s=args.gcs_timeout,
         gcs_failsafe_rtl=args.gcs_failsafe == "rtl", epoch_wall_s=args.epoch,
-        signing_key=args.signing_key, seed=args.seed))
+        signing_key=args.signing_key, seed=args.seed,
+        bus=_bus_config(args) if args.zenoh_connect or args.zenoh_listen else None))
+
+
+def _run_fusion(args: argparse.Namespace) -> int:
+    from fusion.node import FusionOptions, run_fusion
+    from fusion.obstacle_map import Policy
+
+    return run_fusion(FusionOptions(policy=Policy(args.policy), rate_hz=args.rate,
+                                    bus=_bus_config(args), speedup=args.speedup,
+                                    epoch_wall_s=args.epoch))
 
 
 def _run_demo(args: argparse.Namespace) -> int:
@@ -139,8 +180,10 @@ def _run_demo(args: argparse.Namespace) -> int:
 
 
 def _run_bench(args: argparse.Namespace) -> int:
-    from sitl.bench import bench_sitl
+    from sitl.bench import bench_fusion, bench_sitl
 
+    if args.bench == "fusion":
+        return bench_fusion(args.json)
     return bench_sitl(args.scenario, args.speedups, args.json)
 
 
@@ -165,11 +208,11 @@ def _run_scenarios(args: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     _configure_logging(args.verbose, args.command)
-    handlers = {"sitl": _run_sitl, "demo": _run_demo, "bench": _run_bench,
+    handlers = {"sitl": _run_sitl, "fusion": _run_fusion, "demo": _run_demo, "bench": _run_bench,
                 "scenarios": _run_scenarios}
     try:
         return handlers[args.command](args)
-    except (ScenarioError, MavlinkConnectionError, VehicleError, UsageError) as exc:
+    except (ScenarioError, MavlinkConnectionError, VehicleError, UsageError, BusError) as exc:
         print(f"coopnav: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -16,6 +16,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Sequence
 
+import numpy as np
+
 from vehicles.clock import SimClock
 from vehicles.scenario import VehicleKind, load_scenario
 from gcs.link import EndpointLink
@@ -128,3 +130,94 @@ def _print_row(r: SpeedupResult) -> None:
     print(f"{r.vehicle:4s} speedup {r.speedup:6g}x  {status:9s} deviation {dev:>9s}  "
           f"CPU {100 * r.cpu_share:5.1f}%  achieved {r.realtime_factor:6.1f}x"
           f"{'  (' + r.error + ')' if r.error else ''}", flush=True)
+
+
+# ------------------------------------------------------------------------------------------
+# coopnav bench fusion
+
+#: The UAV's pass: over every obstacle of ``paper`` at 2 m.
+FUSION_UAV_ROUTE_M = ((2.6, 1.2), (5.0, 1.5), (8.6, 1.4), (8.0, 4.5), (5.4, 4.5), (5.4, 7.5),
+                      (7.4, 7.9), (3.4, 7.4), (1.5, 5.0))
+#: The UGV's pass afterwards: collision-free, facing rectangle 0, the C-shape's open side and
+#: the circle on the way.
+FUSION_UGV_ROUTE_M = ((1.6, 1.2), (1.6, 2.3), (3.6, 2.3), (4.1, 4.5), (4.1, 5.8), (3.4, 6.6),
+                      (2.2, 6.0))
+
+
+@dataclass
+class FusionBench:
+    scans: int
+    points: int
+    features: int
+    rmse_kalman_m: float
+    rmse_last_m: float
+    crlb_m: float
+    points_per_s: float
+    collisions: int
+
+
+def fusion_passes(scenario_name: str = "paper"):
+    """A UAV pass, then a UGV pass, in the deterministic harness; returns (scenario, scans,
+    collisions)."""
+    from gcs.mavclient import ClientGroup
+    from sitl.harness import Harness
+
+    scenario = load_scenario(scenario_name)
+    h = Harness(scenario)
+    group = ClientGroup()
+    uav, ugv = (VehicleClient(h.link(n), group=group) for n in ("uav", "ugv"))
+    uav.wait_heartbeat(5.0)
+    ugv.wait_heartbeat(5.0)
+    origin = scenario.world.origin
+    uav.upload_mission(waypoints_from_enu(origin, FUSION_UAV_ROUTE_M, 2.0))
+    uav.take_off_to(2.0)
+    h.vehicles["uav"].take_scans()
+    h.vehicles["ugv"].take_scans()
+    uav.set_mode("AUTO")
+    group.wait_until(lambda: len(set(uav.state.reached)) >= len(FUSION_UAV_ROUTE_M), 300.0,
+                     "the UAV pass")
+    scans = h.vehicles["uav"].take_scans()
+    ugv.upload_mission(waypoints_from_enu(origin, FUSION_UGV_ROUTE_M, 0.0))
+    ugv.arm()
+    h.vehicles["ugv"].take_scans()
+    ugv.set_mode("AUTO")
+    group.wait_until(lambda: len(set(ugv.state.reached)) >= len(FUSION_UGV_ROUTE_M), 400.0,
+                     "the UGV pass")
+    scans += h.vehicles["ugv"].take_scans()
+    return scenario, scans, len(h.vehicles["ugv"].collisions)
+
+
+def bench_fusion(json_path: Path | None) -> int:
+    from fusion.obstacle_map import ObstacleMap, Policy
+    from vehicles.geometry import ObstacleField
+
+    scenario, scans, collisions = fusion_passes()
+    truth = ObstacleField(scenario.obstacles)
+    rmse, crlb, rate, n_features = {}, 0.0, 0.0, 0
+    for policy in (Policy.KALMAN, Policy.LAST):
+        fmap = ObstacleMap(policy)
+        t0 = time.process_time()
+        for scan in scans:
+            fmap.apply(scan)
+        pts, cov = fmap.points()
+        elapsed = time.process_time() - t0
+        d = truth.boundary_distances_m(pts)
+        rmse[policy] = float(np.sqrt(np.mean(d ** 2)))
+        if policy is Policy.KALMAN:
+            # sigma / sqrt(n) of each feature is sqrt(trace(P) / 2) of its Kalman estimate
+            crlb = float(np.sqrt(np.mean(np.trace(cov, axis1=1, axis2=2) / 2)))
+            rate = fmap.points_applied / elapsed
+            n_features = len(pts)
+    result = FusionBench(len(scans), sum(len(s.points_m) for s in scans), n_features,
+                         rmse[Policy.KALMAN], rmse[Policy.LAST], crlb, rate, collisions)
+    print(f"fusion on {scenario.name}: a UAV pass then a UGV pass, {result.scans} scans, "
+          f"{result.points} points, {result.features} features")
+    print(f"{'':24s}{'kalman':>10s}{'last':>10s}{'CRLB':>10s}")
+    print(f"{'RMS to true boundary':24s}{result.rmse_kalman_m:9.3f}m{result.rmse_last_m:9.3f}m"
+          f"{result.crlb_m:9.3f}m")
+    print(f"kalman / last  {result.rmse_kalman_m / result.rmse_last_m:5.2f}  (goal <= 0.5)")
+    print(f"kalman / CRLB  {result.rmse_kalman_m / result.crlb_m:5.2f}  (goal <= 1.5)")
+    print(f"throughput     {result.points_per_s:,.0f} points/s on one core (goal >= 50,000)")
+    if json_path is not None:
+        json_path.write_text(json.dumps(asdict(result), indent=2))
+    return 0

@@ -7,8 +7,8 @@ SIGINT and SIGTERM end it cleanly.
 
 from __future__ import annotations
 
+import contextlib
 import logging
-import signal
 import time
 from dataclasses import dataclass
 
@@ -17,6 +17,9 @@ import numpy as np
 from vehicles.clock import SimClock
 from vehicles.mavlink import AUTOPILOT_COMPONENT, MavlinkEndpoint
 from vehicles.scenario import VehicleKind, load_scenario
+from vehicles.signals import StopFlag
+from fusion.bus import Bus, BusConfig
+from fusion.schemas import pose_to_json, scan_to_json
 from sitl.autopilot import AutopilotConfig
 from sitl.vehicle import DEFAULT_DT_S, SimVehicle
 
@@ -39,26 +42,7 @@ class SitlOptions:
     signing_key: bytes | None = None
     dt_s: float = DEFAULT_DT_S
     seed: int | None = None
-
-
-class StopFlag:
-    """Set by SIGINT or SIGTERM; the previous handlers come back on exit."""
-
-    def __init__(self) -> None:
-        self.requested = False
-        self._previous: dict[int, object] = {}
-
-    def _handler(self, signum: int, frame: object) -> None:
-        self.requested = True
-
-    def __enter__(self) -> "StopFlag":
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            self._previous[sig] = signal.signal(sig, self._handler)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        for sig, handler in self._previous.items():
-            signal.signal(sig, handler)
+    bus: BusConfig | None = None  # zenoh: publish scans and truth when given
 
 
 def build_vehicle(opts: SitlOptions) -> SimVehicle:
@@ -75,13 +59,17 @@ def run_sitl(opts: SitlOptions) -> int:
     """Run one vehicle until SIGINT/SIGTERM; returns the exit status."""
     vehicle = build_vehicle(opts)
     clock = SimClock(opts.speedup, opts.epoch_wall_s if opts.epoch_wall_s else time.time())
-    with MavlinkEndpoint(opts.mavlink, opts.sysid, AUTOPILOT_COMPONENT,
-                         opts.signing_key) as link, StopFlag() as stop:
-        log.info("%s sysid %d on %s, speedup %g", vehicle.spec.name, opts.sysid, opts.mavlink,
-                 opts.speedup)
+    with contextlib.ExitStack() as stack:
+        link = stack.enter_context(MavlinkEndpoint(opts.mavlink, opts.sysid, AUTOPILOT_COMPONENT,
+                                                   opts.signing_key))
+        bus = stack.enter_context(Bus(opts.bus)) if opts.bus is not None else None
+        stop = stack.enter_context(StopFlag())
+        log.info("%s sysid %d on %s, speedup %g%s", vehicle.spec.name, opts.sysid, opts.mavlink,
+                 opts.speedup, ", publishing on zenoh" if bus else "")
         while not stop.requested:
             receive_commands(link, vehicle)
             step_to_present(link, vehicle, clock)
+            publish_scans(bus, vehicle)
             wait_for_input_or_next_step(link, vehicle, clock)
         log.info("%s stopped at t=%.2f s, %d collisions", vehicle.spec.name, vehicle.t_s,
                  vehicle.autopilot.counters.collisions)
@@ -100,6 +88,19 @@ def receive_commands(link: MavlinkEndpoint, vehicle: SimVehicle) -> None:
 
 def step_to_present(link: MavlinkEndpoint, vehicle: SimVehicle, clock: SimClock) -> None:
     send_all(link, vehicle, vehicle.advance_to(clock.now()))
+
+
+def publish_scans(bus: Bus | None, vehicle: SimVehicle) -> None:
+    """Each new scan on ``coopnav/<vehicle>/obstacles``, with the true pose at that time on
+    ``coopnav/truth/<vehicle>/pose``."""
+    scans = vehicle.take_scans()
+    if bus is None:
+        return
+    name = vehicle.spec.name
+    for scan in scans:
+        bus.publish(f"coopnav/{name}/obstacles", scan_to_json(scan))
+        bus.publish(f"coopnav/truth/{name}/pose",
+                    pose_to_json(name, scan.stamp_s, scan.pose, len(vehicle.collisions)))
 
 
 def send_all(link: MavlinkEndpoint, vehicle: SimVehicle, msgs: list) -> None:

@@ -211,9 +211,12 @@ def test_signing_refuses_unsigned_commands(start_vehicle):
     proc.stop()
     proc, _, wrong = start_vehicle(VehicleKind.ROVER, 4, link_key=bytes(32),
                                    extra=("--signing-key", key.hex()))
+    deadline = wrong.now() + 60.0  # the vehicle is up once its signed messages are refused here
+    while wrong.link.endpoint.signature_rejects == 0 and wrong.now() < deadline:
+        wrong.poll(0.5)
+    assert wrong.link.endpoint.signature_rejects > 0
     with pytest.raises(VehicleTimeout):
         wrong.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, retries=2)
-    assert wrong.link.endpoint.signature_rejects > 0  # and it refuses the vehicle's signatures
     assert proc.stop() == 0
     assert "Invalid signature" in proc.log_path.read_text()
 

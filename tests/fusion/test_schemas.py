@@ -1,0 +1,64 @@
+"""The zenoh message schemas: round trips, and refusals that name the field."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from fusion.obstacle_map import Feature
+from fusion.schemas import (SchemaError, map_to_json, pose_to_json, scan_from_json, scan_to_json,
+                            validate)
+from vehicles.sensors import Scan
+
+finite = st.floats(-1e4, 1e4, allow_nan=False)
+
+
+@settings(max_examples=100)
+@given(seq=st.integers(0, 2**40), stamp=finite, pose=st.tuples(finite, finite, finite, finite),
+       sigma=st.floats(1e-4, 5.0), pts=st.lists(st.tuples(finite, finite), max_size=30))
+def test_scan_round_trip(seq, stamp, pose, sigma, pts):
+    scan = Scan("ugv", "forward_range", seq, stamp, pose, sigma, np.array(pts).reshape(-1, 2))
+    obj = scan_to_json(scan)
+    validate("scan", obj)
+    assert scan_from_json(obj).same_as(scan)
+
+
+@pytest.mark.parametrize("change,field", [
+    (lambda o: o.pop("seq"), "(top)"),
+    (lambda o: o.update(seq=-1), "seq"),
+    (lambda o: o.update(sigma_m=0), "sigma_m"),
+    (lambda o: o["points"].append([1.0]), "points/1"),
+    (lambda o: o["pose"].update(x_m="east"), "pose/x_m"),
+    (lambda o: o.update(colour="red"), "(top)"),
+])
+def test_bad_scans_name_the_field(change, field):
+    obj = scan_to_json(Scan("uav", "s", 1, 0.5, (0, 0, 2, 0), 0.15, np.array([[1.0, 2.0]])))
+    change(obj)
+    with pytest.raises(SchemaError) as info:
+        scan_from_json(obj)
+    assert str(info.value).startswith(f"scan: {field}: ") and "\n" not in str(info.value)
+
+
+@settings(max_examples=150)
+@given(st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=5),
+                    lambda kids: st.lists(kids, max_size=4) | st.dictionaries(
+                        st.sampled_from(["vehicle", "seq", "points", "pose", "x"]), kids,
+                        max_size=5), max_leaves=12))
+def test_arbitrary_json_is_refused_cleanly(obj):
+    try:
+        scan_from_json(obj)
+    except SchemaError:
+        pass
+
+
+def test_pose_and_map_payloads_match_their_schemas():
+    validate("pose", pose_to_json("ugv", 1.5, (1.0, 2.0, 0.0, 0.3), 0))
+    f = Feature(0, np.array([1.0, 2.0]), np.eye(2) * 1e-3, 12, ("uav", "ugv"))
+    obj = map_to_json(3.0, "kalman", 10, 500, 2, [f])
+    validate("map", obj)
+    assert obj["features"][0]["cov_m2"] == [[1e-3, 0.0], [0.0, 1e-3]]
+    obj["policy"] = "best"
+    with pytest.raises(SchemaError, match="map: policy"):
+        validate("map", obj)
