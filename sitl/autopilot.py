@@ -23,7 +23,7 @@ from vehicles.frames import (enu_to_geodetic, enu_to_ned, geodetic_to_enu, ned_t
 from vehicles.mavlink import (CopterMode, MAVLinkMessage, RoverMode, mav_type, mavlink,
                               message_id, message_name)
 from vehicles.scenario import GeoOrigin, VehicleKind, VehicleSpec, World
-from sitl.mission import MissionItem, MissionServer
+from sitl.mission import ARENA_TOLERANCE_M, MissionItem, MissionServer
 from sitl.params import ParamServer
 
 SW_VERSION = (0, 1, 0)
@@ -467,12 +467,12 @@ class Autopilot:
             up = alt
         if not self.is_copter or (alt == 0 and frame != mavlink.MAV_FRAME_GLOBAL_INT):
             up = nav.pos_enu_m[2] if self.is_copter else 0.0
-        if not self.world.contains(e, n):
+        if not self.world.contains(e, n, margin_m=-ARENA_TOLERANCE_M):
             return None
         return e, n, up
 
     def _accept_position(self, target: tuple[float, float, float]) -> list[MAVLinkMessage]:
-        if not self.world.contains(target[0], target[1]):
+        if not self.world.contains(target[0], target[1], margin_m=-ARENA_TOLERANCE_M):
             return statustext(mavlink.MAV_SEVERITY_WARNING, "Guided target outside arena")
         self.guided = _Guided(target_enu_m=target)
         return []

@@ -22,6 +22,9 @@ from vehicles.scenario import GeoOrigin, VehicleKind, World
 ITEM_TIMEOUT_S = 0.25
 MAX_RETRIES = 5
 MAX_ITEMS = 700
+#: How far outside the arena a position may resolve and still count as inside: one unit of
+#: 1e-7 degrees is 1.1 cm, so a point on the edge may round to just beyond it.
+ARENA_TOLERANCE_M = 0.015
 
 GLOBAL_FRAMES_INT = {
     mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
@@ -95,7 +98,7 @@ def item_from_message(msg: MAVLinkMessage, origin: GeoOrigin, world: World,
     z = float(msg.z)
     target = _resolve(frame, command, x, y, z, origin)
     if target is not None and command not in POSITIONLESS:
-        if not world.contains(target[0], target[1]):
+        if not world.contains(target[0], target[1], margin_m=-ARENA_TOLERANCE_M):
             w, h = world.size_m
             field = mavlink.MAV_MISSION_INVALID_PARAM5_X if not 0 <= target[1] <= h \
                 else mavlink.MAV_MISSION_INVALID_PARAM6_Y

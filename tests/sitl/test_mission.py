@@ -119,7 +119,7 @@ def test_download_gives_home_first_and_clear(server, paper):
     assert out[0].type == mavlink.MAV_MISSION_ACCEPTED and replaced.items == () and server.count == 1
 
 
-from hypothesis import given, settings  # noqa: E402
+from hypothesis import example, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from sitl.mission import item_from_message, item_message  # noqa: E402
@@ -129,6 +129,7 @@ from sitl.mission import item_from_message, item_message  # noqa: E402
 @given(x=st.floats(0, 10), y=st.floats(0, 10), z=st.floats(0, 5),
        frame=st.sampled_from([mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_FRAME_GLOBAL_INT,
                               mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_ENU]))
+@example(x=10.0, y=0.0, z=0.0, frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)  # on the edge
 def test_stored_item_downloads_as_uploaded(paper, x, y, z, frame):
     if frame in (mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_ENU):
         ix, iy = (round(y * 1e4), round(x * 1e4)) if frame == mavlink.MAV_FRAME_LOCAL_NED \
