@@ -45,6 +45,11 @@ CHI2_2DOF_99 = 9.210340371976184
 #: mean-shift kernel width as a fraction of the sensor sigma: narrow enough to keep the two
 #: edges of a thin obstacle apart
 KERNEL_SCALE = 1.0
+#: squares of the seed grid with less than this fraction of the 90th-percentile information
+#: seed no feature centre
+SEED_FRACTION = 0.25
+#: the kernel is summed out to this many kernel widths
+KERNEL_REACH = 2.0
 
 
 class Policy(enum.Enum):
@@ -57,8 +62,10 @@ class MapConfig:
     cell_m: float = 0.05
     gate_chi2: float = CHI2_2DOF_99
     feature_spacing_m: float = 0.1
-    #: a feature is tentative (not in the published map) until it holds this many measurements
+    #: a feature is tentative (not in the published map) until it holds ``min_count``
+    #: measurements and its standard deviation is down to ``max_sigma_m``
     min_count: int = 3
+    max_sigma_m: float = 0.05
 
 
 @dataclass(frozen=True, eq=False)
@@ -198,13 +205,17 @@ class ObstacleMap:
         z = weighted / info[:, None]
         point_var = count / info  # the mean per-point variance sigma^2 of each cell
         centres, normals = _ridge_modes(z, info, point_var, self.config)
-        groups = _assign(z, point_var, centres, normals, self.config)
+        groups, owner = _assign(z, point_var, centres, normals, self.config)
+        groups = _split_mixed(groups, owner, z, info, count, normals)
         out = []
         for members in groups:
             cells = rows[members]
+            n = int(c.count[cells].sum())
+            if n < self.config.min_count or \
+                    1.0 / math.sqrt(float(c.info[cells].sum())) > self.config.max_sigma_m:
+                continue  # tentative: not confirmed by enough measurements yet
             sources = tuple(v for i, v in enumerate(self._vehicles)
                             if np.any(c.sources[cells] & (1 << i)))
-            n = int(c.count[cells].sum())
             if self.policy is Policy.KALMAN:
                 kf = feature_filter(c.weighted[cells[0]] / c.info[cells[0]],
                                     1.0 / c.info[cells[0]])
@@ -216,8 +227,7 @@ class ObstacleMap:
                 best = cells[_lexi_argmax(c.last_key[cells])]
                 position = c.last_z[best].copy()
                 cov = np.eye(2) * c.last_sigma[best] ** 2
-            if n >= self.config.min_count:
-                out.append(Feature(len(out), position, cov, n, sources))
+            out.append(Feature(len(out), position, cov, n, sources))
         return out
 
     # -- queries for the planner -------------------------------------------------------------
@@ -274,13 +284,23 @@ def _ridge_modes(z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
     about m(x) (the normal of the boundary), so a noise band collapses onto its boundary line
     and the seeds keep their place along it. Seeds that end closer than the spacing merge.
     """
-    tree = cKDTree(z)
-    reach = 2.5 * KERNEL_SCALE * math.sqrt(float(point_var.max()))
+    reach = KERNEL_REACH * KERNEL_SCALE * math.sqrt(float(point_var.max()))
+    # the density is sampled on squares of the spacing (each at the information-weighted mean
+    # of its cells); every square holding enough information seeds one centre (the fringes of
+    # a noise band seed nothing: their neighbours reach the same ridge)
     coarse = np.floor(z / config.feature_spacing_m).astype(np.int64)
-    _, first = np.unique(coarse, axis=0, return_index=True)
-    seeds = z[np.sort(first)].copy()
+    _, inverse = np.unique(coarse, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    info_sq = np.bincount(inverse, weights=info)
+    z_sq = np.column_stack([np.bincount(inverse, weights=info * z[:, j]) for j in (0, 1)])
+    z_sq /= info_sq[:, None]
+    var_sq = np.bincount(inverse, weights=info * point_var) / info_sq
+    z, info, point_var = z_sq, info_sq, var_sq
+    tree = cKDTree(z)
+    seeds = z[info >= SEED_FRACTION * np.percentile(info, 90)].copy()
     nx = np.zeros(len(seeds))
     ny = np.ones(len(seeds))
+    density = np.zeros(len(seeds))  # the kernel-weighted information about each seed
     active = np.arange(len(seeds))
     for _ in range(iterations):
         if not len(active):
@@ -291,6 +311,7 @@ def _ridge_modes(z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
         k = info[c_idx] * np.exp(-0.5 * dist ** 2 / (KERNEL_SCALE ** 2 * point_var[c_idx]))
         n = len(active)
         total = np.bincount(s_idx, weights=k, minlength=n)
+        density[active] = total
         ok = total > 0
         total[~ok] = 1.0
         mx = np.bincount(s_idx, weights=k * z[c_idx, 0], minlength=n) / total
@@ -306,20 +327,18 @@ def _ridge_modes(z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
         step[~ok] = 0.0
         seeds[active] += np.column_stack([step * nx[active], step * ny[active]])
         active = active[np.abs(step) >= 1e-3 * config.feature_spacing_m]
-    density = np.bincount(cKDTree(seeds).sparse_distance_matrix(
-        tree, reach, output_type="coo_matrix").row, minlength=len(seeds)).astype(float)
     # densest first, a kept seed absorbs the seeds within half the spacing along the boundary
     # and within the noise band across it (seeds that had not yet reached the ridge)
     order = np.lexsort((seeds[:, 1], seeds[:, 0], -density))
     kept: list[int] = []
     taken = np.zeros(len(seeds), dtype=bool)
-    seed_tree = cKDTree(seeds)
+    neighbours = cKDTree(seeds).query_ball_point(seeds, reach)
     half = 0.5 * config.feature_spacing_m
     for i in order:
         if taken[i]:
             continue
         kept.append(i)
-        near = np.array(seed_tree.query_ball_point(seeds[i], reach), dtype=int)
+        near = np.array(neighbours[i], dtype=int)
         rel = seeds[near] - seeds[i]
         along = np.abs(rel[:, 0] * -ny[i] + rel[:, 1] * nx[i])
         taken[near[along <= half]] = True
@@ -351,6 +370,54 @@ def _assign(z: np.ndarray, point_var: np.ndarray, centres: np.ndarray, normals: 
     groups: dict[int, list[int]] = {}
     for i in np.flatnonzero(gated):
         groups.setdefault(int(chosen[i]), []).append(int(i))
-    out = [groups[g] for g in sorted(groups)]
+    keys = sorted(groups)
+    out = [groups[g] for g in keys]
+    owner = keys + [-1] * int((~gated).sum())
     out += [[int(i)] for i in np.flatnonzero(~gated)]
+    return out, owner
+
+
+#: A feature whose cells scatter across the boundary this many times more than their noise
+#: explains holds two boundaries (the two sides of a thin obstacle, or a corner): it is split.
+SPLIT_RATIO = 2.0
+
+
+def _split_mixed(groups: list[list[int]], owner: list[int], z: np.ndarray, info: np.ndarray,
+                 count: np.ndarray, normals: np.ndarray) -> list[list[int]]:
+    """Split the features that mix two boundaries.
+
+    Across the boundary (along the centre's normal) a feature's cells should scatter as their
+    noise says: NIS = sum_c I_c (a_c - a_bar)^2 ~ chi-square(points - 1) (a cell holds points
+    that fell at about the same place, so each point adds one degree). When NIS exceeds
+    SPLIT_RATIO times its degrees of freedom, the cells are split in two by a weighted
+    two-means along the normal.
+    """
+    out: list[list[int]] = []
+    for members, centre in zip(groups, owner):
+        if centre < 0 or len(members) < 4:
+            out.append(members)
+            continue
+        m = np.array(members)
+        a = z[m] @ normals[centre]
+        w = info[m]
+        mean = float(np.sum(w * a) / np.sum(w))
+        nis = float(np.sum(w * (a - mean) ** 2))
+        if nis <= SPLIT_RATIO * (int(count[m].sum()) - 1):
+            out.append(members)
+            continue
+        cut = mean
+        for _ in range(20):
+            low = a < cut
+            if low.all() or not low.any():
+                break
+            new = 0.5 * (np.sum(w[low] * a[low]) / np.sum(w[low]) +
+                         np.sum(w[~low] * a[~low]) / np.sum(w[~low]))
+            if abs(new - cut) < 1e-6:
+                break
+            cut = new
+        low = a < cut
+        if low.all() or not low.any():
+            out.append(members)
+        else:
+            out += [m[low].tolist(), m[~low].tolist()]
     return out
