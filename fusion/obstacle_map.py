@@ -162,10 +162,13 @@ class ObstacleMap:
         if scan.vehicle not in self._vehicles:
             self._vehicles.append(scan.vehicle)
         bit = 1 << self._vehicles.index(scan.vehicle)
-        keys = np.floor(pts / self.config.cell_m).astype(np.int64)
-        uniq, inverse = np.unique(keys, axis=0, return_inverse=True)
+        ij = np.floor(pts / self.config.cell_m).astype(np.int64)
+        packed = (ij[:, 0] << 32) + (ij[:, 1] & 0xFFFFFFFF)  # one int64 per cell, for speed
+        uniq, inverse = np.unique(packed, return_inverse=True)
         inverse = inverse.reshape(-1)
-        rows = self._cells.rows_for(uniq)
+        first = np.zeros(len(uniq), dtype=np.int64)
+        first[inverse[::-1]] = np.arange(len(pts))[::-1]
+        rows = self._cells.rows_for(ij[first])
         c = self._cells
         w = 1.0 / scan.sigma_m ** 2
         # (K1) as sums: I_c += 1/sigma^2, w_c += z/sigma^2
