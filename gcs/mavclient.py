@@ -42,6 +42,16 @@ class ClientGroup:
     def __init__(self) -> None:
         self.clients: list["VehicleClient"] = []
 
+    @classmethod
+    def connect(cls, links: "dict[str, Link]", timeout_s: float = 10.0
+                ) -> "tuple[ClientGroup, dict[str, VehicleClient]]":
+        """One client per named link, in one group, each past its vehicle's first heartbeat."""
+        group = cls()
+        clients = {name: VehicleClient(link, group=group) for name, link in links.items()}
+        for client in clients.values():
+            client.wait_heartbeat(timeout_s)
+        return group, clients
+
     def service(self, busy: "VehicleClient | None" = None) -> None:
         for client in self.clients:
             if client is not busy:

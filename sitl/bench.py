@@ -164,10 +164,8 @@ def fusion_passes(scenario_name: str = "paper"):
 
     scenario = load_scenario(scenario_name)
     h = Harness(scenario)
-    group = ClientGroup()
-    uav, ugv = (VehicleClient(h.link(n), group=group) for n in ("uav", "ugv"))
-    uav.wait_heartbeat(5.0)
-    ugv.wait_heartbeat(5.0)
+    group, clients = ClientGroup.connect({n: h.link(n) for n in ("uav", "ugv")}, 5.0)
+    uav, ugv = clients["uav"], clients["ugv"]
     origin = scenario.world.origin
     uav.upload_mission(waypoints_from_enu(origin, FUSION_UAV_ROUTE_M, 2.0))
     uav.take_off_to(2.0)

@@ -24,11 +24,7 @@ def harness(paper):
 
 @pytest.fixture
 def clients(harness):
-    group = ClientGroup()
-    out = {name: VehicleClient(harness.link(name), group=group) for name in ("uav", "ugv")}
-    for c in out.values():
-        c.wait_heartbeat(5.0)
-    return out
+    return ClientGroup.connect({name: harness.link(name) for name in ("uav", "ugv")}, 5.0)[1]
 
 
 def fly_mission(paper, uav, ugv):
@@ -251,11 +247,8 @@ def test_garbage_is_counted_and_ignored(harness, clients):
 
 def _scripted_run(paper):
     h = Harness(paper)
-    group = ClientGroup()
-    uav, ugv = (VehicleClient(h.link(n), group=group) for n in ("uav", "ugv"))
-    uav.wait_heartbeat(5.0)
-    ugv.wait_heartbeat(5.0)
-    fly_mission(paper, uav, ugv)
+    _, c = ClientGroup.connect({n: h.link(n) for n in ("uav", "ugv")}, 5.0)
+    fly_mission(paper, c["uav"], c["ugv"])
     return h.t_s, {n: v.state for n, v in h.vehicles.items()}
 
 

@@ -7,24 +7,19 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from shapely.geometry import MultiPoint
 
-from gcs.mavclient import ClientGroup, VehicleClient
+from vehicles.geometry import ObstacleField
+from gcs.mavclient import ClientGroup
 from sitl.harness import Harness
 
 
 def boundary_distance(paper, points):
-    rings = [ob.polygon(quad_segs=256).exterior if hasattr(ob, "radius_m") else
-             ob.polygon().exterior for ob in paper.obstacles]
-    return np.array([min(r.distance(p) for r in rings) for p in MultiPoint(points).geoms])
+    return ObstacleField(paper.obstacles).boundary_distances_m(points)
 
 
 def test_scans_come_at_the_sensor_rate_and_lie_on_boundaries(paper):
     h = Harness(paper)
-    group = ClientGroup()
-    uav, ugv = (VehicleClient(h.link(n), group=group) for n in ("uav", "ugv"))
-    uav.wait_heartbeat(5.0)
-    ugv.wait_heartbeat(5.0)
+    ClientGroup.connect({n: h.link(n) for n in ("uav", "ugv")}, 5.0)
     for v in h.vehicles.values():
         v.take_scans()
     start = h.t_s
