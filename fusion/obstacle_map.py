@@ -210,27 +210,34 @@ class ObstacleMap:
         centres, normals = _ridge_modes(z, info, point_var, self.config)
         groups, owner = _assign(z, point_var, centres, normals, self.config)
         groups = _split_mixed(groups, owner, z, info, count, normals)
+        # per-feature sums of the cells' information, in one pass
+        flat = np.concatenate([np.asarray(g, dtype=np.int64) for g in groups])
+        gid = np.repeat(np.arange(len(groups)), [len(g) for g in groups])
+        f_info = np.bincount(gid, weights=info[flat], minlength=len(groups))
+        f_w = np.column_stack([np.bincount(gid, weights=weighted[flat, j], minlength=len(groups))
+                               for j in (0, 1)])
+        f_n = np.bincount(gid, weights=count[flat], minlength=len(groups)).astype(np.int64)
+        starts = np.concatenate([[0], np.cumsum([len(g) for g in groups])[:-1]])
+        f_src = np.bitwise_or.reduceat(c.sources[rows[flat]], starts)
+        # tentative features (too few measurements, sigma still too large) are not published
+        confirmed = (f_n >= self.config.min_count) & \
+            (1.0 / np.sqrt(f_info) <= self.config.max_sigma_m + 1e-12)
         out = []
-        for members in groups:
-            cells = rows[members]
-            n = int(c.count[cells].sum())
-            if n < self.config.min_count or \
-                    1.0 / math.sqrt(float(c.info[cells].sum())) > self.config.max_sigma_m:
-                continue  # tentative: not confirmed by enough measurements yet
-            sources = tuple(v for i, v in enumerate(self._vehicles)
-                            if np.any(c.sources[cells] & (1 << i)))
+        for g in np.flatnonzero(confirmed):
+            sources = tuple(v for i, v in enumerate(self._vehicles) if f_src[g] & (1 << i))
+            first = groups[g][0]
             if self.policy is Policy.KALMAN:
-                kf = feature_filter(c.weighted[cells[0]] / c.info[cells[0]],
-                                    1.0 / c.info[cells[0]])
-                if len(cells) > 1:  # the rest of its cells' information as one update (K1)
-                    rest = float(c.info[cells[1:]].sum())
-                    kf.update(c.weighted[cells[1:]].sum(axis=0) / rest, R=np.eye(2) / rest)
+                kf = feature_filter(weighted[first] / info[first], 1.0 / info[first])
+                rest = f_info[g] - info[first]
+                if len(groups[g]) > 1:  # the rest of its cells' information as one update (K1)
+                    kf.update((f_w[g] - weighted[first]) / rest, R=np.eye(2) / rest)
                 position, cov = kf.x.reshape(2).copy(), kf.P.copy()
             else:
+                cells = rows[groups[g]]
                 best = cells[_lexi_argmax(c.last_key[cells])]
                 position = c.last_z[best].copy()
                 cov = np.eye(2) * c.last_sigma[best] ** 2
-            out.append(Feature(len(out), position, cov, n, sources))
+            out.append(Feature(len(out), position, cov, int(f_n[g]), sources))
         return out
 
     # -- queries for the planner -------------------------------------------------------------
