@@ -123,13 +123,13 @@ def test_decode_rejects_with_a_short_reason(data, reason):
 
 
 def test_config_keys_reach_zenoh():
-    cfg = BusConfig(mode="client", connect=("tcp/127.0.0.1:7447",), listen=["tcp/127.0.0.1:0"],
+    cfg = BusConfig(mode="client", connect=("tcp/127.0.0.1:17000",), listen=["tcp/127.0.0.1:0"],
                     multicast_scouting=False)
     assert cfg.listen == ("tcp/127.0.0.1:0",)  # a list is stored as a tuple
     z = cfg.to_zenoh()
     assert isinstance(z, zenoh.Config)
     assert z.get_json("mode") == '"client"'
-    assert z.get_json("connect/endpoints") == '["tcp/127.0.0.1:7447"]'
+    assert z.get_json("connect/endpoints") == '["tcp/127.0.0.1:17000"]'
     assert z.get_json("listen/endpoints") == '["tcp/127.0.0.1:0"]'
     assert z.get_json("scouting/multicast/enabled") == "false"
     assert BusConfig(multicast_scouting=True).to_zenoh().get_json(
@@ -139,7 +139,7 @@ def test_config_keys_reach_zenoh():
 @pytest.mark.parametrize("kwargs", [
     {"connect": ("nonsense",)},
     {"listen": ("tcp/",)},
-    {"connect": "tcp/127.0.0.1:7447"},  # a string, not a tuple of strings
+    {"connect": "tcp/127.0.0.1:17000"},  # a string, not a tuple of strings
     {"mode": "router"},
 ])
 def test_invalid_config_raises_bus_error(kwargs):
