@@ -52,7 +52,7 @@ def build_vehicle(opts: SitlOptions) -> SimVehicle:
                              gcs_failsafe_rtl=opts.gcs_failsafe_rtl)
     seed = scenario.mission.seed if opts.seed is None else opts.seed
     rng = np.random.default_rng([seed, opts.sysid])
-    return SimVehicle(spec, scenario, config, rng, opts.dt_s)
+    return SimVehicle(spec, scenario, config, rng, opts.dt_s, sensing=opts.bus is not None)
 
 
 def run_sitl(opts: SitlOptions) -> int:

@@ -37,7 +37,8 @@ class SimVehicle:
     """A vehicle of the scenario with its autopilot; ``t_s`` is its simulated time."""
 
     def __init__(self, spec: VehicleSpec, scenario: Scenario, config: AutopilotConfig,
-                 rng: np.random.Generator, dt_s: float = DEFAULT_DT_S) -> None:
+                 rng: np.random.Generator, dt_s: float = DEFAULT_DT_S,
+                 sensing: bool = True) -> None:
         self.spec = spec
         self.scenario = scenario
         self.dt_s = dt_s
@@ -54,6 +55,7 @@ class SimVehicle:
         self.next_scan_s = self.scan_period_s
         self.scan_seq = 0
         self.scans: list[Scan] = []  # taken by the owner with take_scans()
+        self.sensing = sensing  # off: no scans are made (nobody would read them)
         x, y = spec.start_m
         if spec.kind is VehicleKind.QUADROTOR:
             self.quad_params = quadrotor.QuadrotorParams(max_speed_mps=spec.max_speed_mps)
@@ -112,7 +114,7 @@ class SimVehicle:
         out = [] if at_rest else self._check_collision(before, nav)
         out += self.autopilot.update(self.t_s, nav)
         out += self.autopilot.telemetry(self.t_s, nav)
-        if self.t_s + 1e-9 >= self.next_scan_s:
+        if self.sensing and self.t_s + 1e-9 >= self.next_scan_s:
             self.next_scan_s += self.scan_period_s
             self.scans.append(self.scan(nav))
         return out

@@ -83,9 +83,17 @@ def cast_rays(origin_m: tuple[float, float], angles_rad: np.ndarray, max_range_m
     d = np.column_stack([np.cos(angles_rad), np.sin(angles_rad)])  # (R, 2)
     best = np.full(len(angles_rad), np.inf)
     best_ob = np.full(len(angles_rad), -1, dtype=int)
-    if len(boundaries.segments):
-        p = boundaries.segments[:, :2]
-        e = boundaries.segments[:, 2:] - p                           # (S, 2)
+    segs, seg_ob = boundaries.segments, boundaries.segment_obstacle
+    if len(segs):  # only the segments that come within range can be hit
+        p, e = segs[:, :2], segs[:, 2:] - segs[:, :2]
+        s = np.clip(np.einsum("ij,ij->i", np.array([ox, oy]) - p, e) /
+                    np.maximum(np.einsum("ij,ij->i", e, e), 1e-18), 0.0, 1.0)
+        gap = np.hypot(p[:, 0] + s * e[:, 0] - ox, p[:, 1] + s * e[:, 1] - oy)
+        near = gap <= max_range_m
+        segs, seg_ob = segs[near], seg_ob[near]
+    if len(segs):
+        p = segs[:, :2]
+        e = segs[:, 2:] - p                                          # (S, 2)
         w = p - np.array([ox, oy])                                   # (S, 2)
         denom = d[:, :1] * e[:, 1] - d[:, 1:] * e[:, 0]              # (R, S)
         w_x_e = w[:, 0] * e[:, 1] - w[:, 1] * e[:, 0]                # (S,)
@@ -99,11 +107,15 @@ def cast_rays(origin_m: tuple[float, float], angles_rad: np.ndarray, max_range_m
         tj = t[np.arange(len(t)), j]
         closer = tj < best
         best = np.where(closer, tj, best)
-        best_ob = np.where(closer, boundaries.segment_obstacle[j], best_ob)
-    if len(boundaries.circles):
-        oc = np.array([ox, oy]) - boundaries.circles[:, :2]          # (C, 2)
+        best_ob = np.where(closer, seg_ob[j], best_ob)
+    circles, circ_ob = boundaries.circles, boundaries.circle_obstacle
+    if len(circles):  # likewise the circles
+        near = np.hypot(circles[:, 0] - ox, circles[:, 1] - oy) - circles[:, 2] <= max_range_m
+        circles, circ_ob = circles[near], circ_ob[near]
+    if len(circles):
+        oc = np.array([ox, oy]) - circles[:, :2]                     # (C, 2)
         b = d @ oc.T                                                 # (R, C)
-        cc = np.einsum("ij,ij->i", oc, oc) - boundaries.circles[:, 2] ** 2
+        cc = np.einsum("ij,ij->i", oc, oc) - circles[:, 2] ** 2
         disc = b * b - cc
         root = np.sqrt(np.where(disc >= 0, disc, np.nan))
         t1, t2 = -b - root, -b + root
@@ -113,7 +125,7 @@ def cast_rays(origin_m: tuple[float, float], angles_rad: np.ndarray, max_range_m
         tj = t[np.arange(len(t)), j]
         closer = tj < best
         best = np.where(closer, tj, best)
-        best_ob = np.where(closer, boundaries.circle_obstacle[j], best_ob)
+        best_ob = np.where(closer, circ_ob[j], best_ob)
     miss = best > max_range_m
     return np.where(miss, np.inf, best), np.where(miss, -1, best_ob)
 
@@ -134,11 +146,12 @@ class RangeSensor:
     spec: SensorSpec
     ray_step_rad: float = DEFAULT_RAY_STEP_RAD
     boresight_rad: float = 0.0
+    ray_offsets_rad: np.ndarray = field(init=False, repr=False, compare=False)
 
-    @property
-    def ray_offsets_rad(self) -> np.ndarray:
+    def __post_init__(self) -> None:
         n = max(int(round(self.spec.fov_rad / self.ray_step_rad)), 0) + 1
-        return self.boresight_rad + np.linspace(-self.spec.fov_rad / 2, self.spec.fov_rad / 2, n)
+        object.__setattr__(self, "ray_offsets_rad", self.boresight_rad + np.linspace(
+            -self.spec.fov_rad / 2, self.spec.fov_rad / 2, n))
 
     def measure(self, x_m: float, y_m: float, yaw_rad: float, boundaries: Boundaries,
                 rng: np.random.Generator) -> SensorReading:
