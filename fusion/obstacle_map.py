@@ -363,9 +363,11 @@ def _assign(z: np.ndarray, point_var: np.ndarray, centres: np.ndarray, normals: 
         d^2 = |z - x|^2 / sigma_c^2 < gate                                            (K2)
 
     (sigma_c the cell's per-point sensor sigma): among the centres that pass, the nearest
-    *along* the boundary (the distance across it is the measurement error, and choosing by it
-    would bias every feature toward its own side of the noise band). A cell that no centre takes
-    starts its own feature. Returns the member cells of each feature, in a fixed order.
+    *along* the boundary, cost (along / (spacing / 2))^2 + ACROSS_WEIGHT (across / sigma_c)^2
+    (the distance across is mostly the measurement error, and choosing by it would bias every
+    feature toward its own side of the noise band; it only breaks ties where two boundaries
+    meet). A cell that no centre takes starts its own feature. Returns the member cells of each
+    feature and the centre each came from, in a fixed order.
     """
     k = min(candidates, len(centres))
     d, j = cKDTree(centres).query(z, k=k)
@@ -374,7 +376,10 @@ def _assign(z: np.ndarray, point_var: np.ndarray, centres: np.ndarray, normals: 
     n = normals[j]
     along = rel[..., 0] * -n[..., 1] + rel[..., 1] * n[..., 0]
     ok = d ** 2 / point_var[:, None] < config.gate_chi2
-    pick = np.argmin(np.where(ok, np.abs(along), np.inf), axis=1)
+    across = rel[..., 0] * n[..., 0] + rel[..., 1] * n[..., 1]
+    cost = (along / (0.5 * config.feature_spacing_m)) ** 2 + \
+        ACROSS_WEIGHT * across ** 2 / point_var[:, None]
+    pick = np.argmin(np.where(ok, cost, np.inf), axis=1)
     gated = ok[np.arange(len(z)), pick]
     chosen = j[np.arange(len(z)), pick]
     groups: dict[int, list[int]] = {}
@@ -386,6 +391,10 @@ def _assign(z: np.ndarray, point_var: np.ndarray, centres: np.ndarray, normals: 
     out += [[int(i)] for i in np.flatnonzero(~gated)]
     return out, owner
 
+
+#: in choosing among the centres that pass the gate, the weight of the distance across the
+#: boundary against the distance along it (a tie-breaker where two boundaries meet)
+ACROSS_WEIGHT = 0.1
 
 #: A feature whose cells scatter across the boundary this many times more than their noise
 #: explains holds two boundaries (the two sides of a thin obstacle, or a corner): it is split.
