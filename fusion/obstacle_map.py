@@ -17,14 +17,20 @@ not matter):
    information to the cell: I_c += 1/sigma^2, w_c += z/sigma^2, n_c += 1 (K1 is a sum, so this
    commutes). The "last" policy keeps, per cell, the measurement of the most accurate sensor and,
    among those, the latest (paper Section V).
-2. ``features()`` associates the cells, in a fixed order, to features: a cell's pseudo-measurement
-   z_c = w_c / I_c with R_c = I / I_c joins the feature with the smallest Mahalanobis distance
+2. ``features()`` turns the cells into features, in a fixed order:
+   a. centres on the ridge of measurement density (subspace-constrained mean shift: seeds
+      move only across the boundary), ``feature_spacing_m`` apart along it;
+   b. each cell's pseudo-measurement z_c = w_c / I_c joins a centre whose gate it passes,
 
-       d^2 = (z_c - x)^T (P + R_c)^-1 (z_c - x)  <  gate (chi-square, 2 dof)        (K2)
+          d^2 = |z_c - x|^2 / sigma_c^2  <  gate (chi-square, 2 dof)              (K2)
 
-   within ``max_extent_m``, or starts a new feature; features whose estimates converge (K2 between
-   two features, with P_1 + P_2) are merged. Each feature's estimate is a filterpy KalmanFilter
-   updated with the information of its cells (K1).
+      (sigma_c its points' sensor sigma), the one nearest along the boundary; a cell no centre
+      takes starts a feature of its own;
+   c. a feature whose cells scatter across the boundary more than their noise explains holds
+      two boundaries and is split in two;
+   d. a feature is published once it holds ``min_count`` measurements and its sigma is down to
+      ``max_sigma_m``; its estimate and covariance are a filterpy KalmanFilter updated with the
+      information of its cells (K1).
 """
 
 from __future__ import annotations
@@ -42,8 +48,7 @@ from shapely.ops import unary_union
 from vehicles.sensors import Scan
 
 CHI2_2DOF_99 = 9.210340371976184
-#: mean-shift kernel width as a fraction of the sensor sigma: narrow enough to keep the two
-#: edges of a thin obstacle apart
+#: mean-shift kernel width as a fraction of the sensor sigma
 KERNEL_SCALE = 1.0
 #: squares of the seed grid with less than this fraction of the 90th-percentile information
 #: seed no feature centre
