@@ -87,7 +87,8 @@ def _bus_config(args: argparse.Namespace):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="coopnav", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="coopnav", description="Cooperative UAV-UGV navigation in software-in-the-loop.")
     parser.add_argument("-v", "--verbose", action="count", default=0,
                         help="more log output (-vv for debug)")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -117,7 +118,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "last-measurement-only rule")
     p.add_argument("--rate", type=_positive, default=2.0,
                    help="map publications per simulated second (2)")
-    p.add_argument("--speedup", type=_positive, default=1.0)
+    p.add_argument("--speedup", type=_positive, default=1.0,
+                   help="simulated seconds per wall second (default 1)")
     p.add_argument("--epoch", type=float, default=None,
                    help="wall-clock time (Unix s) of simulated t=0; default: now")
     _zenoh_arguments(p)
