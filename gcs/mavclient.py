@@ -20,7 +20,7 @@ from dataclasses import dataclass, field, replace
 from typing import Callable, Iterable, Sequence
 
 from vehicles.frames import enu_to_geodetic, ned_to_enu
-from vehicles.mavlink import MAVLinkMessage, mavlink, mode_name, mode_number
+from vehicles.mavlink import GLOBAL_FRAMES, MAVLinkMessage, mavlink, mode_name, mode_number
 from vehicles.scenario import GeoOrigin
 
 from gcs.link import Link
@@ -129,10 +129,7 @@ class MissionItemSpec:
         return cls(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, frame=mavlink.MAV_FRAME_MISSION)
 
     def is_global(self) -> bool:
-        return self.frame in (mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-                              mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT, mavlink.MAV_FRAME_GLOBAL,
-                              mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                              mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT)
+        return self.frame in GLOBAL_FRAMES
 
     def int_xy(self) -> tuple[int, int]:
         scale = 1e7 if self.is_global() else 1e4

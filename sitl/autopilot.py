@@ -99,6 +99,21 @@ DATA_STREAMS: dict[int, tuple[str, ...]] = {
 DATA_STREAMS[mavlink.MAV_DATA_STREAM_ALL] = tuple(
     name for group in list(DATA_STREAMS.values()) for name in group)
 
+#: The messages this vehicle can send, by id, and the method suffix that builds each.
+_BUILDERS: dict[int, str] = {
+    mavlink.MAVLINK_MSG_ID_HEARTBEAT: "heartbeat",
+    mavlink.MAVLINK_MSG_ID_SYS_STATUS: "sys_status",
+    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: "gps_raw_int",
+    mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: "mission_current",
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: "global_position_int",
+    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: "local_position_ned",
+    mavlink.MAVLINK_MSG_ID_ATTITUDE: "attitude",
+    mavlink.MAVLINK_MSG_ID_VFR_HUD: "vfr_hud",
+    mavlink.MAVLINK_MSG_ID_HOME_POSITION: "home_position",
+    mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: "gps_global_origin",
+    mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION: "autopilot_version",
+}
+
 COPTER_ARMABLE = {CopterMode.STABILIZE, CopterMode.GUIDED, CopterMode.LOITER, CopterMode.BRAKE}
 COPTER_HOLD_MODES = {CopterMode.STABILIZE, CopterMode.LOITER, CopterMode.BRAKE}
 ROVER_HOLD_MODES = {RoverMode.MANUAL, RoverMode.HOLD, RoverMode.LOITER}
@@ -599,7 +614,6 @@ class Autopilot:
             return Setpoint(SetpointKind.POSITION, g.target_enu_m, speed_mps=self.speed_override_mps)
         return self._hold_setpoint(nav)
 
-
     def _rtl_setpoint(self, nav: NavState) -> Setpoint:
         hx, hy, _ = self.home_enu_m
         if not self.is_copter:
@@ -809,24 +823,11 @@ class Autopilot:
         return out
 
     def _buildable(self, msg_id: int) -> bool:
-        return msg_id in self._builders
-
-    @property
-    def _builders(self) -> dict[int, str]:
-        R = mavlink
-        return {R.MAVLINK_MSG_ID_HEARTBEAT: "heartbeat", R.MAVLINK_MSG_ID_SYS_STATUS: "sys_status",
-                R.MAVLINK_MSG_ID_GPS_RAW_INT: "gps_raw_int",
-                R.MAVLINK_MSG_ID_MISSION_CURRENT: "mission_current",
-                R.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: "global_position_int",
-                R.MAVLINK_MSG_ID_LOCAL_POSITION_NED: "local_position_ned",
-                R.MAVLINK_MSG_ID_ATTITUDE: "attitude", R.MAVLINK_MSG_ID_VFR_HUD: "vfr_hud",
-                R.MAVLINK_MSG_ID_HOME_POSITION: "home_position",
-                R.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: "gps_global_origin",
-                R.MAVLINK_MSG_ID_AUTOPILOT_VERSION: "autopilot_version"}
+        return msg_id in _BUILDERS
 
     def build(self, msg_id: int, t_s: float, nav: NavState) -> MAVLinkMessage | None:
         """The current value of one message by id (None if this vehicle does not send it)."""
-        name = self._builders.get(msg_id)
+        name = _BUILDERS.get(msg_id)
         if name is None:
             return None
         if name == "mission_current":

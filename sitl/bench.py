@@ -21,7 +21,10 @@ import numpy as np
 from vehicles.clock import SimClock
 from vehicles.scenario import VehicleKind, load_scenario
 from gcs.link import EndpointLink
-from gcs.mavclient import VehicleClient, VehicleError, waypoints_from_enu
+from vehicles.geometry import ObstacleField
+from fusion.obstacle_map import ObstacleMap, Policy
+from gcs.mavclient import ClientGroup, VehicleClient, VehicleError, waypoints_from_enu
+from sitl.harness import Harness
 from sitl.launcher import ProcessGroup, free_port, sitl_argv
 from sitl.vehicle import DEFAULT_DT_S
 
@@ -159,9 +162,6 @@ class FusionBench:
 def fusion_passes(scenario_name: str = "paper"):
     """A UAV pass, then a UGV pass, in the deterministic harness; returns (scenario, scans,
     collisions)."""
-    from gcs.mavclient import ClientGroup
-    from sitl.harness import Harness
-
     scenario = load_scenario(scenario_name)
     h = Harness(scenario)
     group, clients = ClientGroup.connect({n: h.link(n) for n in ("uav", "ugv")}, 5.0)
@@ -186,9 +186,6 @@ def fusion_passes(scenario_name: str = "paper"):
 
 
 def bench_fusion(json_path: Path | None) -> int:
-    from fusion.obstacle_map import ObstacleMap, Policy
-    from vehicles.geometry import ObstacleField
-
     scenario, scans, collisions = fusion_passes()
     truth = ObstacleField(scenario.obstacles)
     rmse, crlb, rate, n_features = {}, 0.0, 0.0, 0

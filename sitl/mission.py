@@ -16,7 +16,7 @@ import math
 from dataclasses import dataclass, replace
 
 from vehicles.frames import enu_to_geodetic, geodetic_to_enu
-from vehicles.mavlink import MAVLinkMessage, mavlink
+from vehicles.mavlink import GLOBAL_FRAMES, MAVLinkMessage, mavlink
 from vehicles.scenario import GeoOrigin, VehicleKind, World
 
 ITEM_TIMEOUT_S = 0.25
@@ -26,14 +26,6 @@ MAX_ITEMS = 700
 #: 1e-7 degrees is 1.1 cm, so a point on the edge may round to just beyond it.
 ARENA_TOLERANCE_M = 0.015
 
-GLOBAL_FRAMES_INT = {
-    mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-    mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
-}
-GLOBAL_FRAMES = GLOBAL_FRAMES_INT | {
-    mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-    mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT,
-}
 LOCAL_FRAMES = {mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_ENU}
 ABSOLUTE_ALT_FRAMES = {mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT}
 SUPPORTED_FRAMES = GLOBAL_FRAMES | LOCAL_FRAMES | {mavlink.MAV_FRAME_MISSION}

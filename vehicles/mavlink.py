@@ -26,6 +26,16 @@ AUTOPILOT_COMPONENT = mavlink.MAV_COMP_ID_AUTOPILOT1
 GCS_COMPONENT = mavlink.MAV_COMP_ID_MISSIONPLANNER
 GCS_SYSID = 255
 
+#: Mission/command frames whose x, y are latitude and longitude (1e-7 degrees in the _INT forms).
+GLOBAL_FRAMES_INT = frozenset({
+    mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
+})
+GLOBAL_FRAMES = GLOBAL_FRAMES_INT | {
+    mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT,
+}
+
 
 class CopterMode(enum.IntEnum):
     """ArduPilot Copter custom_mode numbers (the subset this SITL flies)."""
