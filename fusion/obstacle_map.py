@@ -27,10 +27,12 @@ not matter):
       (sigma_c its points' sensor sigma), the one nearest along the boundary; a cell no centre
       takes starts a feature of its own;
    c. a feature whose cells scatter across the boundary more than their noise explains holds
-      two boundaries and is split in two;
+      two boundaries: its cells are shared between the two by a two-component mixture fit
+      across the boundary (EM), each cell's information weighted by its responsibility, so
+      neither noise band is cut off where they overlap;
    d. a feature is published once it holds ``min_count`` measurements and its sigma is down to
       ``max_sigma_m``; its estimate and covariance are a filterpy KalmanFilter updated with the
-      information of its cells (K1).
+      information of its cells, each weighted by its responsibility (K1).
 """
 
 from __future__ import annotations
@@ -214,14 +216,16 @@ class ObstacleMap:
         point_var = count / info  # the mean per-point variance sigma^2 of each cell
         centres, normals = _ridge_modes(z, info, point_var, self.config)
         groups, owner = _assign(z, point_var, centres, normals, self.config)
-        groups = _split_mixed(groups, owner, z, info, count, normals)
-        # per-feature sums of the cells' information, in one pass
+        groups, weights = _split_mixed(groups, owner, z, info, count, point_var, normals)
+        # per-feature sums of the cells' (weighted) information, in one pass
         flat = np.concatenate([np.asarray(g, dtype=np.int64) for g in groups])
+        r = np.concatenate(weights)
         gid = np.repeat(np.arange(len(groups)), [len(g) for g in groups])
-        f_info = np.bincount(gid, weights=info[flat], minlength=len(groups))
-        f_w = np.column_stack([np.bincount(gid, weights=weighted[flat, j], minlength=len(groups))
-                               for j in (0, 1)])
-        f_n = np.bincount(gid, weights=count[flat], minlength=len(groups)).astype(np.int64)
+        f_info = np.bincount(gid, weights=r * info[flat], minlength=len(groups))
+        f_w = np.column_stack([np.bincount(gid, weights=r * weighted[flat, j],
+                                           minlength=len(groups)) for j in (0, 1)])
+        f_n = np.rint(np.bincount(gid, weights=r * count[flat],
+                                  minlength=len(groups))).astype(np.int64)
         starts = np.concatenate([[0], np.cumsum([len(g) for g in groups])[:-1]])
         f_src = np.bitwise_or.reduceat(c.sources[rows[flat]], starts)
         # tentative features (too few measurements, sigma still too large) are not published
@@ -230,15 +234,16 @@ class ObstacleMap:
         out = []
         for g in np.flatnonzero(confirmed):
             sources = tuple(v for i, v in enumerate(self._vehicles) if f_src[g] & (1 << i))
-            first = groups[g][0]
             if self.policy is Policy.KALMAN:
-                kf = feature_filter(weighted[first] / info[first], 1.0 / info[first])
-                rest = f_info[g] - info[first]
+                first, r0 = groups[g][0], weights[g][0]
+                kf = feature_filter(weighted[first] / info[first], 1.0 / (r0 * info[first]))
+                rest = f_info[g] - r0 * info[first]
                 if len(groups[g]) > 1:  # the rest of its cells' information as one update (K1)
-                    kf.update((f_w[g] - weighted[first]) / rest, R=np.eye(2) / rest)
+                    kf.update((f_w[g] - r0 * weighted[first]) / rest, R=np.eye(2) / rest)
                 position, cov = kf.x.reshape(2).copy(), kf.P.copy()
             else:
-                cells = rows[groups[g]]
+                mine = groups[g][weights[g] >= 0.5]  # a shared cell counts where it belongs most
+                cells = rows[mine if len(mine) else groups[g]]
                 best = cells[_lexi_argmax(c.last_key[cells])]
                 position = c.last_z[best].copy()
                 cov = np.eye(2) * c.last_sigma[best] ** 2
@@ -345,18 +350,23 @@ def _ridge_modes(z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
     # densest first, a kept seed absorbs the seeds within half the spacing along the boundary
     # and within the noise band across it (seeds that had not yet reached the ridge)
     order = np.lexsort((seeds[:, 1], seeds[:, 0], -density))
+    tree_s = cKDTree(seeds)
+    pairs = tree_s.sparse_distance_matrix(tree_s, reach, output_type="coo_matrix")
+    i_idx, j_idx = pairs.row, pairs.col
+    rel = seeds[j_idx] - seeds[i_idx]
+    along = np.abs(rel[:, 0] * -ny[i_idx] + rel[:, 1] * nx[i_idx])
+    near = along <= 0.5 * config.feature_spacing_m
+    i_idx, j_idx = i_idx[near], j_idx[near]
+    by_seed = np.argsort(i_idx, kind="stable")
+    bounds = np.searchsorted(i_idx[by_seed], np.arange(len(seeds) + 1))
+    absorbed = [j_idx[by_seed[bounds[i]:bounds[i + 1]]] for i in range(len(seeds))]
     kept: list[int] = []
     taken = np.zeros(len(seeds), dtype=bool)
-    neighbours = cKDTree(seeds).query_ball_point(seeds, reach)
-    half = 0.5 * config.feature_spacing_m
     for i in order:
-        if taken[i]:
-            continue
-        kept.append(i)
-        near = np.array(neighbours[i], dtype=int)
-        rel = seeds[near] - seeds[i]
-        along = np.abs(rel[:, 0] * -ny[i] + rel[:, 1] * nx[i])
-        taken[near[along <= half]] = True
+        if not taken[i]:
+            kept.append(i)
+            taken[absorbed[i]] = True
+            taken[i] = True
     keep = np.array(kept, dtype=int)
     return seeds[keep], np.column_stack([nx[keep], ny[keep]])
 
@@ -404,44 +414,95 @@ ACROSS_WEIGHT = 0.1
 #: A feature whose cells scatter across the boundary this many times more than their noise
 #: explains holds two boundaries (the two sides of a thin obstacle, or a corner): it is split.
 SPLIT_RATIO = 2.0
+#: the two-boundary mixture fit stops when neither boundary moves more than this (m)
+MIXTURE_TOL_M = 1e-4
+MIXTURE_MAX_ITER = 100
+#: a cell holding less than this share of a boundary's responsibility is left out of it
+MIN_RESPONSIBILITY = 1e-3
 
 
 def _split_mixed(groups: list[list[int]], owner: list[int], z: np.ndarray, info: np.ndarray,
-                 count: np.ndarray, normals: np.ndarray) -> list[list[int]]:
-    """Split the features that mix two boundaries.
+                 count: np.ndarray, point_var: np.ndarray, normals: np.ndarray
+                 ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Split the features that mix two boundaries; returns each feature's cells and the weight
+    (responsibility, 0..1] each cell's information carries in it.
 
     Across the boundary (along the centre's normal) a feature's cells should scatter as their
     noise says: NIS = sum_c I_c (a_c - a_bar)^2 ~ chi-square(points - 1) (a cell holds points
     that fell at about the same place, so each point adds one degree). When NIS exceeds
-    SPLIT_RATIO times its degrees of freedom, the cells are split in two by a weighted
-    two-means along the normal.
+    SPLIT_RATIO times its degrees of freedom, the cells are shared between two boundaries by
+    :func:`_two_boundaries`, so that the noise band of each is not cut off where they overlap.
     """
-    out: list[list[int]] = []
-    for members, centre in zip(groups, owner):
-        if centre < 0 or len(members) < 4:
-            out.append(members)
-            continue
-        m = np.array(members)
-        a = z[m] @ normals[centre]
-        w = info[m]
-        mean = float(np.sum(w * a) / np.sum(w))
-        nis = float(np.sum(w * (a - mean) ** 2))
-        if nis <= SPLIT_RATIO * (int(count[m].sum()) - 1):
-            out.append(members)
-            continue
-        cut = mean
-        for _ in range(20):
-            low = a < cut
-            if low.all() or not low.any():
-                break
-            new = 0.5 * (np.sum(w[low] * a[low]) / np.sum(w[low]) +
-                         np.sum(w[~low] * a[~low]) / np.sum(w[~low]))
-            if abs(new - cut) < 1e-6:
-                break
-            cut = new
-        low = a < cut
+    sizes = np.array([len(g) for g in groups])
+    flat = np.concatenate([np.asarray(g, dtype=np.int64) for g in groups])
+    gid = np.repeat(np.arange(len(groups)), sizes)
+    centre = np.asarray(owner, dtype=np.int64)
+    a = np.einsum("ij,ij->i", z[flat], normals[np.maximum(centre, 0)][gid])
+    w = info[flat]
+    w_sum = np.bincount(gid, weights=w, minlength=len(groups))
+    a_bar = np.bincount(gid, weights=w * a, minlength=len(groups)) / w_sum
+    nis = np.bincount(gid, weights=w * (a - a_bar[gid]) ** 2, minlength=len(groups))
+    dof = np.bincount(gid, weights=count[flat], minlength=len(groups)) - 1
+    mixed = (centre >= 0) & (sizes >= 4) & (nis > SPLIT_RATIO * dof)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    cells: list[np.ndarray] = []
+    weights: list[np.ndarray] = []
+    for g in range(len(groups)):
+        m = flat[starts[g]:starts[g] + sizes[g]]
+        if mixed[g]:
+            part = slice(starts[g], starts[g] + sizes[g])
+            resp = _two_boundaries(a[part], w[part], count[m].astype(float), point_var[m])
+            if resp is not None:
+                for k in (0, 1):
+                    keep = resp[:, k] > MIN_RESPONSIBILITY
+                    cells.append(m[keep])
+                    weights.append(resp[keep, k])
+                continue
+        cells.append(m)
+        weights.append(np.ones(len(m)))
+    return cells, weights
+
+
+def _two_boundaries(a_m: np.ndarray, info: np.ndarray, count: np.ndarray,
+                    point_var_m2: np.ndarray) -> np.ndarray | None:
+    """Responsibilities (C, 2) of two boundaries across which cells at offsets ``a_m`` (C,)
+    scatter, or None if a two-means cut leaves one side empty.
+
+    A 1-D Gaussian mixture of known noise (each cell's per-point variance s_c^2), fitted by EM
+    from the two-means cut:
+
+        r_ck = pi_k N(a_c; mu_k, s_c^2) / sum_j pi_j N(a_c; mu_j, s_c^2)          (E step)
+        mu_k = sum_c r_ck I_c a_c / sum_c r_ck I_c,  pi_k = sum_c r_ck n_c / sum_c n_c  (M)
+
+    (I_c the cell's information, n_c its point count).
+    """
+    cut = float(np.sum(info * a_m) / np.sum(info))
+    for _ in range(20):  # weighted two-means: the cut halfway between the sides' means
+        low = a_m < cut
         if low.all() or not low.any():
-            out.append(members)
-        else:
-            out += [m[low].tolist(), m[~low].tolist()]
-    return out
+            return None
+        new = 0.5 * (np.sum(info[low] * a_m[low]) / np.sum(info[low]) +
+                     np.sum(info[~low] * a_m[~low]) / np.sum(info[~low]))
+        if abs(new - cut) < MIXTURE_TOL_M:
+            break
+        cut = new
+    low = a_m < cut
+    if low.all() or not low.any():
+        return None
+    mu = np.array([np.sum(info[low] * a_m[low]) / np.sum(info[low]),
+                   np.sum(info[~low] * a_m[~low]) / np.sum(info[~low])])
+    pi = np.array([count[low].sum(), count[~low].sum()]) / count.sum()
+    resp = np.column_stack([low, ~low]).astype(float)
+    for _ in range(MIXTURE_MAX_ITER):
+        log_r = -0.5 * (a_m[:, None] - mu[None, :]) ** 2 / point_var_m2[:, None] + np.log(pi)
+        log_r -= log_r.max(axis=1, keepdims=True)
+        resp = np.exp(log_r)
+        resp /= resp.sum(axis=1, keepdims=True)
+        rw = resp * info[:, None]
+        new_mu = (rw * a_m[:, None]).sum(axis=0) / rw.sum(axis=0)
+        pi = (resp * count[:, None]).sum(axis=0) / count.sum()
+        moved = float(np.max(np.abs(new_mu - mu)))
+        mu = new_mu
+        if moved < MIXTURE_TOL_M or np.any(pi <= 0.0):
+            break
+    return resp

@@ -22,7 +22,7 @@ from vehicles.clock import SimClock
 from vehicles.scenario import VehicleKind, load_scenario
 from gcs.link import EndpointLink
 from vehicles.geometry import ObstacleField
-from fusion.obstacle_map import ObstacleMap, Policy
+from fusion.obstacle_map import MapConfig, ObstacleMap, Policy
 from gcs.mavclient import ClientGroup, VehicleClient, VehicleError, waypoints_from_enu
 from sitl.harness import Harness
 from sitl.launcher import ProcessGroup, free_port, sitl_argv
@@ -155,6 +155,10 @@ class FusionBench:
     rmse_kalman_m: float
     rmse_last_m: float
     crlb_m: float
+    #: the same figures for features made by associating each point with the *true* boundary
+    #: nearest it: what the best association by position could reach on these scans
+    rmse_truth_association_m: float
+    crlb_truth_association_m: float
     points_per_s: float
     collisions: int
 
@@ -185,6 +189,35 @@ def fusion_passes(scenario_name: str = "paper"):
     return scenario, scans, len(h.vehicles["ugv"].collisions)
 
 
+def truth_association(scans, truth: ObstacleField, config: MapConfig) -> tuple[float, float]:
+    """RMS distance to the true boundary, and the Cramer-Rao figure, of features formed with
+    the truth: every measured point joins the bin of ``config.feature_spacing_m`` of arc length
+    along the true boundary nearest it, and each bin's estimate is the information-weighted
+    mean of its points (K1), published under the map's confirmation rule.
+
+    No estimator that associates measurements by their measured position can do better than
+    this association (it knows where the boundaries are); where noise bands overlap it still
+    cuts them off at the midline, which the Cramer-Rao figure sigma / sqrt(n) does not count.
+    """
+    with_points = [s for s in scans if len(s.points_m)]
+    pts = np.vstack([s.points_m for s in with_points])
+    weight = np.concatenate([np.full(len(s.points_m), 1.0 / s.sigma_m ** 2)
+                             for s in with_points])
+    index, arc_m = truth.boundary_coordinates_m(pts)
+    bins = np.column_stack([index, np.floor(arc_m / config.feature_spacing_m)])
+    _, inverse = np.unique(bins, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    info = np.bincount(inverse, weights=weight)
+    est = np.column_stack([np.bincount(inverse, weights=weight * pts[:, j]) for j in (0, 1)])
+    est /= info[:, None]
+    sigma = 1.0 / np.sqrt(info)
+    confirmed = (np.bincount(inverse) >= config.min_count) & \
+        (sigma <= config.max_sigma_m + 1e-12)
+    d = truth.boundary_distances_m(est[confirmed])
+    return (float(np.sqrt(np.mean(d ** 2))),
+            float(np.sqrt(np.mean(sigma[confirmed] ** 2))))
+
+
 def bench_fusion(json_path: Path | None) -> int:
     scenario, scans, collisions = fusion_passes()
     truth = ObstacleField(scenario.obstacles)
@@ -203,15 +236,22 @@ def bench_fusion(json_path: Path | None) -> int:
             crlb = float(np.sqrt(np.mean(np.trace(cov, axis1=1, axis2=2) / 2)))
             rate = fmap.points_applied / elapsed
             n_features = len(pts)
+    rmse_truth, crlb_truth = truth_association(scans, truth, MapConfig())
     result = FusionBench(len(scans), sum(len(s.points_m) for s in scans), n_features,
-                         rmse[Policy.KALMAN], rmse[Policy.LAST], crlb, rate, collisions)
+                         rmse[Policy.KALMAN], rmse[Policy.LAST], crlb, rmse_truth, crlb_truth,
+                         rate, collisions)
     print(f"fusion on {scenario.name}: a UAV pass then a UGV pass, {result.scans} scans, "
           f"{result.points} points, {result.features} features")
-    print(f"{'':24s}{'kalman':>10s}{'last':>10s}{'CRLB':>10s}")
+    print(f"{'':24s}{'kalman':>10s}{'last':>10s}{'CRLB':>10s}{'truth-assoc':>13s}"
+          f"{'its CRLB':>10s}")
     print(f"{'RMS to true boundary':24s}{result.rmse_kalman_m:9.3f}m{result.rmse_last_m:9.3f}m"
-          f"{result.crlb_m:9.3f}m")
+          f"{result.crlb_m:9.3f}m{result.rmse_truth_association_m:12.3f}m"
+          f"{result.crlb_truth_association_m:9.3f}m")
     print(f"kalman / last  {result.rmse_kalman_m / result.rmse_last_m:5.2f}  (goal <= 0.5)")
     print(f"kalman / CRLB  {result.rmse_kalman_m / result.crlb_m:5.2f}  (goal <= 1.5)")
+    print(f"truth-association / its CRLB  "
+          f"{result.rmse_truth_association_m / result.crlb_truth_association_m:5.2f}  "
+          f"(the best association by position, with the true boundaries known)")
     print(f"throughput     {result.points_per_s:,.0f} points/s on one core (goal >= 50,000)")
     if json_path is not None:
         json_path.write_text(json.dumps(asdict(result), indent=2))

@@ -150,6 +150,29 @@ class ObstacleField:
             best = np.minimum(best, np.abs(np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) - r))
         return best
 
+    def boundary_coordinates_m(self, points_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For each point (N, 2): the index of the obstacle whose boundary is nearest and the
+        arc length along that boundary (from its first vertex, or from angle 0 of a circle,
+        counter-clockwise for circles) of the nearest boundary point; shapes (N,), (N,)."""
+        pts = np.asarray(points_m, dtype=float).reshape(-1, 2)
+        best = np.full(len(pts), np.inf)
+        index = np.full(len(pts), -1, dtype=np.int64)
+        arc = np.zeros(len(pts))
+        if self._polygons:
+            geoms = shapely.points(pts)
+            for i, poly in zip(self._poly_index, self._polygons):
+                d = shapely.distance(poly.exterior, geoms)
+                nearer = d < best
+                best[nearer], index[nearer] = d[nearer], i
+                arc[nearer] = shapely.line_locate_point(poly.exterior, geoms[nearer])
+        for i, (cx, cy, r) in zip(self._circle_index, self._circle_list):
+            d = np.abs(np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) - r)
+            nearer = d < best
+            best[nearer], index[nearer] = d[nearer], i
+            angle = np.arctan2(pts[nearer, 1] - cy, pts[nearer, 0] - cx) % (2.0 * math.pi)
+            arc[nearer] = r * angle
+        return index, arc
+
     def colliding(self, x_m: float, y_m: float, radius_m: float) -> tuple[int, ...]:
         """Indices of the obstacles a disk of ``radius_m`` at (x, y) intersects.
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from filterpy.kalman import KalmanFilter
 
-from fusion.obstacle_map import MapConfig, ObstacleMap, Policy
+from fusion.obstacle_map import MapConfig, ObstacleMap, Policy, _two_boundaries
 from vehicles.sensors import Scan
 
 
@@ -95,3 +95,22 @@ def test_queries():
     assert blob.contains(__import__("shapely").geometry.Point(2.0, 2.0 + 0.15 + 2 * sigma - 0.01))
     assert not blob.contains(__import__("shapely").geometry.Point(2.0, 2.0 + 0.15 + 2 * sigma + 0.01))
     assert ObstacleMap().nearest_distance_m(0, 0) == float("inf")
+
+
+def test_two_overlapping_boundaries_are_shared_without_cutting_their_noise_bands():
+    # the two faces of a 0.4 m wall seen by the UAV (sigma 0.15 m): their noise bands overlap,
+    # and cutting them at the midline would pull each estimate outward by about 1.5 cm
+    rng = np.random.default_rng(0)
+    sigma = 0.15
+    a = np.concatenate([rng.normal(0.0, sigma, 4000), rng.normal(0.4, sigma, 4000)])
+    info = np.full(len(a), 1.0 / sigma ** 2)
+    resp = _two_boundaries(a, info, np.ones(len(a)), np.full(len(a), sigma ** 2))
+    assert resp.shape == (len(a), 2)
+    assert np.allclose(resp.sum(axis=1), 1.0)
+    means = (resp * a[:, None]).sum(axis=0) / resp.sum(axis=0)
+    assert means == pytest.approx([0.0, 0.4], abs=0.007)
+    assert resp.sum(axis=0) == pytest.approx([4000, 4000], rel=0.05)
+
+
+def test_two_boundaries_need_cells_on_both_sides():
+    assert _two_boundaries(np.zeros(5), np.ones(5), np.ones(5), np.ones(5)) is None

@@ -1,17 +1,21 @@
-"""``coopnav bench sitl`` runs the SITL processes at several speedups and reports them."""
+"""``coopnav bench sitl`` and ``coopnav bench fusion``: what they run and what they report."""
 
 from __future__ import annotations
 
 import json
 import subprocess
 
+import numpy as np
 import pytest
 
+from fusion.obstacle_map import MapConfig
+from sitl.bench import truth_association
 from sitl.launcher import coopnav_argv
+from vehicles.geometry import ObstacleField
+from vehicles.scenario import RectangleObstacle
+from vehicles.sensors import Scan
 
-pytestmark = pytest.mark.integration
-
-
+@pytest.mark.integration
 def test_bench_sitl_reports_each_vehicle(tmp_path):
     out = tmp_path / "bench.json"
     result = subprocess.run(coopnav_argv("bench", "sitl", "--speedups", "10,20", "--json",
@@ -27,3 +31,37 @@ def test_bench_sitl_reports_each_vehicle(tmp_path):
         if r["completed"]:
             assert len(r["reached_m"]) == 4
     assert "max speedup" in result.stdout
+
+
+@pytest.mark.integration
+def test_bench_fusion_prints_and_writes_its_figures(tmp_path):
+    out = tmp_path / "fusion.json"
+    result = subprocess.run(coopnav_argv("bench", "fusion", "--json", str(out)),
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    data = json.loads(out.read_text())
+    for key in ("rmse_kalman_m", "rmse_last_m", "crlb_m", "points_per_s",
+                "rmse_truth_association_m", "crlb_truth_association_m"):
+        assert data[key] > 0.0, key
+    assert data["collisions"] == 0
+    assert data["features"] > 100
+    # fused with the sensors' noise, the map is well inside the paper's rule's error, and no
+    # estimate beats the Cramer-Rao figure of its own measurement counts
+    assert data["rmse_kalman_m"] < data["rmse_last_m"]
+    assert data["rmse_kalman_m"] > data["crlb_m"]
+    assert data["rmse_truth_association_m"] > data["crlb_truth_association_m"]
+    assert "kalman / CRLB" in result.stdout and "truth-association" in result.stdout
+
+
+def test_truth_association_on_an_isolated_face_reaches_the_cramer_rao_figure():
+    # one long face far from any other boundary: associating by the truth is unbiased there
+    scenario_obstacles = (RectangleObstacle((5.0, 5.0), (4.0, 2.0), 0.0),)
+    truth = ObstacleField(scenario_obstacles)
+    rng = np.random.default_rng(7)
+    x = np.arange(3.5, 6.5, 0.05)
+    face = np.column_stack([x, np.full_like(x, 4.0)])
+    scans = [Scan("uav", "downward_footprint", k, 0.2 * k, (5.0, 3.0, 2.0, 0.0), 0.15,
+                  face + rng.normal(0.0, 0.15, face.shape)) for k in range(30)]
+    rmse, crlb = truth_association(scans, truth, MapConfig())
+    assert crlb == pytest.approx(0.15 / np.sqrt(60), rel=0.2)  # about 60 points a bin
+    assert rmse / crlb == pytest.approx(1.0, abs=0.3)

@@ -58,3 +58,20 @@ def test_rotated_rectangle_corners():
     rect = RectangleObstacle((0.0, 0.0), (2.0, 1.0), math.radians(90.0)).polygon()
     minx, miny, maxx, maxy = rect.bounds
     assert (minx, miny, maxx, maxy) == pytest.approx((-0.5, -1.0, 0.5, 1.0))
+
+
+def test_boundary_coordinates_name_the_nearest_boundary_and_the_arc_along_it():
+    field = ObstacleField((RectangleObstacle((2.0, 2.0), (2.0, 1.0), 0.0),
+                           CircleObstacle((6.0, 6.0), 1.0)))
+    pts = np.array([[1.5, 1.4], [2.5, 1.45], [2.0, 1.6], [7.3, 6.0], [6.0, 7.2], [5.0, 4.8]])
+    index, arc = field.boundary_coordinates_m(pts)
+    assert index.tolist() == [0, 0, 0, 1, 1, 1]
+    # the first two lie off the bottom face (y = 1.5), 1 m apart along it; the third, inside,
+    # is nearest the same face
+    assert abs(arc[1] - arc[0]) == pytest.approx(1.0)
+    assert abs(arc[2] - arc[0]) == pytest.approx(0.5)
+    assert arc[3] == pytest.approx(0.0)
+    assert arc[4] == pytest.approx(math.pi / 2)
+    assert arc[5] == pytest.approx(1.0 * (math.atan2(-1.2, -1.0) % (2 * math.pi)))
+    assert np.allclose(field.boundary_distances_m(pts),
+                       [0.1, 0.05, 0.1, 0.3, 0.2, math.hypot(1.0, 1.2) - 1.0])
