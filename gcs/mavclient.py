@@ -19,11 +19,16 @@ from collections import deque
 from dataclasses import dataclass, field, replace
 from typing import Callable, Iterable, Sequence
 
-from vehicles.frames import enu_to_geodetic, ned_to_enu
+from vehicles.frames import enu_to_geodetic, enu_to_ned, ned_to_enu
 from vehicles.mavlink import GLOBAL_FRAMES, MAVLinkMessage, mavlink, mode_name, mode_number
 from vehicles.scenario import GeoOrigin
 
 from gcs.link import Link
+
+#: SET_POSITION_TARGET type_mask: use only the position (ignore velocity, acceleration, yaw)
+POSITION_ONLY_MASK = 0b0000_1101_1111_1000
+#: ... only the velocity
+VELOCITY_ONLY_MASK = 0b0000_1101_1100_0111
 
 log = logging.getLogger(__name__)
 
@@ -65,6 +70,14 @@ class ClientGroup:
         while not condition():
             if deadline - lead.now() <= _EPS_S:
                 raise VehicleTimeout(f"no {what} within {timeout_s:g} s")
+            lead.next_message(min(deadline - lead.now(), _SLICE_S))
+
+
+    def spin(self, duration_s: float) -> None:
+        """Pump every client for ``duration_s`` (heartbeats out, telemetry in)."""
+        lead = self.clients[0]
+        deadline = lead.now() + duration_s
+        while deadline - lead.now() > _EPS_S:
             lead.next_message(min(deadline - lead.now(), _SLICE_S))
 
 
@@ -419,6 +432,26 @@ class VehicleClient:
 
     def set_current(self, seq: int) -> None:
         self.command_ok(mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, seq)
+
+    # -- guided targets -----------------------------------------------------------------------
+    def set_position_target_enu(self, x_m: float, y_m: float, z_m: float = 0.0) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED with a position (local ENU converted to NED); the
+        vehicle must be in GUIDED. MAVLink gives no answer to it."""
+        n, e, d = enu_to_ned(x_m, y_m, z_m)
+        self.link.send(mavlink.MAVLink_set_position_target_local_ned_message(
+            self._boot_ms(), self._sysid(), self.target_component, mavlink.MAV_FRAME_LOCAL_NED,
+            POSITION_ONLY_MASK, n, e, d, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+
+    def set_velocity_target_enu(self, vx_mps: float, vy_mps: float, vz_mps: float = 0.0) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED with a velocity (ENU converted to NED); the vehicle
+        holds it for 3 s (ArduPilot's timeout) unless sent again."""
+        vn, ve, vd = enu_to_ned(vx_mps, vy_mps, vz_mps)
+        self.link.send(mavlink.MAVLink_set_position_target_local_ned_message(
+            self._boot_ms(), self._sysid(), self.target_component, mavlink.MAV_FRAME_LOCAL_NED,
+            VELOCITY_ONLY_MASK, 0.0, 0.0, 0.0, vn, ve, vd, 0.0, 0.0, 0.0, 0.0, 0.0))
+
+    def _boot_ms(self) -> int:
+        return int(self.link.now() * 1000.0) & 0xFFFFFFFF
 
     # -- parameters ---------------------------------------------------------------------------
     def get_param(self, name: str) -> float:

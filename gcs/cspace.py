@@ -1,0 +1,233 @@
+"""C-obstacles and C-targets of a disk-shaped vehicle (paper Sections III-IV, DESIGN section 6).
+
+C-obstacles come from two sources and are kept in the form each is best checked in:
+
+- the fused obstacle map's point features: a disk of radius r + margin + k sigma_f about each
+  feature (r the vehicle radius, sigma_f the feature's own standard deviation), so a region only
+  the UAV has measured (sigma 0.15 m a point) is avoided more widely than one the UGV has
+  (sigma 0.05 m), and a corridor opens as the UGV confirms it;
+- obstacles known as polygons (the scenario's prior map, or the truth for the oracle), buffered
+  by r + margin.
+
+Space nobody has measured is free. The arena fence is a C-obstacle too: the vehicle's centre
+stays ``radius_m`` inside it.
+
+C-targets (Definition 4.1): a stationary goal point maps to the disk of the goal tolerance about
+it. :class:`CTarget` is the interface the planner needs of any C-target (the distance rho of (14)
+and membership), so the cone-like C-targets of moving targets (Proposition 4.2) can join later.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Protocol, Sequence
+
+import numpy as np
+import shapely
+from scipy.spatial import cKDTree
+from shapely.geometry import Point
+from shapely.geometry.base import BaseGeometry
+from shapely.ops import nearest_points, unary_union
+
+from vehicles.scenario import CircleObstacle, Obstacle
+
+
+@dataclass(frozen=True)
+class CSpaceConfig:
+    """How obstacle estimates are inflated: r + ``margin_m`` + ``k_sigma`` sigma_f."""
+
+    k_sigma: float = 3.0
+    margin_m: float = 0.05
+
+
+@dataclass(frozen=True, eq=False)
+class CObstacles:
+    """The C-obstacles of one vehicle: disks (centres (N, 2), radii (N,)), inflated polygons,
+    and the arena ``size_m`` shrunk by ``radius_m``."""
+
+    centres_m: np.ndarray
+    radii_m: np.ndarray
+    polygons: tuple[BaseGeometry, ...]
+    size_m: tuple[float, float]
+    radius_m: float
+    _tree: cKDTree | None = field(init=False, repr=False, compare=False)
+    _union: BaseGeometry | None = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        centres = np.asarray(self.centres_m, dtype=float).reshape(-1, 2)
+        radii = np.asarray(self.radii_m, dtype=float).reshape(-1)
+        object.__setattr__(self, "centres_m", centres)
+        object.__setattr__(self, "radii_m", radii)
+        object.__setattr__(self, "_tree", cKDTree(centres) if len(centres) else None)
+        union = unary_union(self.polygons) if self.polygons else None
+        if union is not None:
+            shapely.prepare(union)
+        object.__setattr__(self, "_union", union)
+
+    # -- construction ------------------------------------------------------------------------
+    @classmethod
+    def build(cls, size_m: tuple[float, float], radius_m: float,
+              features_m: np.ndarray | None = None, covariances_m2: np.ndarray | None = None,
+              known: Sequence[Obstacle] = (), config: CSpaceConfig | None = None
+              ) -> "CObstacles":
+        """C-obstacles from map features (N, 2) with covariances (N, 2, 2) and known obstacles."""
+        config = config or CSpaceConfig()
+        pts = np.empty((0, 2)) if features_m is None else np.asarray(features_m, float)
+        pts = pts.reshape(-1, 2)
+        if len(pts):
+            cov = np.asarray(covariances_m2, dtype=float).reshape(-1, 2, 2)
+            # sigma_f = sqrt(trace(P) / 2), the feature's standard deviation per axis
+            sigma = np.sqrt(np.trace(cov, axis1=1, axis2=2) / 2.0)
+            radii = radius_m + config.margin_m + config.k_sigma * sigma
+        else:
+            radii = np.empty(0)
+        polys = tuple(_obstacle_shape(ob).buffer(radius_m + config.margin_m, quad_segs=8)
+                      for ob in known)
+        return cls(pts, radii, polys, size_m, radius_m)
+
+    @property
+    def max_radius_m(self) -> float:
+        return float(self.radii_m.max()) if len(self.radii_m) else 0.0
+
+    def disk_keys(self) -> set[tuple[int, int, int]]:
+        """The disks as millimetre keys (x, y, r), to compare two sets of C-obstacles."""
+        q = np.rint(np.column_stack([self.centres_m, self.radii_m]) * 1000.0).astype(np.int64)
+        return set(map(tuple, q.tolist()))
+
+    # -- queries -----------------------------------------------------------------------------
+    def in_arena(self, points_m: np.ndarray) -> np.ndarray:
+        p = np.asarray(points_m, dtype=float).reshape(-1, 2)
+        w, h = self.size_m
+        r = self.radius_m
+        return (p[:, 0] >= r) & (p[:, 0] <= w - r) & (p[:, 1] >= r) & (p[:, 1] <= h - r)
+
+    def points_free(self, points_m: np.ndarray) -> np.ndarray:
+        """(N,) True where a configuration (N, 2) lies in C-free."""
+        p = np.asarray(points_m, dtype=float).reshape(-1, 2)
+        return self.segments_free(p, p)
+
+    def segments_free(self, a_m: np.ndarray, b_m: np.ndarray) -> np.ndarray:
+        """(N,) True where the straight segment from a to b (each (N, 2)) stays in C-free."""
+        a = np.asarray(a_m, dtype=float).reshape(-1, 2)
+        b = np.asarray(b_m, dtype=float).reshape(-1, 2)
+        free = self.in_arena(a) & self.in_arena(b)  # the arena is convex
+        if not len(a):
+            return free
+        if self._tree is not None:
+            mid = 0.5 * (a + b)
+            half = 0.5 * np.hypot(*(b - a).T)
+            reach = half.max() + self.max_radius_m
+            near = self._tree.query_ball_point(mid, reach, return_sorted=False)
+            seg = np.repeat(np.arange(len(a)), [len(n) for n in near])
+            if len(seg):
+                disk = np.concatenate([np.asarray(n, dtype=np.int64) for n in near])
+                d = _point_segment_distance(self.centres_m[disk], a[seg], b[seg])
+                hit = np.bincount(seg[d < self.radii_m[disk]], minlength=len(a)) > 0
+                free &= ~hit
+        if self._union is not None:
+            idx = np.flatnonzero(free)
+            if len(idx):
+                same = np.all(a[idx] == b[idx], axis=1)
+                geoms = np.empty(len(idx), dtype=object)
+                geoms[same] = shapely.points(a[idx[same]])
+                geoms[~same] = shapely.linestrings(np.stack([a[idx[~same]], b[idx[~same]]],
+                                                            axis=1))
+                free[idx] = ~shapely.intersects(self._union, geoms)
+        return free
+
+    def clearance_m(self, points_m: np.ndarray) -> np.ndarray:
+        """(N,) signed distance from each configuration to the nearest C-obstacle (disks and
+        polygons; negative inside one), ignoring the arena fence."""
+        p = np.asarray(points_m, dtype=float).reshape(-1, 2)
+        out = np.full(len(p), np.inf)
+        if self._tree is not None and len(p):
+            k = min(8, len(self.centres_m))
+            d, j = self._tree.query(p, k=k)
+            d, j = d.reshape(len(p), k), j.reshape(len(p), k)
+            out = np.min(d - self.radii_m[j], axis=1)
+        if self._union is not None and len(p):
+            geoms = shapely.points(p)
+            d_poly = shapely.distance(self._union.boundary, geoms)
+            inside = shapely.intersects(self._union, geoms)
+            out = np.minimum(out, np.where(inside, -d_poly, d_poly))
+        return out
+
+    def nearest_obstacle_m(self, point_m: Sequence[float]) -> tuple[float, np.ndarray]:
+        """Signed clearance of one configuration and the unit vector pointing away from the
+        nearest C-obstacle (zero vector when there is none)."""
+        p = np.asarray(point_m, dtype=float).reshape(2)
+        best, away = math.inf, np.zeros(2)
+        if self._tree is not None:
+            k = min(8, len(self.centres_m))
+            d, j = self._tree.query(p, k=k)
+            d, j = np.atleast_1d(d), np.atleast_1d(j)
+            i = int(np.argmin(d - self.radii_m[j]))
+            best = float(d[i] - self.radii_m[j[i]])
+            if d[i] > 0:
+                away = (p - self.centres_m[j[i]]) / d[i]
+        if self._union is not None:
+            pt = Point(p)
+            near = np.array(nearest_points(self._union.boundary, pt)[0].coords[0])
+            d = float(np.hypot(*(p - near)))
+            inside = bool(self._union.intersects(pt))
+            signed = -d if inside else d
+            if signed < best:
+                best = signed
+                if d > 0:
+                    away = (p - near) / d * (-1.0 if inside else 1.0)
+        return best, away
+
+
+def _obstacle_shape(ob: Obstacle) -> BaseGeometry:
+    if isinstance(ob, CircleObstacle):
+        return Point(ob.center_m).buffer(ob.radius_m, quad_segs=16)
+    return ob.polygon()
+
+
+def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from points p to segments ab, all (N, 2):
+    t = clip((p - a).(b - a) / |b - a|^2, 0, 1), d = |a + t (b - a) - p|."""
+    ab = b - a
+    ap = p - a
+    denom = np.einsum("ij,ij->i", ab, ab)
+    t = np.where(denom > 0, np.einsum("ij,ij->i", ap, ab) / np.where(denom > 0, denom, 1.0), 0.0)
+    t = np.clip(t, 0.0, 1.0)
+    closest = a + t[:, None] * ab
+    return np.hypot(*(closest - p).T)
+
+
+# ------------------------------------------------------------------------------------------
+# C-targets
+
+
+class CTarget(Protocol):
+    """What the planner needs of a C-target region CR_j (Definition 4.1)."""
+
+    #: the target's information value H (expected entropy reduction), > 0
+    info_value: float
+
+    def distance_m(self, points_m: np.ndarray) -> np.ndarray:
+        """rho of (14): (N,) distance from each configuration (N, 2) to the region (0 inside)."""
+
+    def contains(self, points_m: np.ndarray) -> np.ndarray:
+        """(N,) True for configurations (N, 2) inside the region."""
+
+
+@dataclass(frozen=True)
+class DiskCTarget:
+    """The C-target of a stationary goal point: the disk of the goal tolerance about it."""
+
+    centre_m: tuple[float, float]
+    radius_m: float
+    info_value: float = 1.0
+
+    def distance_m(self, points_m: np.ndarray) -> np.ndarray:
+        # rho = min over x in CT of |x - q| = max(0, |q - c| - radius)   (W = I: position only)
+        p = np.asarray(points_m, dtype=float).reshape(-1, 2)
+        return np.maximum(np.hypot(p[:, 0] - self.centre_m[0], p[:, 1] - self.centre_m[1])
+                          - self.radius_m, 0.0)
+
+    def contains(self, points_m: np.ndarray) -> np.ndarray:
+        p = np.asarray(points_m, dtype=float).reshape(-1, 2)
+        return np.hypot(p[:, 0] - self.centre_m[0], p[:, 1] - self.centre_m[1]) <= self.radius_m

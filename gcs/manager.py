@@ -1,0 +1,301 @@
+"""The mission manager: what the ground station does with the planner and the two vehicles.
+
+It talks to the vehicles only through :class:`~gcs.mavclient.VehicleClient` (MAVLink), and is
+handed the fused map; the same object runs in the deterministic harness and in ``coopnav gcs``.
+One ``tick`` is a recipe of named steps:
+
+1. follow the UGV's telemetry and mark the goals it reaches (within the goal tolerance);
+2. end the mission when every goal is reached, the time limit passes, or the UGV has stalled;
+3. replan when the fused map changed, the UGV left its path, or it reached a goal;
+4. drive the UGV: upload the path as a mission (re-uploaded when it changes) and fly it in AUTO,
+   or, for a planner that steers by velocity, GUIDED velocity targets;
+5. lead the UAV: a GUIDED position target ``uav_lead_m`` ahead of the UGV along its path, which
+   the copter's position controller (the paper's proportional controller) flies at its own
+   speed, so its coarse measurements arrive first.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gcs.mavclient import ClientGroup, VehicleClient, VehicleError, waypoints_from_enu
+from gcs.planner import Plan, Planner, PlannerSetup, PlanRequest
+from gcs.roadmap import point_along, project_onto
+from vehicles.mavlink import mavlink
+from vehicles.scenario import GeoOrigin
+
+log = logging.getLogger(__name__)
+
+
+class MissionStatus(enum.Enum):
+    RUNNING = "running"
+    SUCCEEDED = "succeeded"
+    FAILED = "failed"
+
+
+class MissionError(Exception):
+    """The mission cannot start or go on (wrong vehicle type, a command refused)."""
+
+
+@dataclass(frozen=True)
+class ManagerConfig:
+    #: replan on a changed map at most this often (simulated seconds)
+    replan_period_s: float = 1.0
+    #: the UGV this far off its path triggers a replan
+    deviation_m: float = 0.3
+    #: a new path is uploaded only when it leaves the uploaded one by more than this
+    path_change_m: float = 0.1
+    uav_lead_m: float = 2.0
+    uav_target_period_s: float = 0.5
+    #: the UGV is stalled when it moved less than ``stall_distance_m`` in ``stall_window_s``
+    stall_window_s: float = 30.0
+    stall_distance_m: float = 0.2
+
+
+@dataclass(frozen=True, eq=False)
+class MapSnapshot:
+    """The fused map as the planner sees it: feature positions (N, 2), covariances (N, 2, 2),
+    and a version that changes whenever the map does."""
+
+    points_m: np.ndarray
+    covariances_m2: np.ndarray
+    version: int
+
+    @classmethod
+    def empty(cls) -> "MapSnapshot":
+        return cls(np.empty((0, 2)), np.empty((0, 2, 2)), 0)
+
+
+@dataclass(frozen=True)
+class MissionEvent:
+    t_s: float
+    kind: str
+    text: str
+
+
+@dataclass
+class MissionRecord:
+    """What happened: the goals reached with their times, why it ended, every replan's
+    latency (wall milliseconds), and the plans' roadmap sizes."""
+
+    goals_reached: list[tuple[int, float]] = field(default_factory=list)
+    status: MissionStatus = MissionStatus.RUNNING
+    reason: str = ""
+    end_s: float | None = None
+    replan_ms: list[float] = field(default_factory=list)
+    roadmap_nodes: int = 0
+    roadmap_edges: int = 0
+    uploads: int = 0
+    stalled_at_m: tuple[float, float] | None = None
+    events: list[MissionEvent] = field(default_factory=list)
+
+    @property
+    def completion_time_s(self) -> float | None:
+        if self.status is not MissionStatus.SUCCEEDED or not self.goals_reached:
+            return None
+        return self.goals_reached[-1][1]
+
+
+class MissionManager:
+    """Runs one mission of ``setup`` with ``planner`` on the UGV (and the UAV, if given)."""
+
+    def __init__(self, setup: PlannerSetup, planner: Planner, origin: GeoOrigin,
+                 group: ClientGroup, ugv: VehicleClient, uav: VehicleClient | None = None,
+                 uav_altitude_m: float = 2.0, time_limit_s: float = math.inf,
+                 config: ManagerConfig | None = None) -> None:
+        self.setup = setup
+        self.planner = planner
+        self.origin = origin
+        self.group = group
+        self.ugv = ugv
+        self.uav = uav
+        self.uav_altitude_m = uav_altitude_m
+        self.time_limit_s = time_limit_s
+        self.config = config or ManagerConfig()
+        self.record = MissionRecord()
+        self.plan: Plan | None = None
+        self.next_goal = 0
+        self._uploaded: np.ndarray | None = None
+        self._map_version = -1
+        self._last_replan_s = -math.inf
+        self._last_uav_s = -math.inf
+        self._trail: list[tuple[float, float, float]] = []
+        self._start_s = 0.0
+
+    # -- start ---------------------------------------------------------------------------------
+    def start(self) -> None:
+        """Check the vehicle types, arm the UGV, take the UAV off to its altitude."""
+        self._expect_type(self.ugv, mavlink.MAV_TYPE_GROUND_ROVER, "ugv")
+        if self.uav is not None:
+            self._expect_type(self.uav, mavlink.MAV_TYPE_QUADROTOR, "uav")
+        try:
+            self.ugv.set_mode("HOLD")
+            self.ugv.arm()
+            if self.uav is not None:
+                self.uav.take_off_to(self.uav_altitude_m)
+        except VehicleError as e:
+            raise MissionError(f"mission start: {e}") from None
+        self._start_s = self.ugv.now()
+        self._event(self._start_s, "start", "mission started")
+
+    @staticmethod
+    def _expect_type(client: VehicleClient, mav_type: int, role: str) -> None:
+        got = client.state.mav_type
+        if got != mav_type:
+            want = mavlink.enums["MAV_TYPE"][mav_type].name
+            have = mavlink.enums["MAV_TYPE"][got].name if got in mavlink.enums["MAV_TYPE"] \
+                else str(got)
+            raise MissionError(f"{role}: vehicle {client.sysid} is {have}, expected {want}")
+
+    # -- the loop ------------------------------------------------------------------------------
+    @property
+    def running(self) -> bool:
+        return self.record.status is MissionStatus.RUNNING
+
+    def tick(self, t_s: float, snapshot: MapSnapshot) -> None:
+        """One control period of the mission (see the module docstring)."""
+        ugv_xy = self._ugv_xy()
+        if ugv_xy is None:
+            return
+        self._mark_goals(t_s, ugv_xy)
+        if self._check_end(t_s, ugv_xy):
+            return
+        if self._needs_replan(t_s, ugv_xy, snapshot):
+            self._replan(t_s, ugv_xy, snapshot)
+        self._drive_ugv(t_s)
+        self._lead_uav(t_s, ugv_xy)
+
+    def _ugv_xy(self) -> tuple[float, float] | None:
+        p = self.ugv.state.pos_enu_m
+        return None if p is None else (p[0], p[1])
+
+    def _mark_goals(self, t_s: float, ugv_xy: tuple[float, float]) -> None:
+        while self.next_goal < len(self.setup.goals_m):
+            gx, gy = self.setup.goals_m[self.next_goal]
+            if math.hypot(ugv_xy[0] - gx, ugv_xy[1] - gy) > self.setup.goal_tolerance_m:
+                return
+            self.record.goals_reached.append((self.next_goal, t_s - self._start_s))
+            self._event(t_s, "goal", f"goal {self.next_goal + 1} reached at "
+                                     f"({ugv_xy[0]:.2f}, {ugv_xy[1]:.2f})")
+            self.next_goal += 1
+            self._last_replan_s = -math.inf  # the next leg starts now
+
+    def _check_end(self, t_s: float, ugv_xy: tuple[float, float]) -> bool:
+        if self.next_goal >= len(self.setup.goals_m):
+            self._finish(t_s, MissionStatus.SUCCEEDED, "all goals reached")
+            return True
+        if t_s - self._start_s > self.time_limit_s:
+            self._finish(t_s, MissionStatus.FAILED, f"time limit {self.time_limit_s:g} s passed "
+                                                     f"before goal {self.next_goal + 1}")
+            return True
+        self._trail.append((t_s, *ugv_xy))
+        window = self.config.stall_window_s
+        while self._trail and self._trail[0][0] < t_s - window:
+            self._trail.pop(0)
+        if t_s - self._start_s >= window and len(self._trail) > 1:
+            xy = np.array([p[1:] for p in self._trail])
+            spread = float(np.max(np.hypot(*(xy - xy[-1]).T)))
+            if spread < self.config.stall_distance_m:
+                self.record.stalled_at_m = ugv_xy
+                between = (f"between goal {self.next_goal} and goal {self.next_goal + 1}"
+                           if self.next_goal else f"before goal 1")
+                self._finish(t_s, MissionStatus.FAILED,
+                             f"stalled {between} at ({ugv_xy[0]:.2f}, {ugv_xy[1]:.2f})")
+                return True
+        return False
+
+    def _needs_replan(self, t_s: float, ugv_xy: tuple[float, float],
+                      snapshot: MapSnapshot) -> bool:
+        if self.plan is None or t_s - self._last_replan_s == math.inf:
+            return True
+        if self.plan.velocity_enu_mps is not None:
+            return True  # a velocity planner steers every period
+        if snapshot.version != self._map_version and \
+                t_s - self._last_replan_s >= self.config.replan_period_s:
+            return True
+        s = project_onto(self.plan.path_m, ugv_xy)
+        off = math.dist(point_along(self.plan.path_m, s), ugv_xy)
+        return off > self.config.deviation_m
+
+    def _replan(self, t_s: float, ugv_xy: tuple[float, float], snapshot: MapSnapshot) -> None:
+        request = PlanRequest(ugv_xy, self.next_goal, snapshot.points_m,
+                              snapshot.covariances_m2)
+        t0 = time.perf_counter()
+        plan = self.planner.plan(request)
+        self.record.replan_ms.append((time.perf_counter() - t0) * 1000.0)
+        self.record.roadmap_nodes = max(self.record.roadmap_nodes, plan.roadmap_nodes)
+        self.record.roadmap_edges = max(self.record.roadmap_edges, plan.roadmap_edges)
+        if not plan.reachable and (self.plan is None or self.plan.reachable):
+            self._event(t_s, "unreachable", f"goal {self.next_goal + 1} unreachable on the map")
+        self.plan = plan
+        self._map_version = snapshot.version
+        self._last_replan_s = t_s
+
+    def _drive_ugv(self, t_s: float) -> None:
+        plan = self.plan
+        if plan is None:
+            return
+        try:
+            if plan.velocity_enu_mps is not None:
+                if self.ugv.state.mode != "GUIDED":
+                    self.ugv.set_mode("GUIDED")
+                self.ugv.set_velocity_target_enu(*plan.velocity_enu_mps)
+                return
+            if not plan.reachable and len(plan.path_m) < 2:
+                if self.ugv.state.mode != "HOLD":
+                    self.ugv.set_mode("HOLD")
+                self._uploaded = None
+                return
+            waypoints = plan.path_m[1:]
+            if self._path_changed(waypoints):
+                self.ugv.upload_mission(waypoints_from_enu(self.origin, waypoints, 0.0))
+                self._uploaded = waypoints
+                self.record.uploads += 1
+                if self.ugv.state.mode != "AUTO":
+                    self.ugv.set_mode("AUTO")
+        except VehicleError as e:
+            self._event(t_s, "vehicle", f"ugv: {e}")
+
+    def _path_changed(self, waypoints: np.ndarray) -> bool:
+        old = self._uploaded
+        if old is None or len(old) != len(waypoints):
+            return True
+        return bool(np.max(np.hypot(*(old - waypoints).T)) > self.config.path_change_m)
+
+    def _lead_uav(self, t_s: float, ugv_xy: tuple[float, float]) -> None:
+        if self.uav is None or self.plan is None or \
+                t_s - self._last_uav_s < self.config.uav_target_period_s:
+            return
+        path = self.plan.path_m
+        target = point_along(path, project_onto(path, ugv_xy) + self.config.uav_lead_m)
+        try:
+            if self.uav.state.mode != "GUIDED":
+                self.uav.set_mode("GUIDED")
+            self.uav.set_position_target_enu(float(target[0]), float(target[1]),
+                                             self.uav_altitude_m)
+        except VehicleError as e:
+            self._event(t_s, "vehicle", f"uav: {e}")
+        self._last_uav_s = t_s
+
+    # -- the end -------------------------------------------------------------------------------
+    def _finish(self, t_s: float, status: MissionStatus, reason: str) -> None:
+        self.record.status = status
+        self.record.reason = reason
+        self.record.end_s = t_s - self._start_s
+        self._event(t_s, "end", reason)
+        try:
+            self.ugv.set_mode("HOLD")
+            if self.uav is not None:
+                self.uav.set_mode("RTL")
+        except VehicleError as e:
+            self._event(t_s, "vehicle", str(e))
+
+    def _event(self, t_s: float, kind: str, text: str) -> None:
+        self.record.events.append(MissionEvent(t_s, kind, text))
+        log.info("%7.1f s  %s", t_s, text)

@@ -1,0 +1,354 @@
+"""The UGV's mission planners, behind one interface: ``plan(request) -> Plan``.
+
+- ``adp``: the paper's Section IV. C-obstacles from the fused (Kalman) map, the roadmap repaired
+  as they change, the potential (13)-(14) as shaped reward, Q-learning (15) per goal leg
+  warm-started from the last solution, and the greedy policy (16) through every remaining goal.
+- ``potential``: the paper's simplified potential-field UGV on the "last measurement only" map
+  (Section V): a velocity down the gradient of (13), every measured point repelling on its own.
+  It is kept as the paper ran it, local minima and all (Fig. 3).
+- ``oracle``: the true obstacles and the shortest collision-free path through the goals in
+  order (networkx Dijkstra on a fine roadmap, corners cut): the limit the others are measured
+  against.
+
+Each planner is built from a :class:`PlannerSetup` (what the ground station knows before the
+run; only the oracle is also handed the truth) and keeps what it learned between calls (the
+roadmap, the Q tables), so a call after a small map change costs little.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import Protocol, Sequence
+
+import networkx as nx
+import numpy as np
+
+from fusion.obstacle_map import Policy
+from gcs.adp import QConfig, greedy_path, q_learning
+from gcs.cspace import CObstacles, CSpaceConfig, DiskCTarget
+from gcs.potential import PotentialParams, attractive, point_field_gradient, repulsive
+from gcs.roadmap import Roadmap, RoadmapConfig, polyline_length_m, project_onto, shortcut
+from vehicles.scenario import Obstacle, Scenario
+
+
+class PlannerKind(enum.Enum):
+    ADP = "adp"
+    POTENTIAL = "potential"
+    ORACLE = "oracle"
+
+
+class PlanError(ValueError):
+    """A planner that cannot be built for this setup (an unknown kind, no path at all)."""
+
+
+@dataclass(frozen=True)
+class PlannerSetup:
+    """What a planner knows before the run: the arena, the UGV's radius and speed, the goals
+    in order with their tolerance, and the obstacles known beforehand."""
+
+    size_m: tuple[float, float]
+    radius_m: float
+    max_speed_mps: float
+    goals_m: tuple[tuple[float, float], ...]
+    goal_tolerance_m: float
+    known_obstacles: tuple[Obstacle, ...] = ()
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario, vehicle: str = "ugv") -> "PlannerSetup":
+        spec = scenario.vehicles[vehicle]
+        known = tuple(scenario.obstacles[i] for i in scenario.mission.known_obstacles)
+        return cls(scenario.world.size_m, spec.radius_m, spec.max_speed_mps,
+                   tuple(g.position_m for g in scenario.goals),
+                   scenario.mission.goal_tolerance_m, known)
+
+    def targets(self) -> tuple[DiskCTarget, ...]:
+        return tuple(DiskCTarget(g, self.goal_tolerance_m) for g in self.goals_m)
+
+
+@dataclass(frozen=True, eq=False)
+class PlanRequest:
+    """The UGV's position, the index of its next goal, and the fused map: feature positions
+    (N, 2) and covariances (N, 2, 2), from the policy the planner asks for."""
+
+    ugv_xy_m: tuple[float, float]
+    next_goal: int
+    map_points_m: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
+    map_covariances_m2: np.ndarray = field(default_factory=lambda: np.empty((0, 2, 2)))
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """A planner's answer.
+
+    ``path_m`` (K, 2) starts at the UGV and runs through every remaining goal;
+    ``goal_vertices`` gives the index in it of each of those goals. A planner that steers by
+    velocity (``potential``) also gives ``velocity_enu_mps``. ``reachable`` is False when the
+    next goal cannot be reached on the current map (the path then ends where it stops).
+    """
+
+    path_m: np.ndarray
+    goal_vertices: tuple[int, ...]
+    reachable: bool
+    velocity_enu_mps: tuple[float, float] | None = None
+    roadmap_nodes: int = 0
+    roadmap_edges: int = 0
+    sweeps: int = 0
+
+    @property
+    def length_m(self) -> float:
+        return polyline_length_m(self.path_m)
+
+
+class Planner(Protocol):
+    kind: PlannerKind
+    #: the fused map this planner plans on
+    map_policy: Policy
+
+    def plan(self, request: PlanRequest) -> Plan:
+        ...
+
+
+def straight_route(ugv_xy_m: Sequence[float], goals_m: Sequence[Sequence[float]]
+                   ) -> tuple[np.ndarray, tuple[int, ...]]:
+    """The polyline from the UGV through the goals, and each goal's vertex index."""
+    path = np.vstack([np.asarray(ugv_xy_m, dtype=float).reshape(1, 2),
+                      np.asarray(goals_m, dtype=float).reshape(-1, 2)])
+    return path, tuple(range(1, len(path)))
+
+
+# ------------------------------------------------------------------------------------------
+# adp
+
+
+@dataclass(frozen=True)
+class AdpConfig:
+    roadmap: RoadmapConfig = RoadmapConfig()
+    cspace: CSpaceConfig = CSpaceConfig()
+    potential: PotentialParams = PotentialParams()
+    q: QConfig = QConfig()
+
+
+class AdpPlanner:
+    """Roadmap + potentials + Q-learning (paper Section IV)."""
+
+    kind = PlannerKind.ADP
+    map_policy = Policy.KALMAN
+
+    def __init__(self, setup: PlannerSetup, config: AdpConfig | None = None) -> None:
+        self.setup = setup
+        self.config = config or AdpConfig()
+        self.targets = setup.targets()
+        self.roadmap = Roadmap(setup.size_m, setup.radius_m, setup.goals_m, self.config.roadmap)
+        self._terminal = []
+        for target in self.targets:
+            term = np.zeros(self.roadmap.n_nodes, dtype=bool)
+            term[self.roadmap.tagged(target)] = True
+            self._terminal.append(term)
+        self._q: dict[int, np.ndarray] = {}
+        self._offsets = self.roadmap.edge_slices()
+        self.last_sweeps = 0
+
+    def cobstacles(self, request: PlanRequest) -> CObstacles:
+        s = self.setup
+        return CObstacles.build(s.size_m, s.radius_m, request.map_points_m,
+                                request.map_covariances_m2, s.known_obstacles,
+                                self.config.cspace)
+
+    def plan(self, request: PlanRequest) -> Plan:
+        rm = self.roadmap
+        cob = self.cobstacles(request)
+        rm.update(cob)
+        gamma = self.config.q.gamma
+        # the repulsive part of (13) at every node, shared by all legs
+        u_rep = repulsive(cob.clearance_m(rm.pos_m), self.config.potential)
+        time_cost = rm.length_m / self.setup.max_speed_mps
+        path = [np.asarray(request.ugv_xy_m, dtype=float)]
+        goal_vertices: list[int] = []
+        sweeps = 0
+        reachable = True
+        start: int | None = None
+        for leg in range(request.next_goal, len(self.targets)):
+            target = self.targets[leg]
+            # Phi = -U, U = U_att (14) of this leg's target + U_rep; R = -t + gamma Phi' - Phi
+            phi = -(attractive(target.distance_m(rm.pos_m), target.info_value,
+                               self.config.potential) + u_rep)
+            reward = -time_cost + gamma * phi[rm.dst] - phi[rm.src]
+            terminal = self._terminal[leg]
+            result = q_learning(rm.src, rm.dst, reward, rm.edge_free, terminal, rm.n_nodes,
+                                self._q.get(leg), self.config.q)
+            self._q[leg] = result.q
+            sweeps += result.sweeps
+            if start is None:
+                start = self._entry(request.ugv_xy_m, result.v, gamma)
+            nodes = [] if start is None else greedy_path(result.q, self._offsets, rm.dst, start,
+                                                         terminal)
+            if not nodes:
+                reachable = False
+                break
+            # the first leg starts at the UGV, the others at the goal the last one ended on
+            leg_path = np.vstack([path[-1][None], rm.pos_m[nodes if leg == request.next_goal
+                                                            else nodes[1:]]])
+            goal_xy = np.asarray(target.centre_m, dtype=float)
+            if nodes[-1] != rm.goal_nodes[leg] and \
+                    cob.segments_free(leg_path[-1][None], goal_xy[None])[0]:
+                leg_path = np.vstack([leg_path, goal_xy[None]])  # on to the goal point itself
+            leg_path = shortcut(leg_path, cob)
+            path += list(leg_path[1:])
+            goal_vertices.append(len(path) - 1)
+            start = nodes[-1]
+        return Plan(np.array(path).reshape(-1, 2), tuple(goal_vertices), reachable,
+                    roadmap_nodes=rm.n_nodes, roadmap_edges=rm.n_free_edges, sweeps=sweeps)
+
+    def _entry(self, xy: Sequence[float], v: np.ndarray, gamma: float) -> int | None:
+        """The node the UGV joins the roadmap at: argmax over the nodes it reaches in a straight
+        line of -t + gamma V (the greedy step (16) from off the roadmap)."""
+        nodes, lengths, _ = self.roadmap.connect(xy)
+        if not len(nodes):
+            return None
+        score = -lengths / self.setup.max_speed_mps + gamma * v[nodes]
+        best = int(np.argmax(score))
+        return int(nodes[best]) if np.isfinite(score[best]) else None
+
+
+# ------------------------------------------------------------------------------------------
+# potential
+
+
+@dataclass(frozen=True)
+class PotentialFieldConfig:
+    potential: PotentialParams = PotentialParams()
+    #: the gradient magnitude at and above which the UGV drives at full speed
+    full_speed_gradient: float = 0.2
+    #: the least speed, as a share of the top speed, while the gradient is not zero (so the
+    #: UGV enters the C-target rather than creeping toward its edge, where rho -> 0)
+    min_speed_share: float = 0.2
+
+
+class PotentialFieldPlanner:
+    """The paper's simplified potential-field UGV: a velocity down the gradient of U on the
+    "last measurement only" map."""
+
+    kind = PlannerKind.POTENTIAL
+    map_policy = Policy.LAST
+
+    def __init__(self, setup: PlannerSetup, config: PotentialFieldConfig | None = None) -> None:
+        self.setup = setup
+        self.config = config or PotentialFieldConfig()
+        self.targets = setup.targets()
+
+    def plan(self, request: PlanRequest) -> Plan:
+        path, goal_vertices = straight_route(request.ugv_xy_m,
+                                             self.setup.goals_m[request.next_goal:])
+        if request.next_goal >= len(self.targets):
+            return Plan(path, goal_vertices, True, (0.0, 0.0))
+        grad = point_field_gradient(request.ugv_xy_m, self.targets[request.next_goal],
+                                    request.map_points_m, self.setup.radius_m,
+                                    self.config.potential)
+        g = float(np.hypot(*grad))
+        if g < 1e-12:
+            return Plan(path, goal_vertices, True, (0.0, 0.0))
+        # v = v_max clip(|grad U| / g_sat, v_min share, 1) (-grad U / |grad U|)
+        share = min(1.0, max(g / self.config.full_speed_gradient, self.config.min_speed_share))
+        speed = self.setup.max_speed_mps * share
+        v = -grad / g * speed
+        return Plan(path, goal_vertices, True, (float(v[0]), float(v[1])))
+
+
+# ------------------------------------------------------------------------------------------
+# oracle
+
+
+@dataclass(frozen=True)
+class OracleConfig:
+    roadmap: RoadmapConfig = RoadmapConfig(resolution_m=0.1)
+    #: clearance kept from the true obstacles beyond the vehicle radius
+    margin_m: float = 0.02
+
+
+class OraclePlanner:
+    """Full knowledge of the true obstacles: the shortest collision-free path from the start
+    through the goals in order, computed once; each call returns what is left of it."""
+
+    kind = PlannerKind.ORACLE
+    map_policy = Policy.KALMAN
+
+    def __init__(self, setup: PlannerSetup, true_obstacles: Sequence[Obstacle],
+                 start_xy_m: Sequence[float], config: OracleConfig | None = None) -> None:
+        self.setup = setup
+        self.config = config or OracleConfig()
+        self.cobstacles = CObstacles.build(setup.size_m, setup.radius_m, known=true_obstacles,
+                                           config=CSpaceConfig(0.0, self.config.margin_m))
+        rm = Roadmap(setup.size_m, setup.radius_m, setup.goals_m, self.config.roadmap)
+        rm.update(self.cobstacles)
+        self.roadmap = rm
+        self.path_m, self.goal_vertices = self._shortest(start_xy_m)
+
+    def _shortest(self, start_xy_m: Sequence[float]) -> tuple[np.ndarray, tuple[int, ...]]:
+        rm = self.roadmap
+        start = np.asarray(start_xy_m, dtype=float)
+        nodes, lengths, _ = rm.connect(start)
+        if not len(nodes):
+            raise PlanError(f"oracle: the start {tuple(start)} joins no roadmap node")
+        graph = rm.graph.copy()
+        source = -1  # the start joins the graph as a node of its own
+        graph.add_node(source)
+        graph.add_edges_from((source, int(n), {"length": float(d)}) for n, d in zip(nodes, lengths))
+        path = [start]
+        goal_vertices = []
+        here = source
+        for goal in rm.goal_nodes:
+            try:
+                legs = nx.shortest_path(graph, here, int(goal), weight="length")
+            except nx.NetworkXNoPath:
+                raise PlanError(f"oracle: no collision-free path to goal at "
+                                f"{tuple(rm.pos_m[goal])}") from None
+            leg = np.vstack([path[-1][None], rm.pos_m[legs[1:]]])
+            leg = shortcut(leg, self.cobstacles)
+            path += list(leg[1:])
+            goal_vertices.append(len(path) - 1)
+            here = int(goal)
+        return np.array(path), tuple(goal_vertices)
+
+    @property
+    def length_m(self) -> float:
+        return polyline_length_m(self.path_m)
+
+    @property
+    def time_s(self) -> float:
+        """The oracle's time: its path length at the UGV's top speed (DESIGN section 7)."""
+        return self.length_m / self.setup.max_speed_mps
+
+    def plan(self, request: PlanRequest) -> Plan:
+        # the rest of the path from the goal the UGV heads for, joined at its nearest point
+        first = self.goal_vertices[request.next_goal - 1] if request.next_goal > 0 else 0
+        if request.next_goal >= len(self.goal_vertices):
+            return Plan(np.asarray(request.ugv_xy_m, dtype=float).reshape(1, 2), (), True)
+        last = self.goal_vertices[request.next_goal]
+        piece = self.path_m[first:last + 1]
+        s = project_onto(piece, request.ugv_xy_m)
+        seg = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(piece, axis=0).T))])
+        ahead = int(np.searchsorted(seg, s + 1e-6))
+        rest = np.vstack([np.asarray(request.ugv_xy_m, dtype=float)[None], piece[ahead:],
+                          self.path_m[last + 1:]])
+        offset = 1 + (len(piece) - ahead) - 1
+        goal_vertices = tuple(v - last + offset for v in self.goal_vertices[request.next_goal:])
+        return Plan(rest, goal_vertices, True, roadmap_nodes=self.roadmap.n_nodes,
+                    roadmap_edges=self.roadmap.n_free_edges)
+
+
+def make_planner(kind: PlannerKind | str, setup: PlannerSetup,
+                 true_obstacles: Sequence[Obstacle] = (),
+                 start_xy_m: Sequence[float] = (0.0, 0.0)) -> Planner:
+    """The planner of ``kind``; the oracle also needs the truth and the UGV's start."""
+    try:
+        kind = PlannerKind(kind)
+    except ValueError:
+        raise PlanError(f"planner {kind!r}: expected one of "
+                        f"{', '.join(k.value for k in PlannerKind)}") from None
+    if kind is PlannerKind.ADP:
+        return AdpPlanner(setup)
+    if kind is PlannerKind.POTENTIAL:
+        return PotentialFieldPlanner(setup)
+    return OraclePlanner(setup, true_obstacles, start_xy_m)
+

@@ -1,0 +1,223 @@
+"""The roadmap G = (C, E) of paper Section IV: a directed graph (networkx) of configurations
+from a cell decomposition of the arena, edges for the obstacle-free straight paths between
+neighbouring cells, and tagged nodes for the C-targets.
+
+Nodes are the centres of a square grid of ``resolution_m`` inside the arena shrunk by the vehicle
+radius, plus one node at each goal point. Candidate edges join each node to its 8 (or 16, with
+the knight's moves) grid neighbours, and each goal node to the grid nodes around it, both ways.
+An edge is in the graph while its segment lies in C-free. When the C-obstacles change, only the
+edges near the disks that appeared or went away are checked again (``update``), and the graph is
+repaired in place rather than rebuilt.
+
+Arrays (what the vectorised planner sweeps use) and the networkx graph describe the same edges:
+``src``, ``dst``, ``length_m`` are (E,) over all candidate edges, sorted by source node, and
+``edge_free`` (E,) says which are in the graph.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import networkx as nx
+import numpy as np
+from scipy.spatial import cKDTree
+
+from gcs.cspace import CObstacles, CTarget
+
+
+@dataclass(frozen=True)
+class RoadmapConfig:
+    resolution_m: float = 0.2
+    #: 8: the grid neighbours; 16: also the knight's moves (straighter paths)
+    connectivity: int = 16
+
+
+@dataclass(frozen=True)
+class RoadmapChange:
+    """What one ``update`` changed: edges checked again, edges that entered or left the graph,
+    and whether every edge had to be checked."""
+
+    checked: int
+    added: int
+    removed: int
+    full: bool
+
+
+_STEPS_8 = ((1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1))
+_STEPS_16 = _STEPS_8 + ((2, 1), (1, 2), (-1, 2), (-2, 1), (-2, -1), (-1, -2), (1, -2), (2, -1))
+
+
+class Roadmap:
+    """A grid roadmap of the arena ``size_m`` for a vehicle of ``radius_m``, with a node at each
+    of ``goals_m`` (K, 2)."""
+
+    def __init__(self, size_m: tuple[float, float], radius_m: float,
+                 goals_m: Sequence[Sequence[float]] = (), config: RoadmapConfig | None = None
+                 ) -> None:
+        self.config = config or RoadmapConfig()
+        res = self.config.resolution_m
+        w, h = size_m
+        xs = np.arange(radius_m, w - radius_m + 1e-9, res)
+        ys = np.arange(radius_m, h - radius_m + 1e-9, res)
+        gx, gy = np.meshgrid(xs, ys, indexing="ij")
+        grid = np.column_stack([gx.ravel(), gy.ravel()])
+        goals = np.asarray(goals_m, dtype=float).reshape(-1, 2)
+        self.n_grid = len(grid)
+        self.pos_m = np.vstack([grid, goals])
+        self.goal_nodes = np.arange(self.n_grid, self.n_grid + len(goals))
+        steps = _STEPS_16 if self.config.connectivity == 16 else _STEPS_8
+        src, dst = [], []
+        index = np.arange(self.n_grid).reshape(len(xs), len(ys))
+        for di, dj in steps:
+            i0, i1 = max(0, -di), len(xs) - max(0, di)
+            j0, j1 = max(0, -dj), len(ys) - max(0, dj)
+            if i1 <= i0 or j1 <= j0:
+                continue
+            src.append(index[i0:i1, j0:j1].ravel())
+            dst.append(index[i0 + di:i1 + di, j0 + dj:j1 + dj].ravel())
+        self._grid_tree = cKDTree(grid)
+        for g, node in zip(goals, self.goal_nodes):  # goal nodes join the cells about them
+            near = np.array(self._grid_tree.query_ball_point(g, 1.5 * res), dtype=np.int64)
+            src += [np.full(len(near), node), near]
+            dst += [near, np.full(len(near), node)]
+        src_a = np.concatenate(src) if src else np.empty(0, dtype=np.int64)
+        dst_a = np.concatenate(dst) if dst else np.empty(0, dtype=np.int64)
+        order = np.lexsort((dst_a, src_a))
+        self.src, self.dst = src_a[order], dst_a[order]
+        self.length_m = np.hypot(*(self.pos_m[self.dst] - self.pos_m[self.src]).T)
+        self._mid_tree = cKDTree(0.5 * (self.pos_m[self.src] + self.pos_m[self.dst]))
+        self._half_max_m = 0.5 * float(self.length_m.max()) if len(self.length_m) else 0.0
+        self.edge_free = np.zeros(len(self.src), dtype=bool)
+        self.graph = nx.DiGraph()
+        for i, (x, y) in enumerate(self.pos_m):
+            self.graph.add_node(i, pos=(float(x), float(y)), goal=bool(i >= self.n_grid))
+        self.cobstacles: CObstacles | None = None
+
+    @property
+    def n_nodes(self) -> int:
+        return len(self.pos_m)
+
+    @property
+    def n_free_edges(self) -> int:
+        return int(self.edge_free.sum())
+
+    # -- repair ------------------------------------------------------------------------------
+    def update(self, cobstacles: CObstacles) -> RoadmapChange:
+        """Bring the graph in line with ``cobstacles``, checking only the edges that can have
+        changed: those within reach of a disk that appeared or went away (all edges the first
+        time, or when the polygons changed)."""
+        old = self.cobstacles
+        full = old is None or old.polygons != cobstacles.polygons or \
+            old.size_m != cobstacles.size_m or old.radius_m != cobstacles.radius_m
+        if full:
+            candidates = np.arange(len(self.src))
+        else:
+            changed = old.disk_keys() ^ cobstacles.disk_keys()
+            if not changed:
+                self.cobstacles = cobstacles
+                return RoadmapChange(0, 0, 0, False)
+            disks = np.array(sorted(changed), dtype=float) / 1000.0
+            reach = float(disks[:, 2].max()) + self._half_max_m
+            near = self._mid_tree.query_ball_point(disks[:, :2], reach, return_sorted=False)
+            candidates = np.unique(np.concatenate([np.asarray(n, dtype=np.int64)
+                                                   for n in near]))
+        free = cobstacles.segments_free(self.pos_m[self.src[candidates]],
+                                        self.pos_m[self.dst[candidates]])
+        was = self.edge_free[candidates]
+        added, removed = candidates[free & ~was], candidates[~free & was]
+        self.edge_free[candidates] = free
+        self.graph.add_edges_from((int(self.src[e]), int(self.dst[e]),
+                                   {"length": float(self.length_m[e])}) for e in added)
+        self.graph.remove_edges_from((int(self.src[e]), int(self.dst[e])) for e in removed)
+        self.cobstacles = cobstacles
+        return RoadmapChange(len(candidates), len(added), len(removed), full)
+
+    # -- queries -----------------------------------------------------------------------------
+    def tagged(self, target: CTarget) -> np.ndarray:
+        """The nodes sampled from a C-target (node indices)."""
+        return np.flatnonzero(target.contains(self.pos_m))
+
+    def connect(self, point_m: Sequence[float]) -> tuple[np.ndarray, np.ndarray, bool]:
+        """Nodes a configuration off the roadmap can reach in a straight line: (nodes, lengths,
+        free). Free is False when no straight path to a node lies in C-free (the vehicle is
+        inside a C-obstacle, say, after the map grew around it): then the nearest nodes in
+        C-free are returned, to drive out the shortest way."""
+        p = np.asarray(point_m, dtype=float).reshape(2)
+        res = self.config.resolution_m
+        near = np.array(self._grid_tree.query_ball_point(p, 2.0 * res), dtype=np.int64)
+        if len(near) and self.cobstacles is not None:
+            ok = self.cobstacles.segments_free(np.repeat(p[None], len(near), axis=0),
+                                               self.pos_m[near])
+            if ok.any():
+                nodes = near[ok]
+                return nodes, np.hypot(*(self.pos_m[nodes] - p).T), True
+        if self.cobstacles is None:
+            return near, np.hypot(*(self.pos_m[near] - p).T), True
+        # escape: the nearest grid nodes that are themselves in C-free
+        k = min(64, self.n_grid)
+        d, j = self._grid_tree.query(p, k=k)
+        j = np.atleast_1d(j)
+        ok = self.cobstacles.points_free(self.pos_m[j])
+        nodes = j[ok][:4]
+        return nodes, np.hypot(*(self.pos_m[nodes] - p).T), False
+
+    def edge_slices(self) -> np.ndarray:
+        """(N + 1,) offsets: the out-edges of node n are ``offsets[n]:offsets[n + 1]``."""
+        return np.searchsorted(self.src, np.arange(self.n_nodes + 1))
+
+    def path_length_m(self, nodes: Sequence[int]) -> float:
+        p = self.pos_m[np.asarray(nodes, dtype=np.int64)]
+        return float(np.sum(np.hypot(*np.diff(p, axis=0).T))) if len(p) > 1 else 0.0
+
+
+def shortcut(path_m: np.ndarray, cobstacles: CObstacles | None) -> np.ndarray:
+    """A path (K, 2) with corners cut where the straight segment stays in C-free: from each
+    kept vertex, the next kept one is the furthest vertex it sees."""
+    path = np.asarray(path_m, dtype=float).reshape(-1, 2)
+    if len(path) <= 2 or cobstacles is None:
+        return path
+    keep = [0]
+    i = 0
+    while i < len(path) - 1:
+        later = np.arange(i + 1, len(path))
+        ok = cobstacles.segments_free(np.repeat(path[i][None], len(later), axis=0), path[later])
+        ok[0] = True  # the roadmap edge itself (or the way out of a C-obstacle)
+        i = int(later[np.flatnonzero(ok)[-1]])
+        keep.append(i)
+    return path[keep]
+
+
+def polyline_length_m(path_m: np.ndarray) -> float:
+    p = np.asarray(path_m, dtype=float).reshape(-1, 2)
+    return float(np.sum(np.hypot(*np.diff(p, axis=0).T))) if len(p) > 1 else 0.0
+
+
+def point_along(path_m: np.ndarray, s_m: float) -> np.ndarray:
+    """The point at arc length ``s_m`` along a polyline (clamped to its ends)."""
+    p = np.asarray(path_m, dtype=float).reshape(-1, 2)
+    if len(p) == 1:
+        return p[0].copy()
+    seg = np.hypot(*np.diff(p, axis=0).T)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    s = min(max(s_m, 0.0), float(cum[-1]))
+    i = min(int(np.searchsorted(cum, s, side="right")) - 1, len(seg) - 1)
+    t = 0.0 if seg[i] == 0 else (s - cum[i]) / seg[i]
+    return p[i] + t * (p[i + 1] - p[i])
+
+
+def project_onto(path_m: np.ndarray, point_m: Sequence[float]) -> float:
+    """Arc length along a polyline of the point on it nearest ``point_m``."""
+    p = np.asarray(path_m, dtype=float).reshape(-1, 2)
+    q = np.asarray(point_m, dtype=float).reshape(2)
+    if len(p) == 1:
+        return 0.0
+    a, b = p[:-1], p[1:]
+    ab = b - a
+    denom = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)
+    t = np.clip(np.einsum("ij,ij->i", q - a, ab) / denom, 0.0, 1.0)
+    d = np.hypot(*(a + t[:, None] * ab - q).T)
+    i = int(np.argmin(d))
+    seg = np.sqrt(denom)
+    return float(np.sum(seg[:i]) + t[i] * seg[i]) if denom[i] > 1e-12 else float(np.sum(seg[:i]))
+
