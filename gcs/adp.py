@@ -32,7 +32,7 @@ UNREACHABLE = -np.inf
 
 @dataclass(frozen=True)
 class QConfig:
-    gamma: float = 0.995
+    gamma: float = 0.999
     phi: float = 0.9
     tol: float = 1e-6
     max_sweeps: int = 5000
@@ -97,6 +97,52 @@ def q_learning(src: np.ndarray, dst: np.ndarray, reward: np.ndarray, edge_ok: np
     v[owners] = np.maximum.reduceat(qa, starts)
     q[act] = qa
     return QResult(q, v, sweeps, residual, residual < config.tol)
+
+
+#: the value given to state-actions whose old value can no longer be trusted (below any path)
+PESSIMISTIC = -1e6
+
+
+def invalidate_stale(q: np.ndarray, src: np.ndarray, dst: np.ndarray, edge_ok: np.ndarray,
+                     was_ok: np.ndarray, terminal: np.ndarray, n_nodes: int,
+                     changed_nodes: np.ndarray | None = None) -> np.ndarray:
+    """A warm start (E,) from an old solution ``q`` after the usable edges changed from
+    ``was_ok`` to ``edge_ok``.
+
+    Where the old greedy policy (16) runs through a node with an edge that changed, the values
+    of every node upstream of it may be too high, and sweeps would only bring them down slowly
+    (each lap of a cycle costs its travel time). Those nodes start from PESSIMISTIC instead,
+    and rise to their new values as the sweeps carry them in from their neighbours.
+    """
+    q = q.copy()
+    finite = np.isfinite(q)
+    if not finite.any():
+        return q
+    best = np.full(n_nodes, -1, dtype=np.int64)  # each node's greedy edge in the old solution
+    masked = np.where(finite, q, -np.inf)
+    starts = np.flatnonzero(np.r_[True, src[1:] != src[:-1]])
+    owners = src[starts]
+    top = np.maximum.reduceat(masked, starts)
+    has = np.isfinite(top)
+    # the first edge of each owner achieving its maximum
+    is_best = masked == np.repeat(top, np.diff(np.r_[starts, len(src)]))
+    first_best = np.flatnonzero(is_best)
+    first_of_owner = first_best[np.r_[True, src[first_best][1:] != src[first_best][:-1]]]
+    best[src[first_of_owner]] = first_of_owner
+    best[owners[~has]] = -1
+    succ = np.where(best >= 0, dst[np.maximum(best, 0)], -1)
+    stale = np.zeros(n_nodes, dtype=bool)
+    stale[src[edge_ok != was_ok]] = True
+    if changed_nodes is not None:
+        stale |= changed_nodes
+    stale &= ~terminal
+    for _ in range(n_nodes):  # everything whose greedy chain reaches a stale node is stale
+        grow = stale | ((succ >= 0) & stale[np.maximum(succ, 0)] & ~terminal)
+        if np.array_equal(grow, stale):
+            break
+        stale = grow
+    q[stale[src] & finite] = PESSIMISTIC
+    return q
 
 
 def greedy_path(q: np.ndarray, offsets: np.ndarray, dst: np.ndarray, start: int,

@@ -3,7 +3,10 @@
     coopnav sitl quadrotor|rover --scenario FILE|NAME --sysid N --mavlink CONN [--speedup K] ...
     coopnav demo [--scenario paper] [--speedup 10] [--out runs]
     coopnav bench sitl [--speedups 1,5,10,...] [--json FILE]
-    coopnav scenarios list | check FILE...
+    coopnav bench fusion [--json FILE]
+    coopnav bench planners [--planner adp,potential,oracle] [--scenarios paper,random:50]
+                           [--seed S] [--jobs 2] [--json FILE]
+    coopnav scenarios list | check FILE... | generate --count N [--seed S] --out DIR
 
 A user error (bad argument, bad scenario, a connection that cannot open, a vehicle that refuses)
 is one line on stderr and exit status 2; a mission that fails exits 1.
@@ -58,6 +61,16 @@ def _hex_key(text: str) -> bytes:
     if len(key) != 32:
         raise argparse.ArgumentTypeError(f"expected 64 hex digits (a 32-byte key), got {len(text)}")
     return key
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
 
 
 def _speedups(text: str) -> tuple[float, ...]:
@@ -139,12 +152,28 @@ def build_parser() -> argparse.ArgumentParser:
     b = bench.add_parser("fusion", help="map error of kalman and last fusion against the "
                                         "Cramer-Rao figure, and fusion throughput")
     b.add_argument("--json", type=Path, default=None, help="also write the results as JSON")
+    b = bench.add_parser("planners", help="success, time against the oracle, collisions and "
+                                          "replan latency of each planner on each scenario")
+    b.add_argument("--planner", default="adp,potential,oracle",
+                   help="planners separated by commas (default adp,potential,oracle)")
+    b.add_argument("--scenarios", default="paper,random:50",
+                   help="built-in names, scenario files, directories of them and random:N "
+                        "(N generated scenarios), separated by commas (default paper,random:50)")
+    b.add_argument("--seed", type=int, default=0, help="seed of the random:N scenarios (0)")
+    b.add_argument("--jobs", type=_count, default=1, help="worker processes (1)")
+    b.add_argument("--json", type=Path, default=None, help="also write the results as JSON")
 
     p = sub.add_parser("scenarios", help="list or check scenario files")
     sc = p.add_subparsers(dest="scenarios", required=True, metavar="ACTION")
     sc.add_parser("list", help="the built-in scenarios")
     c = sc.add_parser("check", help="check scenario files; one line per file")
     c.add_argument("files", nargs="+")
+    g = sc.add_parser("generate", help="write random scenarios, each checked feasible with the "
+                                       "oracle planner")
+    g.add_argument("--count", type=_count, required=True, help="how many scenarios")
+    g.add_argument("--seed", type=int, default=0, help="random seed (0); the same seed gives "
+                                                       "the same scenarios")
+    g.add_argument("--out", type=Path, required=True, help="folder to write them to")
     return parser
 
 
@@ -184,6 +213,13 @@ def _run_demo(args: argparse.Namespace) -> int:
 def _run_bench(args: argparse.Namespace) -> int:
     from sitl.bench import bench_fusion, bench_sitl
 
+    if args.bench == "planners":
+        from sitl.bench_planners import BenchError, bench_planners
+
+        try:
+            return bench_planners(args.planner, args.scenarios, args.seed, args.jobs, args.json)
+        except BenchError as exc:
+            raise UsageError(str(exc)) from None
     if args.bench == "fusion":
         return bench_fusion(args.json)
     return bench_sitl(args.scenario, args.speedups, args.json)
@@ -194,6 +230,16 @@ def _run_scenarios(args: argparse.Namespace) -> int:
         for name in builtin_scenarios():
             s = load_scenario(name)
             print(f"{name}: {s.description}")
+        return 0
+    if args.scenarios == "generate":
+        from gcs.scenariogen import GenerationError, write_scenarios
+
+        try:
+            paths = write_scenarios(args.count, args.seed, args.out)
+        except (GenerationError, OSError) as exc:
+            raise UsageError(f"scenarios generate: {exc}") from None
+        for path in paths:
+            print(path)
         return 0
     status = 0
     for f in args.files:

@@ -81,13 +81,15 @@ class MissionEvent:
 
 @dataclass
 class MissionRecord:
-    """What happened: the goals reached with their times, why it ended, every replan's
-    latency (wall milliseconds), and the plans' roadmap sizes."""
+    """What happened: the goals reached with their times, why it ended, the planning
+    latencies (wall milliseconds), and the plans' roadmap sizes."""
 
     goals_reached: list[tuple[int, float]] = field(default_factory=list)
     status: MissionStatus = MissionStatus.RUNNING
     reason: str = ""
     end_s: float | None = None
+    #: the first plan (which builds the roadmap) and every replan after it, wall milliseconds
+    first_plan_ms: float | None = None
     replan_ms: list[float] = field(default_factory=list)
     roadmap_nodes: int = 0
     roadmap_edges: int = 0
@@ -228,7 +230,11 @@ class MissionManager:
                               snapshot.covariances_m2)
         t0 = time.perf_counter()
         plan = self.planner.plan(request)
-        self.record.replan_ms.append((time.perf_counter() - t0) * 1000.0)
+        elapsed_ms = (time.perf_counter() - t0) * 1000.0
+        if self.record.first_plan_ms is None:
+            self.record.first_plan_ms = elapsed_ms
+        else:
+            self.record.replan_ms.append(elapsed_ms)
         self.record.roadmap_nodes = max(self.record.roadmap_nodes, plan.roadmap_nodes)
         self.record.roadmap_edges = max(self.record.roadmap_edges, plan.roadmap_edges)
         if not plan.reachable and (self.plan is None or self.plan.reachable):

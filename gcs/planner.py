@@ -25,7 +25,7 @@ import networkx as nx
 import numpy as np
 
 from fusion.obstacle_map import Policy
-from gcs.adp import QConfig, greedy_path, q_learning
+from gcs.adp import PESSIMISTIC, QConfig, greedy_path, invalidate_stale, q_learning
 from gcs.cspace import CObstacles, CSpaceConfig, DiskCTarget
 from gcs.potential import PotentialParams, attractive, point_field_gradient, repulsive
 from gcs.roadmap import Roadmap, RoadmapConfig, polyline_length_m, project_onto, shortcut
@@ -127,6 +127,12 @@ class AdpConfig:
     cspace: CSpaceConfig = CSpaceConfig()
     potential: PotentialParams = PotentialParams()
     q: QConfig = QConfig()
+    #: goal legs solved on every call (the current one and the next, which the UAV may be
+    #: pre-flying); the legs after them join the plan as straight lines until they come up
+    legs_ahead: int = 2
+    #: after the roadmap changed, warm-start from the last solution with the upstream of every
+    #: change reset (True) or start the leg afresh from below (False, faster: see _warm_start)
+    invalidate: bool = False
 
 
 class AdpPlanner:
@@ -145,7 +151,8 @@ class AdpPlanner:
             term = np.zeros(self.roadmap.n_nodes, dtype=bool)
             term[self.roadmap.tagged(target)] = True
             self._terminal.append(term)
-        self._q: dict[int, np.ndarray] = {}
+        #: per leg: the last Q, the Phi it was solved with, and the usable edges then
+        self._q: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._offsets = self.roadmap.edge_slices()
         self.last_sweeps = 0
 
@@ -170,14 +177,19 @@ class AdpPlanner:
         start: int | None = None
         for leg in range(request.next_goal, len(self.targets)):
             target = self.targets[leg]
+            if leg >= request.next_goal + self.config.legs_ahead:
+                path.append(np.asarray(target.centre_m, dtype=float))
+                goal_vertices.append(len(path) - 1)
+                continue
             # Phi = -U, U = U_att (14) of this leg's target + U_rep; R = -t + gamma Phi' - Phi
             phi = -(attractive(target.distance_m(rm.pos_m), target.info_value,
                                self.config.potential) + u_rep)
             reward = -time_cost + gamma * phi[rm.dst] - phi[rm.src]
             terminal = self._terminal[leg]
+            q0 = self._warm_start(leg, phi, terminal)
             result = q_learning(rm.src, rm.dst, reward, rm.edge_free, terminal, rm.n_nodes,
-                                self._q.get(leg), self.config.q)
-            self._q[leg] = result.q
+                                q0, self.config.q)
+            self._q[leg] = (result.q, phi, rm.edge_free.copy())
             sweeps += result.sweeps
             if start is None:
                 start = self._entry(request.ugv_xy_m, result.v, gamma)
@@ -199,6 +211,30 @@ class AdpPlanner:
             start = nodes[-1]
         return Plan(np.array(path).reshape(-1, 2), tuple(goal_vertices), reachable,
                     roadmap_nodes=rm.n_nodes, roadmap_edges=rm.n_free_edges, sweeps=sweeps)
+
+    def _warm_start(self, leg: int, phi: np.ndarray, terminal: np.ndarray) -> np.ndarray:
+        """Where the sweeps of a leg start.
+
+        Unchanged edges: the last solution, moved to the new Phi (shaped values are
+        Q - Phi(s)), which the sweeps finish in a few passes. Changed edges: below every value
+        (PESSIMISTIC), so the sweeps only raise them. Started above, where a path got longer,
+        the old values of a region hold each other up through its cycles and come down one
+        lap at a time: on ``paper`` that made replans slower than solving afresh from below
+        (p95 62-77 ms against 37 ms), even with the upstream of every change reset
+        (:func:`~gcs.adp.invalidate_stale`, kept behind ``invalidate``).
+        """
+        rm = self.roadmap
+        if leg not in self._q:
+            return np.full(len(rm.src), PESSIMISTIC)
+        q_old, phi_old, free_old = self._q[leg]
+        changed = not np.array_equal(free_old, rm.edge_free)
+        if changed and not self.config.invalidate:
+            return np.full(len(rm.src), PESSIMISTIC)
+        q0 = q_old - (phi - phi_old)[rm.src]
+        if changed:
+            q0 = invalidate_stale(q0, rm.src, rm.dst, rm.edge_free, free_old, terminal,
+                                  rm.n_nodes, np.abs(phi - phi_old) > 1e-6)
+        return q0
 
     def _entry(self, xy: Sequence[float], v: np.ndarray, gamma: float) -> int | None:
         """The node the UGV joins the roadmap at: argmax over the nodes it reaches in a straight
@@ -263,7 +299,7 @@ class PotentialFieldPlanner:
 class OracleConfig:
     roadmap: RoadmapConfig = RoadmapConfig(resolution_m=0.1)
     #: clearance kept from the true obstacles beyond the vehicle radius
-    margin_m: float = 0.02
+    margin_m: float = 0.05
 
 
 class OraclePlanner:

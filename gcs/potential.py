@@ -43,7 +43,7 @@ class PotentialParams:
     beta: float = 20.0
     k_rep: float = 0.02
     d0_m: float = 0.6
-    d_min_m: float = 0.02
+    d_min_m: float = 0.1
 
 
 def attractive(rho_m: np.ndarray, info_value: float, params: PotentialParams) -> np.ndarray:

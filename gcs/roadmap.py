@@ -11,7 +11,8 @@ repaired in place rather than rebuilt.
 
 Arrays (what the vectorised planner sweeps use) and the networkx graph describe the same edges:
 ``src``, ``dst``, ``length_m`` are (E,) over all candidate edges, sorted by source node, and
-``edge_free`` (E,) says which are in the graph.
+``edge_free`` (E,) says which are in the graph. The graph is repaired when it is next read, from
+the edges that changed since.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from gcs.cspace import CObstacles, CTarget
 class RoadmapConfig:
     resolution_m: float = 0.2
     #: 8: the grid neighbours; 16: also the knight's moves (straighter paths)
-    connectivity: int = 16
+    connectivity: int = 8
 
 
 @dataclass(frozen=True)
@@ -89,9 +90,11 @@ class Roadmap:
         self._mid_tree = cKDTree(0.5 * (self.pos_m[self.src] + self.pos_m[self.dst]))
         self._half_max_m = 0.5 * float(self.length_m.max()) if len(self.length_m) else 0.0
         self.edge_free = np.zeros(len(self.src), dtype=bool)
-        self.graph = nx.DiGraph()
+        #: edges whose state in the networkx graph is behind ``edge_free``
+        self._unsynced = np.zeros(len(self.src), dtype=bool)
+        self._graph = nx.DiGraph()
         for i, (x, y) in enumerate(self.pos_m):
-            self.graph.add_node(i, pos=(float(x), float(y)), goal=bool(i >= self.n_grid))
+            self._graph.add_node(i, pos=(float(x), float(y)), goal=bool(i >= self.n_grid))
         self.cobstacles: CObstacles | None = None
 
     @property
@@ -127,11 +130,25 @@ class Roadmap:
         was = self.edge_free[candidates]
         added, removed = candidates[free & ~was], candidates[~free & was]
         self.edge_free[candidates] = free
-        self.graph.add_edges_from((int(self.src[e]), int(self.dst[e]),
-                                   {"length": float(self.length_m[e])}) for e in added)
-        self.graph.remove_edges_from((int(self.src[e]), int(self.dst[e])) for e in removed)
+        self._unsynced[added] = ~self._unsynced[added]
+        self._unsynced[removed] = ~self._unsynced[removed]
         self.cobstacles = cobstacles
         return RoadmapChange(len(candidates), len(added), len(removed), full)
+
+    @property
+    def graph(self) -> nx.DiGraph:
+        """The roadmap as a networkx DiGraph: every node (``pos``, ``goal`` attributes) and the
+        edges in C-free (``length`` attribute). Repaired in place from the edges that changed
+        since it was last read."""
+        flip = np.flatnonzero(self._unsynced)
+        if len(flip):
+            on = flip[self.edge_free[flip]]
+            off = flip[~self.edge_free[flip]]
+            self._graph.add_edges_from((int(self.src[e]), int(self.dst[e]),
+                                        {"length": float(self.length_m[e])}) for e in on)
+            self._graph.remove_edges_from((int(self.src[e]), int(self.dst[e])) for e in off)
+            self._unsynced[flip] = False
+        return self._graph
 
     # -- queries -----------------------------------------------------------------------------
     def tagged(self, target: CTarget) -> np.ndarray:

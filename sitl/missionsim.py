@@ -4,8 +4,8 @@ the planner and the mission manager stepping together in one process on one fixe
 The parts are the ones the multi-process system runs: the SITL vehicles (:mod:`sitl.vehicle`)
 behind the real MAVLink codec, the ground station's clients and :class:`~gcs.manager.
 MissionManager`, and :class:`~fusion.obstacle_map.ObstacleMap` fed every scan, its map handed to
-the planner at the fusion node's rate. Truth (collisions, clearance, the path driven) is read
-from the simulated vehicles, never by the planner.
+the planner as often as the manager replans on it. Truth (collisions, clearance, the path
+driven) is read from the simulated vehicles, never by the planner.
 """
 
 from __future__ import annotations
@@ -23,8 +23,9 @@ from vehicles.geometry import ObstacleField
 from vehicles.scenario import Scenario, VehicleKind
 
 CONTROL_PERIOD_S = 0.2
-#: the fused map is handed to the planner at the fusion node's default rate
-MAP_PERIOD_S = 0.5
+#: the fused map is extracted for the planner at most this often: the manager replans on a
+#: changed map at most once a second, so extracting it more often would feed nobody
+MAP_PERIOD_S = ManagerConfig().replan_period_s
 
 
 @dataclass

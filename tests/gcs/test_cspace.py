@@ -1,0 +1,65 @@
+"""C-obstacles (inflation by radius, margin and k sigma) and C-targets."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from shapely.geometry import LineString, Point
+
+from gcs.cspace import CObstacles, CSpaceConfig, DiskCTarget
+from vehicles.scenario import CircleObstacle, RectangleObstacle
+
+ARENA = (10.0, 10.0)
+
+
+def _one_feature(sigma):
+    return CObstacles.build(ARENA, 0.15, np.array([[5.0, 5.0]]),
+                            np.eye(2)[None] * sigma ** 2, config=CSpaceConfig(3.0, 0.05))
+
+
+def test_inflation_grows_with_sigma():
+    radii = [float(_one_feature(s).radii_m[0]) for s in (0.005, 0.02, 0.05, 0.15)]
+    assert radii == pytest.approx([0.15 + 0.05 + 3 * s for s in (0.005, 0.02, 0.05, 0.15)])
+    # a point the UGV-accurate estimate lets through, the UAV-coarse one does not
+    probe = np.array([[5.0, 5.0 + 0.28]])
+    assert _one_feature(0.02).points_free(probe)[0]
+    assert not _one_feature(0.05).points_free(probe)[0]
+
+
+def test_segments_against_disks_polygons_and_the_fence():
+    cob = CObstacles.build(ARENA, 0.15, np.array([[5.0, 5.0]]), np.eye(2)[None] * 1e-4,
+                           known=(RectangleObstacle((2.0, 2.0), (1.0, 1.0), 0.0),))
+    a = np.array([[4.0, 5.0], [4.0, 5.5], [1.0, 1.0], [1.0, 0.2], [0.05, 5.0], [3.0, 3.0]])
+    b = np.array([[6.0, 5.0], [6.0, 5.5], [3.0, 3.0], [3.0, 0.2], [0.05, 6.0], [3.0, 3.0]])
+    assert cob.segments_free(a, b).tolist() == [False, True, False, True, False, True]
+    assert cob.points_free(np.array([[2.0, 2.0], [2.0, 2.75], [5.0, 5.1]])).tolist() == \
+        [False, True, False]
+
+
+def test_segment_check_agrees_with_shapely(paper):
+    rng = np.random.default_rng(3)
+    cob = CObstacles.build(ARENA, 0.15, known=paper.obstacles)
+    shapes = [Point(o.center_m).buffer(o.radius_m + 0.2, 64) if isinstance(o, CircleObstacle)
+              else o.polygon().buffer(0.2, 64) for o in paper.obstacles]
+    a = rng.uniform(0.5, 9.5, (400, 2))
+    b = a + rng.normal(0, 0.5, (400, 2))
+    b = np.clip(b, 0.5, 9.5)
+    free = cob.segments_free(a, b)
+    for i in range(len(a)):
+        line = LineString([a[i], b[i]]) if not np.allclose(a[i], b[i]) else Point(a[i])
+        truth = not any(line.intersects(s) for s in shapes)
+        assert free[i] == truth or min(line.distance(s) for s in shapes) < 1e-2, i
+
+
+def test_clearance_is_signed():
+    cob = _one_feature(0.0)
+    d = cob.clearance_m(np.array([[5.0, 6.0], [5.0, 5.1]]))
+    assert d[0] == pytest.approx(1.0 - 0.2)
+    assert d[1] < 0
+
+
+def test_disk_c_target():
+    t = DiskCTarget((2.0, 3.0), 0.2)
+    p = np.array([[2.0, 3.1], [2.0, 4.0], [5.0, 7.0]])
+    assert t.contains(p).tolist() == [True, False, False]
+    assert t.distance_m(p) == pytest.approx([0.0, 0.8, 4.8])
