@@ -102,8 +102,8 @@ class Plan:
 
 class Planner(Protocol):
     kind: PlannerKind
-    #: the fused map this planner plans on
-    map_policy: Policy
+    #: the fused map this planner plans on (None: it needs none)
+    map_policy: Policy | None
 
     def plan(self, request: PlanRequest) -> Plan:
         ...
@@ -307,7 +307,7 @@ class OraclePlanner:
     through the goals in order, computed once; each call returns what is left of it."""
 
     kind = PlannerKind.ORACLE
-    map_policy = Policy.KALMAN
+    map_policy = None  # it knows the truth
 
     def __init__(self, setup: PlannerSetup, true_obstacles: Sequence[Obstacle],
                  start_xy_m: Sequence[float], config: OracleConfig | None = None) -> None:

@@ -38,15 +38,25 @@ class GenerationError(RuntimeError):
     """No feasible scenario within the allowed number of draws."""
 
 
+def _mm(x: float) -> float:
+    """Drawn lengths are kept to the millimetre (and yaws to a thousandth of a degree), so a
+    scenario reads back from its file exactly as drawn."""
+    return round(float(x), 3)
+
+
+def _yaw(deg: float) -> float:
+    return math.radians(round(float(deg), 3))
+
+
 def _rectangle(rng: np.random.Generator, w: float, h: float) -> RectangleObstacle:
-    size = (float(rng.uniform(0.4, 1.6)), float(rng.uniform(0.3, 0.9)))
-    c = (float(rng.uniform(1.0, w - 1.0)), float(rng.uniform(1.0, h - 1.0)))
-    return RectangleObstacle(c, size, float(rng.uniform(0.0, math.pi)))
+    size = (_mm(rng.uniform(0.4, 1.6)), _mm(rng.uniform(0.3, 0.9)))
+    c = (_mm(rng.uniform(1.0, w - 1.0)), _mm(rng.uniform(1.0, h - 1.0)))
+    return RectangleObstacle(c, size, _yaw(rng.uniform(0.0, 180.0)))
 
 
 def _circle(rng: np.random.Generator, w: float, h: float) -> CircleObstacle:
-    r = float(rng.uniform(0.25, 0.7))
-    return CircleObstacle((float(rng.uniform(1.0, w - 1.0)), float(rng.uniform(1.0, h - 1.0))), r)
+    r = _mm(rng.uniform(0.25, 0.7))
+    return CircleObstacle((_mm(rng.uniform(1.0, w - 1.0)), _mm(rng.uniform(1.0, h - 1.0))), r)
 
 
 def _trap(rng: np.random.Generator, w: float, h: float) -> PolygonObstacle:
@@ -61,7 +71,7 @@ def _trap(rng: np.random.Generator, w: float, h: float) -> PolygonObstacle:
     yaw = rng.uniform(0.0, 2 * math.pi)
     c, s = math.cos(yaw), math.sin(yaw)
     cx, cy = rng.uniform(2.0, w - 2.0), rng.uniform(2.0, h - 2.0)
-    return PolygonObstacle(tuple((round(cx + c * x - s * y, 3), round(cy + s * x + c * y, 3))
+    return PolygonObstacle(tuple((_mm(cx + c * x - s * y), _mm(cy + s * x + c * y))
                                  for x, y in local))
 
 
@@ -69,16 +79,15 @@ def _passage(rng: np.random.Generator, w: float, h: float, ugv_radius_m: float
              ) -> list[RectangleObstacle]:
     """Two wall pieces in line with a gap between them just wider than the UGV needs."""
     gap = 2 * ugv_radius_m + rng.uniform(*PASSAGE_SLACK_M)
-    length = rng.uniform(1.0, 2.0)
-    thick = rng.uniform(0.2, 0.4)
-    yaw = rng.uniform(0.0, math.pi)
+    length = _mm(rng.uniform(1.0, 2.0))
+    thick = _mm(rng.uniform(0.2, 0.4))
+    yaw = _yaw(rng.uniform(0.0, 180.0))
     c, s = math.cos(yaw), math.sin(yaw)
     cx, cy = rng.uniform(2.0, w - 2.0), rng.uniform(2.0, h - 2.0)
     out = []
     for side in (-1, 1):
         u = side * (gap / 2 + length / 2)
-        out.append(RectangleObstacle((float(cx + c * u), float(cy + s * u)),
-                                     (float(length), float(thick)), float(yaw)))
+        out.append(RectangleObstacle((_mm(cx + c * u), _mm(cy + s * u)), (length, thick), yaw))
     return out
 
 
@@ -130,7 +139,7 @@ def draw(rng: np.random.Generator, base: Scenario, name: str) -> Scenario:
         if p.distance(start) < 2 * GOAL_CLEARANCE_M or any(
                 p.distance(Point(g.position_m)) < 4 * GOAL_CLEARANCE_M for g in goals):
             continue
-        goals.append(Goal((round(p.x, 3), round(p.y, 3))))
+        goals.append(Goal((_mm(p.x), _mm(p.y))))
     seed = int(rng.integers(0, 2 ** 31 - 1))
     mission = replace(base.mission, seed=seed, known_obstacles=())
     return replace(base, name=name, description=f"generated: {', '.join(kinds)}",

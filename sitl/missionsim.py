@@ -84,7 +84,10 @@ def run_mission(scenario: Scenario, planner_kind: PlannerKind | str, seed: int |
     group, clients = ClientGroup.connect({n: harness.link(n) for n in names}, 5.0)
     setup = PlannerSetup.from_scenario(scenario, ugv_spec.name)
     planner = oracle if kind is PlannerKind.ORACLE else make_planner(kind, setup)
-    fused = ObstacleMap(planner.map_policy)
+    fused = ObstacleMap(planner.map_policy) if planner.map_policy is not None else None
+    if fused is None:
+        for vehicle in harness.vehicles.values():
+            vehicle.sensing = False  # nobody would read the scans
     uav_spec = scenario.vehicles[uav_name]
     manager = MissionManager(setup, planner, scenario.world.origin, group,
                              clients[ugv_spec.name], clients.get(uav_name),
@@ -105,7 +108,7 @@ def run_mission(scenario: Scenario, planner_kind: PlannerKind | str, seed: int |
         for vehicle in harness.vehicles.values():
             for scan in vehicle.take_scans():
                 pending |= fused.apply(scan) and len(scan.points_m) > 0
-        if pending and harness.t_s - last_map_s >= MAP_PERIOD_S - 1e-9:
+        if fused is not None and pending and harness.t_s - last_map_s >= MAP_PERIOD_S - 1e-9:
             points, covariances = fused.points()
             version += 1
             snapshot = MapSnapshot(points, covariances, version)

@@ -65,3 +65,39 @@ def test_truth_association_on_an_isolated_face_reaches_the_cramer_rao_figure():
     rmse, crlb = truth_association(scans, truth, MapConfig())
     assert crlb == pytest.approx(0.15 / np.sqrt(60), rel=0.2)  # about 60 points a bin
     assert rmse / crlb == pytest.approx(1.0, abs=0.3)
+
+
+@pytest.mark.integration
+def test_bench_planners_prints_a_row_per_planner_and_writes_json(tmp_path):
+    out = tmp_path / "planners.json"
+    result = subprocess.run(coopnav_argv("bench", "planners", "--planner", "potential,oracle",
+                                         "--scenarios", "paper", "--json", str(out)),
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert any(line.startswith("potential") for line in lines)
+    assert any(line.startswith("oracle") for line in lines)
+    assert "potential paper: stalled between goal 1 and goal 2" in " ".join(result.stdout.split())
+    data = json.loads(out.read_text())
+    for name in ("potential", "oracle"):
+        row = data["planners"][name]
+        for key in ("success_rate", "time_ratio_median", "collisions", "replan_p95_ms",
+                    "realtime_factor"):
+            assert key in row
+        entry = row["scenarios"]["paper"]
+        assert {"success", "completion_time_s", "oracle_time_s"} <= set(entry)
+    assert data["planners"]["oracle"]["success_rate"] == 1.0
+    assert data["planners"]["potential"]["scenarios"]["paper"]["success"] is False
+    assert data["planners"]["potential"]["scenarios"]["paper"]["oracle_time_s"] > 60.0
+
+
+@pytest.mark.parametrize("args, message", [
+    (("--planner", "astar"), "--planner: 'astar' is not one of adp, potential, oracle"),
+    (("--scenarios", "random:x"), "expected random:N"),
+    (("--scenarios", "nosuch.toml"), "nosuch.toml"),
+])
+def test_bench_planners_refuses_bad_arguments_in_one_line(args, message):
+    result = subprocess.run(coopnav_argv("bench", "planners", *args), capture_output=True,
+                            text=True, timeout=60)
+    assert result.returncode == 2
+    assert message in result.stderr and len(result.stderr.strip().splitlines()) == 1

@@ -1,0 +1,107 @@
+"""The three planners behind one interface, on the paper scenario."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gcs.cspace import CObstacles
+from gcs.planner import (PlanError, PlannerKind, PlannerSetup, PlanRequest, make_planner,
+                         straight_route)
+from vehicles.geometry import ObstacleField
+from vehicles.sensors import Boundaries
+
+
+@pytest.fixture(scope="module")
+def setup(paper):
+    return PlannerSetup.from_scenario(paper)
+
+
+def _true_features(paper, sigma):
+    """Points along every true boundary, as a fused map that measured them all would hold."""
+    pts, _ = Boundaries.from_obstacles(paper.obstacles).sample(0.1)
+    return pts, np.eye(2)[None].repeat(len(pts), 0) * sigma ** 2
+
+
+def _collision_free(path, paper, radius):
+    field = ObstacleField(paper.obstacles)
+    for a, b in zip(path[:-1], path[1:]):
+        for t in np.linspace(0.0, 1.0, 40):
+            p = a + t * (b - a)
+            if field.colliding(p[0], p[1], radius):
+                return False
+    return True
+
+
+def test_adp_on_an_empty_map_goes_straight(setup):
+    plan = make_planner("adp", setup).plan(PlanRequest((0.5, 0.5), 0))
+    assert plan.reachable
+    expected, vertices = straight_route((0.5, 0.5), setup.goals_m)
+    assert plan.goal_vertices == vertices
+    assert np.allclose(plan.path_m, expected, atol=1e-9)
+
+
+def test_adp_with_the_whole_map_measured_finds_a_collision_free_path(paper, setup):
+    planner = make_planner("adp", setup)
+    pts, cov = _true_features(paper, 0.02)
+    plan = planner.plan(PlanRequest((0.5, 0.5), 0, pts, cov))
+    assert plan.reachable and len(plan.goal_vertices) == 4
+    for v, goal in zip(plan.goal_vertices, setup.goals_m):
+        assert np.hypot(*(plan.path_m[v] - goal)) <= setup.goal_tolerance_m
+    # the first two legs are solved on the roadmap; they avoid the obstacles
+    first_two = plan.path_m[:plan.goal_vertices[1] + 1]
+    assert _collision_free(first_two, paper, setup.radius_m)
+    oracle = make_planner("oracle", setup, paper.obstacles, (0.5, 0.5))
+    leg2 = lambda p: float(np.sum(np.hypot(*np.diff(p.path_m[:p.goal_vertices[1] + 1],
+                                                      axis=0).T)))
+    assert leg2(plan) <= 1.15 * leg2(oracle.plan(PlanRequest((0.5, 0.5), 0)))
+    # replanning on the same map is cheap: the sweeps start from the last solution
+    again = planner.plan(PlanRequest((0.5, 0.5), 0, pts, cov))
+    assert again.sweeps <= 10
+    assert np.allclose(again.path_m, plan.path_m)
+
+
+def test_oracle_path_is_collision_free_and_its_time_is_length_over_speed(paper, setup):
+    oracle = make_planner("oracle", setup, paper.obstacles, (0.5, 0.5))
+    assert _collision_free(oracle.path_m, paper, setup.radius_m)
+    assert oracle.time_s == pytest.approx(oracle.length_m / setup.max_speed_mps)
+    straight = float(np.sum(np.hypot(*np.diff(straight_route((0.5, 0.5), setup.goals_m)[0],
+                                              axis=0).T)))
+    assert straight < oracle.length_m < 1.2 * straight
+    # from part way along, the rest of the path
+    rest = oracle.plan(PlanRequest(tuple(oracle.path_m[oracle.goal_vertices[0]]), 1))
+    assert len(rest.goal_vertices) == 3
+    assert np.allclose(rest.path_m[rest.goal_vertices[-1]], setup.goals_m[-1])
+
+
+def test_oracle_refuses_a_scenario_with_no_path(paper, setup):
+    from vehicles.scenario import RectangleObstacle
+
+    wall = (RectangleObstacle((5.0, 5.0), (0.3, 10.0), 0.0),)
+    with pytest.raises(PlanError, match="no collision-free path"):
+        make_planner("oracle", setup, wall, (0.5, 0.5))
+
+
+def test_potential_planner_steers_down_the_gradient(paper, setup):
+    planner = make_planner(PlannerKind.POTENTIAL, setup)
+    plan = planner.plan(PlanRequest((0.5, 0.5), 0))
+    vx, vy = plan.velocity_enu_mps
+    goal = np.array(setup.goals_m[0]) - 0.5
+    assert np.dot([vx, vy], goal) > 0.99 * np.hypot(vx, vy) * np.hypot(*goal)
+    assert np.hypot(vx, vy) <= setup.max_speed_mps + 1e-12
+    # inside the C-shape's cup, facing its back wall, the point map holds it in place
+    pts, _ = _true_features(paper, 0.02)
+    cup = planner.plan(PlanRequest((5.4, 4.5), 1, pts))
+    assert cup.velocity_enu_mps[0] < 0.5 * setup.max_speed_mps
+
+
+def test_unknown_planner_is_a_plan_error(setup):
+    with pytest.raises(PlanError, match="expected one of adp, potential, oracle"):
+        make_planner("astar", setup)
+
+
+def test_cobstacles_of_the_adp_planner_come_from_the_map(setup):
+    planner = make_planner("adp", setup)
+    cob = planner.cobstacles(PlanRequest((0.5, 0.5), 0, np.array([[3.0, 3.0]]),
+                                         np.eye(2)[None] * 0.01))
+    assert isinstance(cob, CObstacles) and len(cob.radii_m) == 1
