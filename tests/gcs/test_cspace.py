@@ -28,7 +28,8 @@ def test_inflation_grows_with_sigma():
 
 def test_segments_against_disks_polygons_and_the_fence():
     cob = CObstacles.build(ARENA, 0.15, np.array([[5.0, 5.0]]), np.eye(2)[None] * 1e-4,
-                           known=(RectangleObstacle((2.0, 2.0), (1.0, 1.0), 0.0),))
+                           known=(RectangleObstacle((2.0, 2.0), (1.0, 1.0), 0.0),),
+                           config=CSpaceConfig(3.0, 0.05))
     a = np.array([[4.0, 5.0], [4.0, 5.5], [1.0, 1.0], [1.0, 0.2], [0.05, 5.0], [3.0, 3.0]])
     b = np.array([[6.0, 5.0], [6.0, 5.5], [3.0, 3.0], [3.0, 0.2], [0.05, 6.0], [3.0, 3.0]])
     assert cob.segments_free(a, b).tolist() == [False, True, False, True, False, True]
@@ -38,7 +39,7 @@ def test_segments_against_disks_polygons_and_the_fence():
 
 def test_segment_check_agrees_with_shapely(paper):
     rng = np.random.default_rng(3)
-    cob = CObstacles.build(ARENA, 0.15, known=paper.obstacles)
+    cob = CObstacles.build(ARENA, 0.15, known=paper.obstacles, config=CSpaceConfig(3.0, 0.05))
     shapes = [Point(o.center_m).buffer(o.radius_m + 0.2, 64) if isinstance(o, CircleObstacle)
               else o.polygon().buffer(0.2, 64) for o in paper.obstacles]
     a = rng.uniform(0.5, 9.5, (400, 2))
@@ -54,7 +55,7 @@ def test_segment_check_agrees_with_shapely(paper):
 def test_clearance_is_signed():
     cob = _one_feature(0.0)
     d = cob.clearance_m(np.array([[5.0, 6.0], [5.0, 5.1]]))
-    assert d[0] == pytest.approx(1.0 - 0.2)
+    assert d[0] == pytest.approx(1.0 - 0.15 - 0.05)
     assert d[1] < 0
 
 
