@@ -18,6 +18,7 @@ from fusion.obstacle_map import ObstacleMap
 from gcs.manager import ManagerConfig, MapSnapshot, MissionManager, MissionStatus
 from gcs.mavclient import ClientGroup
 from gcs.planner import OraclePlanner, PlannerKind, PlannerSetup, make_planner
+from gcs.roadmap import project_onto
 from sitl.harness import Harness
 from vehicles.geometry import ObstacleField
 from vehicles.scenario import Scenario, VehicleKind
@@ -50,6 +51,8 @@ class MissionResult:
     roadmap_edges: int = 0
     stalled_at_m: tuple[float, float] | None = None
     goal_times_s: list[float] = field(default_factory=list)
+    #: how far the UAV was ahead of the UGV along the UGV's current path, each control period
+    uav_lead_m: list[float] = field(default_factory=list)
 
     @property
     def realtime_factor(self) -> float:
@@ -94,11 +97,13 @@ def run_mission(scenario: Scenario, planner_kind: PlannerKind | str, seed: int |
                              uav_spec.altitude_m or 2.0, scenario.mission.time_limit_s, config)
     truth = ObstacleField(scenario.obstacles)
     ugv = harness.vehicles[ugv_spec.name]
+    uav = harness.vehicles[uav_name] if with_uav else None
     manager.start()
     for vehicle in harness.vehicles.values():
         vehicle.take_scans()  # what was sensed before the start is not part of the mission
     snapshot, last_map_s, version = MapSnapshot.empty(), -math.inf, 0
     pending = False
+    leads: list[float] = []
     min_clearance = math.inf
     path_length = 0.0
     last_xy = ugv.nav().pos_enu_m[:2]
@@ -119,6 +124,9 @@ def run_mission(scenario: Scenario, planner_kind: PlannerKind | str, seed: int |
         path_length += math.dist(xy, last_xy)
         last_xy = xy
         min_clearance = min(min_clearance, truth.clearance_m(*xy) - ugv_spec.radius_m)
+        if uav is not None and manager.plan is not None and manager.running:
+            path = manager.plan.path_m
+            leads.append(project_onto(path, uav.nav().pos_enu_m[:2]) - project_onto(path, xy))
     record = manager.record
     wall = time.perf_counter() - wall0
     return MissionResult(
@@ -132,5 +140,5 @@ def run_mission(scenario: Scenario, planner_kind: PlannerKind | str, seed: int |
         path_length_m=path_length, sim_s=harness.t_s, wall_s=wall,
         replan_ms=list(record.replan_ms), roadmap_nodes=record.roadmap_nodes,
         roadmap_edges=record.roadmap_edges, stalled_at_m=record.stalled_at_m,
-        goal_times_s=[t for _, t in record.goals_reached])
+        goal_times_s=[t for _, t in record.goals_reached], uav_lead_m=leads)
 

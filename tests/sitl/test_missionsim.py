@@ -31,6 +31,10 @@ def test_adp_visits_all_four_goals_without_collision_near_the_oracle_time(paper,
     assert len(result.goal_times_s) == 4 and result.goal_times_s == sorted(result.goal_times_s)
     assert len(result.replan_ms) > 10  # it replanned as the map was learned
     assert result.roadmap_nodes > 1000
+    # the UAV pre-flies the UGV's path: ahead of it along the path most of the time
+    leads = sorted(result.uav_lead_m)
+    assert leads[len(leads) // 2] > 1.0
+    assert sum(lead > 0.0 for lead in leads) > 0.8 * len(leads)
 
 
 def test_the_same_seed_flies_the_same_mission(paper, oracle):
