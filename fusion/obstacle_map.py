@@ -153,6 +153,8 @@ class ObstacleMap:
         self._applied: set[tuple[str, str, int]] = set()
         self._vehicles: list[str] = []
         self._features: list[Feature] | None = None
+        self._kf_cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+        self._fresh_kf: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
         self.points_applied = 0
 
     # -- input -------------------------------------------------------------------------------
@@ -204,6 +206,14 @@ class ObstacleMap:
         return self._features
 
     def _extract(self) -> list[Feature]:
+        self._fresh_kf = {}
+        try:
+            return self._extract_features()
+        finally:
+            # the next extraction reuses what this one computed (and nothing older)
+            self._kf_cache = self._fresh_kf
+
+    def _extract_features(self) -> list[Feature]:
         c = self._cells
         if not c.index:
             return []
@@ -235,12 +245,8 @@ class ObstacleMap:
         for g in np.flatnonzero(confirmed):
             sources = tuple(v for i, v in enumerate(self._vehicles) if f_src[g] & (1 << i))
             if self.policy is Policy.KALMAN:
-                first, r0 = groups[g][0], weights[g][0]
-                kf = feature_filter(weighted[first] / info[first], 1.0 / (r0 * info[first]))
-                rest = f_info[g] - r0 * info[first]
-                if len(groups[g]) > 1:  # the rest of its cells' information as one update (K1)
-                    kf.update((f_w[g] - r0 * weighted[first]) / rest, R=np.eye(2) / rest)
-                position, cov = kf.x.reshape(2).copy(), kf.P.copy()
+                position, cov = self._filtered(groups[g][0], weights[g][0], len(groups[g]) > 1,
+                                               weighted, info, f_info[g], f_w[g])
             else:
                 mine = groups[g][weights[g] >= 0.5]  # a shared cell counts where it belongs most
                 cells = rows[mine if len(mine) else groups[g]]
@@ -249,6 +255,25 @@ class ObstacleMap:
                 cov = np.eye(2) * c.last_sigma[best] ** 2
             out.append(Feature(len(out), position, cov, int(f_n[g]), sources))
         return out
+
+    def _filtered(self, first: int, r0: float, more: bool, weighted: np.ndarray,
+                  info: np.ndarray, f_info: float, f_w: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+        """A feature's filterpy estimate: initialised from its first cell, updated with the rest
+        of its cells' information as one measurement (K1). A feature whose inputs are the same
+        as at the last extraction gets the same answer without building its filter again."""
+        key = np.concatenate([weighted[first], [info[first], r0, f_info], f_w, [more]]).tobytes()
+        hit = self._kf_cache.get(key)
+        if hit is not None:
+            self._fresh_kf[key] = hit
+            return hit[0].copy(), hit[1].copy()
+        kf = feature_filter(weighted[first] / info[first], 1.0 / (r0 * info[first]))
+        rest = f_info - r0 * info[first]
+        if more:
+            kf.update((f_w - r0 * weighted[first]) / rest, R=np.eye(2) / rest)
+        result = (kf.x.reshape(2).copy(), kf.P.copy())
+        self._fresh_kf[key] = result
+        return result[0].copy(), result[1].copy()
 
     # -- queries for the planner -------------------------------------------------------------
     def points(self) -> tuple[np.ndarray, np.ndarray]:

@@ -75,6 +75,23 @@ def test_any_order_of_a_set_of_scans_gives_the_same_map():
         assert cov == pytest.approx(maps[0][1], abs=1e-15)
 
 
+def test_the_map_does_not_depend_on_when_it_was_read():
+    # read after every scan (reusing what earlier reads computed) or once at the end
+    rng = np.random.default_rng(9)
+    wall = np.column_stack([np.linspace(1, 3, 40), np.full(40, 2.0)])
+    post = np.column_stack([np.full(20, 6.0), np.linspace(5, 6, 20)])
+    scans = [scan("uav", i, wall + rng.normal(0, 0.15, wall.shape), 0.15) for i in range(4)]
+    scans += [scan("ugv", i, post + rng.normal(0, 0.05, post.shape), 0.05) for i in range(3)]
+    often, once = ObstacleMap(), ObstacleMap()
+    for s in scans:
+        often.apply(s)
+        often.points()
+        once.apply(s)
+    assert len(often.points()[0]) > 10
+    assert often.points()[0] == pytest.approx(once.points()[0], abs=1e-12)
+    assert often.points()[1] == pytest.approx(once.points()[1], abs=1e-15)
+
+
 def test_last_policy_prefers_the_accurate_sensor_then_the_latest():
     m = ObstacleMap(Policy.LAST, MapConfig(cell_m=1.0, feature_spacing_m=1.0))
     m.apply(scan("uav", 1, [(1.2, 1.2)], 0.15, stamp=1.0))
