@@ -127,9 +127,11 @@ class AdpConfig:
     cspace: CSpaceConfig = CSpaceConfig()
     potential: PotentialParams = PotentialParams()
     q: QConfig = QConfig()
-    #: goal legs solved on every call (the current one and the next, which the UAV may be
-    #: pre-flying); the legs after them join the plan as straight lines until they come up
+    #: goal legs solved on every call: the current one, and the next ones while the path so
+    #: far is shorter than ``lookahead_m`` (the UAV pre-flies that far ahead of the UGV), at
+    #: most ``legs_ahead``; later legs join the plan as straight lines until they come up
     legs_ahead: int = 2
+    lookahead_m: float = 3.0
     #: after the roadmap changed, warm-start from the last solution with the upstream of every
     #: change reset (True) or start the leg afresh from below (False, faster: see _warm_start)
     invalidate: bool = False
@@ -177,7 +179,9 @@ class AdpPlanner:
         start: int | None = None
         for leg in range(request.next_goal, len(self.targets)):
             target = self.targets[leg]
-            if leg >= request.next_goal + self.config.legs_ahead:
+            if leg >= request.next_goal + self.config.legs_ahead or (
+                    leg > request.next_goal and
+                    polyline_length_m(np.array(path)) > self.config.lookahead_m):
                 path.append(np.asarray(target.centre_m, dtype=float))
                 goal_vertices.append(len(path) - 1)
                 continue
