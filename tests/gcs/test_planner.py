@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from gcs.cspace import CObstacles
-from gcs.planner import (PlanError, PlannerKind, PlannerSetup, PlanRequest, make_planner,
-                         straight_route)
+from gcs.planner import (AdpConfig, AdpPlanner, PlanError, PlannerKind, PlannerSetup,
+                         PlanRequest, make_planner, straight_route)
 from vehicles.geometry import ObstacleField
 from vehicles.sensors import Boundaries
 
@@ -42,7 +44,7 @@ def test_adp_on_an_empty_map_goes_straight(setup):
 
 
 def test_adp_with_the_whole_map_measured_finds_a_collision_free_path(paper, setup):
-    planner = make_planner("adp", setup)
+    planner = AdpPlanner(setup, AdpConfig(lookahead_m=math.inf))  # solve two legs every time
     pts, cov = _true_features(paper, 0.02)
     plan = planner.plan(PlanRequest((0.5, 0.5), 0, pts, cov))
     assert plan.reachable and len(plan.goal_vertices) == 4
@@ -59,6 +61,10 @@ def test_adp_with_the_whole_map_measured_finds_a_collision_free_path(paper, setu
     again = planner.plan(PlanRequest((0.5, 0.5), 0, pts, cov))
     assert again.sweeps <= 10
     assert np.allclose(again.path_m, plan.path_m)
+    # by default only the look-ahead is solved: leg 1 is longer than 3 m, so leg 2 is straight
+    short = make_planner("adp", setup).plan(PlanRequest((0.5, 0.5), 0, pts, cov))
+    v1, v2 = short.goal_vertices[:2]
+    assert v2 == v1 + 1 and np.allclose(short.path_m[v2], setup.goals_m[1])
 
 
 def test_oracle_path_is_collision_free_and_its_time_is_length_over_speed(paper, setup):
