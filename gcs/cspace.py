@@ -19,7 +19,6 @@ and membership), so the cone-like C-targets of moving targets (Proposition 4.2) 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Protocol, Sequence
 
@@ -28,7 +27,7 @@ import shapely
 from scipy.spatial import cKDTree
 from shapely.geometry import Point
 from shapely.geometry.base import BaseGeometry
-from shapely.ops import nearest_points, unary_union
+from shapely.ops import unary_union
 
 from vehicles.scenario import CircleObstacle, Obstacle
 
@@ -152,31 +151,6 @@ class CObstacles:
             inside = shapely.intersects(self._union, geoms)
             out = np.minimum(out, np.where(inside, -d_poly, d_poly))
         return out
-
-    def nearest_obstacle_m(self, point_m: Sequence[float]) -> tuple[float, np.ndarray]:
-        """Signed clearance of one configuration and the unit vector pointing away from the
-        nearest C-obstacle (zero vector when there is none)."""
-        p = np.asarray(point_m, dtype=float).reshape(2)
-        best, away = math.inf, np.zeros(2)
-        if self._tree is not None:
-            k = min(8, len(self.centres_m))
-            d, j = self._tree.query(p, k=k)
-            d, j = np.atleast_1d(d), np.atleast_1d(j)
-            i = int(np.argmin(d - self.radii_m[j]))
-            best = float(d[i] - self.radii_m[j[i]])
-            if d[i] > 0:
-                away = (p - self.centres_m[j[i]]) / d[i]
-        if self._union is not None:
-            pt = Point(p)
-            near = np.array(nearest_points(self._union.boundary, pt)[0].coords[0])
-            d = float(np.hypot(*(p - near)))
-            inside = bool(self._union.intersects(pt))
-            signed = -d if inside else d
-            if signed < best:
-                best = signed
-                if d > 0:
-                    away = (p - near) / d * (-1.0 if inside else 1.0)
-        return best, away
 
 
 def _obstacle_shape(ob: Obstacle) -> BaseGeometry:

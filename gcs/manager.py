@@ -126,6 +126,7 @@ class MissionManager:
         self._uploaded: np.ndarray | None = None
         self._map_version = -1
         self._last_replan_s = -math.inf
+        self._replan_now = True
         self._last_uav_s = -math.inf
         self._trail: list[tuple[float, float, float]] = []
         self._start_s = 0.0
@@ -186,7 +187,7 @@ class MissionManager:
             self._event(t_s, "goal", f"goal {self.next_goal + 1} reached at "
                                      f"({ugv_xy[0]:.2f}, {ugv_xy[1]:.2f})")
             self.next_goal += 1
-            self._last_replan_s = -math.inf  # the next leg starts now
+            self._replan_now = True  # the next leg starts now
 
     def _check_end(self, t_s: float, ugv_xy: tuple[float, float]) -> bool:
         if self.next_goal >= len(self.setup.goals_m):
@@ -214,7 +215,7 @@ class MissionManager:
 
     def _needs_replan(self, t_s: float, ugv_xy: tuple[float, float],
                       snapshot: MapSnapshot) -> bool:
-        if self.plan is None or t_s - self._last_replan_s == math.inf:
+        if self.plan is None or self._replan_now:
             return True
         if self.plan.velocity_enu_mps is not None:
             return True  # a velocity planner steers every period
@@ -242,6 +243,7 @@ class MissionManager:
         self.plan = plan
         self._map_version = snapshot.version
         self._last_replan_s = t_s
+        self._replan_now = False
 
     def _drive_ugv(self, t_s: float) -> None:
         plan = self.plan

@@ -62,3 +62,16 @@ def test_field_gradient_points_toward_the_goal_and_away_from_a_point():
     assert g2[1] > 0
     # inside the C-target the attraction is spent
     assert np.allclose(point_field_gradient((5.0, 0.1), goal, np.empty((0, 2)), 0.15, P), 0.0)
+
+
+def test_field_value_sums_attraction_and_repulsion():
+    from gcs.cspace import CObstacles
+    from gcs.potential import field_value
+
+    goal = DiskCTarget((5.0, 5.0), 0.2)
+    cob = CObstacles.build((10.0, 10.0), 0.15, np.array([[2.0, 5.0]]), np.eye(2)[None] * 1e-4)
+    u = field_value(np.array([[5.0, 5.0], [8.0, 5.0], [2.5, 5.0], [2.0, 8.0]]), [goal], cob, P)
+    assert u[0] < u[1]  # lowest at the goal
+    assert u[2] > float(attractive(np.array([2.3]), 1.0, P)[0])  # repelled near the obstacle
+    assert u[3] == pytest.approx(float(attractive(np.array([np.hypot(3.0, 3.0) - 0.2]), 1.0,
+                                                  P)[0]))  # out of the obstacle's reach
