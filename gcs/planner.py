@@ -371,7 +371,9 @@ class OraclePlanner:
         ahead = int(np.searchsorted(seg, s + 1e-6))
         rest = np.vstack([np.asarray(request.ugv_xy_m, dtype=float)[None], piece[ahead:],
                           self.path_m[last + 1:]])
-        offset = 1 + (len(piece) - ahead) - 1
+        # rest = [ugv, piece[ahead:], the later legs]: the next goal, piece[-1], is at
+        # len(piece) - ahead, and every later vertex v of path_m moves by the same amount
+        offset = len(piece) - ahead
         goal_vertices = tuple(v - last + offset for v in self.goal_vertices[request.next_goal:])
         return Plan(rest, goal_vertices, True, roadmap_nodes=self.roadmap.n_nodes,
                     roadmap_edges=self.roadmap.n_free_edges)
