@@ -1,9 +1,10 @@
-"""``coopnav bench sitl`` and ``coopnav bench fusion``: what they run and what they report."""
+"""``coopnav bench sitl``, ``bench fusion`` and ``bench planners``: what they run and report."""
 
 from __future__ import annotations
 
 import json
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -101,3 +102,14 @@ def test_bench_planners_refuses_bad_arguments_in_one_line(args, message):
                             text=True, timeout=60)
     assert result.returncode == 2
     assert message in result.stderr and len(result.stderr.strip().splitlines()) == 1
+
+
+def test_bench_planners_names_the_bad_file_in_a_directory(tmp_path, paper):
+    (tmp_path / "good.toml").write_text(Path(paper.source).read_text())
+    (tmp_path / "bad.toml").write_text(Path(paper.source).read_text().replace(
+        "radius = 0.6", 'radius = "wide"'))
+    result = subprocess.run(coopnav_argv("bench", "planners", "--scenarios", str(tmp_path)),
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    line = result.stderr.strip()
+    assert "bad.toml" in line and "obstacles[3].radius" in line and "\n" not in line
