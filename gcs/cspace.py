@@ -25,11 +25,10 @@ from typing import Protocol, Sequence
 import numpy as np
 import shapely
 from scipy.spatial import cKDTree
-from shapely.geometry import Point
 from shapely.geometry.base import BaseGeometry
 from shapely.ops import unary_union
 
-from vehicles.scenario import CircleObstacle, Obstacle
+from vehicles.scenario import Obstacle
 
 
 @dataclass(frozen=True)
@@ -81,7 +80,7 @@ class CObstacles:
             radii = radius_m + config.margin_m + config.k_sigma * sigma
         else:
             radii = np.empty(0)
-        polys = tuple(_obstacle_shape(ob).buffer(radius_m + config.margin_m, quad_segs=8)
+        polys = tuple(ob.polygon().buffer(radius_m + config.margin_m, quad_segs=8)
                       for ob in known)
         return cls(pts, radii, polys, size_m, radius_m)
 
@@ -121,7 +120,7 @@ class CObstacles:
             seg = np.repeat(np.arange(len(a)), [len(n) for n in near])
             if len(seg):
                 disk = np.concatenate([np.asarray(n, dtype=np.int64) for n in near])
-                d = _point_segment_distance(self.centres_m[disk], a[seg], b[seg])
+                _, d = segment_projection(self.centres_m[disk], a[seg], b[seg])
                 hit = np.bincount(seg[d < self.radii_m[disk]], minlength=len(a)) > 0
                 free &= ~hit
         if self._union is not None:
@@ -153,22 +152,18 @@ class CObstacles:
         return out
 
 
-def _obstacle_shape(ob: Obstacle) -> BaseGeometry:
-    if isinstance(ob, CircleObstacle):
-        return Point(ob.center_m).buffer(ob.radius_m, quad_segs=16)
-    return ob.polygon()
-
-
-def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance from points p to segments ab, all (N, 2):
-    t = clip((p - a).(b - a) / |b - a|^2, 0, 1), d = |a + t (b - a) - p|."""
+def segment_projection(p: np.ndarray, a: np.ndarray, b: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """Where points p fall on segments ab (all (N, 2)): the fraction t along each segment of
+    the nearest point, t = clip((p - a).(b - a) / |b - a|^2, 0, 1), and the distance
+    d = |a + t (b - a) - p|; shapes (N,), (N,)."""
     ab = b - a
     ap = p - a
     denom = np.einsum("ij,ij->i", ab, ab)
     t = np.where(denom > 0, np.einsum("ij,ij->i", ap, ab) / np.where(denom > 0, denom, 1.0), 0.0)
     t = np.clip(t, 0.0, 1.0)
     closest = a + t[:, None] * ab
-    return np.hypot(*(closest - p).T)
+    return t, np.hypot(*(closest - p).T)
 
 
 # ------------------------------------------------------------------------------------------

@@ -24,7 +24,7 @@ import networkx as nx
 import numpy as np
 from scipy.spatial import cKDTree
 
-from gcs.cspace import CObstacles, CTarget
+from gcs.cspace import CObstacles, CTarget, segment_projection
 
 
 @dataclass(frozen=True)
@@ -183,10 +183,6 @@ class Roadmap:
         """(N + 1,) offsets: the out-edges of node n are ``offsets[n]:offsets[n + 1]``."""
         return np.searchsorted(self.src, np.arange(self.n_nodes + 1))
 
-    def path_length_m(self, nodes: Sequence[int]) -> float:
-        p = self.pos_m[np.asarray(nodes, dtype=np.int64)]
-        return float(np.sum(np.hypot(*np.diff(p, axis=0).T))) if len(p) > 1 else 0.0
-
 
 def shortcut(path_m: np.ndarray, cobstacles: CObstacles | None) -> np.ndarray:
     """A path (K, 2) with corners cut where the straight segment stays in C-free: from each
@@ -226,15 +222,10 @@ def point_along(path_m: np.ndarray, s_m: float) -> np.ndarray:
 def project_onto(path_m: np.ndarray, point_m: Sequence[float]) -> float:
     """Arc length along a polyline of the point on it nearest ``point_m``."""
     p = np.asarray(path_m, dtype=float).reshape(-1, 2)
-    q = np.asarray(point_m, dtype=float).reshape(2)
     if len(p) == 1:
         return 0.0
-    a, b = p[:-1], p[1:]
-    ab = b - a
-    denom = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)
-    t = np.clip(np.einsum("ij,ij->i", q - a, ab) / denom, 0.0, 1.0)
-    d = np.hypot(*(a + t[:, None] * ab - q).T)
+    q = np.repeat(np.asarray(point_m, dtype=float).reshape(1, 2), len(p) - 1, axis=0)
+    t, d = segment_projection(q, p[:-1], p[1:])
     i = int(np.argmin(d))
-    seg = np.sqrt(denom)
-    return float(np.sum(seg[:i]) + t[i] * seg[i]) if denom[i] > 1e-12 else float(np.sum(seg[:i]))
-
+    seg = np.hypot(*np.diff(p, axis=0).T)
+    return float(np.sum(seg[:i]) + t[i] * seg[i])

@@ -91,10 +91,6 @@ def _passage(rng: np.random.Generator, w: float, h: float, ugv_radius_m: float
     return out
 
 
-def _shape(ob: Obstacle):
-    return ob.polygon()
-
-
 def draw(rng: np.random.Generator, base: Scenario, name: str) -> Scenario:
     """One candidate scenario (not yet checked feasible)."""
     w, h = base.world.size_m
@@ -118,7 +114,7 @@ def draw(rng: np.random.Generator, base: Scenario, name: str) -> Scenario:
                 new = [_trap(rng, w, h)]
             else:
                 new = list(_passage(rng, w, h, ugv.radius_m))
-            shapes = unary_union([_shape(o) for o in new])
+            shapes = unary_union([o.polygon() for o in new])
             minx, miny, maxx, maxy = shapes.bounds
             if minx < 0.3 or miny < 0.3 or maxx > w - 0.3 or maxy > h - 0.3:
                 continue
