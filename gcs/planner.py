@@ -223,9 +223,10 @@ class AdpPlanner:
         Q - Phi(s)), which the sweeps finish in a few passes. Changed edges: below every value
         (PESSIMISTIC), so the sweeps only raise them. Started above, where a path got longer,
         the old values of a region hold each other up through its cycles and come down one
-        lap at a time: on ``paper`` that made replans slower than solving afresh from below
-        (p95 62-77 ms against 37 ms), even with the upstream of every change reset
-        (:func:`~gcs.adp.invalidate_stale`, kept behind ``invalidate``).
+        lap at a time: on the recorded replans of a generated scenario that made replans
+        slower than solving afresh from below (p95 62-77 ms against 37 ms), even with the
+        upstream of every change reset (:func:`~gcs.adp.invalidate_stale`, kept behind
+        ``invalidate``).
         """
         rm = self.roadmap
         if leg not in self._q:
