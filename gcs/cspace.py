@@ -19,6 +19,7 @@ and membership), so the cone-like C-targets of moving targets (Proposition 4.2) 
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Protocol, Sequence
 
@@ -58,10 +59,8 @@ class CObstacles:
         object.__setattr__(self, "centres_m", centres)
         object.__setattr__(self, "radii_m", radii)
         object.__setattr__(self, "_tree", cKDTree(centres) if len(centres) else None)
-        union = unary_union(self.polygons) if self.polygons else None
-        if union is not None:
-            shapely.prepare(union)
-        object.__setattr__(self, "_union", union)
+        object.__setattr__(self, "_union", _prepared_union(self.polygons)
+                           if self.polygons else None)
 
     # -- construction ------------------------------------------------------------------------
     @classmethod
@@ -71,18 +70,27 @@ class CObstacles:
               ) -> "CObstacles":
         """C-obstacles from map features (N, 2) with covariances (N, 2, 2) and known obstacles."""
         config = config or CSpaceConfig()
+        polys = tuple(ob.polygon().buffer(radius_m + config.margin_m, quad_segs=8)
+                      for ob in known)
+        return cls(np.empty((0, 2)), np.empty(0), polys, size_m, radius_m).with_features(
+            features_m, covariances_m2, config)
+
+    def with_features(self, features_m: np.ndarray | None, covariances_m2: np.ndarray | None,
+                      config: CSpaceConfig | None = None) -> "CObstacles":
+        """These C-obstacles' polygons and arena with the disks of map features (N, 2) with
+        covariances (N, 2, 2) instead of the present ones: the polygons are not buffered
+        again (a planner builds its known obstacles once and adds each new map to them)."""
+        config = config or CSpaceConfig()
         pts = np.empty((0, 2)) if features_m is None else np.asarray(features_m, float)
         pts = pts.reshape(-1, 2)
         if len(pts):
             cov = np.asarray(covariances_m2, dtype=float).reshape(-1, 2, 2)
             # sigma_f = sqrt(trace(P) / 2), the feature's standard deviation per axis
             sigma = np.sqrt(np.trace(cov, axis1=1, axis2=2) / 2.0)
-            radii = radius_m + config.margin_m + config.k_sigma * sigma
+            radii = self.radius_m + config.margin_m + config.k_sigma * sigma
         else:
             radii = np.empty(0)
-        polys = tuple(ob.polygon().buffer(radius_m + config.margin_m, quad_segs=8)
-                      for ob in known)
-        return cls(pts, radii, polys, size_m, radius_m)
+        return CObstacles(pts, radii, self.polygons, self.size_m, self.radius_m)
 
     @property
     def max_radius_m(self) -> float:
@@ -150,6 +158,15 @@ class CObstacles:
             inside = shapely.intersects(self._union, geoms)
             out = np.minimum(out, np.where(inside, -d_poly, d_poly))
         return out
+
+
+@functools.lru_cache(maxsize=16)
+def _prepared_union(polygons: tuple[BaseGeometry, ...]) -> BaseGeometry:
+    """The union of a set of polygons, prepared for fast tests; C-obstacles that share their
+    polygons share it."""
+    union = unary_union(polygons)
+    shapely.prepare(union)
+    return union
 
 
 def segment_projection(p: np.ndarray, a: np.ndarray, b: np.ndarray

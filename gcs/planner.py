@@ -148,6 +148,8 @@ class AdpPlanner:
         self.config = config or AdpConfig()
         self.targets = setup.targets()
         self.roadmap = Roadmap(setup.size_m, setup.radius_m, setup.goals_m, self.config.roadmap)
+        self._known = CObstacles.build(setup.size_m, setup.radius_m, known=setup.known_obstacles,
+                                       config=self.config.cspace)
         self._terminal = []
         for target in self.targets:
             term = np.zeros(self.roadmap.n_nodes, dtype=bool)
@@ -159,10 +161,9 @@ class AdpPlanner:
         self.last_sweeps = 0
 
     def cobstacles(self, request: PlanRequest) -> CObstacles:
-        s = self.setup
-        return CObstacles.build(s.size_m, s.radius_m, request.map_points_m,
-                                request.map_covariances_m2, s.known_obstacles,
-                                self.config.cspace)
+        """The known obstacles (inflated once) with the disks of the request's map."""
+        return self._known.with_features(request.map_points_m, request.map_covariances_m2,
+                                         self.config.cspace)
 
     def plan(self, request: PlanRequest) -> Plan:
         rm = self.roadmap

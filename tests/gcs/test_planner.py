@@ -111,3 +111,17 @@ def test_cobstacles_of_the_adp_planner_come_from_the_map(setup):
     cob = planner.cobstacles(PlanRequest((0.5, 0.5), 0, np.array([[3.0, 3.0]]),
                                          np.eye(2)[None] * 0.01))
     assert isinstance(cob, CObstacles) and len(cob.radii_m) == 1
+
+
+def test_known_obstacles_are_inflated_once_and_kept_out_of_every_plan(paper):
+    setup = PlannerSetup.from_scenario(paper)
+    setup = PlannerSetup(setup.size_m, setup.radius_m, setup.max_speed_mps, setup.goals_m,
+                         setup.goal_tolerance_m, paper.obstacles)  # the whole map known
+    planner = make_planner("adp", setup)
+    a = planner.cobstacles(PlanRequest((0.5, 0.5), 0))
+    b = planner.cobstacles(PlanRequest((0.5, 0.5), 0, np.array([[1.0, 1.0]]),
+                                       np.eye(2)[None] * 1e-4))
+    assert a.polygons is b.polygons and len(b.radii_m) == 1
+    plan = planner.plan(PlanRequest((2.2, 4.5), 1))
+    assert _collision_free(plan.path_m[:plan.goal_vertices[0] + 1], paper, setup.radius_m)
+    assert plan.length_m > 5.8 + 0.3  # around the C-shape, not through it
