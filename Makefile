@@ -11,12 +11,17 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
+# the fused map's compiled kernels are built once here, not by the first process that needs them
+WARM_UP := $(BIN)/python -c "from fusion.kernels import warm_up; warm_up()"
+
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e .
+	$(WARM_UP)
 	touch $@
 
 $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(WARM_UP)
 	touch $@ $(VENV)/.installed
 
 run: $(VENV)/.installed

@@ -20,6 +20,7 @@ from vehicles.clock import SimClock
 from vehicles.sensors import Scan
 from vehicles.signals import StopFlag
 from fusion.bus import Bus, BusConfig
+from fusion.kernels import warm_up
 from fusion.obstacle_map import ObstacleMap, Policy
 from fusion.schemas import SchemaError, map_to_json, scan_from_json
 
@@ -62,6 +63,7 @@ class ScanInbox:
 def run_fusion(opts: FusionOptions) -> int:
     """Run the node until SIGINT/SIGTERM; returns the exit status."""
     fmap = ObstacleMap(opts.policy)
+    warm_up()  # the kernels' one-time load, before the first map is due
     clock = SimClock(opts.speedup, opts.epoch_wall_s or time.time())
     inbox = ScanInbox()
     period_s = 1.0 / opts.rate_hz

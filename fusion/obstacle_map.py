@@ -8,7 +8,7 @@ For this model the Kalman update after n measurements is the information-weighte
 
     P^-1 = sum_i R_i^-1,        x = P sum_i R_i^-1 z_i                          (K1)
 
-which is what one filterpy ``KalmanFilter.update`` per measurement computes, in any order.
+which is what one filterpy Kalman ``update`` per measurement computes, in any order.
 
 Pipeline, so that the map is a function of the *set* of scans applied (duplicates and order do
 not matter):
@@ -31,7 +31,7 @@ not matter):
       across the boundary (EM), each cell's information weighted by its responsibility, so
       neither noise band is cut off where they overlap;
    d. a feature is published once it holds ``min_count`` measurements and its sigma is down to
-      ``max_sigma_m``; its estimate and covariance are a filterpy KalmanFilter updated with the
+      ``max_sigma_m``; its estimate and covariance are filterpy's Kalman update of the
       information of its cells, each weighted by its responsibility (K1).
 """
 
@@ -40,13 +40,15 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
+from filterpy.kalman import update as kalman_update
 from scipy.spatial import cKDTree
 from shapely.geometry import Point
 from shapely.ops import unary_union
 
+from fusion.kernels import assign_cells, greedy_absorb, ridge_shift, two_boundaries
 from vehicles.sensors import Scan
 
 CHI2_2DOF_99 = 9.210340371976184
@@ -57,6 +59,12 @@ KERNEL_SCALE = 1.0
 SEED_FRACTION = 0.25
 #: the kernel is summed out to this many kernel widths
 KERNEL_REACH = 2.0
+#: the mean-shift step is this many times the mean-shift vector: across a Gaussian noise band
+#: of the kernel's own width, the kernel-weighted mean lies halfway to the ridge, so twice the
+#: vector is the whole way (the fixed points, where m(x) = x, are the same for any gain)
+RIDGE_GAIN = 2.0
+#: a seed has converged when its step is below this fraction of the feature spacing
+RIDGE_TOL = 1e-3
 
 
 class Policy(enum.Enum):
@@ -92,17 +100,17 @@ class Feature:
         return math.sqrt(float(np.trace(self.covariance_m2)) / 2.0)
 
 
-def feature_filter(z_m: np.ndarray, r_m2: float) -> KalmanFilter:
-    """A filterpy KalmanFilter of a static 2-D point feature, initialised from one (pseudo-)
-    measurement z with covariance r I: x = z, P = r I, F = H = I, Q = 0."""
-    kf = KalmanFilter(dim_x=2, dim_z=2)
-    kf.F = np.eye(2)
-    kf.H = np.eye(2)
-    kf.Q = np.zeros((2, 2))
-    kf.x = np.asarray(z_m, dtype=float).reshape(2, 1)
-    kf.P = np.eye(2) * r_m2
-    kf.R = np.eye(2) * r_m2
-    return kf
+def feature_estimate(z0_m: np.ndarray, r0_m2: float, z_m: np.ndarray | None = None,
+                     r_m2: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """The filterpy Kalman estimate (2,) and covariance (2, 2) of a static 2-D point feature
+    (F = H = I, Q = 0): initialised from one (pseudo-)measurement ``z0_m`` with covariance
+    ``r0_m2`` I (x = z0, P = r0 I), then updated with ``z_m`` of covariance ``r_m2`` I if given."""
+    x = np.asarray(z0_m, dtype=float).reshape(2, 1)
+    p = np.eye(2) * r0_m2
+    if z_m is not None:
+        x, p = kalman_update(x, p, np.asarray(z_m, dtype=float).reshape(2, 1),
+                             np.eye(2) * r_m2, H=np.eye(2))
+    return x.reshape(2), p
 
 
 @dataclass
@@ -141,6 +149,25 @@ class _Cells:
         self.last_key = np.vstack([self.last_key, np.full((n, 3), -np.inf)])
         self.last_z = np.vstack([self.last_z, np.zeros((n, 2))])
         self.last_sigma = np.concatenate([self.last_sigma, np.zeros(n)])
+
+
+@dataclass(frozen=True, eq=False)
+class Ragged:
+    """The member cells of each feature, end to end: ``cells`` (M,) row indices and their
+    ``weights`` (M,) (responsibilities), ``sizes`` (G,) how many belong to each feature."""
+
+    cells: np.ndarray
+    weights: np.ndarray
+    sizes: np.ndarray
+
+    @cached_property
+    def starts(self) -> np.ndarray:
+        return np.concatenate([[0], np.cumsum(self.sizes)[:-1]]).astype(np.int64)
+
+    def of(self, g: int) -> tuple[np.ndarray, np.ndarray]:
+        """The cells of feature ``g`` and their weights."""
+        lo = int(self.starts[g])
+        return self.cells[lo:lo + self.sizes[g]], self.weights[lo:lo + self.sizes[g]]
 
 
 class ObstacleMap:
@@ -226,54 +253,68 @@ class ObstacleMap:
         point_var = count / info  # the mean per-point variance sigma^2 of each cell
         centres, normals = _ridge_modes(z, info, point_var, self.config)
         groups, owner = _assign(z, point_var, centres, normals, self.config)
-        groups, weights = _split_mixed(groups, owner, z, info, count, point_var, normals)
+        groups = _split_mixed(groups, owner, z, info, count, point_var, normals)
         # per-feature sums of the cells' (weighted) information, in one pass
-        flat = np.concatenate([np.asarray(g, dtype=np.int64) for g in groups])
-        r = np.concatenate(weights)
-        gid = np.repeat(np.arange(len(groups)), [len(g) for g in groups])
-        f_info = np.bincount(gid, weights=r * info[flat], minlength=len(groups))
+        flat, r, sizes, starts = groups.cells, groups.weights, groups.sizes, groups.starts
+        gid = np.repeat(np.arange(len(sizes)), sizes)
+        f_info = np.bincount(gid, weights=r * info[flat], minlength=len(sizes))
         f_w = np.column_stack([np.bincount(gid, weights=r * weighted[flat, j],
-                                           minlength=len(groups)) for j in (0, 1)])
+                                           minlength=len(sizes)) for j in (0, 1)])
         f_n = np.rint(np.bincount(gid, weights=r * count[flat],
-                                  minlength=len(groups))).astype(np.int64)
-        starts = np.concatenate([[0], np.cumsum([len(g) for g in groups])[:-1]])
+                                  minlength=len(sizes))).astype(np.int64)
         f_src = np.bitwise_or.reduceat(c.sources[rows[flat]], starts)
         # tentative features (too few measurements, sigma still too large) are not published
         confirmed = (f_n >= self.config.min_count) & \
             (1.0 / np.sqrt(f_info) <= self.config.max_sigma_m + 1e-12)
+        conf = np.flatnonzero(confirmed)
+        if self.policy is Policy.KALMAN:
+            first = flat[starts[conf]]
+            positions, covariances = self._filtered(first, r[starts[conf]], sizes[conf] > 1,
+                                                    weighted, info, f_info[conf], f_w[conf])
+        names = {}
         out = []
-        for g in np.flatnonzero(confirmed):
-            sources = tuple(v for i, v in enumerate(self._vehicles) if f_src[g] & (1 << i))
+        for k, g in enumerate(conf):
+            if f_src[g] not in names:
+                names[f_src[g]] = tuple(v for i, v in enumerate(self._vehicles)
+                                        if f_src[g] & (1 << i))
             if self.policy is Policy.KALMAN:
-                position, cov = self._filtered(groups[g][0], weights[g][0], len(groups[g]) > 1,
-                                               weighted, info, f_info[g], f_w[g])
+                position, cov = positions[k], covariances[k]
             else:
-                mine = groups[g][weights[g] >= 0.5]  # a shared cell counts where it belongs most
-                cells = rows[mine if len(mine) else groups[g]]
+                members, shares = groups.of(g)
+                mine = members[shares >= 0.5]  # a shared cell counts where it belongs most
+                cells = rows[mine if len(mine) else members]
                 best = cells[_lexi_argmax(c.last_key[cells])]
                 position = c.last_z[best].copy()
                 cov = np.eye(2) * c.last_sigma[best] ** 2
-            out.append(Feature(len(out), position, cov, int(f_n[g]), sources))
+            out.append(Feature(len(out), position, cov, int(f_n[g]), names[f_src[g]]))
         return out
 
-    def _filtered(self, first: int, r0: float, more: bool, weighted: np.ndarray,
-                  info: np.ndarray, f_info: float, f_w: np.ndarray
+    def _filtered(self, first: np.ndarray, r0: np.ndarray, more: np.ndarray,
+                  weighted: np.ndarray, info: np.ndarray, f_info: np.ndarray, f_w: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray]:
-        """A feature's filterpy estimate: initialised from its first cell, updated with the rest
-        of its cells' information as one measurement (K1). A feature whose inputs are the same
-        as at the last extraction gets the same answer without building its filter again."""
-        key = np.concatenate([weighted[first], [info[first], r0, f_info], f_w, [more]]).tobytes()
-        hit = self._kf_cache.get(key)
-        if hit is not None:
+        """The features' filterpy estimates (G, 2) and covariances (G, 2, 2): each initialised
+        from its first cell (index ``first``, responsibility ``r0``), updated with the rest of
+        its cells' information as one measurement (K1) where it has ``more`` cells. A feature
+        whose inputs are the same as at the last extraction gets the same answer without
+        running the update again."""
+        keys = np.column_stack([weighted[first], info[first], r0, f_info, f_w, more])
+        positions = np.empty((len(first), 2))
+        covariances = np.empty((len(first), 2, 2))
+        for k in range(len(first)):
+            key = keys[k].tobytes()
+            hit = self._kf_cache.get(key)
+            if hit is None:
+                i = first[k]
+                z0, r0_m2 = weighted[i] / info[i], 1.0 / (r0[k] * info[i])
+                if more[k]:
+                    rest = f_info[k] - r0[k] * info[i]
+                    hit = feature_estimate(z0, r0_m2, (f_w[k] - r0[k] * weighted[i]) / rest,
+                                           1.0 / rest)
+                else:
+                    hit = feature_estimate(z0, r0_m2)
             self._fresh_kf[key] = hit
-            return hit[0].copy(), hit[1].copy()
-        kf = feature_filter(weighted[first] / info[first], 1.0 / (r0 * info[first]))
-        rest = f_info - r0 * info[first]
-        if more:
-            kf.update((f_w - r0 * weighted[first]) / rest, R=np.eye(2) / rest)
-        result = (kf.x.reshape(2).copy(), kf.P.copy())
-        self._fresh_kf[key] = result
-        return result[0].copy(), result[1].copy()
+            positions[k], covariances[k] = hit
+        return positions, covariances
 
     # -- queries for the planner -------------------------------------------------------------
     def points(self) -> tuple[np.ndarray, np.ndarray]:
@@ -323,55 +364,36 @@ def _ridge_modes(z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
     """Feature centres on the ridge of measurement density, ``feature_spacing_m`` apart.
 
     Subspace-constrained mean shift: seeds (one per ``feature_spacing_m`` square of cells) move
-    only across the local direction of the boundary, by the mean-shift vector
+    only across the local direction of the boundary, by RIDGE_GAIN times the mean-shift vector
     m(x) - x, m(x) = sum_c w_c K_c(x) z_c / sum_c w_c K_c(x), K_c(x) = exp(-|z_c - x|^2 / 2 s_c^2),
     projected on the eigenvector of the smallest eigenvalue of the kernel-weighted covariance
     about m(x) (the normal of the boundary), so a noise band collapses onto its boundary line
-    and the seeds keep their place along it. Seeds that end closer than the spacing merge.
+    and the seeds keep their place along it (:func:`fusion.kernels.ridge_shift`). Seeds that
+    end closer than the spacing merge.
     """
     reach = KERNEL_REACH * KERNEL_SCALE * math.sqrt(float(point_var.max()))
     # the density is sampled on squares of the spacing (each at the information-weighted mean
     # of its cells); every square holding enough information seeds one centre (the fringes of
     # a noise band seed nothing: their neighbours reach the same ridge)
     coarse = np.floor(z / config.feature_spacing_m).astype(np.int64)
-    _, inverse = np.unique(coarse, axis=0, return_inverse=True)
+    packed = (coarse[:, 0] << 32) + (coarse[:, 1] & 0xFFFFFFFF)  # one int64 per square
+    _, first, inverse = np.unique(packed, return_index=True, return_inverse=True)
+    keys = coarse[first]
     inverse = inverse.reshape(-1)
     info_sq = np.bincount(inverse, weights=info)
     z_sq = np.column_stack([np.bincount(inverse, weights=info * z[:, j]) for j in (0, 1)])
     z_sq /= info_sq[:, None]
     var_sq = np.bincount(inverse, weights=info * point_var) / info_sq
     z, info, point_var = z_sq, info_sq, var_sq
-    tree = cKDTree(z)
-    seeds = z[info >= SEED_FRACTION * np.percentile(info, 90)].copy()
-    nx = np.zeros(len(seeds))
-    ny = np.ones(len(seeds))
-    density = np.zeros(len(seeds))  # the kernel-weighted information about each seed
-    active = np.arange(len(seeds))
-    for _ in range(iterations):
-        if not len(active):
-            break
-        pairs = cKDTree(seeds[active]).sparse_distance_matrix(tree, reach,
-                                                              output_type="coo_matrix")
-        s_idx, c_idx, dist = pairs.row, pairs.col, pairs.data
-        k = info[c_idx] * np.exp(-0.5 * dist ** 2 / (KERNEL_SCALE ** 2 * point_var[c_idx]))
-        n = len(active)
-        total = np.bincount(s_idx, weights=k, minlength=n)
-        density[active] = total
-        ok = total > 0
-        total[~ok] = 1.0
-        mx = np.bincount(s_idx, weights=k * z[c_idx, 0], minlength=n) / total
-        my = np.bincount(s_idx, weights=k * z[c_idx, 1], minlength=n) / total
-        dx, dy = z[c_idx, 0] - mx[s_idx], z[c_idx, 1] - my[s_idx]
-        sxx = np.bincount(s_idx, weights=k * dx * dx, minlength=n) / total
-        sxy = np.bincount(s_idx, weights=k * dx * dy, minlength=n) / total
-        syy = np.bincount(s_idx, weights=k * dy * dy, minlength=n) / total
-        # normal = eigenvector of the smaller eigenvalue of [[sxx, sxy], [sxy, syy]]
-        theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)  # direction of the larger eigenvalue
-        nx[active], ny[active] = -np.sin(theta), np.cos(theta)
-        step = (mx - seeds[active, 0]) * nx[active] + (my - seeds[active, 1]) * ny[active]
-        step[~ok] = 0.0
-        seeds[active] += np.column_stack([step * nx[active], step * ny[active]])
-        active = active[np.abs(step) >= 1e-3 * config.feature_spacing_m]
+    # each square's index on a dense grid of squares, for the neighbour search of the shift
+    grid_origin = keys.min(axis=0)
+    grid = np.full(tuple(keys.max(axis=0) - grid_origin + 1), -1, dtype=np.int64)
+    grid[tuple((keys - grid_origin).T)] = np.arange(len(keys))
+    seeds = z[info >= SEED_FRACTION * np.percentile(info, 90)]
+    seeds, normals, density = ridge_shift(
+        seeds, z, info, point_var, grid, grid_origin, config.feature_spacing_m, reach,
+        KERNEL_SCALE, RIDGE_GAIN, RIDGE_TOL * config.feature_spacing_m, iterations)
+    nx, ny = normals[:, 0], normals[:, 1]
     # densest first, a kept seed absorbs the seeds within half the spacing along the boundary
     # and within the noise band across it (seeds that had not yet reached the ridge)
     order = np.lexsort((seeds[:, 1], seeds[:, 0], -density))
@@ -384,20 +406,12 @@ def _ridge_modes(z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
     i_idx, j_idx = i_idx[near], j_idx[near]
     by_seed = np.argsort(i_idx, kind="stable")
     bounds = np.searchsorted(i_idx[by_seed], np.arange(len(seeds) + 1))
-    absorbed = [j_idx[by_seed[bounds[i]:bounds[i + 1]]] for i in range(len(seeds))]
-    kept: list[int] = []
-    taken = np.zeros(len(seeds), dtype=bool)
-    for i in order:
-        if not taken[i]:
-            kept.append(i)
-            taken[absorbed[i]] = True
-            taken[i] = True
-    keep = np.array(kept, dtype=int)
+    keep = greedy_absorb(order, bounds, j_idx[by_seed].astype(np.int64))
     return seeds[keep], np.column_stack([nx[keep], ny[keep]])
 
 
 def _assign(z: np.ndarray, point_var: np.ndarray, centres: np.ndarray, normals: np.ndarray,
-            config: MapConfig, candidates: int = 8) -> list[list[int]]:
+            config: MapConfig, candidates: int = 8) -> tuple["Ragged", np.ndarray]:
     """Each cell (pseudo-measurement z) to a feature centre that passes the gate
 
         d^2 = |z - x|^2 / sigma_c^2 < gate                                            (K2)
@@ -407,29 +421,18 @@ def _assign(z: np.ndarray, point_var: np.ndarray, centres: np.ndarray, normals: 
     (the distance across is mostly the measurement error, and choosing by it would bias every
     feature toward its own side of the noise band; it only breaks ties where two boundaries
     meet). A cell that no centre takes starts its own feature. Returns the member cells of each
-    feature and the centre each came from, in a fixed order.
+    feature (each with weight 1) and the centre each came from (-1: none), in a fixed order.
     """
-    k = min(candidates, len(centres))
-    d, j = cKDTree(centres).query(z, k=k)
-    d, j = d.reshape(len(z), k), j.reshape(len(z), k)
-    rel = z[:, None, :] - centres[j]                                  # (N, k, 2)
-    n = normals[j]
-    along = rel[..., 0] * -n[..., 1] + rel[..., 1] * n[..., 0]
-    ok = d ** 2 / point_var[:, None] < config.gate_chi2
-    across = rel[..., 0] * n[..., 0] + rel[..., 1] * n[..., 1]
-    cost = (along / (0.5 * config.feature_spacing_m)) ** 2 + \
-        ACROSS_WEIGHT * across ** 2 / point_var[:, None]
-    pick = np.argmin(np.where(ok, cost, np.inf), axis=1)
-    gated = ok[np.arange(len(z)), pick]
-    chosen = j[np.arange(len(z)), pick]
-    groups: dict[int, list[int]] = {}
-    for i in np.flatnonzero(gated):
-        groups.setdefault(int(chosen[i]), []).append(int(i))
-    keys = sorted(groups)
-    out = [groups[g] for g in keys]
-    owner = keys + [-1] * int((~gated).sum())
-    out += [[int(i)] for i in np.flatnonzero(~gated)]
-    return out, owner
+    chosen = assign_cells(z, point_var, centres, normals, config.gate_chi2,
+                          0.5 * config.feature_spacing_m, ACROSS_WEIGHT, candidates)
+    gated = chosen >= 0
+    taken = np.flatnonzero(gated)
+    taken = taken[np.argsort(chosen[taken], kind="stable")]  # by centre, cells in grid order
+    owner, sizes = np.unique(chosen[taken], return_counts=True)
+    alone = np.flatnonzero(~gated)
+    return Ragged(np.concatenate([taken, alone]), np.ones(len(taken) + len(alone)),
+                  np.concatenate([sizes, np.ones(len(alone), dtype=np.int64)])), \
+        np.concatenate([owner, np.full(len(alone), -1, dtype=np.int64)])
 
 
 #: in choosing among the centres that pass the gate, the weight of the distance across the
@@ -446,9 +449,8 @@ MIXTURE_MAX_ITER = 100
 MIN_RESPONSIBILITY = 1e-3
 
 
-def _split_mixed(groups: list[list[int]], owner: list[int], z: np.ndarray, info: np.ndarray,
-                 count: np.ndarray, point_var: np.ndarray, normals: np.ndarray
-                 ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+def _split_mixed(groups: "Ragged", owner: np.ndarray, z: np.ndarray, info: np.ndarray,
+                 count: np.ndarray, point_var: np.ndarray, normals: np.ndarray) -> "Ragged":
     """Split the features that mix two boundaries; returns each feature's cells and the weight
     (responsibility, 0..1] each cell's information carries in it.
 
@@ -458,34 +460,40 @@ def _split_mixed(groups: list[list[int]], owner: list[int], z: np.ndarray, info:
     SPLIT_RATIO times its degrees of freedom, the cells are shared between two boundaries by
     :func:`_two_boundaries`, so that the noise band of each is not cut off where they overlap.
     """
-    sizes = np.array([len(g) for g in groups])
-    flat = np.concatenate([np.asarray(g, dtype=np.int64) for g in groups])
-    gid = np.repeat(np.arange(len(groups)), sizes)
-    centre = np.asarray(owner, dtype=np.int64)
-    a = np.einsum("ij,ij->i", z[flat], normals[np.maximum(centre, 0)][gid])
+    flat, sizes, starts = groups.cells, groups.sizes, groups.starts
+    n_groups = len(sizes)
+    gid = np.repeat(np.arange(n_groups), sizes)
+    a = np.einsum("ij,ij->i", z[flat], normals[np.maximum(owner, 0)][gid])
     w = info[flat]
-    w_sum = np.bincount(gid, weights=w, minlength=len(groups))
-    a_bar = np.bincount(gid, weights=w * a, minlength=len(groups)) / w_sum
-    nis = np.bincount(gid, weights=w * (a - a_bar[gid]) ** 2, minlength=len(groups))
-    dof = np.bincount(gid, weights=count[flat], minlength=len(groups)) - 1
-    mixed = (centre >= 0) & (sizes >= 4) & (nis > SPLIT_RATIO * dof)
-    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    cells: list[np.ndarray] = []
-    weights: list[np.ndarray] = []
-    for g in range(len(groups)):
-        m = flat[starts[g]:starts[g] + sizes[g]]
-        if mixed[g]:
-            part = slice(starts[g], starts[g] + sizes[g])
-            resp = _two_boundaries(a[part], w[part], count[m].astype(float), point_var[m])
-            if resp is not None:
-                for k in (0, 1):
-                    keep = resp[:, k] > MIN_RESPONSIBILITY
-                    cells.append(m[keep])
-                    weights.append(resp[keep, k])
-                continue
-        cells.append(m)
-        weights.append(np.ones(len(m)))
-    return cells, weights
+    w_sum = np.bincount(gid, weights=w, minlength=n_groups)
+    a_bar = np.bincount(gid, weights=w * a, minlength=n_groups) / w_sum
+    nis = np.bincount(gid, weights=w * (a - a_bar[gid]) ** 2, minlength=n_groups)
+    dof = np.bincount(gid, weights=count[flat], minlength=n_groups) - 1
+    mixed = np.flatnonzero((owner >= 0) & (sizes >= 4) & (nis > SPLIT_RATIO * dof))
+    # the groups between mixed ones are kept whole; each mixed one becomes two shared ones
+    cells, weights, new_sizes = [], [], []
+    done = 0
+    for g in mixed:
+        lo, hi = starts[g], starts[g] + sizes[g]
+        resp = _two_boundaries(a[lo:hi], w[lo:hi], count[flat[lo:hi]].astype(float),
+                               point_var[flat[lo:hi]])
+        if resp is None:
+            continue
+        cells.append(flat[starts[done]:lo] if done < g else flat[:0])
+        weights.append(groups.weights[starts[done]:lo] if done < g else groups.weights[:0])
+        new_sizes.append(sizes[done:g])
+        for k in (0, 1):
+            keep = resp[:, k] > MIN_RESPONSIBILITY
+            cells.append(flat[lo:hi][keep])
+            weights.append(resp[keep, k])
+            new_sizes.append(np.array([int(keep.sum())]))
+        done = g + 1
+    if done == 0:
+        return groups
+    cells.append(flat[starts[done]:] if done < n_groups else flat[:0])
+    weights.append(groups.weights[starts[done]:] if done < n_groups else groups.weights[:0])
+    new_sizes.append(sizes[done:])
+    return Ragged(np.concatenate(cells), np.concatenate(weights), np.concatenate(new_sizes))
 
 
 def _two_boundaries(a_m: np.ndarray, info: np.ndarray, count: np.ndarray,
@@ -501,33 +509,7 @@ def _two_boundaries(a_m: np.ndarray, info: np.ndarray, count: np.ndarray,
 
     (I_c the cell's information, n_c its point count).
     """
-    cut = float(np.sum(info * a_m) / np.sum(info))
-    for _ in range(20):  # weighted two-means: the cut halfway between the sides' means
-        low = a_m < cut
-        if low.all() or not low.any():
-            return None
-        new = 0.5 * (np.sum(info[low] * a_m[low]) / np.sum(info[low]) +
-                     np.sum(info[~low] * a_m[~low]) / np.sum(info[~low]))
-        if abs(new - cut) < MIXTURE_TOL_M:
-            break
-        cut = new
-    low = a_m < cut
-    if low.all() or not low.any():
-        return None
-    mu = np.array([np.sum(info[low] * a_m[low]) / np.sum(info[low]),
-                   np.sum(info[~low] * a_m[~low]) / np.sum(info[~low])])
-    pi = np.array([count[low].sum(), count[~low].sum()]) / count.sum()
-    resp = np.column_stack([low, ~low]).astype(float)
-    for _ in range(MIXTURE_MAX_ITER):
-        log_r = -0.5 * (a_m[:, None] - mu[None, :]) ** 2 / point_var_m2[:, None] + np.log(pi)
-        log_r -= log_r.max(axis=1, keepdims=True)
-        resp = np.exp(log_r)
-        resp /= resp.sum(axis=1, keepdims=True)
-        rw = resp * info[:, None]
-        new_mu = (rw * a_m[:, None]).sum(axis=0) / rw.sum(axis=0)
-        pi = (resp * count[:, None]).sum(axis=0) / count.sum()
-        moved = float(np.max(np.abs(new_mu - mu)))
-        mu = new_mu
-        if moved < MIXTURE_TOL_M or np.any(pi <= 0.0):
-            break
-    return resp
+    resp = two_boundaries(np.asarray(a_m, dtype=float), np.asarray(info, dtype=float),
+                          np.asarray(count, dtype=float), np.asarray(point_var_m2, dtype=float),
+                          MIXTURE_TOL_M, MIXTURE_MAX_ITER)
+    return resp if len(resp) else None

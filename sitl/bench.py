@@ -22,6 +22,7 @@ from vehicles.clock import SimClock
 from vehicles.scenario import VehicleKind, load_scenario
 from gcs.link import EndpointLink
 from vehicles.geometry import ObstacleField
+from fusion.kernels import warm_up
 from fusion.obstacle_map import MapConfig, ObstacleMap, Policy
 from gcs.mavclient import ClientGroup, VehicleClient, VehicleError, waypoints_from_enu
 from sitl.harness import Harness
@@ -222,6 +223,7 @@ def bench_fusion(json_path: Path | None) -> int:
     scenario, scans, collisions = fusion_passes()
     truth = ObstacleField(scenario.obstacles)
     rmse, crlb, rate, n_features = {}, 0.0, 0.0, 0
+    warm_up()  # the throughput is of the fusion, not of loading its kernels
     for policy in (Policy.KALMAN, Policy.LAST):
         fmap = ObstacleMap(policy)
         t0 = time.process_time()

@@ -14,6 +14,7 @@ import math
 import time
 from dataclasses import dataclass, field
 
+from fusion.kernels import warm_up
 from fusion.obstacle_map import ObstacleMap
 from gcs.manager import ManagerConfig, MapSnapshot, MissionManager, MissionStatus
 from gcs.mavclient import ClientGroup
@@ -75,6 +76,7 @@ def run_mission(scenario: Scenario, planner_kind: PlannerKind | str, seed: int |
                 with_uav: bool = True, oracle: OraclePlanner | None = None,
                 config: ManagerConfig | None = None) -> MissionResult:
     """Fly one mission of ``scenario`` with the planner of ``planner_kind``."""
+    warm_up()  # the map kernels' one-time load in this process is not part of the mission
     wall0 = time.perf_counter()
     kind = PlannerKind(planner_kind)
     oracle = oracle or oracle_for(scenario)

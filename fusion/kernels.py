@@ -1,0 +1,245 @@
+"""The compiled inner loops of the map's feature extraction (numba).
+
+Two steps of :mod:`fusion.obstacle_map` are iterations that each seed or each feature runs on
+its own, to convergence, over a few dozen neighbours: the ridge mean shift and the two-boundary
+mixture fit. As numpy they spend their time building and discarding small arrays; here each is a
+plain loop, compiled once (and cached next to this file). The maths is documented where the
+steps are used, in :mod:`fusion.obstacle_map`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, error_model="numpy")
+def ridge_shift(seeds: np.ndarray, z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
+                grid: np.ndarray, grid_origin: np.ndarray, square_m: float, reach_m: float,
+                kernel_scale: float, gain: float, tol_m: float, iterations: int):
+    """Subspace-constrained mean shift of every seed, each until its step is below ``tol_m``.
+
+    ``seeds`` (S, 2) start positions; ``z`` (Q, 2), ``info`` (Q,), ``point_var`` (Q,) the
+    squares of measurement density; ``grid`` (GX, GY) the index of the square at grid cell
+    ``grid_origin + (i, j)`` (-1 for none), cells of ``square_m``. The kernel reaches
+    ``reach_m``. Returns the moved seeds (S, 2), the unit normals (S, 2) of the last
+    evaluation and the kernel-weighted information (density) there (S,).
+    """
+    out = seeds.copy()
+    normals = np.zeros((len(seeds), 2))
+    normals[:, 1] = 1.0
+    density = np.zeros(len(seeds))
+    span = int(math.ceil(reach_m / square_m)) + 1
+    gx, gy = grid.shape
+    reach2 = reach_m * reach_m
+    inv_k2 = 1.0 / (kernel_scale * kernel_scale)
+    near = np.empty((2 * span + 1) ** 2, dtype=np.int64)  # the squares within reach
+    weight = np.empty((2 * span + 1) ** 2)                 # and their kernel weights
+    for s in range(len(seeds)):
+        px, py = out[s, 0], out[s, 1]
+        for _ in range(iterations):
+            ci = int(math.floor(px / square_m)) - grid_origin[0]
+            cj = int(math.floor(py / square_m)) - grid_origin[1]
+            m = 0
+            total = 0.0
+            wx = 0.0
+            wy = 0.0
+            for i in range(max(ci - span, 0), min(ci + span + 1, gx)):
+                for j in range(max(cj - span, 0), min(cj + span + 1, gy)):
+                    q = grid[i, j]
+                    if q < 0:
+                        continue
+                    dx, dy = z[q, 0] - px, z[q, 1] - py
+                    d2 = dx * dx + dy * dy
+                    if d2 > reach2:
+                        continue
+                    k = info[q] * math.exp(-0.5 * d2 * inv_k2 / point_var[q])
+                    near[m], weight[m] = q, k
+                    m += 1
+                    total += k
+                    wx += k * z[q, 0]
+                    wy += k * z[q, 1]
+            density[s] = total
+            if total <= 0.0:
+                break
+            mx, my = wx / total, wy / total
+            sxx = 0.0
+            sxy = 0.0
+            syy = 0.0
+            for t in range(m):
+                q, k = near[t], weight[t]
+                ex, ey = z[q, 0] - mx, z[q, 1] - my
+                sxx += k * ex * ex
+                sxy += k * ex * ey
+                syy += k * ey * ey
+            sxx /= total
+            sxy /= total
+            syy /= total
+            theta = 0.5 * math.atan2(2.0 * sxy, sxx - syy)  # the larger eigenvalue's axis
+            nx, ny = -math.sin(theta), math.cos(theta)
+            normals[s, 0], normals[s, 1] = nx, ny
+            step = gain * ((mx - px) * nx + (my - py) * ny)
+            px += step * nx
+            py += step * ny
+            if abs(step) < tol_m:
+                break
+        out[s, 0], out[s, 1] = px, py
+    return out, normals, density
+
+
+@njit(cache=True, error_model="numpy")
+def greedy_absorb(order: np.ndarray, bounds: np.ndarray, absorbed: np.ndarray) -> np.ndarray:
+    """Greedy suppression: in ``order``, each seed not yet taken is kept and takes the seeds
+    ``absorbed[bounds[i]:bounds[i + 1]]``. Returns the kept seeds in the order they were kept."""
+    taken = np.zeros(len(bounds) - 1, dtype=np.bool_)
+    kept = np.empty(len(order), dtype=np.int64)
+    n = 0
+    for i in order:
+        if taken[i]:
+            continue
+        kept[n] = i
+        n += 1
+        taken[i] = True
+        for t in range(bounds[i], bounds[i + 1]):
+            taken[absorbed[t]] = True
+    return kept[:n]
+
+
+@njit(cache=True, error_model="numpy")
+def _weighted_mean(a: np.ndarray, w: np.ndarray, mask: np.ndarray, side: bool) -> float:
+    num = 0.0
+    den = 0.0
+    for c in range(len(a)):
+        if mask[c] == side:
+            num += w[c] * a[c]
+            den += w[c]
+    return num / den
+
+
+@njit(cache=True, error_model="numpy")
+def two_boundaries(a_m: np.ndarray, info: np.ndarray, count: np.ndarray,
+                   point_var_m2: np.ndarray, tol_m: float, max_iter: int) -> np.ndarray:
+    """Responsibilities (C, 2) of a two-component 1-D mixture fitted by EM from the weighted
+    two-means cut; an empty (0, 2) array when the cut leaves one side empty."""
+    n = len(a_m)
+    none = np.zeros((0, 2))
+    cut = np.sum(info * a_m) / np.sum(info)
+    low = a_m < cut
+    for _ in range(20):  # weighted two-means: the cut halfway between the sides' means
+        low = a_m < cut
+        n_low = np.sum(low)
+        if n_low == 0 or n_low == n:
+            return none
+        new = 0.5 * (_weighted_mean(a_m, info, low, True) +
+                     _weighted_mean(a_m, info, low, False))
+        if abs(new - cut) < tol_m:
+            break
+        cut = new
+    low = a_m < cut
+    n_low = np.sum(low)
+    if n_low == 0 or n_low == n:
+        return none
+    mu = np.array([_weighted_mean(a_m, info, low, True), _weighted_mean(a_m, info, low, False)])
+    total = np.sum(count)
+    pi = np.array([np.sum(count * low), np.sum(count * ~low)]) / total
+    resp = np.zeros((n, 2))
+    for c in range(n):
+        resp[c, 0 if low[c] else 1] = 1.0
+    for _ in range(max_iter):
+        log_pi0, log_pi1 = math.log(pi[0]) if pi[0] > 0 else -np.inf, \
+            math.log(pi[1]) if pi[1] > 0 else -np.inf
+        num0 = den0 = num1 = den1 = p0 = p1 = 0.0
+        for c in range(n):
+            l0 = -0.5 * (a_m[c] - mu[0]) ** 2 / point_var_m2[c] + log_pi0
+            l1 = -0.5 * (a_m[c] - mu[1]) ** 2 / point_var_m2[c] + log_pi1
+            top = max(l0, l1)
+            e0, e1 = math.exp(l0 - top), math.exp(l1 - top)
+            r0, r1 = e0 / (e0 + e1), e1 / (e0 + e1)
+            resp[c, 0], resp[c, 1] = r0, r1
+            num0 += r0 * info[c] * a_m[c]
+            den0 += r0 * info[c]
+            num1 += r1 * info[c] * a_m[c]
+            den1 += r1 * info[c]
+            p0 += r0 * count[c]
+            p1 += r1 * count[c]
+        new0, new1 = num0 / den0, num1 / den1
+        pi[0], pi[1] = p0 / total, p1 / total
+        moved = max(abs(new0 - mu[0]), abs(new1 - mu[1]))
+        mu[0], mu[1] = new0, new1
+        if moved < tol_m or pi[0] <= 0.0 or pi[1] <= 0.0:
+            break
+    return resp
+
+
+@njit(cache=True, error_model="numpy")
+def assign_cells(z: np.ndarray, point_var: np.ndarray, centres: np.ndarray, normals: np.ndarray,
+                 gate_chi2: float, half_spacing_m: float, across_weight: float,
+                 candidates: int) -> np.ndarray:
+    """The centre (index into ``centres`` (C, 2)) each cell ``z`` (N, 2) joins, -1 for none.
+
+    A centre is a candidate if it is among the ``candidates`` nearest to the cell and passes
+    the gate |z - x|^2 / s_c^2 < gate_chi2; the candidate of least
+    (along / half_spacing)^2 + across_weight (across / s_c)^2 is chosen (the nearer on a tie).
+    """
+    n = len(z)
+    chosen = np.full(n, -1, dtype=np.int64)
+    if len(centres) == 0:
+        return chosen
+    # centres bucketed on a grid of the widest gate, so a cell looks only at its 3 x 3 buckets
+    bucket_m = math.sqrt(gate_chi2 * np.max(point_var))
+    lo_x, lo_y = np.min(centres[:, 0]), np.min(centres[:, 1])
+    bx = np.floor((centres[:, 0] - lo_x) / bucket_m).astype(np.int64)
+    by = np.floor((centres[:, 1] - lo_y) / bucket_m).astype(np.int64)
+    nbx, nby = np.max(bx) + 1, np.max(by) + 1
+    key = bx * nby + by
+    order = np.argsort(key, kind="mergesort")
+    offsets = np.zeros(nbx * nby + 1, dtype=np.int64)
+    for c in range(len(centres)):
+        offsets[key[c] + 1] += 1
+    offsets = np.cumsum(offsets)
+    cand_d2 = np.empty(len(centres))
+    cand_j = np.empty(len(centres), dtype=np.int64)
+    for i in range(n):
+        gate_d2 = gate_chi2 * point_var[i]
+        ci = int(math.floor((z[i, 0] - lo_x) / bucket_m))
+        cj = int(math.floor((z[i, 1] - lo_y) / bucket_m))
+        m = 0
+        for a in range(max(ci - 1, 0), min(ci + 2, nbx)):
+            for b in range(max(cj - 1, 0), min(cj + 2, nby)):
+                for t in range(offsets[a * nby + b], offsets[a * nby + b + 1]):
+                    j = order[t]
+                    dx, dy = z[i, 0] - centres[j, 0], z[i, 1] - centres[j, 1]
+                    d2 = dx * dx + dy * dy
+                    if d2 < gate_d2:
+                        cand_d2[m], cand_j[m] = d2, j
+                        m += 1
+        if m == 0:
+            continue
+        by_distance = np.argsort(cand_d2[:m], kind="mergesort")[:candidates]
+        best_cost = np.inf
+        for t in by_distance:
+            j = cand_j[t]
+            dx, dy = z[i, 0] - centres[j, 0], z[i, 1] - centres[j, 1]
+            along = dx * -normals[j, 1] + dy * normals[j, 0]
+            across = dx * normals[j, 0] + dy * normals[j, 1]
+            cost = (along / half_spacing_m) ** 2 + across_weight * across ** 2 / point_var[i]
+            if cost < best_cost:
+                best_cost, chosen[i] = cost, j
+    return chosen
+
+
+def warm_up() -> None:
+    """Load (or compile, the first time on a machine) every kernel, so that the first map a
+    process extracts does not pay for it."""
+    z = np.array([[0.0, 0.0], [0.05, 0.0], [0.1, 0.0], [0.15, 0.0]])
+    ones = np.ones(len(z))
+    grid = np.arange(len(z), dtype=np.int64).reshape(-1, 1)
+    seeds, normals, density = ridge_shift(z.copy(), z, ones, ones, grid,
+                                          np.zeros(2, dtype=np.int64), 0.05, 0.1, 1.0, 2.0,
+                                          1e-4, 2)
+    order = np.argsort(-density)
+    greedy_absorb(order, np.arange(len(z) + 1, dtype=np.int64), np.arange(len(z), dtype=np.int64))
+    assign_cells(z, ones, seeds, normals, 9.0, 0.05, 0.1, 8)
+    two_boundaries(z[:, 0].copy(), ones, ones, ones, 1e-4, 10)
