@@ -206,6 +206,7 @@ class VehicleClient:
         self.send_heartbeats = send_heartbeat
         self._next_heartbeat_s = -math.inf
         self._state = VehicleState(sysid=sysid or 0)
+        self._changes: dict[str, object] = {}  # not yet in _state; see state
         self._texts: deque[tuple[int, str]] = deque(maxlen=50)
         self._chunks: dict[int, list[str]] = {}
         self._listeners: list[Callable[[MAVLinkMessage], None]] = []
@@ -213,6 +214,9 @@ class VehicleClient:
     # -- pumping ----------------------------------------------------------------------------
     @property
     def state(self) -> VehicleState:
+        if self._changes:
+            self._state = replace(self._state, **self._changes)
+            self._changes = {}
         return self._state
 
     def add_listener(self, fn: Callable[[MAVLinkMessage], None]) -> None:
@@ -271,7 +275,7 @@ class VehicleClient:
             if kind != "HEARTBEAT" or msg.type == mavlink.MAV_TYPE_GCS:
                 return False
             self.sysid = src
-            self._state = replace(self._state, sysid=src)
+            self._change(sysid=src)
         if src != self.sysid:
             return False
         self._update(msg, kind)
@@ -280,36 +284,39 @@ class VehicleClient:
         return True
 
     def _update(self, msg: MAVLinkMessage, kind: str) -> None:
-        s = self._state
         if kind == "HEARTBEAT":
             if msg.type == mavlink.MAV_TYPE_GCS or msg.get_srcComponent() != self.target_component:
                 return
             armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-            s = replace(s, mav_type=msg.type, custom_mode=msg.custom_mode,
-                        mode=mode_name(msg.type, msg.custom_mode), armed=armed,
-                        system_status=msg.system_status, last_heartbeat_s=self.link.now())
+            self._change(mav_type=msg.type, custom_mode=msg.custom_mode,
+                         mode=mode_name(msg.type, msg.custom_mode), armed=armed,
+                         system_status=msg.system_status, last_heartbeat_s=self.link.now())
         elif kind == "GLOBAL_POSITION_INT":
-            s = replace(s, lat_deg=msg.lat * 1e-7, lon_deg=msg.lon * 1e-7,
-                        alt_amsl_m=msg.alt * 1e-3, relative_alt_m=msg.relative_alt * 1e-3,
-                        heading_deg=None if msg.hdg == 65535 else msg.hdg / 100.0)
+            self._change(lat_deg=msg.lat * 1e-7, lon_deg=msg.lon * 1e-7,
+                         alt_amsl_m=msg.alt * 1e-3, relative_alt_m=msg.relative_alt * 1e-3,
+                         heading_deg=None if msg.hdg == 65535 else msg.hdg / 100.0)
         elif kind == "LOCAL_POSITION_NED":
-            s = replace(s, pos_ned_m=(msg.x, msg.y, msg.z), vel_ned_mps=(msg.vx, msg.vy, msg.vz))
+            self._change(pos_ned_m=(msg.x, msg.y, msg.z), vel_ned_mps=(msg.vx, msg.vy, msg.vz))
         elif kind == "MISSION_CURRENT":
-            s = replace(s, mission_seq=msg.seq, mission_total=msg.total,
-                        mission_state=msg.mission_state)
+            self._change(mission_seq=msg.seq, mission_total=msg.total,
+                         mission_state=msg.mission_state)
         elif kind == "MISSION_ITEM_REACHED":
-            s = replace(s, reached=s.reached + (msg.seq,))
+            self._change(reached=self.state.reached + (msg.seq,))
         elif kind == "HOME_POSITION":
-            s = replace(s, home=(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3))
+            self._change(home=(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3))
         elif kind == "SYS_STATUS":
-            s = replace(s, errors_comm=msg.errors_comm)
+            self._change(errors_comm=msg.errors_comm)
         elif kind == "STATUSTEXT":
             text = self._statustext(msg)
             if text is not None:
                 self._texts.append((msg.severity, text))
-                s = replace(s, statustexts=tuple(self._texts))
+                self._change(statustexts=tuple(self._texts))
                 log.info("vehicle %d: %s", self.sysid, text)
-        self._state = s
+
+    def _change(self, **fields: object) -> None:
+        """Record new values for :attr:`state`; the frozen state is rebuilt when next read, as
+        most telemetry is superseded before anybody reads it."""
+        self._changes.update(fields)
 
     def _statustext(self, msg: MAVLinkMessage) -> str | None:
         """The text of a STATUSTEXT, reassembling chunked ones (id != 0); None until complete."""
@@ -339,12 +346,12 @@ class VehicleClient:
                    what: str = "condition") -> VehicleState:
         """Pump until ``condition(state)`` holds; raises VehicleTimeout."""
         deadline = self.link.now() + timeout_s
-        while not condition(self._state):
+        while not condition(self.state):
             remaining = deadline - self.link.now()
             if remaining <= _EPS_S:
                 raise VehicleTimeout(f"vehicle {self.sysid}: no {what} within {timeout_s:g} s")
             self.next_message(remaining)
-        return self._state
+        return self.state
 
     def wait_heartbeat(self, timeout_s: float = 10.0) -> VehicleState:
         """Wait for the vehicle's heartbeat (locking onto the first vehicle if sysid is None)."""
@@ -386,7 +393,7 @@ class VehicleClient:
 
     def set_mode(self, name: str, timeout_s: float = 3.0) -> VehicleState:
         """Change to the ArduPilot mode ``name`` (e.g. "GUIDED") and wait until it shows."""
-        number = mode_number(self._state.mav_type, name)
+        number = mode_number(self.state.mav_type, name)
         if number is None:
             raise VehicleError(f"vehicle {self._sysid()}: no mode {name!r} for its type")
         self.command_ok(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
@@ -495,12 +502,12 @@ class VehicleClient:
         Raises MissionRefused with the vehicle's MAV_MISSION_RESULT, or VehicleTimeout.
         """
         if home is None:
-            if self._state.home is None:  # item 0 carries the vehicle's own home, as QGC sends it
+            if self.state.home is None:  # item 0 carries the vehicle's own home, as QGC sends it
                 try:
                     self.request_message("HOME_POSITION")
                 except VehicleError:
                     log.warning("vehicle %d: no HOME_POSITION; item 0 sent empty", self._sysid())
-            h = self._state.home or (0.0, 0.0, 0.0)
+            h = self.state.home or (0.0, 0.0, 0.0)
             home = MissionItemSpec(mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_FRAME_GLOBAL_INT, *h)
         all_items = [home, *items]
         sysid = self._sysid()

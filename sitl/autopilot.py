@@ -169,8 +169,7 @@ class Autopilot:
         self.config = config
         self.mav_type = mav_type(spec.kind)
         self.is_copter = spec.kind is VehicleKind.QUADROTOR
-        self.mode: CopterMode | RoverMode = CopterMode.STABILIZE if self.is_copter \
-            else RoverMode.MANUAL
+        self.mode = CopterMode.STABILIZE if self.is_copter else RoverMode.MANUAL
         self.armed = False
         self.home_enu_m = home_enu_m or (spec.start_m[0], spec.start_m[1], 0.0)
         self.mission = MissionServer(spec.kind, world, self.origin)
@@ -193,8 +192,19 @@ class Autopilot:
         self.next_due_s: dict[int, float] = {}
         self._earliest_due_s = -math.inf
         self._reached_now: list[int] = []
+        self._last_setpoint = IDLE  # see _setpoint
+        self._target_memo: tuple[MissionItem, tuple, tuple[float, float, float]] | None = None
         #: Corrupt datagrams the owner of the link counted (reported in SYS_STATUS.errors_comm).
         self.bad_input_count = 0
+
+    @property
+    def mode(self) -> CopterMode | RoverMode:
+        return self._mode
+
+    @mode.setter
+    def mode(self, mode: CopterMode | RoverMode) -> None:
+        self._mode = mode
+        self.mode_name = mode.name  # read every step, and an enum's name is a slow descriptor
 
     # -- parameters in force ------------------------------------------------------------------
     @property
@@ -300,7 +310,7 @@ class Autopilot:
         if not self.armed or not self.is_copter or (nav.on_ground and self.taking_off_to_m is None):
             return IDLE
         target = self.hold_enu_m or nav.pos_enu_m
-        return Setpoint(SetpointKind.POSITION, target)
+        return self._setpoint(SetpointKind.POSITION, target)
 
     # -- commands -----------------------------------------------------------------------------
     def _on_command(self, msg: MAVLinkMessage, t_s: float, nav: NavState) -> list[MAVLinkMessage]:
@@ -458,7 +468,7 @@ class Autopilot:
 
     def _reposition(self, pos: tuple[float, float, float, int],
                     nav: NavState) -> tuple[int, list[MAVLinkMessage]]:
-        if self.mode.name != "GUIDED" or not self.armed:
+        if self.mode_name != "GUIDED" or not self.armed:
             return mavlink.MAV_RESULT_DENIED, []
         target = self._global_target(pos[0], pos[1], pos[2], pos[3], nav)
         if target is None:
@@ -469,7 +479,7 @@ class Autopilot:
 
     # -- GUIDED targets ----------------------------------------------------------------------
     def _guided_allowed(self, nav: NavState) -> bool:
-        if self.mode.name != "GUIDED" or not self.armed:
+        if self.mode_name != "GUIDED" or not self.armed:
             return False
         return not (self.is_copter and nav.on_ground and self.taking_off_to_m is None)
 
@@ -576,7 +586,7 @@ class Autopilot:
         n = len(self.mission.items)
         self.run = _MissionRun(current_seq=1 if n else 0)
         out = statustext(mavlink.MAV_SEVERITY_INFO, f"Mission: {n} items") if n else []
-        if self.mode.name == "AUTO":
+        if self.mode_name == "AUTO":
             if n:
                 self._start_item(nav)
             else:
@@ -589,7 +599,7 @@ class Autopilot:
         """What the low-level controller tracks during the next physics step."""
         if not self.armed:
             return IDLE
-        name = self.mode.name
+        name = self.mode_name
         if name == "AUTO":
             return self._auto_setpoint(nav)
         if name == "GUIDED":
@@ -601,17 +611,29 @@ class Autopilot:
             return Setpoint(SetpointKind.LAND, (x, y, 0.0))
         return self._hold_setpoint(nav)
 
+    def _setpoint(self, kind: SetpointKind, target_enu_m: tuple[float, float, float] | None = None,
+                  vel_enu_mps: tuple[float, float, float] | None = None,
+                  speed_mps: float | None = None) -> Setpoint:
+        """The setpoint of these values: the previous one again when they are the very same
+        objects, as they are for as long as a target holds (many steps)."""
+        last = self._last_setpoint
+        if last.kind is not kind or last.target_enu_m is not target_enu_m \
+                or last.vel_enu_mps is not vel_enu_mps or last.speed_mps is not speed_mps:
+            last = self._last_setpoint = Setpoint(kind, target_enu_m, vel_enu_mps, speed_mps)
+        return last
+
     def _guided_setpoint(self, t_s: float, nav: NavState) -> Setpoint:
         g = self.guided
         if self.is_copter and nav.on_ground and self.taking_off_to_m is None:
             return IDLE
         if g.vel_enu_mps is not None:
             if t_s <= g.vel_expiry_s:
-                return Setpoint(SetpointKind.VELOCITY, vel_enu_mps=g.vel_enu_mps)
+                return self._setpoint(SetpointKind.VELOCITY, vel_enu_mps=g.vel_enu_mps)
             self.guided = _Guided()
             self.hold_enu_m = nav.pos_enu_m
         if g.target_enu_m is not None:
-            return Setpoint(SetpointKind.POSITION, g.target_enu_m, speed_mps=self.speed_override_mps)
+            return self._setpoint(SetpointKind.POSITION, g.target_enu_m,
+                                  speed_mps=self.speed_override_mps)
         return self._hold_setpoint(nav)
 
     def _rtl_setpoint(self, nav: NavState) -> Setpoint:
@@ -640,7 +662,18 @@ class Autopilot:
         self.run.landing = False
 
     def _item_target(self, item: MissionItem, nav: NavState) -> tuple[float, float, float]:
+        """Where ``item`` goes; the same tuple again while item and start hold, so that the
+        setpoint made of it is reused (see _setpoint)."""
         start = self.run.item_start_pos or nav.pos_enu_m
+        memo = self._target_memo
+        if memo is not None and memo[0] is item and memo[1] is start:
+            return memo[2]
+        target = self._resolve_target(item, start)
+        self._target_memo = (item, start, target)
+        return target
+
+    def _resolve_target(self, item: MissionItem,
+                        start: tuple[float, float, float]) -> tuple[float, float, float]:
         if item.target_enu_m is None:
             return start
         x, y, z = item.target_enu_m
@@ -664,7 +697,8 @@ class Autopilot:
         if cmd == R.MAV_CMD_NAV_WAYPOINT:
             if self.is_copter and nav.on_ground:
                 return IDLE
-            return Setpoint(SetpointKind.POSITION, self._item_target(item, nav), speed_mps=speed)
+            return self._setpoint(SetpointKind.POSITION, self._item_target(item, nav),
+                                  speed_mps=speed)
         if cmd == R.MAV_CMD_NAV_LAND:
             x, y, z = self._item_target(item, nav)
             if self.run.landing or math.hypot(nav.pos_enu_m[0] - x, nav.pos_enu_m[1] - y) \
@@ -685,7 +719,7 @@ class Autopilot:
             out += statustext(mavlink.MAV_SEVERITY_WARNING, note)
         if self.taking_off_to_m is not None and nav.pos_enu_m[2] >= self.taking_off_to_m - 0.1:
             self.taking_off_to_m = None
-        if self.armed and self.mode.name == "AUTO":
+        if self.armed and self.mode_name == "AUTO":
             out += self._auto_progress(t_s, nav)
         if self.armed and self.is_copter:
             out += self._landing_and_disarm(t_s, nav)
@@ -747,12 +781,12 @@ class Autopilot:
 
     def _landing_and_disarm(self, t_s: float, nav: NavState) -> list[MAVLinkMessage]:
         """Disarm after a landing, or after ``disarm_delay_s`` armed on the ground."""
-        landing = self.mode.name in ("LAND", "RTL") or self.run.landing or \
-            (self.mode.name == "AUTO" and self.run.complete and self.rtl_phase_land)
         if not nav.on_ground or self.taking_off_to_m is not None:
             self.landed_since_s = None
             return []
-        if self.mode.name == "AUTO" and not self.run.complete and self._current_item() is not None \
+        landing = self.mode_name in ("LAND", "RTL") or self.run.landing or \
+            (self.mode_name == "AUTO" and self.run.complete and self.rtl_phase_land)
+        if self.mode_name == "AUTO" and not self.run.complete and self._current_item() is not None \
                 and self._current_item().command == mavlink.MAV_CMD_NAV_TAKEOFF:
             self.landed_since_s = None
             return []
@@ -818,7 +852,8 @@ class Autopilot:
                     out.append(msg)
                 due = due + interval if due + interval > t_s else t_s + interval
                 self.next_due_s[mid] = due
-            earliest = min(earliest, due)
+            if due < earliest:
+                earliest = due
         self._earliest_due_s = earliest
         return out
 
@@ -839,9 +874,9 @@ class Autopilot:
         base = R.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         if self.armed:
             base |= R.MAV_MODE_FLAG_SAFETY_ARMED
-        if self.mode.name in ("AUTO", "GUIDED", "RTL", "LAND"):
+        if self.mode_name in ("AUTO", "GUIDED", "RTL", "LAND"):
             base |= R.MAV_MODE_FLAG_GUIDED_ENABLED | R.MAV_MODE_FLAG_STABILIZE_ENABLED
-        if self.mode.name == "AUTO":
+        if self.mode_name == "AUTO":
             base |= R.MAV_MODE_FLAG_AUTO_ENABLED
         if self.failsafe:
             status = R.MAV_STATE_CRITICAL
@@ -857,13 +892,13 @@ class Autopilot:
             state = R.MISSION_STATE_NO_MISSION
         elif self.run.complete:
             state = R.MISSION_STATE_COMPLETE
-        elif self.mode.name == "AUTO":
+        elif self.mode_name == "AUTO":
             state = R.MISSION_STATE_ACTIVE
         else:
             state = R.MISSION_STATE_PAUSED if self.run.current_seq > 1 else R.MISSION_STATE_NOT_STARTED
         seq = self.run.current_seq if n else 0
         return R.MAVLink_mission_current_message(seq, n + 1, state,
-                                                 1 if self.mode.name == "AUTO" else 2)
+                                                 1 if self.mode_name == "AUTO" else 2)
 
     def _time_boot_ms(self, t_s: float) -> int:
         return int(t_s * 1000) & 0xFFFFFFFF

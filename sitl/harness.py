@@ -49,12 +49,15 @@ class HarnessLink:
 
     def recv(self, timeout_s: float) -> MAVLinkMessage | None:
         """The next message from the vehicle, stepping the simulation up to ``timeout_s``."""
-        deadline = self.harness.t_s + timeout_s
-        while not self.to_gcs and self.harness.t_s + 1e-9 < deadline:
-            self.harness.step()
-        return self.to_gcs.popleft() if self.to_gcs else None
+        harness, to_gcs = self.harness, self.to_gcs
+        deadline = harness.t_s + timeout_s
+        while not to_gcs and harness.t_s + 1e-9 < deadline:
+            harness.step()
+        return to_gcs.popleft() if to_gcs else None
 
     def _deliver(self, vehicle: SimVehicle) -> list[MAVLinkMessage]:
+        if not self.to_vehicle:  # the usual step: nothing sent, and so no new bad input either
+            return []
         out: list[MAVLinkMessage] = []
         while self.to_vehicle:
             for msg in self.vehicle_codec.decode(self.to_vehicle.popleft()):
@@ -76,6 +79,7 @@ class Harness:
         self.scenario = scenario
         self.dt_s = dt_s
         self.steps = 0
+        self.t_s = 0.0  # steps * dt_s, kept with steps: read on every poll of every link
         sysids = default_sysids(scenario)
         seeds = np.random.SeedSequence(scenario.mission.seed if seed is None else seed)
         self.vehicles: dict[str, SimVehicle] = {}
@@ -86,21 +90,17 @@ class Harness:
                                              dt_s)
             self.links[name] = HarnessLink(self, name, config.sysid)
 
-    @property
-    def t_s(self) -> float:
-        return self.steps * self.dt_s
-
     def link(self, name: str) -> HarnessLink:
         return self.links[name]
 
     def step(self) -> None:
         """One fixed step of every vehicle: deliver what was sent, then advance the physics."""
-        for name, vehicle in self.vehicles.items():
-            link = self.links[name]
+        for vehicle, link in zip(self.vehicles.values(), self.links.values()):  # same order
             out = link._deliver(vehicle)
             out += vehicle.step()
             link._emit(out)
         self.steps += 1
+        self.t_s = self.steps * self.dt_s
 
     def run_for(self, duration_s: float) -> None:
         end = self.t_s + duration_s

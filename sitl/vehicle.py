@@ -24,6 +24,8 @@ DEFAULT_DT_S = 0.02
 LAND_SPEED_MPS = 0.4
 #: A contact ends once the rover is this much farther than its radius from the obstacle.
 CONTACT_CLEAR_M = 0.01
+#: Slack on the free-disk test, far above the rounding of the distances it compares.
+FREE_DISK_MARGIN_M = 1e-9
 
 
 @dataclass(frozen=True)
@@ -31,6 +33,24 @@ class CollisionEvent:
     t_s: float
     pos_m: tuple[float, float]
     obstacles: tuple[int, ...]
+
+
+@dataclass
+class FreeDisk:
+    """A disk of the plane that no obstacle reaches into (empty while ``radius_m`` < 0).
+
+    A rover disk that lies inside it touches no obstacle, whatever the exact distances, so the
+    per-step collision test is skipped until the rover drives out of it.
+    """
+
+    x_m: float = 0.0
+    y_m: float = 0.0
+    radius_m: float = -1.0
+
+    def holds(self, x_m: float, y_m: float, reach_m: float) -> bool:
+        """The disk of ``reach_m`` about (x, y) lies inside this one."""
+        return math.hypot(x_m - self.x_m, y_m - self.y_m) + reach_m \
+            < self.radius_m - FREE_DISK_MARGIN_M
 
 
 class SimVehicle:
@@ -50,6 +70,11 @@ class SimVehicle:
         self.obstacles = ObstacleField(scenario.obstacles)
         self.collisions: list[CollisionEvent] = []
         self.in_contact = False
+        self.free_disk = FreeDisk()  # where the rover needs no collision test
+        self._copter = spec.kind is VehicleKind.QUADROTOR
+        self._arena_m = scenario.world.size_m
+        self._nav: NavState | None = None
+        self._nav_of: object = None  # the state self._nav was computed from
         self.boundaries = Boundaries.from_obstacles(scenario.obstacles)
         self.scan_period_s = 1.0 / spec.sensor.rate_hz
         self.next_scan_s = self.scan_period_s
@@ -74,14 +99,19 @@ class SimVehicle:
 
     @property
     def is_copter(self) -> bool:
-        return self.spec.kind is VehicleKind.QUADROTOR
+        return self._copter
 
     def nav(self) -> NavState:
+        """The navigation state of ``state``.
+
+        States are immutable, so it is computed once per state object: a step reads it both
+        after its model update and, unchanged, at the start of the next step.
+        """
         s = self.state
-        if isinstance(s, quadrotor.QuadrotorState):
-            return NavState(s.pos_enu_m, s.vel_enu_mps, s.yaw_rad, s.yaw_rate_radps, s.on_ground)
-        vx, vy = s.speed_mps * math.cos(s.yaw_rad), s.speed_mps * math.sin(s.yaw_rad)
-        return NavState((s.x_m, s.y_m, 0.0), (vx, vy, 0.0), s.yaw_rad, s.yaw_rate_radps, True)
+        if s is not self._nav_of:
+            self._nav = _nav_state(s)
+            self._nav_of = s
+        return self._nav
 
     @property
     def pose_m(self) -> tuple[float, float, float]:
@@ -143,9 +173,9 @@ class SimVehicle:
 
     def _step_model(self, sp: Setpoint):
         if isinstance(self.state, quadrotor.QuadrotorState):
-            cmd = self._quad_command(sp, self.state)
             if not self.autopilot.armed and self.state.on_ground:
                 return quadrotor.hold(self.state)
+            cmd = self._quad_command(sp, self.state)
             return quadrotor.step(self.state, cmd, self.dt_s, self.quad_params, self.rng)
         cmd = self._rover_command(sp, self.state)
         return rover.step(self.state, cmd, self.dt_s, self.rover_params, self.rng)
@@ -174,23 +204,31 @@ class SimVehicle:
 
     def _constrain(self, s):
         """The arena is a fence for both vehicles."""
-        w, h = self.scenario.world.size_m
-        if isinstance(s, quadrotor.QuadrotorState):
-            x, y, z = s.pos_enu_m
-            cx, cy = min(max(x, 0.0), w), min(max(y, 0.0), h)
-            return s if (cx, cy) == (x, y) else replace(s, pos_enu_m=(cx, cy, z))
-        cx, cy = min(max(s.x_m, 0.0), w), min(max(s.y_m, 0.0), h)
-        return s if (cx, cy) == (s.x_m, s.y_m) else replace(s, x_m=cx, y_m=cy, speed_mps=0.0)
+        copter = isinstance(s, quadrotor.QuadrotorState)
+        x, y = (s.pos_enu_m[0], s.pos_enu_m[1]) if copter else (s.x_m, s.y_m)
+        w, h = self._arena_m
+        if 0.0 <= x <= w and 0.0 <= y <= h:
+            return s  # inside, as on nearly every step
+        cx, cy = min(max(x, 0.0), w), min(max(y, 0.0), h)
+        if (cx, cy) == (x, y):  # NaN: not clamped
+            return s
+        if copter:
+            return replace(s, pos_enu_m=(cx, cy, s.pos_enu_m[2]))
+        return replace(s, x_m=cx, y_m=cy, speed_mps=0.0)
 
     def _check_collision(self, before, nav: NavState) -> list[MAVLinkMessage]:
         """Rover disk A(q) against the true obstacles: a hit stops it where it was (and its
         autopilot goes to HOLD); one contact counts once."""
-        if self.is_copter:
+        if self._copter:
             return []
-        hits = self.obstacles.colliding(nav.pos_enu_m[0], nav.pos_enu_m[1], self.spec.radius_m)
+        x, y = nav.pos_enu_m[0], nav.pos_enu_m[1]
+        if self._clear_of_obstacles(x, y):
+            self.in_contact = False  # not even the contact-clearing disk touches an obstacle
+            return []
+        hits = self.obstacles.colliding(x, y, self.spec.radius_m)
         if not hits:
             if self.in_contact and not self.obstacles.colliding(
-                    nav.pos_enu_m[0], nav.pos_enu_m[1], self.spec.radius_m + CONTACT_CLEAR_M):
+                    x, y, self.spec.radius_m + CONTACT_CLEAR_M):
                 self.in_contact = False
             return []
         self.state = replace(self.state, x_m=before.x_m, y_m=before.y_m, speed_mps=0.0)
@@ -200,3 +238,22 @@ class SimVehicle:
         pos = (before.x_m, before.y_m)
         self.collisions.append(CollisionEvent(self.t_s, pos, hits))
         return self.autopilot.collided(self.t_s, hits, self.nav())
+
+    def _clear_of_obstacles(self, x_m: float, y_m: float) -> bool:
+        """The rover's disk grown by CONTACT_CLEAR_M provably touches no obstacle at (x, y).
+
+        Inside the free disk this is one distance; out of it the disk is moved to (x, y) with a
+        lower bound of the clearance there as its radius.
+        """
+        reach = self.spec.radius_m + CONTACT_CLEAR_M
+        if self.free_disk.holds(x_m, y_m, reach):
+            return True
+        self.free_disk = FreeDisk(x_m, y_m, self.obstacles.clearance_bound_m(x_m, y_m))
+        return self.free_disk.holds(x_m, y_m, reach)
+
+
+def _nav_state(s: quadrotor.QuadrotorState | rover.RoverState) -> NavState:
+    if isinstance(s, quadrotor.QuadrotorState):
+        return NavState(s.pos_enu_m, s.vel_enu_mps, s.yaw_rad, s.yaw_rate_radps, s.on_ground)
+    vx, vy = s.speed_mps * math.cos(s.yaw_rad), s.speed_mps * math.sin(s.yaw_rad)
+    return NavState((s.x_m, s.y_m, 0.0), (vx, vy, 0.0), s.yaw_rad, s.yaw_rate_radps, True)

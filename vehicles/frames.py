@@ -18,6 +18,13 @@ LOCATION_SCALING_FACTOR_M = 0.011131884502145034
 _M_PER_DEG = LOCATION_SCALING_FACTOR_M * 1e7
 
 
+def clamp(value: float, low: float, high: float) -> float:
+    """``min(max(value, low), high)``, exactly (NaN and signed zeros included), without the
+    builtins' generic argument handling: the vehicle models clamp several times a step."""
+    at_least = low if low > value else value
+    return high if high < at_least else at_least
+
+
 def wrap_pi(angle_rad: float) -> float:
     """Angle wrapped to [-pi, pi)."""
     return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi

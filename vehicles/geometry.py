@@ -137,6 +137,18 @@ class ObstacleField:
             return math.inf
         return float(self.distances_m(x_m, y_m).min())
 
+    def clearance_bound_m(self, x_m: float, y_m: float) -> float:
+        """A lower bound of :meth:`clearance_m`, without shapely: the distance to each polygon's
+        bounding box (never more than to the polygon) and the exact distance to each circle."""
+        best = math.inf
+        for minx, miny, maxx, maxy in self._bounds:
+            dx = max(minx - x_m, 0.0, x_m - maxx)
+            dy = max(miny - y_m, 0.0, y_m - maxy)
+            best = min(best, math.hypot(dx, dy))
+        for cx, cy, r in self._circle_list:
+            best = min(best, math.hypot(cx - x_m, cy - y_m) - r)
+        return max(best, 0.0)
+
     def boundary_distances_m(self, points_m: np.ndarray) -> np.ndarray:
         """Distance of each point (N, 2) to the nearest true obstacle boundary (inside or
         outside); shape (N,). Inf with no obstacles."""

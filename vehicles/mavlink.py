@@ -122,6 +122,8 @@ class Codec:
         return self._sink.chunks.pop()
 
     def decode(self, data: bytes) -> list[MAVLinkMessage]:
+        if self._is_whole_frame(data):
+            return self._decode_frame(data)
         out = []
         for m in self.mav.parse_buffer(data) or []:
             if m.get_type() == "BAD_DATA":
@@ -129,6 +131,34 @@ class Codec:
             else:
                 out.append(m)
         return out
+
+    def _is_whole_frame(self, data: bytes) -> bool:
+        """``data`` is exactly one MAVLink 2 frame (by its length field) with no partial input
+        pending and no unknown incompat flag: what one encode() gives."""
+        mav = self.mav
+        if len(data) < 3 or data[0] != mavlink.PROTOCOL_MARKER_V2 or mav.buf_len() != 0:
+            return False
+        flags = data[2]
+        if flags & ~mavlink.MAVLINK_IFLAG_SIGNED:
+            return False
+        signature = mavlink.MAVLINK_SIGNATURE_BLOCK_LEN if flags & mavlink.MAVLINK_IFLAG_SIGNED \
+            else 0
+        return len(data) == mavlink.HEADER_LEN_V2 + data[1] + 2 + signature
+
+    def _decode_frame(self, data: bytes) -> list[MAVLinkMessage]:
+        """One whole frame decoded as parse_buffer would, without its byte-by-byte framing
+        (the bulk of its cost): the same checks (CRC, length, signature), counters and
+        BAD_DATA accounting."""
+        mav = self.mav
+        mav.total_bytes_received += len(data)
+        mav.total_packets_received += 1
+        try:
+            msg = mav.decode(bytearray(data))
+        except mavlink.MAVError:
+            mav.total_receive_errors += 1
+            self.bad_data += 1
+            return []
+        return [msg]
 
 
 class MavlinkEndpoint:

@@ -11,7 +11,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from vehicles.frames import wrap_pi
+from vehicles.frames import clamp, wrap_pi
 
 
 @dataclass(frozen=True)
@@ -64,7 +64,7 @@ def step(state: QuadrotorState, command: QuadrotorCommand, dt_s: float, params: 
     ``disturbance_sigma_mps`` > 0 a N(0, sigma^2 I) gust from ``rng`` is added to v.
     """
     cx, cy = _limit_horizontal(command.vel_enu_mps[0], command.vel_enu_mps[1], params.max_speed_mps)
-    cz = min(max(command.vel_enu_mps[2], -params.max_descent_mps), params.max_climb_mps)
+    cz = clamp(command.vel_enu_mps[2], -params.max_descent_mps, params.max_climb_mps)
     a = 1.0 - math.exp(-dt_s / params.velocity_tau_s)
     vx, vy, vz = state.vel_enu_mps
     vx += (cx - vx) * a
@@ -84,7 +84,7 @@ def step(state: QuadrotorState, command: QuadrotorCommand, dt_s: float, params: 
     if command.yaw_rad is not None:
         err = wrap_pi(command.yaw_rad - yaw)
         limit = params.max_yaw_rate_radps * dt_s
-        turn = min(max(err, -limit), limit)
+        turn = clamp(err, -limit, limit)
         yaw, yaw_rate = wrap_pi(yaw + turn), turn / dt_s
     return QuadrotorState((x, y, z), (vx, vy, vz), yaw, yaw_rate)
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vehicles.frames import wrap_pi
+from vehicles.frames import clamp, wrap_pi
 
 
 @dataclass(frozen=True)
@@ -48,7 +48,7 @@ STOP = RoverCommand(0.0, 0.0)
 
 
 def _approach(value: float, target: float, max_delta: float) -> float:
-    return value + min(max(target - value, -max_delta), max_delta)
+    return value + clamp(target - value, -max_delta, max_delta)
 
 
 def step(state: RoverState, command: RoverCommand, dt_s: float, params: RoverParams,
@@ -60,8 +60,8 @@ def step(state: RoverState, command: RoverCommand, dt_s: float, params: RoverPar
     x <- x + v/omega (sin(psi + omega dt) - sin psi), y <- y - v/omega (cos(psi + omega dt) - cos psi).
     With ``disturbance_sigma_mps`` > 0 the speed gets N(0, sigma^2) from ``rng`` (kept >= 0).
     """
-    v_cmd = min(max(command.speed_mps, 0.0), params.max_speed_mps)
-    w_cmd = min(max(command.yaw_rate_radps, -params.max_yaw_rate_radps), params.max_yaw_rate_radps)
+    v_cmd = clamp(command.speed_mps, 0.0, params.max_speed_mps)
+    w_cmd = clamp(command.yaw_rate_radps, -params.max_yaw_rate_radps, params.max_yaw_rate_radps)
     v = _approach(state.speed_mps, v_cmd, params.max_accel_mps2 * dt_s)
     w = _approach(state.yaw_rate_radps, w_cmd, params.max_yaw_accel_radps2 * dt_s)
     if rng is not None and params.disturbance_sigma_mps > 0.0:
@@ -83,7 +83,7 @@ def heading_controller(state: RoverState, heading_rad: float, speed_mps: float,
     """Drive at ``speed_mps`` toward ``heading_rad``: turn in place beyond the threshold, else
     omega = Kp_yaw * e and v = speed * cos(e) (slower while still turning)."""
     err = wrap_pi(heading_rad - state.yaw_rad)
-    w = min(max(params.kp_yaw_per_s * err, -params.max_yaw_rate_radps), params.max_yaw_rate_radps)
+    w = clamp(params.kp_yaw_per_s * err, -params.max_yaw_rate_radps, params.max_yaw_rate_radps)
     if abs(err) > params.turn_in_place_rad:
         return RoverCommand(0.0, w)
     return RoverCommand(max(speed_mps * math.cos(err), 0.0), w)

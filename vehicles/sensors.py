@@ -22,6 +22,11 @@ from vehicles.scenario import CircleObstacle, Obstacle, SensorSpec
 
 DEFAULT_RAY_STEP_RAD = math.radians(1.0)
 DEFAULT_SAMPLE_SPACING_M = 0.05
+#: Slack on the bounding-box tests of :class:`Boundaries`, far above the rounding of the exact
+#: distances and intersections they stand in for.
+BOX_MARGIN_M = 1e-9
+
+Box = tuple[float, float, float, float]  # min_x, min_y, max_x, max_y
 
 
 @dataclass(frozen=True)
@@ -36,6 +41,39 @@ class Boundaries:
     segment_obstacle: np.ndarray
     circles: np.ndarray
     circle_obstacle: np.ndarray
+    #: (obstacle index, bounding box of its boundary) for each obstacle with a boundary here
+    _boxes: tuple[tuple[int, Box], ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        boxes = []
+        for ob in np.unique(self.segment_obstacle).tolist():
+            segs = self.segments[self.segment_obstacle == ob]
+            xs, ys = segs[:, [0, 2]], segs[:, [1, 3]]
+            boxes.append((ob, (float(xs.min()), float(ys.min()), float(xs.max()),
+                               float(ys.max()))))
+        for ob, (cx, cy, r) in zip(self.circle_obstacle.tolist(), self.circles.tolist()):
+            boxes.append((ob, (cx - r, cy - r, cx + r, cy + r)))
+        object.__setattr__(self, "_boxes", tuple(boxes))
+
+    def near(self, x_m: float, y_m: float, range_m: float) -> set[int]:
+        """The obstacles whose boundary may come within ``range_m`` of (x, y): all but those
+        whose bounding box is farther. Nothing else can be hit by a ray or sampled there."""
+        reach = range_m + BOX_MARGIN_M
+        out = set()
+        for ob, (min_x, min_y, max_x, max_y) in self._boxes:
+            dx = min_x - x_m if x_m < min_x else x_m - max_x if x_m > max_x else 0.0
+            dy = min_y - y_m if y_m < min_y else y_m - max_y if y_m > max_y else 0.0
+            if dx * dx + dy * dy <= reach * reach:
+                out.add(ob)
+        return out
+
+    def may_reach_box(self, box: Box) -> bool:
+        """Some boundary may lie in ``box``: False only when it overlaps no obstacle's
+        bounding box."""
+        min_x, min_y, max_x, max_y = box
+        m = BOX_MARGIN_M
+        return any(b[0] <= max_x + m and min_x - m <= b[2] and b[1] <= max_y + m
+                   and min_y - m <= b[3] for _, b in self._boxes)
 
     @classmethod
     def from_obstacles(cls, obstacles: tuple[Obstacle, ...]) -> "Boundaries":
@@ -98,7 +136,7 @@ def cast_rays(origin_m: tuple[float, float], angles_rad: np.ndarray, max_range_m
         denom = d[:, :1] * e[:, 1] - d[:, 1:] * e[:, 0]              # (R, S)
         w_x_e = w[:, 0] * e[:, 1] - w[:, 1] * e[:, 0]                # (S,)
         w_x_d = w[:, 0] * d[:, 1:] - w[:, 1] * d[:, :1]              # (R, S)
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # masked below
             t = w_x_e / denom
             u = w_x_d / denom
         ok = (np.abs(denom) > 1e-12) & (t >= 0) & (u >= 0) & (u <= 1)
@@ -139,6 +177,27 @@ class SensorReading:
     true_obstacle: np.ndarray
 
 
+def sector_box(x_m: float, y_m: float, start_rad: float, end_rad: float, radius_m: float) -> Box:
+    """Bounding box of the circular sector of ``radius_m`` about (x, y) from ``start_rad``
+    counter-clockwise to ``end_rad`` (at most a full turn past it)."""
+    xs, ys = [x_m, x_m + radius_m * math.cos(start_rad), x_m + radius_m * math.cos(end_rad)], \
+        [y_m, y_m + radius_m * math.sin(start_rad), y_m + radius_m * math.sin(end_rad)]
+    quarter = math.ceil(start_rad / (math.pi / 2))
+    while quarter * (math.pi / 2) <= end_rad:  # the arc passes an axis direction: its extreme
+        dx, dy = ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0))[quarter % 4]
+        xs.append(x_m + radius_m * dx)
+        ys.append(y_m + radius_m * dy)
+        quarter += 1
+    return min(xs), min(ys), max(xs), max(ys)
+
+
+def _nothing_seen(spec: SensorSpec, rng: np.random.Generator) -> SensorReading:
+    """The reading of a scan with nothing in range: no points (and no noise drawn for them)."""
+    no_points = np.empty((0, 2))
+    noisy = no_points + rng.normal(0.0, spec.sigma_m, no_points.shape)
+    return SensorReading(noisy, np.empty(0, dtype=int))
+
+
 @dataclass(frozen=True)
 class RangeSensor:
     """The UGV's forward-looking ray sensor."""
@@ -155,6 +214,8 @@ class RangeSensor:
 
     def measure(self, x_m: float, y_m: float, yaw_rad: float, boundaries: Boundaries,
                 rng: np.random.Generator) -> SensorReading:
+        if not self._may_see(x_m, y_m, yaw_rad, boundaries):
+            return _nothing_seen(self.spec, rng)  # most scans: no ray can hit anything
         angles = yaw_rad + self.ray_offsets_rad
         ranges, obstacle = cast_rays((x_m, y_m), angles, self.spec.range_m, boundaries)
         hit = np.isfinite(ranges)
@@ -162,6 +223,17 @@ class RangeSensor:
         true_pts = np.column_stack([x_m + r * np.cos(a), y_m + r * np.sin(a)])
         noisy = true_pts + rng.normal(0.0, self.spec.sigma_m, true_pts.shape)
         return SensorReading(noisy, obstacle[hit])
+
+    def _may_see(self, x_m: float, y_m: float, yaw_rad: float, boundaries: Boundaries) -> bool:
+        """Some boundary may lie within the rays' reach: in range, and (for less than a full
+        circle of rays) in the bounding box of their sector."""
+        if not boundaries.near(x_m, y_m, self.spec.range_m):
+            return False
+        first, last = self.ray_offsets_rad[0], self.ray_offsets_rad[-1]
+        if last - first >= 2.0 * math.pi:
+            return True
+        box = sector_box(x_m, y_m, yaw_rad + first, yaw_rad + last, self.spec.range_m)
+        return boundaries.may_reach_box(box)
 
 
 @dataclass(frozen=True)
@@ -172,18 +244,41 @@ class FootprintSensor:
     boundaries: Boundaries
     spacing_m: float = DEFAULT_SAMPLE_SPACING_M
     _samples: tuple[np.ndarray, np.ndarray] = field(init=False, repr=False, compare=False)
+    #: (obstacle, start, stop): the runs of _samples that belong to one obstacle, in order
+    _runs: tuple[tuple[int, int, int], ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "_samples", self.boundaries.sample(self.spacing_m))
+        pts, obstacle = self.boundaries.sample(self.spacing_m)
+        object.__setattr__(self, "_samples", (pts, obstacle))
+        cuts = [0] + [i for i in range(1, len(obstacle)) if obstacle[i] != obstacle[i - 1]] \
+            + [len(obstacle)]
+        object.__setattr__(self, "_runs", tuple((int(obstacle[a]), a, b)  # none if no samples
+                                                for a, b in zip(cuts, cuts[1:]) if b > a))
 
     def measure(self, x_m: float, y_m: float, yaw_rad: float,
                 rng: np.random.Generator) -> SensorReading:
-        pts, obstacle = self._samples
+        near = self.boundaries.near(x_m, y_m, self.spec.range_m)
+        if not near:
+            return _nothing_seen(self.spec, rng)
+        pts, obstacle = self._candidates(near)
         d = pts - np.array([x_m, y_m])
         inside = np.einsum("ij,ij->i", d, d) <= self.spec.range_m ** 2
         true_pts = pts[inside]
         noisy = true_pts + rng.normal(0.0, self.spec.sigma_m, true_pts.shape)
         return SensorReading(noisy, obstacle[inside])
+
+    def _candidates(self, near: set[int]) -> tuple[np.ndarray, np.ndarray]:
+        """The samples of the ``near`` obstacles, in their order in _samples (so a scan lists
+        the points it sees in the same order as if every sample had been tested)."""
+        pts, obstacle = self._samples
+        runs = [(a, b) for ob, a, b in self._runs if ob in near]
+        if len(runs) == len(self._runs):
+            return pts, obstacle
+        if len(runs) == 1:
+            (a, b), = runs
+            return pts[a:b], obstacle[a:b]
+        return (np.concatenate([pts[a:b] for a, b in runs]),
+                np.concatenate([obstacle[a:b] for a, b in runs]))
 
 
 @dataclass(frozen=True, eq=False)

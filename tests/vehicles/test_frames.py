@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from vehicles.frames import (LOCATION_SCALING_FACTOR_M, enu_to_geodetic, enu_to_ned,
+from vehicles.frames import (LOCATION_SCALING_FACTOR_M, clamp, enu_to_geodetic, enu_to_ned,
                              geodetic_to_enu, heading_to_yaw_enu, ned_to_enu, wrap_pi,
                              yaw_enu_to_heading)
 from vehicles.scenario import GeoOrigin
@@ -45,3 +45,13 @@ def test_ned_enu_and_heading():
     assert yaw_enu_to_heading(math.pi / 2) == pytest.approx(0.0)       # north = heading 0
     assert heading_to_yaw_enu(math.pi) == pytest.approx(-math.pi / 2)  # south
     assert wrap_pi(3 * math.pi) == pytest.approx(-math.pi)
+
+
+edge_floats = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
+                        st.sampled_from([0.0, -0.0, 1.0, -1.0]))
+
+
+@given(edge_floats, edge_floats, edge_floats)
+def test_clamp_is_min_of_max_bit_for_bit(value, low, high):
+    expected, got = min(max(value, low), high), clamp(value, low, high)
+    assert repr(got) == repr(expected)  # NaN and the sign of zero included

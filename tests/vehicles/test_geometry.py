@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from shapely.geometry import Point, box
 
 from vehicles.geometry import DiskGeometry, FieldOfView, ObstacleField
@@ -75,3 +77,10 @@ def test_boundary_coordinates_name_the_nearest_boundary_and_the_arc_along_it():
     assert arc[5] == pytest.approx(1.0 * (math.atan2(-1.2, -1.0) % (2 * math.pi)))
     assert np.allclose(field.boundary_distances_m(pts),
                        [0.1, 0.05, 0.1, 0.3, 0.2, math.hypot(1.0, 1.2) - 1.0])
+
+
+@given(st.floats(-2.0, 12.0), st.floats(-2.0, 12.0))
+def test_clearance_bound_never_exceeds_the_clearance(paper, x, y):
+    field = ObstacleField(paper.obstacles)
+    bound = field.clearance_bound_m(x, y)
+    assert 0.0 <= bound <= field.clearance_m(x, y) + 1e-12

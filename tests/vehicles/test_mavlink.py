@@ -45,6 +45,58 @@ def test_corruption_is_counted():
     assert [m.get_type() for m in rx.decode(good)] == ["HEARTBEAT"]
 
 
+def _parsed(data: bytes) -> list:
+    """What pymavlink's own stream parser makes of ``data``."""
+    mav = mavlink.MAVLink(None, 0, 0)
+    mav.robust_parsing = True
+    return mav.parse_buffer(data) or []
+
+
+def _same_message(a, b) -> bool:
+    return (a.get_type(), a.to_dict(), a.get_seq(), a.get_srcSystem(), a.get_srcComponent(),
+            bytes(a.get_msgbuf()), a.get_crc()) == \
+        (b.get_type(), b.to_dict(), b.get_seq(), b.get_srcSystem(), b.get_srcComponent(),
+         bytes(b.get_msgbuf()), b.get_crc())
+
+
+def test_whole_frames_decode_as_the_stream_parser_does():
+    tx = Codec(3, 1)
+    msgs = [mavlink.MAVLink_heartbeat_message(2, 3, 81, 4, 3, 3),
+            mavlink.MAVLink_global_position_int_message(5, 350841000, -1066198000, 1600000,
+                                                        2000, -12, 7, 0, 9000),
+            mavlink.MAVLink_statustext_message(6, b"Mission complete"),
+            mavlink.MAVLink_attitude_message(5, 0.0, 0.0, 1.2345678, 0.0, 0.0, -0.1)]
+    rx = Codec(255, 190)
+    for msg in msgs * 3:
+        data = tx.encode(msg)
+        (fast,) = rx.decode(data)
+        (parsed,) = _parsed(data)
+        assert _same_message(fast, parsed)
+    assert rx.bad_data == 0 and rx.mav.total_packets_received == len(msgs) * 3
+
+
+def test_joined_and_split_frames_still_decode():
+    tx, rx = Codec(3, 1), Codec(255, 190)
+    a = tx.encode(mavlink.MAVLink_heartbeat_message(2, 3, 81, 4, 3, 3))
+    b = tx.encode(mavlink.MAVLink_sys_status_message(1, 1, 1, 0, 0xFFFF, -1, -1, 0, 0, 0, 0, 0,
+                                                     0))
+    assert [m.get_type() for m in rx.decode(a + b)] == ["HEARTBEAT", "SYS_STATUS"]
+    assert rx.decode(b[:5]) == []
+    # with part of b pending, a whole frame is not decoded on its own: it is read as the rest
+    # of b, which then fails its CRC, as on a stream
+    assert rx.decode(a) == []
+    assert rx.decode(b[5:]) == [] and rx.bad_data >= 1
+    assert [m.get_type() for m in rx.decode(a)] == ["HEARTBEAT"]
+
+
+def test_a_corrupt_whole_frame_counts_once():
+    tx, rx = Codec(255, 190), Codec(1, 1)
+    bad = bytearray(tx.encode(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)))
+    bad[12] ^= 0x01  # payload: the CRC no longer matches
+    assert rx.decode(bytes(bad)) == [] and rx.bad_data == 1
+    assert rx.mav.total_receive_errors == 1
+
+
 def test_mode_tables_are_ardupilots():
     q, r = mav_type(VehicleKind.QUADROTOR), mav_type(VehicleKind.ROVER)
     for mode in CopterMode:

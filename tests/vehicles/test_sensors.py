@@ -8,9 +8,12 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from vehicles.scenario import CircleObstacle, PolygonObstacle, RectangleObstacle, SensorSpec
-from vehicles.sensors import Boundaries, FootprintSensor, RangeSensor, cast_rays
+from vehicles.sensors import (Boundaries, FootprintSensor, RangeSensor, SensorReading,
+                              cast_rays, sector_box)
 
 UGV = SensorSpec(range_m=0.75, fov_rad=math.radians(45.0), sigma_m=0.05, rate_hz=5.0)
 UAV = SensorSpec(range_m=1.5, fov_rad=2 * math.pi, sigma_m=0.15, rate_hz=5.0)
@@ -107,3 +110,76 @@ def test_polygon_boundary_sampling_spacing():
     pts, ob = Boundaries.from_obstacles((tri,)).sample(0.05)
     perimeter = 2 + math.sqrt(2)
     assert len(pts) == pytest.approx(perimeter / 0.05, abs=3) and set(ob) == {0}
+
+
+def _every_ray(sensor: RangeSensor, x, y, yaw, b, rng) -> SensorReading:
+    """RangeSensor.measure without its shortcuts: every ray cast."""
+    angles = yaw + sensor.ray_offsets_rad
+    ranges, obstacle = cast_rays((x, y), angles, sensor.spec.range_m, b)
+    hit = np.isfinite(ranges)
+    r, a = ranges[hit], angles[hit]
+    pts = np.column_stack([x + r * np.cos(a), y + r * np.sin(a)])
+    return SensorReading(pts + rng.normal(0.0, sensor.spec.sigma_m, pts.shape), obstacle[hit])
+
+
+def _every_sample(sensor: FootprintSensor, x, y, rng) -> SensorReading:
+    """FootprintSensor.measure without its shortcuts: every boundary sample tested."""
+    pts, obstacle = sensor._samples
+    d = pts - np.array([x, y])
+    inside = np.einsum("ij,ij->i", d, d) <= sensor.spec.range_m ** 2
+    seen = pts[inside]
+    return SensorReading(seen + rng.normal(0.0, sensor.spec.sigma_m, seen.shape),
+                         obstacle[inside])
+
+
+def _identical(a: SensorReading, b: SensorReading) -> bool:
+    return all(p.dtype == q.dtype and p.shape == q.shape and p.tobytes() == q.tobytes()
+               for p, q in ((a.points_m, b.points_m), (a.true_obstacle, b.true_obstacle)))
+
+
+poses = st.tuples(st.floats(-1.0, 11.0), st.floats(-1.0, 11.0), st.floats(-math.pi, math.pi))
+
+
+@settings(max_examples=300, deadline=None)
+@given(pose=poses, fov_deg=st.sampled_from([45.0, 200.0, 360.0]), seed=st.integers(0, 99))
+def test_range_scans_are_those_of_every_ray(paper, pose, fov_deg, seed):
+    b = Boundaries.from_obstacles(paper.obstacles)
+    sensor = RangeSensor(replace(UGV, fov_rad=math.radians(fov_deg)))
+    x, y, yaw = pose
+    rng, ref = np.random.default_rng(seed), np.random.default_rng(seed)
+    assert _identical(sensor.measure(x, y, yaw, b, rng), _every_ray(sensor, x, y, yaw, b, ref))
+    assert rng.bit_generator.state == ref.bit_generator.state
+
+
+@settings(max_examples=300, deadline=None)
+@given(pose=poses, range_m=st.sampled_from([0.4, 1.5, 4.0]), seed=st.integers(0, 99))
+def test_footprint_scans_are_those_of_every_sample(paper, pose, range_m, seed):
+    sensor = FootprintSensor(replace(UAV, range_m=range_m),
+                             Boundaries.from_obstacles(paper.obstacles))
+    x, y, yaw = pose
+    rng, ref = np.random.default_rng(seed), np.random.default_rng(seed)
+    assert _identical(sensor.measure(x, y, yaw, rng), _every_sample(sensor, x, y, ref))
+    assert rng.bit_generator.state == ref.bit_generator.state
+
+
+@given(start=st.floats(-10.0, 10.0), span=st.floats(0.0, 2 * math.pi),
+       radius=st.floats(0.01, 5.0), x=st.floats(-5.0, 5.0), y=st.floats(-5.0, 5.0))
+def test_sector_box_holds_the_sector(start, span, radius, x, y):
+    min_x, min_y, max_x, max_y = sector_box(x, y, start, start + span, radius)
+    a = np.linspace(start, start + span, 181)
+    px, py = x + radius * np.cos(a), y + radius * np.sin(a)
+    eps = 1e-9
+    assert min_x - eps <= x <= max_x + eps and min_y - eps <= y <= max_y + eps
+    assert np.all((px >= min_x - eps) & (px <= max_x + eps))
+    assert np.all((py >= min_y - eps) & (py <= max_y + eps))
+
+
+def test_nothing_in_range_is_an_empty_scan(paper):
+    b = Boundaries.from_obstacles(paper.obstacles)
+    assert b.near(1.0, 9.0, 0.75) == set() and b.near(2.6, 1.2, 0.1) == {0}
+    reading = RangeSensor(UGV).measure(1.0, 9.0, 0.0, b, np.random.default_rng(0))
+    assert reading.points_m.shape == (0, 2) and reading.true_obstacle.shape == (0,)
+    # facing away from rectangle 0, 0.2 m to its west: in range, but behind the rays
+    assert b.near(1.9, 1.2, 0.75) == {0}
+    assert len(RangeSensor(UGV).measure(1.9, 1.2, math.pi, b,
+                                        np.random.default_rng(0)).points_m) == 0
