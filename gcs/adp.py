@@ -2,7 +2,7 @@
 
 States xi are roadmap nodes, actions the out-edges of a node (transitions are deterministic: the
 roadmap's adjacency). Reaching a node of the current C-target ends the episode (V = 0 there).
-The Q-learning rule (15), as synchronous sweeps over every edge at once:
+The Q-learning rule (15), as synchronous sweeps over the edges:
 
     Q(s, a) <- (1 - phi) Q(s, a) + phi [R(s, a) + gamma V(s')],   V(s) = max_a Q(s, a)   (15)
 
@@ -12,8 +12,21 @@ of (13) as a potential-based shaping term on the travel time of the edge,
     R(s, a) = -t(s, s') + gamma Phi(s') - Phi(s),   Phi = -U,
 
 which keeps the roadmap's optimal paths (Ng, Harada and Russell 1999) while the potential steers
-the sweeps. The sweeps run until no Q moves more than ``tol``; started from the previous solution
-after the map changed, they only have to carry the change.
+the sweeps.
+
+Each sweep applies (15) to the edges whose update is not a no-op to the tolerance (a frontier,
+vectorised over the edges): an edge is swept again when V(s') has moved by ``tol`` or more since
+the edge last read it, or (phi < 1) when the edge itself still moved by ``tol`` or more. Every
+other edge would move by less than ``tol`` in a full sweep (gamma times the part of V(s') it has
+not read, plus, for phi < 1, (1 - phi) times its last move), so the sweeps stop at the same
+tolerance as full ones, "no Q would move by ``tol`` or more", at the cost of the edges that
+change rather than of all of them.
+
+Started from below the fixed point (the returns of real paths, such as the previous solution
+with the upstream of every broken path reset, :func:`warm_start`), the values only rise: with
+phi = 1, after k sweeps every node holds the best return over the paths of at most k hops onto
+the values it started from, and the sweeps stop one pass after the longest optimal path that
+had to be relearned.
 
 Arrays: E edges sorted by source node, N nodes; ``src``, ``dst``, ``reward``, ``edge_ok`` (E,);
 ``terminal`` (N,) bool.
@@ -29,11 +42,23 @@ from scipy.sparse.csgraph import breadth_first_order
 
 UNREACHABLE = -np.inf
 
+#: the value of a state-action with no estimate yet (below any path's return)
+PESSIMISTIC = -1e6
+
 
 @dataclass(frozen=True)
 class QConfig:
+    """gamma and phi of (15), the tolerance the sweeps run to, and a cap on the sweeps.
+
+    phi = 1: the transitions and rewards are deterministic and known exactly, so (15) has no
+    sampling noise to average out and its full step is the Bellman backup; the fixed point is
+    the same for every phi in (0, 1], but only with phi = 1 is an edge settled as soon as V(s')
+    stops moving (after k sweeps from below, every path of up to k hops is exact), which the
+    frontier sweeps rely on to sweep only the edges that change. Any phi in (0, 1] converges.
+    """
+
     gamma: float = 0.999
-    phi: float = 0.9
+    phi: float = 1.0
     tol: float = 1e-6
     max_sweeps: int = 5000
 
@@ -41,7 +66,8 @@ class QConfig:
 @dataclass(frozen=True, eq=False)
 class QResult:
     """Q (E,) per edge (-inf on edges that are not usable or lead nowhere), V (N,) per node,
-    the sweeps run, the last sweep's largest change, and whether it got below ``tol``."""
+    the sweeps run, the largest change of the last one, and whether the sweeps converged (no Q
+    would move by ``tol`` or more in another sweep)."""
 
     q: np.ndarray
     v: np.ndarray
@@ -50,99 +76,219 @@ class QResult:
     converged: bool
 
 
+class Adjacency:
+    """The out- and in-edges of every node of a fixed edge list ``src``, ``dst`` (E,) sorted by
+    source, built once for the sweeps to gather through.
+
+    ``out`` (N, D_out) and ``into`` (N, D_in) hold each node's out- and in-edge indices in a
+    row, padded to the largest degree with the sentinel edge E (give it Q = -inf); ``out_t`` is
+    ``out`` transposed, (D_out, N), so that a max over each node's edges runs over contiguous
+    rows (several times faster than along the short axis). ``offsets`` (N + 1,) slice the
+    out-edges of node n as ``offsets[n]:offsets[n + 1]``; ``in_order`` (E,) lists the edges by
+    destination and ``in_offsets`` (N + 1,) slice it the same way.
+    """
+
+    def __init__(self, src: np.ndarray, dst: np.ndarray, n_nodes: int) -> None:
+        src = np.asarray(src, dtype=np.int64)
+        dst = np.asarray(dst, dtype=np.int64)
+        if np.any(np.diff(src) < 0):
+            raise ValueError("edges must be sorted by source node")
+        n_edges = len(src)
+        self.src, self.dst = src, dst
+        self.n_nodes = n_nodes
+        self.n_edges = n_edges
+        edges = np.arange(n_edges)
+        self.offsets = np.searchsorted(src, np.arange(n_nodes + 1))
+        self.in_order = np.argsort(dst, kind="stable")
+        self.in_offsets = np.searchsorted(dst[self.in_order], np.arange(n_nodes + 1))
+        out_deg = np.diff(self.offsets)
+        in_deg = np.diff(self.in_offsets)
+        self.out = np.full((n_nodes, max(int(out_deg.max(initial=0)), 1)), n_edges)
+        self.out[src, edges - self.offsets[src]] = edges
+        self.out_t = np.ascontiguousarray(self.out.T)
+        self.into = np.full((n_nodes, max(int(in_deg.max(initial=0)), 1)), n_edges)
+        by_dst = dst[self.in_order]
+        self.into[by_dst, edges - self.in_offsets[by_dst]] = self.in_order
+        self._src_by_dst = src[self.in_order]
+        self._dst_by_dst = by_dst
+
+    def reaching(self, edge_ok: np.ndarray, terminal: np.ndarray) -> np.ndarray:
+        """(N,) True for the nodes from which some usable path reaches a terminal node (a search
+        of the reversed graph from a virtual node N joined to every terminal)."""
+        n = self.n_nodes
+        ok = edge_ok[self.in_order]
+        term = np.flatnonzero(terminal)
+        # the reversed graph in CSR form: row d lists the sources of d's usable in-edges
+        counts = np.bincount(self._dst_by_dst[ok], minlength=n)
+        indptr = np.concatenate([[0], np.cumsum(counts), [ok.sum() + len(term)]])
+        indices = np.concatenate([self._src_by_dst[ok], term])
+        rev = csr_matrix((np.ones(len(indices), dtype=np.int8), indices, indptr),
+                         shape=(n + 1, n + 1))
+        order = breadth_first_order(rev, n, directed=True, return_predecessors=False)
+        out = np.zeros(n + 1, dtype=bool)
+        out[order] = True
+        return out[:n]
+
+    def greedy_edges(self, q: np.ndarray) -> np.ndarray:
+        """(N,) each node's greedy edge (16) under ``q`` (E,), the first of equal ones; -1 where
+        every out-edge has Q = -inf (or there is none)."""
+        q_ext = np.append(q, UNREACHABLE)
+        pad = q_ext[self.out]
+        col = np.argmax(pad, axis=1)
+        rows = np.arange(self.n_nodes)
+        best = self.out[rows, col]
+        return np.where(np.isfinite(pad[rows, col]), best, -1)
+
+
 def reaching(src: np.ndarray, dst: np.ndarray, edge_ok: np.ndarray, terminal: np.ndarray,
              n_nodes: int) -> np.ndarray:
-    """(N,) True for the nodes from which some usable path reaches a terminal node (a search
-    of the reversed graph from a virtual node joined to every terminal)."""
-    ok = np.flatnonzero(edge_ok)
-    term = np.flatnonzero(terminal)
-    rows = np.concatenate([dst[ok], np.full(len(term), n_nodes)])
-    cols = np.concatenate([src[ok], term])
-    rev = csr_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)),
-                     shape=(n_nodes + 1, n_nodes + 1))
-    order = breadth_first_order(rev, n_nodes, directed=True, return_predecessors=False)
-    out = np.zeros(n_nodes + 1, dtype=bool)
-    out[order] = True
-    return out[:n_nodes]
+    """(N,) True for the nodes from which some usable path reaches a terminal node."""
+    return Adjacency(src, dst, n_nodes).reaching(edge_ok, terminal)
 
 
 def q_learning(src: np.ndarray, dst: np.ndarray, reward: np.ndarray, edge_ok: np.ndarray,
                terminal: np.ndarray, n_nodes: int, q0: np.ndarray | None = None,
-               config: QConfig | None = None) -> QResult:
-    """Solve (15) by synchronous sweeps, warm-started from ``q0`` (E,) when given."""
-    config = config or QConfig()
-    alive = reaching(src, dst, edge_ok, terminal, n_nodes)
-    active = edge_ok & alive[dst] & alive[src] & ~terminal[src]
-    act = np.flatnonzero(active)
-    q = np.full(len(src), UNREACHABLE)
-    v = np.where(terminal, 0.0, UNREACHABLE)
-    if not len(act):
-        return QResult(q, v, 0, 0.0, True)
-    qa = np.zeros(len(act)) if q0 is None else np.where(np.isfinite(q0[act]), q0[act], 0.0)
-    ra, da = reward[act], dst[act]
-    sa = src[act]
-    starts = np.flatnonzero(np.r_[True, sa[1:] != sa[:-1]])
-    owners = sa[starts]
-    residual, sweeps = np.inf, 0
-    phi, gamma = config.phi, config.gamma
-    while sweeps < config.max_sweeps:
-        v[owners] = np.maximum.reduceat(qa, starts)  # V(s) = max_a Q(s, a)
-        # (15): Q <- (1 - phi) Q + phi (R + gamma V(s'))
-        new = (1.0 - phi) * qa + phi * (ra + gamma * v[da])
-        residual = float(np.max(np.abs(new - qa)))
-        qa = new
-        sweeps += 1
-        if residual < config.tol:
-            break
-    v[owners] = np.maximum.reduceat(qa, starts)
-    q[act] = qa
-    return QResult(q, v, sweeps, residual, residual < config.tol)
+               config: QConfig | None = None, adjacency: Adjacency | None = None,
+               prune: bool = True, first: np.ndarray | None = None) -> QResult:
+    """Solve (15) by synchronous frontier sweeps, warm-started from ``q0`` (E,) when given.
 
+    A Q at or below PESSIMISTIC (or not finite) in ``q0`` is no estimate, and without ``q0``
+    there is none: the sweeps then start from below every value. A node whose Q are all no
+    estimate has none either, and an edge into it is not swept until it has one ((15) would
+    only carry PESSIMISTIC's own discounting, which no path's return depends on). So a node
+    from which no usable path reaches a terminal never gets an estimate from the sweeps; with
+    ``prune`` the estimates ``q0`` may give such nodes are dropped first (a search of the
+    graph), without it the caller vouches there are none (as from :func:`warm_start`).
 
-#: the value given to state-actions whose old value can no longer be trusted (below any path)
-PESSIMISTIC = -1e6
-
-
-def invalidate_stale(q: np.ndarray, src: np.ndarray, dst: np.ndarray, edge_ok: np.ndarray,
-                     was_ok: np.ndarray, terminal: np.ndarray, n_nodes: int,
-                     changed_nodes: np.ndarray | None = None) -> np.ndarray:
-    """A warm start (E,) from an old solution ``q`` after the usable edges changed from
-    ``was_ok`` to ``edge_ok``.
-
-    Where the old greedy policy (16) runs through a node with an edge that changed, the values
-    of every node upstream of it may be too high, and sweeps would only bring them down slowly
-    (each lap of a cycle costs its travel time). Those nodes start from PESSIMISTIC instead,
-    and rise to their new values as the sweeps carry them in from their neighbours.
+    The first sweep covers every usable edge whose successor has an estimate, or only the
+    edges ``first`` when the caller knows the others already satisfy (15) to the tolerance
+    (Q = R + gamma V(s'), as :func:`warm_start` tells). ``adjacency`` of (src, dst) is built
+    when not given.
     """
-    q = q.copy()
+    config = config or QConfig()
+    adj = adjacency or Adjacency(src, dst, n_nodes)
+    phi, gamma, tol = config.phi, config.gamma, config.tol
+    n_edges = len(src)
+    usable = edge_ok & ~terminal[src]  # the episode ends at a terminal: V = 0 there
+    if prune and q0 is not None:
+        alive = adj.reaching(edge_ok, terminal)
+        usable &= alive[src] & alive[dst]
+    # Q of every edge and of the sentinel edge E (-inf) that pads the adjacency
+    q = np.full(n_edges + 1, UNREACHABLE)
+    if q0 is None:
+        q[:n_edges][usable] = PESSIMISTIC
+    else:
+        q[:n_edges][usable] = np.maximum(np.nan_to_num(q0[usable], nan=PESSIMISTIC,
+                                                       neginf=PESSIMISTIC), PESSIMISTIC)
+    v = np.where(terminal, 0.0, q[adj.out_t].max(axis=0))  # V(s) = max_a Q(s, a)
+    # the first sweep: the usable edges (or those of ``first``) whose successor has an estimate
+    edges = np.flatnonzero(usable) if first is None else np.asarray(first, dtype=np.intp)
+    edges = edges[usable[edges] & (v[dst[edges]] > PESSIMISTIC)]
+    # each node's in-edges that are swept (the sentinel for the others); every edge has one
+    # successor, so the in-edges of distinct nodes are distinct
+    into = np.where(np.append(usable, False)[adj.into], adj.into, n_edges)
+    # the V(s') the in-edges of each node were last swept with
+    v_read = v.copy()
+    sweeps = 0
+    qe = new = np.empty(0)
+    while len(edges) and sweeps < config.max_sweeps:
+        qe = q[edges]
+        # (15): Q <- (1 - phi) Q + phi (R + gamma V(s')), with phi = 1 Q <- R + gamma V(s')
+        new = reward[edges] + gamma * v[dst[edges]]
+        if phi < 1.0:
+            new = (1.0 - phi) * qe + phi * new
+        q[edges] = new
+        sweeps += 1
+        swept = np.zeros(n_nodes, dtype=bool)
+        swept[src[edges]] = True
+        owners = np.flatnonzero(swept)
+        v_new = q[np.take(adj.out_t, owners, axis=1)].max(axis=0)
+        v[owners] = v_new
+        # the next sweep: the in-edges of the nodes whose V moved by tol since those edges read
+        # it (an edge left out would move by less than gamma tol), and, for phi < 1, the edges
+        # that still moved by tol (left out, one would move by (1 - phi) of its last move)
+        moved = np.abs(v_new - v_read[owners]) >= tol
+        owners = owners[moved]
+        v_read[owners] = v_new[moved]
+        nxt = np.take(into, owners, axis=0).ravel()
+        nxt = nxt[nxt < n_edges]
+        if phi < 1.0:
+            nxt = np.union1d(nxt, edges[np.abs(new - qe) >= tol])
+        edges = nxt
+    residual = float(np.max(np.abs(new - qe), initial=0.0))
+    # no estimate left at the end: no usable path to a terminal
+    q = q[:n_edges]
+    q[q <= PESSIMISTIC] = UNREACHABLE
+    v[v <= PESSIMISTIC] = UNREACHABLE
+    return QResult(q, v, sweeps, residual, not len(edges))
+
+
+def warm_start(q: np.ndarray, d_phi: np.ndarray, gamma: float, edge_ok: np.ndarray,
+               terminal: np.ndarray, adjacency: Adjacency, tol: float = 0.0
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """A start (E,) for the sweeps from an old solution ``q`` (E,) after Phi moved by ``d_phi``
+    (N,) and the usable edges became ``edge_ok``, and the edges (F,) the first sweep must
+    cover: every other estimate satisfies (15) as in the old solution, to ``tol``.
+
+    The start is exact where the old greedy path (16) behind a value is intact, and no estimate
+    (PESSIMISTIC) where it is broken, so nothing starts above the new fixed point and the sweeps
+    only relearn what the change broke or improved. A shaped return is the unshaped one moved
+    by the potentials at its ends: for a path s_0 .. s_K into a terminal, sum_k gamma^k R_k =
+    sum_k gamma^k (-t_k) + gamma^K Phi(s_K) - Phi(s_0). So an edge s -> s' whose successor's
+    greedy path still runs on usable edges, in K(s') hops, to the terminal tau(s'), moves to
+
+        Q(s, a) - dPhi(s) + gamma^(1 + K(s')) dPhi(tau(s')),
+
+    the return of that path under the new Phi: no more than the new optimum (a new edge can
+    only raise it). Where a greedy path runs into an edge that is no longer usable, the old
+    values upstream may be too high, and sweeps would bring them down only slowly (a region
+    holds itself up through its cycles, and each lap costs only its travel time); the edges
+    from and into those nodes start from PESSIMISTIC instead, and the nodes rise to their new
+    values as the sweeps carry them in from their neighbours.
+
+    The first sweep covers the usable edges with no estimate into a node with one (new edges,
+    the edges out of the reset nodes), and, where the terminals' Phi moved unevenly enough that
+    a node's best edge now beats its path by ``tol`` or more, that node's in-edges.
+
+    The greedy paths are followed by pointer jumping: after j rounds each node points 2^j nodes
+    ahead (or at its path's end), knows the hops to there and whether a broken edge lies
+    between.
+    """
+    n = adjacency.n_nodes
+    src, dst = adjacency.src, adjacency.dst
     finite = np.isfinite(q)
-    if not finite.any():
-        return q
-    best = np.full(n_nodes, -1, dtype=np.int64)  # each node's greedy edge in the old solution
-    masked = np.where(finite, q, -np.inf)
-    starts = np.flatnonzero(np.r_[True, src[1:] != src[:-1]])
-    owners = src[starts]
-    top = np.maximum.reduceat(masked, starts)
-    has = np.isfinite(top)
-    # the first edge of each owner achieving its maximum
-    is_best = masked == np.repeat(top, np.diff(np.r_[starts, len(src)]))
-    first_best = np.flatnonzero(is_best)
-    first_of_owner = first_best[np.r_[True, src[first_best][1:] != src[first_best][:-1]]]
-    best[src[first_of_owner]] = first_of_owner
-    best[owners[~has]] = -1
-    succ = np.where(best >= 0, dst[np.maximum(best, 0)], -1)
-    stale = np.zeros(n_nodes, dtype=bool)
-    stale[src[edge_ok != was_ok]] = True
-    if changed_nodes is not None:
-        stale |= changed_nodes
-    stale &= ~terminal
-    for _ in range(n_nodes):  # everything whose greedy chain reaches a stale node is stale
-        grow = stale | ((succ >= 0) & stale[np.maximum(succ, 0)] & ~terminal)
-        if np.array_equal(grow, stale):
+    best = adjacency.greedy_edges(q)
+    has = (best >= 0) & ~terminal
+    best = np.maximum(best, 0)
+    succ = np.where(has, dst[best], np.arange(n))  # a path's end points at itself
+    hops = has.astype(np.int64)
+    broken = has & ~edge_ok[best]
+    for _ in range(int(np.ceil(np.log2(max(n, 2)))) + 1):
+        ahead = succ[succ]
+        if np.array_equal(ahead, succ):
             break
-        stale = grow
-    q[stale[src] & finite] = PESSIMISTIC
-    return q
+        broken |= broken[succ]
+        hops += hops[succ]
+        succ = ahead
+    # stale: a broken path, one that ends off a terminal (or none: the node had no value), or
+    # one still circling (the old solution had not converged)
+    stale = (broken | ~terminal[succ] | (succ[succ] != succ)) & ~terminal
+    # c(x) = gamma^K(x) dPhi(tau(x)), so an edge into x moves by gamma c(x)
+    c = np.where(stale, 0.0, np.power(gamma, hops) * d_phi[succ])
+    q0 = q - d_phi[src] + gamma * c[dst]
+    reset = stale[src] | stale[dst] | ~finite
+    q0[reset] = PESSIMISTIC
+    usable = edge_ok & ~terminal[src]
+    first = usable & ~stale[dst] & reset
+    if np.any(c[terminal] != 0.0):
+        # the nodes whose best usable edge now beats their path: V rose, the in-edges must
+        # read it
+        nodes = np.flatnonzero(has & ~stale)
+        top = np.append(np.where(usable, q0, UNREACHABLE), UNREACHABLE)[
+            np.take(adjacency.out_t, nodes, axis=1)].max(axis=0)
+        rose = np.take(adjacency.into, nodes[top - q0[best[nodes]] >= tol], axis=0)
+        first[rose[rose < len(src)]] = True
+    return q0, np.flatnonzero(first & usable)
 
 
 def greedy_path(q: np.ndarray, offsets: np.ndarray, dst: np.ndarray, start: int,

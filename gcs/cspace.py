@@ -96,10 +96,28 @@ class CObstacles:
     def max_radius_m(self) -> float:
         return float(self.radii_m.max()) if len(self.radii_m) else 0.0
 
-    def disk_keys(self) -> set[tuple[int, int, int]]:
-        """The disks as millimetre keys (x, y, r), to compare two sets of C-obstacles."""
+    @functools.cached_property
+    def _disk_key_list(self) -> list[tuple[int, int, int]]:
         q = np.rint(np.column_stack([self.centres_m, self.radii_m]) * 1000.0).astype(np.int64)
-        return set(map(tuple, q.tolist()))
+        return list(map(tuple, q.tolist()))
+
+    @functools.cached_property
+    def _disk_key_set(self) -> frozenset[tuple[int, int, int]]:
+        return frozenset(self._disk_key_list)
+
+    def disk_keys(self) -> frozenset[tuple[int, int, int]]:
+        """The disks as millimetre keys (x, y, r), to compare two sets of C-obstacles."""
+        return self._disk_key_set
+
+    def disks_not_in(self, other: "CObstacles") -> np.ndarray:
+        """The indices of the disks here that ``other`` has not (compared by their keys)."""
+        theirs = other._disk_key_set
+        return np.array([i for i, k in enumerate(self._disk_key_list) if k not in theirs],
+                        dtype=np.intp)
+
+    def disks_m(self, which: np.ndarray) -> np.ndarray:
+        """Disks ``which`` as (K, 3) rows of centre x, y and radius."""
+        return np.column_stack([self.centres_m[which], self.radii_m[which]])
 
     # -- queries -----------------------------------------------------------------------------
     def in_arena(self, points_m: np.ndarray) -> np.ndarray:
@@ -121,16 +139,17 @@ class CObstacles:
         if not len(a):
             return free
         if self._tree is not None:
-            mid = 0.5 * (a + b)
+            # a disk can meet a segment when its centre is within r + half the segment's length
+            # of the segment's midpoint
             half = 0.5 * np.hypot(*(b - a).T)
-            reach = half.max() + self.max_radius_m
-            near = self._tree.query_ball_point(mid, reach, return_sorted=False)
-            seg = np.repeat(np.arange(len(a)), [len(n) for n in near])
+            seg, disk, dist = self.disks_near(0.5 * (a + b), float(half.max()) + self.max_radius_m)
+            near = dist <= half[seg] + self.radii_m[disk]
+            seg, disk = seg[near], disk[near]
             if len(seg):
-                disk = np.concatenate([np.asarray(n, dtype=np.int64) for n in near])
-                _, d = segment_projection(self.centres_m[disk], a[seg], b[seg])
-                hit = np.bincount(seg[d < self.radii_m[disk]], minlength=len(a)) > 0
-                free &= ~hit
+                c = self.centres_m
+                _, d = _projection(c[:, 0][disk], c[:, 1][disk], a[:, 0][seg], a[:, 1][seg],
+                                   b[:, 0][seg], b[:, 1][seg])
+                free &= np.bincount(seg[d < self.radii_m[disk]], minlength=len(a)) == 0
         if self._union is not None:
             idx = np.flatnonzero(free)
             if len(idx):
@@ -142,22 +161,42 @@ class CObstacles:
                 free[idx] = ~shapely.intersects(self._union, geoms)
         return free
 
-    def clearance_m(self, points_m: np.ndarray) -> np.ndarray:
+    def disks_near(self, points_m: np.ndarray, reach_m: float
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every pair of a point of ``points_m`` (N, 2) and a disk whose centre is within
+        ``reach_m`` of it: point indices, disk indices and centre distances, each (P,)."""
+        p = np.asarray(points_m, dtype=float).reshape(-1, 2)
+        if self._tree is None or not len(p):
+            return np.empty(0, dtype=np.intp), np.empty(0, dtype=np.intp), np.empty(0)
+        pairs = cKDTree(p).sparse_distance_matrix(self._tree, reach_m, output_type="ndarray")
+        return pairs["i"].astype(np.intp), pairs["j"].astype(np.intp), pairs["v"]
+
+    def clearance_m(self, points_m: np.ndarray, within_m: float = np.inf) -> np.ndarray:
         """(N,) signed distance from each configuration to the nearest C-obstacle (disks and
-        polygons; negative inside one), ignoring the arena fence."""
+        polygons; negative inside one), ignoring the arena fence.
+
+        With ``within_m`` finite the distance is exact where it is below ``within_m`` and
+        reported as inf elsewhere (only the disks within reach are searched): all that a term
+        that vanishes beyond some distance (the repulsion of (13) beyond d0) needs.
+        """
         p = np.asarray(points_m, dtype=float).reshape(-1, 2)
         out = np.full(len(p), np.inf)
         if self._tree is not None and len(p):
-            k = min(8, len(self.centres_m))
-            d, j = self._tree.query(p, k=k)
-            d, j = d.reshape(len(p), k), j.reshape(len(p), k)
-            out = np.min(d - self.radii_m[j], axis=1)
+            if np.isfinite(within_m):
+                # min over the disks of |p - c_j| - r_j, where that can be below within_m
+                i, j, dist = self.disks_near(p, within_m + self.max_radius_m)
+                np.minimum.at(out, i, dist - self.radii_m[j])
+            else:
+                k = min(8, len(self.centres_m))
+                d, j = self._tree.query(p, k=k)
+                d, j = d.reshape(len(p), k), j.reshape(len(p), k)
+                out = np.min(d - self.radii_m[j], axis=1)
         if self._union is not None and len(p):
             geoms = shapely.points(p)
             d_poly = shapely.distance(self._union.boundary, geoms)
             inside = shapely.intersects(self._union, geoms)
             out = np.minimum(out, np.where(inside, -d_poly, d_poly))
-        return out
+        return np.where(out < within_m, out, np.inf)
 
 
 @functools.lru_cache(maxsize=16)
@@ -174,13 +213,19 @@ def segment_projection(p: np.ndarray, a: np.ndarray, b: np.ndarray
     """Where points p fall on segments ab (all (N, 2)): the fraction t along each segment of
     the nearest point, t = clip((p - a).(b - a) / |b - a|^2, 0, 1), and the distance
     d = |a + t (b - a) - p|; shapes (N,), (N,)."""
-    ab = b - a
-    ap = p - a
-    denom = np.einsum("ij,ij->i", ab, ab)
-    t = np.where(denom > 0, np.einsum("ij,ij->i", ap, ab) / np.where(denom > 0, denom, 1.0), 0.0)
-    t = np.clip(t, 0.0, 1.0)
-    closest = a + t[:, None] * ab
-    return t, np.hypot(*(closest - p).T)
+    return _projection(p[:, 0], p[:, 1], a[:, 0], a[:, 1], b[:, 0], b[:, 1])
+
+
+def _projection(px: np.ndarray, py: np.ndarray, ax: np.ndarray, ay: np.ndarray, bx: np.ndarray,
+                by: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`segment_projection` on coordinates given one array (N,) each (flat arrays are
+    gathered and combined much faster than (N, 2) ones)."""
+    abx, aby = bx - ax, by - ay
+    denom = abx * abx + aby * aby
+    dot = (px - ax) * abx + (py - ay) * aby
+    t = np.divide(dot, denom, out=np.zeros_like(denom), where=denom > 0)
+    t = np.minimum(np.maximum(t, 0.0, out=t), 1.0, out=t)  # clip to [0, 1]
+    return t, np.hypot(ax + t * abx - px, ay + t * aby - py)
 
 
 # ------------------------------------------------------------------------------------------

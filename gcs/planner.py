@@ -25,10 +25,11 @@ import networkx as nx
 import numpy as np
 
 from fusion.obstacle_map import Policy
-from gcs.adp import PESSIMISTIC, QConfig, greedy_path, invalidate_stale, q_learning
+from gcs.adp import PESSIMISTIC, Adjacency, QConfig, greedy_path, q_learning, warm_start
 from gcs.cspace import CObstacles, CSpaceConfig, DiskCTarget
 from gcs.potential import PotentialParams, attractive, point_field_gradient, repulsive
-from gcs.roadmap import Roadmap, RoadmapConfig, polyline_length_m, project_onto, shortcut
+from gcs.roadmap import (Roadmap, RoadmapChange, RoadmapConfig, polyline_length_m,
+                         project_onto, shortcut)
 from vehicles.scenario import Obstacle, Scenario
 
 
@@ -132,9 +133,9 @@ class AdpConfig:
     #: most ``legs_ahead``; later legs join the plan as straight lines until they come up
     legs_ahead: int = 2
     lookahead_m: float = 3.0
-    #: after the roadmap changed, warm-start from the last solution with the upstream of every
-    #: change reset (True) or start the leg afresh from below (False, faster: see _warm_start)
-    invalidate: bool = False
+    #: start each leg's sweeps from its last solution (True, see _warm_start) or afresh from
+    #: below every value (False)
+    warm_start: bool = True
 
 
 class AdpPlanner:
@@ -150,14 +151,23 @@ class AdpPlanner:
         self.roadmap = Roadmap(setup.size_m, setup.radius_m, setup.goals_m, self.config.roadmap)
         self._known = CObstacles.build(setup.size_m, setup.radius_m, known=setup.known_obstacles,
                                        config=self.config.cspace)
+        rm = self.roadmap
         self._terminal = []
+        #: per leg: U_att (14) of its target at every node (the targets do not move)
+        self._u_att = []
         for target in self.targets:
-            term = np.zeros(self.roadmap.n_nodes, dtype=bool)
-            term[self.roadmap.tagged(target)] = True
+            term = np.zeros(rm.n_nodes, dtype=bool)
+            term[rm.tagged(target)] = True
             self._terminal.append(term)
-        #: per leg: the last Q, the Phi it was solved with, and the usable edges then
-        self._q: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-        self._offsets = self.roadmap.edge_slices()
+            self._u_att.append(attractive(target.distance_m(rm.pos_m), target.info_value,
+                                          self.config.potential))
+        self._time_cost = rm.length_m / setup.max_speed_mps  # t(s, s') of every edge
+        #: every node's clearance from the C-obstacles as far as the repulsion reaches (d0;
+        #: inf beyond), repaired with the roadmap
+        self._clearance = np.full(rm.n_nodes, np.inf)
+        #: per leg: the last Q and the Phi it was solved with
+        self._q: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._adjacency = Adjacency(rm.src, rm.dst, rm.n_nodes)
         self.last_sweeps = 0
 
     def cobstacles(self, request: PlanRequest) -> CObstacles:
@@ -168,11 +178,10 @@ class AdpPlanner:
     def plan(self, request: PlanRequest) -> Plan:
         rm = self.roadmap
         cob = self.cobstacles(request)
-        rm.update(cob)
+        self._repair_clearance(cob, rm.update(cob))
         gamma = self.config.q.gamma
         # the repulsive part of (13) at every node, shared by all legs
-        u_rep = repulsive(cob.clearance_m(rm.pos_m), self.config.potential)
-        time_cost = rm.length_m / self.setup.max_speed_mps
+        u_rep = repulsive(self._clearance, self.config.potential)
         path = [np.asarray(request.ugv_xy_m, dtype=float)]
         goal_vertices: list[int] = []
         sweeps = 0
@@ -187,19 +196,19 @@ class AdpPlanner:
                 goal_vertices.append(len(path) - 1)
                 continue
             # Phi = -U, U = U_att (14) of this leg's target + U_rep; R = -t + gamma Phi' - Phi
-            phi = -(attractive(target.distance_m(rm.pos_m), target.info_value,
-                               self.config.potential) + u_rep)
-            reward = -time_cost + gamma * phi[rm.dst] - phi[rm.src]
+            phi = -(self._u_att[leg] + u_rep)
+            reward = -self._time_cost + gamma * phi[rm.dst] - phi[rm.src]
             terminal = self._terminal[leg]
-            q0 = self._warm_start(leg, phi, terminal)
+            q0, first = self._warm_start(leg, phi, terminal)
+            # the warm start gives no estimate to a node that reaches no terminal: no pruning
             result = q_learning(rm.src, rm.dst, reward, rm.edge_free, terminal, rm.n_nodes,
-                                q0, self.config.q)
-            self._q[leg] = (result.q, phi, rm.edge_free.copy())
+                                q0, self.config.q, self._adjacency, prune=False, first=first)
+            self._q[leg] = (result.q, phi)
             sweeps += result.sweeps
             if start is None:
                 start = self._entry(request.ugv_xy_m, result.v, gamma)
-            nodes = [] if start is None else greedy_path(result.q, self._offsets, rm.dst, start,
-                                                         terminal)
+            nodes = [] if start is None else greedy_path(result.q, self._adjacency.offsets,
+                                                         rm.dst, start, terminal)
             if not nodes:
                 reachable = False
                 break
@@ -217,30 +226,31 @@ class AdpPlanner:
         return Plan(np.array(path).reshape(-1, 2), tuple(goal_vertices), reachable,
                     roadmap_nodes=rm.n_nodes, roadmap_edges=rm.n_free_edges, sweeps=sweeps)
 
-    def _warm_start(self, leg: int, phi: np.ndarray, terminal: np.ndarray) -> np.ndarray:
-        """Where the sweeps of a leg start.
-
-        Unchanged edges: the last solution, moved to the new Phi (shaped values are
-        Q - Phi(s)), which the sweeps finish in a few passes. Changed edges: below every value
-        (PESSIMISTIC), so the sweeps only raise them. Started above, where a path got longer,
-        the old values of a region hold each other up through its cycles and come down one
-        lap at a time: on the recorded replans of a generated scenario that made replans
-        slower than solving afresh from below (p95 62-77 ms against 37 ms), even with the
-        upstream of every change reset (:func:`~gcs.adp.invalidate_stale`, kept behind
-        ``invalidate``).
-        """
+    def _repair_clearance(self, cob: CObstacles, change: RoadmapChange) -> None:
+        """Bring the nodes' clearance in line with ``cob``: all of it after a full update of
+        the roadmap, else only where a disk that appeared or went away is within r + d0 (a
+        node further from every changed disk has the same clearance below d0 as before)."""
+        d0 = self.config.potential.d0_m
         rm = self.roadmap
-        if leg not in self._q:
-            return np.full(len(rm.src), PESSIMISTIC)
-        q_old, phi_old, free_old = self._q[leg]
-        changed = not np.array_equal(free_old, rm.edge_free)
-        if changed and not self.config.invalidate:
-            return np.full(len(rm.src), PESSIMISTIC)
-        q0 = q_old - (phi - phi_old)[rm.src]
-        if changed:
-            q0 = invalidate_stale(q0, rm.src, rm.dst, rm.edge_free, free_old, terminal,
-                                  rm.n_nodes, np.abs(phi - phi_old) > 1e-6)
-        return q0
+        if change.full:
+            self._clearance = cob.clearance_m(rm.pos_m, within_m=d0)
+        elif len(change.disks_m):
+            nodes = rm.nodes_near(change.disks_m[:, :2], float(change.disks_m[:, 2].max()) + d0)
+            self._clearance[nodes] = cob.clearance_m(rm.pos_m[nodes], within_m=d0)
+
+    def _warm_start(self, leg: int, phi: np.ndarray, terminal: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Where the sweeps of a leg start, and the edges the first sweep covers (None: all):
+        from below every value the first time (or without ``warm_start``), else its last
+        solution moved to the new Phi and edges, exact where the paths behind it are intact
+        and reset where they broke (:func:`~gcs.adp.warm_start`), so the sweeps only raise
+        values and only where the map changed."""
+        rm = self.roadmap
+        if leg not in self._q or not self.config.warm_start:
+            return np.full(len(rm.src), PESSIMISTIC), None
+        q_old, phi_old = self._q[leg]
+        return warm_start(q_old, phi - phi_old, self.config.q.gamma, rm.edge_free, terminal,
+                          self._adjacency, self.config.q.tol)
 
     def _entry(self, xy: Sequence[float], v: np.ndarray, gamma: float) -> int | None:
         """The node the UGV joins the roadmap at: argmax over the nodes it reaches in a straight

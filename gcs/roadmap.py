@@ -17,7 +17,7 @@ the edges that changed since.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Sequence
 
 import networkx as nx
@@ -34,15 +34,17 @@ class RoadmapConfig:
     connectivity: int = 8
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class RoadmapChange:
     """What one ``update`` changed: edges checked again, edges that entered or left the graph,
-    and whether every edge had to be checked."""
+    whether every edge had to be checked, and (when not) the disks that appeared or went away,
+    (K, 3) rows of centre x, y and radius."""
 
     checked: int
     added: int
     removed: int
     full: bool
+    disks_m: np.ndarray = field(default_factory=lambda: np.empty((0, 3)))
 
 
 _STEPS_8 = ((1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1))
@@ -87,8 +89,11 @@ class Roadmap:
         order = np.lexsort((dst_a, src_a))
         self.src, self.dst = src_a[order], dst_a[order]
         self.length_m = np.hypot(*(self.pos_m[self.dst] - self.pos_m[self.src]).T)
-        self._mid_tree = cKDTree(0.5 * (self.pos_m[self.src] + self.pos_m[self.dst]))
+        #: each edge's end points (E, 2), and the midpoints in a tree
+        self._a_m, self._b_m = self.pos_m[self.src], self.pos_m[self.dst]
+        self._mid_tree = cKDTree(0.5 * (self._a_m + self._b_m))
         self._half_max_m = 0.5 * float(self.length_m.max()) if len(self.length_m) else 0.0
+        self._node_tree = cKDTree(self.pos_m)
         self.edge_free = np.zeros(len(self.src), dtype=bool)
         #: edges whose state in the networkx graph is behind ``edge_free``
         self._unsynced = np.zeros(len(self.src), dtype=bool)
@@ -113,27 +118,27 @@ class Roadmap:
         old = self.cobstacles
         full = old is None or old.polygons != cobstacles.polygons or \
             old.size_m != cobstacles.size_m or old.radius_m != cobstacles.radius_m
+        disks = np.empty((0, 3))
         if full:
             candidates = np.arange(len(self.src))
         else:
-            changed = old.disk_keys() ^ cobstacles.disk_keys()
-            if not changed:
+            disks = np.vstack([cobstacles.disks_m(cobstacles.disks_not_in(old)),
+                               old.disks_m(old.disks_not_in(cobstacles))])
+            if not len(disks):
                 self.cobstacles = cobstacles
                 return RoadmapChange(0, 0, 0, False)
-            disks = np.array(sorted(changed), dtype=float) / 1000.0
+            # an edge can meet a disk when its midpoint is within r + half its length of the
+            # centre
             reach = float(disks[:, 2].max()) + self._half_max_m
-            near = self._mid_tree.query_ball_point(disks[:, :2], reach, return_sorted=False)
-            candidates = np.unique(np.concatenate([np.asarray(n, dtype=np.int64)
-                                                   for n in near]))
-        free = cobstacles.segments_free(self.pos_m[self.src[candidates]],
-                                        self.pos_m[self.dst[candidates]])
+            candidates = _near(cKDTree(disks[:, :2]), self._mid_tree, reach)
+        free = cobstacles.segments_free(self._a_m[candidates], self._b_m[candidates])
         was = self.edge_free[candidates]
         added, removed = candidates[free & ~was], candidates[~free & was]
         self.edge_free[candidates] = free
         self._unsynced[added] = ~self._unsynced[added]
         self._unsynced[removed] = ~self._unsynced[removed]
         self.cobstacles = cobstacles
-        return RoadmapChange(len(candidates), len(added), len(removed), full)
+        return RoadmapChange(len(candidates), len(added), len(removed), full, disks)
 
     @property
     def graph(self) -> nx.DiGraph:
@@ -179,9 +184,24 @@ class Roadmap:
         nodes = j[ok][:4]
         return nodes, np.hypot(*(self.pos_m[nodes] - p).T), False
 
+    def nodes_near(self, centres_m: np.ndarray, reach_m: float) -> np.ndarray:
+        """The nodes within ``reach_m`` of any of the points ``centres_m`` (K, 2), sorted."""
+        c = np.asarray(centres_m, dtype=float).reshape(-1, 2)
+        if not len(c):
+            return np.empty(0, dtype=np.intp)
+        return _near(cKDTree(c), self._node_tree, reach_m)
+
     def edge_slices(self) -> np.ndarray:
         """(N + 1,) offsets: the out-edges of node n are ``offsets[n]:offsets[n + 1]``."""
         return np.searchsorted(self.src, np.arange(self.n_nodes + 1))
+
+
+def _near(points: cKDTree, items: cKDTree, reach_m: float) -> np.ndarray:
+    """The indices (sorted) of ``items`` within ``reach_m`` of any of ``points``."""
+    pairs = points.sparse_distance_matrix(items, reach_m, output_type="ndarray")
+    hit = np.zeros(items.n, dtype=bool)
+    hit[pairs["j"]] = True
+    return np.flatnonzero(hit)
 
 
 def shortcut(path_m: np.ndarray, cobstacles: CObstacles | None) -> np.ndarray:

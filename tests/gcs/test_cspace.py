@@ -64,3 +64,23 @@ def test_disk_c_target():
     p = np.array([[2.0, 3.1], [2.0, 4.0], [5.0, 7.0]])
     assert t.contains(p).tolist() == [True, False, False]
     assert t.distance_m(p) == pytest.approx([0.0, 0.8, 4.8])
+
+
+def test_clearance_within_a_distance_is_exact_below_it_and_inf_beyond():
+    rng = np.random.default_rng(5)
+    pts = rng.uniform(1.0, 9.0, (40, 2))
+    cov = np.eye(2)[None] * (rng.uniform(0.01, 0.15, 40) ** 2)[:, None, None]
+    cob = CObstacles.build(ARENA, 0.15, pts, cov,
+                           known=(RectangleObstacle((2.0, 7.0), (1.0, 0.5), 0.3),))
+    probe = rng.uniform(0.5, 9.5, (500, 2))
+    # the exact distance: every disk, and the polygon's boundary (negative inside)
+    d_disk = np.min(np.hypot(*(probe[:, None] - cob.centres_m[None]).transpose(2, 0, 1))
+                    - cob.radii_m, axis=1)
+    d_poly = np.array([cob.polygons[0].boundary.distance(Point(p)) *
+                       (-1.0 if cob.polygons[0].contains(Point(p)) else 1.0) for p in probe])
+    exact = np.minimum(d_disk, d_poly)
+    near = cob.clearance_m(probe, within_m=0.6)
+    below = exact < 0.6
+    assert 50 < below.sum() < len(probe)
+    assert near[below] == pytest.approx(exact[below], abs=1e-9)
+    assert np.all(near[~below] == np.inf)

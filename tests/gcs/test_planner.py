@@ -125,3 +125,27 @@ def test_known_obstacles_are_inflated_once_and_kept_out_of_every_plan(paper):
     plan = planner.plan(PlanRequest((2.2, 4.5), 1))
     assert _collision_free(plan.path_m[:plan.goal_vertices[0] + 1], paper, setup.radius_m)
     assert plan.length_m > 5.8 + 0.3  # around the C-shape, not through it
+
+
+def test_adp_repaired_and_warm_started_plans_equal_plans_from_scratch(paper, setup):
+    """A planner that repairs its roadmap and clearance and warm-starts its sweeps through a
+    run of maps plans what a planner built afresh for each map does."""
+    pts, _ = _true_features(paper, 0.02)
+    rng = np.random.default_rng(7)
+    order = rng.permutation(len(pts))
+    long_lived = AdpPlanner(setup, AdpConfig(lookahead_m=math.inf))
+    ugv = np.array([0.5, 0.5])
+    for k, seen in enumerate((40, 80, 80, 160, 240, len(pts))):
+        # the map grows as it is measured, and the estimates settle (sigma falls)
+        sigma = 0.15 * 0.7 ** k
+        idx = order[:seen]
+        request = PlanRequest(tuple(ugv), 0, pts[idx] + rng.normal(0.0, 0.002, (seen, 2)),
+                              np.eye(2)[None].repeat(seen, 0) * sigma ** 2)
+        plan = long_lived.plan(request)
+        fresh = AdpPlanner(setup, AdpConfig(lookahead_m=math.inf, warm_start=False)).plan(request)
+        assert plan.reachable == fresh.reachable
+        assert plan.goal_vertices == fresh.goal_vertices
+        assert np.allclose(plan.path_m, fresh.path_m, atol=1e-9), k
+        if k >= 2:
+            assert plan.sweeps < fresh.sweeps
+        ugv = ugv + 0.3

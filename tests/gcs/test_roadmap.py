@@ -81,3 +81,28 @@ def test_shortcut_and_polyline_helpers():
     assert point_along(path, 3.0).tolist() == [2.0, 1.0]
     assert point_along(path, 10.0).tolist() == [2.0, 2.0]
     assert project_onto(path, (2.5, 1.5)) == 3.5
+
+
+def test_repairs_through_disks_that_shrink_move_and_go_stay_equal_to_fresh_builds():
+    rng = np.random.default_rng(2)
+    pts, cov = _features(rng)
+    rm = Roadmap(ARENA, 0.15, [(1.0, 1.0)], RoadmapConfig(0.25))
+    rm.update(CObstacles.build(ARENA, 0.15, pts, cov))
+    for step in range(6):
+        # the estimates settle (sigma falls), some move a little, some are dropped
+        cov = cov * rng.uniform(0.5, 1.0, len(cov))[:, None, None]
+        pts = pts + rng.normal(0.0, 0.005, pts.shape) * (rng.random(len(pts)) < 0.3)[:, None]
+        keep = rng.random(len(pts)) > 0.05
+        pts, cov = pts[keep], cov[keep]
+        before = rm.cobstacles
+        cob = CObstacles.build(ARENA, 0.15, pts, cov)
+        change = rm.update(cob)
+        fresh = Roadmap(ARENA, 0.15, [(1.0, 1.0)], RoadmapConfig(0.25))
+        fresh.update(cob)
+        assert np.array_equal(rm.edge_free, fresh.edge_free), step
+        assert change.checked < len(rm.src)
+        # the change names the disks that appeared and those that went away
+        appeared = {tuple(d) for d in cob.disks_m(cob.disks_not_in(before))}
+        gone = {tuple(d) for d in before.disks_m(before.disks_not_in(cob))}
+        assert {tuple(d) for d in change.disks_m} == appeared | gone
+        assert appeared and gone
