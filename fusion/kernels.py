@@ -31,7 +31,7 @@ def ridge_shift(seeds: np.ndarray, z: np.ndarray, info: np.ndarray, point_var: n
     normals = np.zeros((len(seeds), 2))
     normals[:, 1] = 1.0
     density = np.zeros(len(seeds))
-    span = int(math.ceil(reach_m / square_m)) + 1
+    span = int(math.ceil(reach_m / square_m)) + 1  # squares each side that can be in reach
     gx, gy = grid.shape
     reach2 = reach_m * reach_m
     inv_k2 = 1.0 / (kernel_scale * kernel_scale)
@@ -40,14 +40,17 @@ def ridge_shift(seeds: np.ndarray, z: np.ndarray, info: np.ndarray, point_var: n
     for s in range(len(seeds)):
         px, py = out[s, 0], out[s, 1]
         for _ in range(iterations):
-            ci = int(math.floor(px / square_m)) - grid_origin[0]
-            cj = int(math.floor(py / square_m)) - grid_origin[1]
+            # a square's mean lies inside it, so only squares from (p - reach) to (p + reach)
+            i0 = max(int(math.floor((px - reach_m) / square_m)) - grid_origin[0], 0)
+            i1 = min(int(math.floor((px + reach_m) / square_m)) - grid_origin[0] + 1, gx)
+            j0 = max(int(math.floor((py - reach_m) / square_m)) - grid_origin[1], 0)
+            j1 = min(int(math.floor((py + reach_m) / square_m)) - grid_origin[1] + 1, gy)
             m = 0
             total = 0.0
             wx = 0.0
             wy = 0.0
-            for i in range(max(ci - span, 0), min(ci + span + 1, gx)):
-                for j in range(max(cj - span, 0), min(cj + span + 1, gy)):
+            for i in range(i0, i1):
+                for j in range(j0, j1):
                     q = grid[i, j]
                     if q < 0:
                         continue
@@ -90,21 +93,45 @@ def ridge_shift(seeds: np.ndarray, z: np.ndarray, info: np.ndarray, point_var: n
 
 
 @njit(cache=True, error_model="numpy")
-def greedy_absorb(order: np.ndarray, bounds: np.ndarray, absorbed: np.ndarray) -> np.ndarray:
-    """Greedy suppression: in ``order``, each seed not yet taken is kept and takes the seeds
-    ``absorbed[bounds[i]:bounds[i + 1]]``. Returns the kept seeds in the order they were kept."""
-    taken = np.zeros(len(bounds) - 1, dtype=np.bool_)
-    kept = np.empty(len(order), dtype=np.int64)
-    n = 0
+def absorb_seeds(seeds: np.ndarray, normals: np.ndarray, order: np.ndarray, reach_m: float,
+                 half_spacing_m: float) -> np.ndarray:
+    """Greedy suppression of the seeds (S, 2) with unit normals (S, 2): in ``order``, a seed
+    not yet taken is kept and takes every seed within ``reach_m`` of it that is within
+    ``half_spacing_m`` of it along its boundary (the direction normal to its normal). Returns
+    the kept seeds in the order they were kept."""
+    n = len(seeds)
+    kept = np.empty(n, dtype=np.int64)
+    if n == 0:
+        return kept
+    # seeds bucketed on a grid of the reach, so each looks only at its 3 x 3 buckets
+    lo_x, lo_y = np.min(seeds[:, 0]), np.min(seeds[:, 1])
+    bx = np.floor((seeds[:, 0] - lo_x) / reach_m).astype(np.int64)
+    by = np.floor((seeds[:, 1] - lo_y) / reach_m).astype(np.int64)
+    nbx, nby = np.max(bx) + 1, np.max(by) + 1
+    key = bx * nby + by
+    by_bucket = np.argsort(key, kind="mergesort")
+    offsets = np.zeros(nbx * nby + 1, dtype=np.int64)
+    for c in range(n):
+        offsets[key[c] + 1] += 1
+    offsets = np.cumsum(offsets)
+    taken = np.zeros(n, dtype=np.bool_)
+    reach2 = reach_m * reach_m
+    count = 0
     for i in order:
         if taken[i]:
             continue
-        kept[n] = i
-        n += 1
+        kept[count] = i
+        count += 1
         taken[i] = True
-        for t in range(bounds[i], bounds[i + 1]):
-            taken[absorbed[t]] = True
-    return kept[:n]
+        tx, ty = -normals[i, 1], normals[i, 0]  # along the boundary at seed i
+        for a in range(max(bx[i] - 1, 0), min(bx[i] + 2, nbx)):
+            for b in range(max(by[i] - 1, 0), min(by[i] + 2, nby)):
+                for t in range(offsets[a * nby + b], offsets[a * nby + b + 1]):
+                    j = by_bucket[t]
+                    dx, dy = seeds[j, 0] - seeds[i, 0], seeds[j, 1] - seeds[i, 1]
+                    if dx * dx + dy * dy <= reach2 and abs(dx * tx + dy * ty) <= half_spacing_m:
+                        taken[j] = True
+    return kept[:count]
 
 
 @njit(cache=True, error_model="numpy")
@@ -239,7 +266,6 @@ def warm_up() -> None:
     seeds, normals, density = ridge_shift(z.copy(), z, ones, ones, grid,
                                           np.zeros(2, dtype=np.int64), 0.05, 0.1, 1.0, 2.0,
                                           1e-4, 2)
-    order = np.argsort(-density)
-    greedy_absorb(order, np.arange(len(z) + 1, dtype=np.int64), np.arange(len(z), dtype=np.int64))
+    absorb_seeds(seeds, normals, np.argsort(-density), 0.1, 0.05)
     assign_cells(z, ones, seeds, normals, 9.0, 0.05, 0.1, 8)
     two_boundaries(z[:, 0].copy(), ones, ones, ones, 1e-4, 10)

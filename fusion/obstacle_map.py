@@ -48,7 +48,7 @@ from scipy.spatial import cKDTree
 from shapely.geometry import Point
 from shapely.ops import unary_union
 
-from fusion.kernels import assign_cells, greedy_absorb, ridge_shift, two_boundaries
+from fusion.kernels import absorb_seeds, assign_cells, ridge_shift, two_boundaries
 from vehicles.sensors import Scan
 
 CHI2_2DOF_99 = 9.210340371976184
@@ -106,11 +106,15 @@ def feature_estimate(z0_m: np.ndarray, r0_m2: float, z_m: np.ndarray | None = No
     (F = H = I, Q = 0): initialised from one (pseudo-)measurement ``z0_m`` with covariance
     ``r0_m2`` I (x = z0, P = r0 I), then updated with ``z_m`` of covariance ``r_m2`` I if given."""
     x = np.asarray(z0_m, dtype=float).reshape(2, 1)
-    p = np.eye(2) * r0_m2
+    p = _EYE2 * r0_m2
     if z_m is not None:
-        x, p = kalman_update(x, p, np.asarray(z_m, dtype=float).reshape(2, 1),
-                             np.eye(2) * r_m2, H=np.eye(2))
+        x, p = kalman_update(x, p, np.asarray(z_m, dtype=float).reshape(2, 1), _EYE2 * r_m2,
+                             H=_EYE2)
     return x.reshape(2), p
+
+
+_EYE2 = np.eye(2)
+_EYE2.flags.writeable = False
 
 
 @dataclass
@@ -393,21 +397,11 @@ def _ridge_modes(z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
     seeds, normals, density = ridge_shift(
         seeds, z, info, point_var, grid, grid_origin, config.feature_spacing_m, reach,
         KERNEL_SCALE, RIDGE_GAIN, RIDGE_TOL * config.feature_spacing_m, iterations)
-    nx, ny = normals[:, 0], normals[:, 1]
     # densest first, a kept seed absorbs the seeds within half the spacing along the boundary
     # and within the noise band across it (seeds that had not yet reached the ridge)
     order = np.lexsort((seeds[:, 1], seeds[:, 0], -density))
-    tree_s = cKDTree(seeds)
-    pairs = tree_s.sparse_distance_matrix(tree_s, reach, output_type="coo_matrix")
-    i_idx, j_idx = pairs.row, pairs.col
-    rel = seeds[j_idx] - seeds[i_idx]
-    along = np.abs(rel[:, 0] * -ny[i_idx] + rel[:, 1] * nx[i_idx])
-    near = along <= 0.5 * config.feature_spacing_m
-    i_idx, j_idx = i_idx[near], j_idx[near]
-    by_seed = np.argsort(i_idx, kind="stable")
-    bounds = np.searchsorted(i_idx[by_seed], np.arange(len(seeds) + 1))
-    keep = greedy_absorb(order, bounds, j_idx[by_seed].astype(np.int64))
-    return seeds[keep], np.column_stack([nx[keep], ny[keep]])
+    keep = absorb_seeds(seeds, normals, order, reach, 0.5 * config.feature_spacing_m)
+    return seeds[keep], normals[keep]
 
 
 def _assign(z: np.ndarray, point_var: np.ndarray, centres: np.ndarray, normals: np.ndarray,

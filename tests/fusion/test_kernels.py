@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from fusion.kernels import assign_cells, greedy_absorb, ridge_shift
+from fusion.kernels import absorb_seeds, assign_cells, ridge_shift
 
 
 def _squares(z: np.ndarray, square_m: float):
@@ -56,10 +56,11 @@ def test_assign_cells_takes_only_the_nearest_candidates():
     assert assign_cells(z, var, centres, normals, 9.21, 0.05, 0.1, 1).tolist() == [0]
 
 
-def test_greedy_absorb_keeps_the_first_of_each_cluster_in_order():
-    # seeds 0-1-2 absorb each other pairwise, 3 is alone; densest order 1, 3, 0, 2
-    absorbed = {0: [1], 1: [0, 2], 2: [1], 3: []}
-    bounds = np.cumsum([0] + [len(absorbed[i]) for i in range(4)]).astype(np.int64)
-    flat = np.array(sum((absorbed[i] for i in range(4)), []), dtype=np.int64)
-    kept = greedy_absorb(np.array([1, 3, 0, 2], dtype=np.int64), bounds, flat)
-    assert kept.tolist() == [1, 3]
+def test_absorb_seeds_takes_the_seeds_near_along_the_boundary_in_order():
+    seeds = np.array([[0.0, 0.0], [0.03, 0.0], [0.2, 0.0], [0.0, 0.2], [0.0, 0.5]])
+    normals = np.tile([0.0, 1.0], (5, 1))   # a boundary along x
+    # 0 takes 1 (0.03 along) and 3 (across, in reach); 2 is a spacing along; 4 is out of reach
+    kept = absorb_seeds(seeds, normals, np.arange(5), 0.3, 0.05)
+    assert kept.tolist() == [0, 2, 4]
+    # in another order the first of each cluster is the one kept
+    assert absorb_seeds(seeds, normals, np.array([1, 0, 2, 3, 4]), 0.3, 0.05).tolist() == [1, 2, 4]
