@@ -122,6 +122,7 @@ class _Cells:
     """Grid cells with their accumulated information (arrays grow as cells appear)."""
 
     index: dict[tuple[int, int], int] = field(default_factory=dict)
+    keys: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))  # (i, j)
     info: np.ndarray = field(default_factory=lambda: np.zeros(0))          # sum 1/sigma^2
     weighted: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # sum z/sigma^2
     count: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
@@ -133,19 +134,21 @@ class _Cells:
     def rows_for(self, keys: np.ndarray) -> np.ndarray:
         """Row of each key (shape (K, 2) ints), creating rows for new keys."""
         rows = np.empty(len(keys), dtype=np.int64)
-        new = 0
+        new = []
         for i, k in enumerate(map(tuple, keys.tolist())):
             row = self.index.get(k)
             if row is None:
                 row = len(self.index)
                 self.index[k] = row
-                new += 1
+                new.append(k)
             rows[i] = row
         if new:
-            self._grow(new)
+            self._grow(np.array(new, dtype=np.int64))
         return rows
 
-    def _grow(self, n: int) -> None:
+    def _grow(self, keys: np.ndarray) -> None:
+        n = len(keys)
+        self.keys = np.vstack([self.keys, keys])
         self.info = np.concatenate([self.info, np.zeros(n)])
         self.weighted = np.vstack([self.weighted, np.zeros((n, 2))])
         self.count = np.concatenate([self.count, np.zeros(n, dtype=np.int64)])
@@ -249,9 +252,7 @@ class ObstacleMap:
         if not c.index:
             return []
         # a fixed order (grid position), so the map does not depend on the order of the scans
-        keys = np.array(list(c.index.keys()), dtype=np.int64).reshape(-1, 2)
-        rows = np.array(list(c.index.values()), dtype=np.int64)[np.lexsort((keys[:, 1],
-                                                                            keys[:, 0]))]
+        rows = np.lexsort((c.keys[:, 1], c.keys[:, 0]))  # row r holds the cell c.keys[r]
         info, weighted, count = c.info[rows], c.weighted[rows], c.count[rows]
         z = weighted / info[:, None]
         point_var = count / info  # the mean per-point variance sigma^2 of each cell
