@@ -20,13 +20,14 @@ import enum
 import logging
 import math
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from gcs.mavclient import ClientGroup, VehicleClient, VehicleError, waypoints_from_enu
 from gcs.planner import Plan, Planner, PlannerSetup, PlanRequest
-from gcs.roadmap import point_along, project_onto
+from gcs.roadmap import Polyline
 from vehicles.mavlink import mavlink
 from vehicles.scenario import GeoOrigin
 
@@ -122,13 +123,19 @@ class MissionManager:
         self.config = config or ManagerConfig()
         self.record = MissionRecord()
         self.plan: Plan | None = None
+        #: the plan whose path ``_path`` is
+        self._path_of: Plan | None = None
+        self._path: Polyline | None = None
         self.next_goal = 0
         self._uploaded: np.ndarray | None = None
+        #: the plan whose waypoints were last found the same as ``_uploaded`` (or uploaded):
+        #: neither changes until the next replan, and neither would the comparison
+        self._settled: Plan | None = None
         self._map_version = -1
         self._last_replan_s = -math.inf
         self._replan_now = True
         self._last_uav_s = -math.inf
-        self._trail: list[tuple[float, float, float]] = []
+        self._trail: deque[tuple[float, float, float]] = deque()
         self._start_s = 0.0
 
     # -- start ---------------------------------------------------------------------------------
@@ -161,6 +168,18 @@ class MissionManager:
     def running(self) -> bool:
         return self.record.status is MissionStatus.RUNNING
 
+    @property
+    def path(self) -> Polyline | None:
+        """The current plan's path as a :class:`~gcs.roadmap.Polyline`, set out once per plan:
+        the UGV and the UAV are measured along it every period, and it changes only on replans.
+        """
+        plan = self.plan
+        if plan is None:
+            return None
+        if plan is not self._path_of:
+            self._path, self._path_of = Polyline(plan.path_m), plan
+        return self._path
+
     def tick(self, t_s: float, snapshot: MapSnapshot) -> None:
         """One control period of the mission (see the module docstring)."""
         ugv_xy = self._ugv_xy()
@@ -175,7 +194,7 @@ class MissionManager:
         self._lead_uav(t_s, ugv_xy)
 
     def _ugv_xy(self) -> tuple[float, float] | None:
-        p = self.ugv.state.pos_enu_m
+        p = self.ugv.pos_enu_m
         return None if p is None else (p[0], p[1])
 
     def _mark_goals(self, t_s: float, ugv_xy: tuple[float, float]) -> None:
@@ -200,11 +219,9 @@ class MissionManager:
         self._trail.append((t_s, *ugv_xy))
         window = self.config.stall_window_s
         while self._trail and self._trail[0][0] < t_s - window:
-            self._trail.pop(0)
+            self._trail.popleft()
         if t_s - self._start_s >= window and len(self._trail) > 1:
-            xy = np.array([p[1:] for p in self._trail])
-            spread = float(np.max(np.hypot(*(xy - xy[-1]).T)))
-            if spread < self.config.stall_distance_m:
+            if self._trail_within(self.config.stall_distance_m):
                 self.record.stalled_at_m = ugv_xy
                 between = (f"between goal {self.next_goal} and goal {self.next_goal + 1}"
                            if self.next_goal else f"before goal 1")
@@ -212,6 +229,17 @@ class MissionManager:
                              f"stalled {between} at ({ugv_xy[0]:.2f}, {ugv_xy[1]:.2f})")
                 return True
         return False
+
+    def _trail_within(self, distance_m: float) -> bool:
+        """Whether every point of the trail is less than ``distance_m`` from its last one."""
+        _, x, y = self._trail[-1]
+        # a moving UGV has points further than that along x or y alone (the oldest, mostly),
+        # and the distance is never less than either: no need to measure the whole trail
+        for _, px, py in self._trail:
+            if abs(px - x) >= distance_m or abs(py - y) >= distance_m:
+                return False
+        xy = np.array([p[1:] for p in self._trail])
+        return float(np.max(np.hypot(*(xy - xy[-1]).T))) < distance_m
 
     def _needs_replan(self, t_s: float, ugv_xy: tuple[float, float],
                       snapshot: MapSnapshot) -> bool:
@@ -222,8 +250,8 @@ class MissionManager:
         if snapshot.version != self._map_version and \
                 t_s - self._last_replan_s >= self.config.replan_period_s:
             return True
-        s = project_onto(self.plan.path_m, ugv_xy)
-        off = math.dist(point_along(self.plan.path_m, s), ugv_xy)
+        path = self.path
+        off = math.dist(path.point_at(path.project(ugv_xy)), ugv_xy)
         return off > self.config.deviation_m
 
     def _replan(self, t_s: float, ugv_xy: tuple[float, float], snapshot: MapSnapshot) -> None:
@@ -258,15 +286,20 @@ class MissionManager:
             if not plan.reachable and len(plan.path_m) < 2:
                 if self.ugv.state.mode != "HOLD":
                     self.ugv.set_mode("HOLD")
-                self._uploaded = None
+                self._uploaded = self._settled = None
+                return
+            if plan is self._settled:
                 return
             waypoints = plan.path_m[1:]
             if self._path_changed(waypoints):
                 self.ugv.upload_mission(waypoints_from_enu(self.origin, waypoints, 0.0))
                 self._uploaded = waypoints
+                self._settled = plan
                 self.record.uploads += 1
                 if self.ugv.state.mode != "AUTO":
                     self.ugv.set_mode("AUTO")
+            else:
+                self._settled = plan
         except VehicleError as e:
             self._event(t_s, "vehicle", f"ugv: {e}")
 
@@ -280,13 +313,12 @@ class MissionManager:
         if self.uav is None or self.plan is None or \
                 t_s - self._last_uav_s < self.config.uav_target_period_s:
             return
-        path = self.plan.path_m
-        target = point_along(path, project_onto(path, ugv_xy) + self.config.uav_lead_m)
+        path = self.path
+        x, y = path.point_at(path.project(ugv_xy) + self.config.uav_lead_m)
         try:
             if self.uav.state.mode != "GUIDED":
                 self.uav.set_mode("GUIDED")
-            self.uav.set_position_target_enu(float(target[0]), float(target[1]),
-                                             self.uav_altitude_m)
+            self.uav.set_position_target_enu(x, y, self.uav_altitude_m)
         except VehicleError as e:
             self._event(t_s, "vehicle", f"uav: {e}")
         self._last_uav_s = t_s

@@ -219,6 +219,13 @@ class VehicleClient:
             self._changes = {}
         return self._state
 
+    @property
+    def pos_enu_m(self) -> tuple[float, float, float] | None:
+        """``state.pos_enu_m`` without rebuilding the state: a ground-station loop reads the
+        position every period, the rest of the state far less often."""
+        ned = self._changes.get("pos_ned_m", self._state.pos_ned_m)
+        return None if ned is None else ned_to_enu(*ned)
+
     def add_listener(self, fn: Callable[[MAVLinkMessage], None]) -> None:
         """Call ``fn`` with every message received from the vehicle."""
         self._listeners.append(fn)

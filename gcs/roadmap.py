@@ -17,6 +17,8 @@ the edges that changed since.
 
 from __future__ import annotations
 
+import math
+from bisect import bisect_right
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -228,24 +230,90 @@ def polyline_length_m(path_m: np.ndarray) -> float:
 
 def point_along(path_m: np.ndarray, s_m: float) -> np.ndarray:
     """The point at arc length ``s_m`` along a polyline (clamped to its ends)."""
-    p = np.asarray(path_m, dtype=float).reshape(-1, 2)
-    if len(p) == 1:
-        return p[0].copy()
-    seg = np.hypot(*np.diff(p, axis=0).T)
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    s = min(max(s_m, 0.0), float(cum[-1]))
-    i = min(int(np.searchsorted(cum, s, side="right")) - 1, len(seg) - 1)
-    t = 0.0 if seg[i] == 0 else (s - cum[i]) / seg[i]
-    return p[i] + t * (p[i + 1] - p[i])
+    return np.array(Polyline(path_m).point_at(s_m))
 
 
 def project_onto(path_m: np.ndarray, point_m: Sequence[float]) -> float:
     """Arc length along a polyline of the point on it nearest ``point_m``."""
-    p = np.asarray(path_m, dtype=float).reshape(-1, 2)
-    if len(p) == 1:
-        return 0.0
-    q = np.repeat(np.asarray(point_m, dtype=float).reshape(1, 2), len(p) - 1, axis=0)
-    t, d = segment_projection(q, p[:-1], p[1:])
-    i = int(np.argmin(d))
-    seg = np.hypot(*np.diff(p, axis=0).T)
-    return float(np.sum(seg[:i]) + t[i] * seg[i])
+    x, y = np.asarray(point_m, dtype=float).reshape(2)
+    return Polyline(path_m).project((float(x), float(y)))
+
+
+#: two segments whose distances from a point are this close (relatively, or absolutely near
+#: zero) may be in either order in math.hypot and in np.hypot, which differ in the last bit
+_TIE_REL = 1e-12
+_TIE_ABS = 1e-300
+
+
+class Polyline:
+    """A polyline (K, 2) set out once for the many queries along it: the mission loop projects
+    both vehicles onto the UGV's path every control period, and the path only changes when the
+    planner replans.
+
+    Paths are a few vertices long, so the queries run on plain floats (numpy's cost per call
+    would dwarf the arithmetic). They give exactly what the vectorised formulas give (the
+    :func:`~gcs.cspace.segment_projection` of every segment, arc lengths summed by numpy): the
+    arc lengths are computed here with numpy, once, and each segment's projection is the same
+    floating-point operations in the same order. Only the distances that pick the nearest
+    segment come from math.hypot, which can differ from np.hypot in the last bit; when two
+    segments are that close to a tie, the vectorised formula decides.
+    """
+
+    __slots__ = ("path_m", "_x", "_y", "_segments", "_seg_m", "_start_m", "_cum_m")
+
+    def __init__(self, path_m: np.ndarray) -> None:
+        p = np.asarray(path_m, dtype=float).reshape(-1, 2)
+        self.path_m = p
+        seg = np.hypot(*np.diff(p, axis=0).T)
+        x, y = p[:, 0].tolist(), p[:, 1].tolist()
+        self._x, self._y = x, y
+        #: each segment as (ax, ay, bx - ax, by - ay, |b - a|^2)
+        self._segments = tuple(
+            (ax, ay, bx - ax, by - ay, (bx - ax) * (bx - ax) + (by - ay) * (by - ay))
+            for ax, ay, bx, by in zip(x, y, x[1:], y[1:]))
+        self._seg_m: list[float] = seg.tolist()
+        #: the arc length at each segment's start, summed as np.sum does (pairwise, which is
+        #: not the running sum's rounding) for :meth:`project` ...
+        self._start_m = [float(np.sum(seg[:i])) for i in range(len(seg))]
+        #: ... and as np.cumsum does, for :meth:`point_at`
+        self._cum_m: list[float] = [0.0, *np.cumsum(seg).tolist()]
+
+    def project(self, point_m: tuple[float, float]) -> float:
+        """Arc length along the polyline of the point on it nearest ``point_m`` (x, y)."""
+        if not self._segments:
+            return 0.0
+        px, py = point_m
+        best = second = math.inf
+        best_i, best_t = 0, 0.0
+        for i, (ax, ay, abx, aby, denom) in enumerate(self._segments):
+            if denom > 0.0:
+                t = ((px - ax) * abx + (py - ay) * aby) / denom
+                t = 0.0 if t < 0.0 else 1.0 if t > 1.0 else t
+            else:
+                t = 0.0
+            d = math.hypot(ax + t * abx - px, ay + t * aby - py)
+            if d < best:
+                second, best, best_i, best_t = best, d, i, t
+            elif d < second:
+                second = d
+        if second <= best * (1.0 + _TIE_REL) + _TIE_ABS:
+            return self._project_vectorised(px, py)
+        return self._start_m[best_i] + best_t * self._seg_m[best_i]
+
+    def _project_vectorised(self, px: float, py: float) -> float:
+        """:meth:`project` by the vectorised formula, whose np.argmin settles near-ties."""
+        p = self.path_m
+        q = np.repeat(np.array([[px, py]]), len(p) - 1, axis=0)
+        t, d = segment_projection(q, p[:-1], p[1:])
+        i = int(np.argmin(d))
+        return self._start_m[i] + float(t[i]) * self._seg_m[i]
+
+    def point_at(self, s_m: float) -> tuple[float, float]:
+        """The point (x, y) at arc length ``s_m`` along the polyline (clamped to its ends)."""
+        x, y, cum, seg = self._x, self._y, self._cum_m, self._seg_m
+        if not seg:
+            return x[0], y[0]
+        s = min(max(s_m, 0.0), cum[-1])
+        i = min(bisect_right(cum, s) - 1, len(seg) - 1)
+        t = 0.0 if seg[i] == 0 else (s - cum[i]) / seg[i]
+        return x[i] + t * (x[i + 1] - x[i]), y[i] + t * (y[i + 1] - y[i])

@@ -19,7 +19,6 @@ from fusion.obstacle_map import ObstacleMap
 from gcs.manager import ManagerConfig, MapSnapshot, MissionManager, MissionStatus
 from gcs.mavclient import ClientGroup
 from gcs.planner import OraclePlanner, PlannerKind, PlannerSetup, make_planner
-from gcs.roadmap import project_onto
 from sitl.harness import Harness
 from vehicles.geometry import ObstacleField
 from vehicles.scenario import Scenario, VehicleKind
@@ -106,7 +105,9 @@ def run_mission(scenario: Scenario, planner_kind: PlannerKind | str, seed: int |
     snapshot, last_map_s, version = MapSnapshot.empty(), -math.inf, 0
     pending = False
     leads: list[float] = []
-    min_clearance = math.inf
+    # the least clearance of the UGV's centre; the least of the UGV's own is that less its
+    # radius (subtraction rounds monotonically, so that is the least of the differences)
+    min_centre_clearance = math.inf
     path_length = 0.0
     last_xy = ugv.nav().pos_enu_m[:2]
     while manager.running:
@@ -125,10 +126,12 @@ def run_mission(scenario: Scenario, planner_kind: PlannerKind | str, seed: int |
         xy = ugv.nav().pos_enu_m[:2]
         path_length += math.dist(xy, last_xy)
         last_xy = xy
-        min_clearance = min(min_clearance, truth.clearance_m(*xy) - ugv_spec.radius_m)
+        # measured exactly only where it can lower the minimum
+        min_centre_clearance = min(min_centre_clearance,
+                                   truth.clearance_m(*xy, within_m=min_centre_clearance))
         if uav is not None and manager.plan is not None and manager.running:
-            path = manager.plan.path_m
-            leads.append(project_onto(path, uav.nav().pos_enu_m[:2]) - project_onto(path, xy))
+            path = manager.path  # set out once per plan, not once per period
+            leads.append(path.project(uav.nav().pos_enu_m[:2]) - path.project(xy))
     record = manager.record
     wall = time.perf_counter() - wall0
     return MissionResult(
@@ -138,7 +141,8 @@ def run_mission(scenario: Scenario, planner_kind: PlannerKind | str, seed: int |
         f"{record.reason}; {len(ugv.collisions)} collision(s)",
         goals=len(scenario.goals), goals_reached=len(record.goals_reached),
         completion_time_s=record.completion_time_s, oracle_time_s=oracle.time_s,
-        collisions=len(ugv.collisions), min_clearance_m=min_clearance,
+        collisions=len(ugv.collisions),
+        min_clearance_m=min_centre_clearance - ugv_spec.radius_m,
         path_length_m=path_length, sim_s=harness.t_s, wall_s=wall,
         replan_ms=list(record.replan_ms), roadmap_nodes=record.roadmap_nodes,
         roadmap_edges=record.roadmap_edges, stalled_at_m=record.stalled_at_m,

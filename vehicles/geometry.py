@@ -20,6 +20,9 @@ from vehicles.frames import wrap_pi
 from vehicles.scenario import CircleObstacle, Obstacle, SensorSpec
 
 _FULL_CIRCLE_RAD = 2.0 * math.pi - 1e-9
+#: how far a lower bound of an obstacle's distance, as computed, may exceed the distance as
+#: measured: both are exact but for rounding, which is far smaller
+_BOUND_SLACK_M = 1e-9
 
 
 @dataclass(frozen=True)
@@ -131,11 +134,31 @@ class ObstacleField:
             out[list(self._circle_index)] = np.maximum(d, 0.0)
         return out
 
-    def clearance_m(self, x_m: float, y_m: float) -> float:
-        """Distance from (x, y) to the nearest obstacle (inf with no obstacles)."""
-        if not self.obstacles:
-            return math.inf
-        return float(self.distances_m(x_m, y_m).min())
+    def clearance_m(self, x_m: float, y_m: float, within_m: float = math.inf) -> float:
+        """Distance from (x, y) to the nearest obstacle (inf with no obstacles): the minimum of
+        :meth:`distances_m`.
+
+        With ``within_m`` finite the distance is exact where it is below ``within_m`` and
+        reported as inf elsewhere (a running minimum needs no more). An obstacle is measured
+        only when a cheap lower bound of its distance (its bounding box's, for a polygon) is
+        below both ``within_m`` and the nearest distance measured so far.
+        """
+        best = within_m
+        for cx, cy, r in self._circle_list:
+            if math.hypot(cx - x_m, cy - y_m) - r >= best + _BOUND_SLACK_M:
+                continue
+            # np.hypot, as distances_m measures it: math.hypot can differ in the last bit
+            best = min(best, max(float(np.hypot(cx - x_m, cy - y_m)) - r, 0.0))
+        point = None
+        for (minx, miny, maxx, maxy), poly in zip(self._bounds, self._polygons):
+            dx = max(minx - x_m, 0.0, x_m - maxx)
+            dy = max(miny - y_m, 0.0, y_m - maxy)
+            if math.hypot(dx, dy) >= best + _BOUND_SLACK_M:
+                continue
+            if point is None:
+                point = Point(x_m, y_m)
+            best = min(best, poly.distance(point))
+        return best if best < within_m else math.inf
 
     def clearance_bound_m(self, x_m: float, y_m: float) -> float:
         """A lower bound of :meth:`clearance_m`, without shapely: the distance to each polygon's

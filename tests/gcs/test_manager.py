@@ -1,0 +1,150 @@
+"""The mission manager's per-period steps against stand-in vehicles and planner: when it uploads
+the path, when it finds the UGV stalled, and where it leads the UAV."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from gcs.manager import ManagerConfig, MapSnapshot, MissionManager, MissionStatus
+from gcs.mavclient import VehicleError
+from gcs.planner import Plan, PlannerSetup, PlanRequest
+from gcs.roadmap import point_along, project_onto
+from vehicles.scenario import GeoOrigin
+
+SETUP = PlannerSetup((10.0, 10.0), 0.15, 0.5, ((9.0, 9.0),), 0.2)
+ORIGIN = GeoOrigin(47.0, 8.0, 400.0)
+
+
+class FakeVehicle:
+    """What the manager reads and calls of a VehicleClient."""
+
+    def __init__(self) -> None:
+        self.pos_enu_m: tuple[float, float, float] | None = (1.0, 1.0, 0.0)
+        self.state = SimpleNamespace(mode="HOLD")
+        self.missions: list[list] = []
+        self.targets: list[tuple[float, float, float]] = []
+        self.failures = 0
+
+    def upload_mission(self, items) -> None:
+        if self.failures:
+            self.failures -= 1
+            raise VehicleError("mission upload got no answer")
+        self.missions.append(list(items))
+
+    def set_mode(self, name: str) -> None:
+        self.state.mode = name
+
+    def set_position_target_enu(self, x_m: float, y_m: float, z_m: float) -> None:
+        self.targets.append((x_m, y_m, z_m))
+
+
+class ListPlanner:
+    """Answers each request with the next of ``paths``, the last one for ever after."""
+
+    def __init__(self, *paths: list[tuple[float, float]]) -> None:
+        self.paths = [np.array(p, dtype=float) for p in paths]
+        self.requests: list[PlanRequest] = []
+
+    def plan(self, request: PlanRequest) -> Plan:
+        self.requests.append(request)
+        path = self.paths[min(len(self.requests), len(self.paths)) - 1]
+        return Plan(path, (len(path) - 1,), True)
+
+
+def _manager(planner, uav: FakeVehicle | None = None, **config) -> tuple[MissionManager,
+                                                                         FakeVehicle]:
+    ugv = FakeVehicle()
+    manager = MissionManager(SETUP, planner, ORIGIN, None, ugv, uav,
+                             config=ManagerConfig(**config))
+    return manager, ugv
+
+
+def _map(version: int) -> MapSnapshot:
+    return MapSnapshot(np.empty((0, 2)), np.empty((0, 2, 2)), version)
+
+
+def test_a_path_is_uploaded_when_it_changes_and_again_after_a_failed_upload():
+    path = [(1.0, 1.0), (5.0, 1.0), (9.0, 9.0)]
+    nudged = [(1.0, 1.0), (5.0, 1.05), (9.0, 9.0)]  # within path_change_m of the uploaded one
+    other = [(1.0, 1.0), (1.0, 5.0), (9.0, 9.0)]
+    planner = ListPlanner(path, nudged, other)
+    manager, ugv = _manager(planner)
+    manager.tick(0.0, _map(0))
+    assert len(ugv.missions) == 1 and ugv.state.mode == "AUTO"
+    manager.tick(0.2, _map(0))  # the same plan
+    manager.tick(1.2, _map(1))  # a new map: the nudged path, not worth an upload
+    manager.tick(1.4, _map(1))
+    assert len(planner.requests) == 2 and len(ugv.missions) == 1
+    ugv.failures = 1
+    manager.tick(2.4, _map(2))  # the other path: its upload fails ...
+    assert len(planner.requests) == 3 and len(ugv.missions) == 1
+    assert manager.record.events[-1].kind == "vehicle"
+    manager.tick(2.6, _map(2))  # ... and is tried again the next period
+    assert len(planner.requests) == 3 and len(ugv.missions) == 2
+    assert manager.record.uploads == 2
+    manager.tick(2.8, _map(2))
+    assert len(ugv.missions) == 2
+
+
+def test_an_unreachable_goal_holds_the_ugv_and_the_next_path_is_uploaded_again():
+    path = [(1.0, 1.0), (9.0, 9.0)]
+
+    class Stuck(ListPlanner):
+        def plan(self, request: PlanRequest) -> Plan:
+            plan = super().plan(request)
+            return plan if len(self.requests) != 2 else Plan(plan.path_m[:1], (), False)
+
+    planner = Stuck(path)
+    manager, ugv = _manager(planner)
+    manager.tick(0.0, _map(0))
+    manager.tick(1.0, _map(1))  # unreachable: HOLD
+    assert ugv.state.mode == "HOLD" and len(ugv.missions) == 1
+    manager.tick(2.0, _map(2))  # the same path as before, uploaded again
+    assert ugv.state.mode == "AUTO" and len(ugv.missions) == 2
+
+
+@pytest.mark.parametrize("offsets, stalled", [
+    ([(0.0, 0.0)], True),  # still
+    ([(0.0, 0.0), (0.15, 0.0)], True),  # rocking within 0.2 m
+    ([(0.0, 0.0), (0.15, 0.15)], False),  # 0.21 m apart, less than 0.2 m along x and y
+    ([(0.0, 0.0), (0.0, 0.25)], False),
+])
+def test_stall_is_moving_less_than_the_stall_distance_in_the_window(offsets, stalled):
+    manager, ugv = _manager(ListPlanner([(1.0, 1.0), (9.0, 9.0)]), stall_window_s=10.0)
+    t = 0.0
+    while manager.running and t < 20.0:
+        dx, dy = offsets[round(t / 0.2) % len(offsets)]
+        ugv.pos_enu_m = (1.0 + dx, 1.0 + dy, 0.0)
+        manager.tick(t, _map(0))
+        t += 0.2
+    assert (manager.record.status is MissionStatus.FAILED) is stalled
+    if stalled:
+        assert "stalled" in manager.record.reason and 10.0 <= manager.record.end_s < 10.5
+
+
+def test_the_uav_is_led_along_the_ugv_path_and_a_ugv_off_it_replans():
+    path = [(1.0, 1.0), (5.0, 1.0), (5.0, 5.0), (9.0, 9.0)]
+    planner = ListPlanner(path)
+    uav = FakeVehicle()
+    manager, ugv = _manager(planner, uav, uav_lead_m=2.5)
+    for k, xy in enumerate([(1.0, 1.0), (3.0, 1.1), (4.9, 1.2), (5.1, 3.0)]):
+        ugv.pos_enu_m = (*xy, 0.0)
+        manager.tick(0.5 * k, _map(0))
+        p = np.array(path)
+        x, y = point_along(p, project_onto(p, xy) + 2.5)
+        assert uav.targets[-1] == (x, y, 2.0)
+    assert manager.path.path_m.tolist() == [list(v) for v in path]
+    assert len(planner.requests) == 1
+    ugv.pos_enu_m = (3.0, 1.5, 0.0)  # 0.5 m off the path
+    manager.tick(2.5, _map(0))
+    assert len(planner.requests) == 2 and planner.requests[-1].ugv_xy_m == (3.0, 1.5)
+
+
+def test_nothing_happens_before_the_first_position():
+    manager, ugv = _manager(ListPlanner([(1.0, 1.0), (9.0, 9.0)]))
+    ugv.pos_enu_m = None
+    manager.tick(0.0, _map(0))
+    assert manager.plan is None and manager.path is None
