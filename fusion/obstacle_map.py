@@ -59,10 +59,11 @@ KERNEL_SCALE = 1.0
 SEED_FRACTION = 0.25
 #: the kernel is summed out to this many kernel widths
 KERNEL_REACH = 2.0
-#: the mean-shift step is this many times the mean-shift vector: across a Gaussian noise band
-#: of the kernel's own width, the kernel-weighted mean lies halfway to the ridge, so twice the
-#: vector is the whole way (the fixed points, where m(x) = x, are the same for any gain)
-RIDGE_GAIN = 2.0
+#: the mean-shift step is this many times the mean-shift vector. Across a lone Gaussian noise
+#: band of the kernel's width twice the vector is the whole way to the ridge, but where the bands
+#: of two boundaries overlap (thin walls, their ends) the longer step settles elsewhere: with 2
+#: one scenario of the planners' benchmark had the rover touch the end of a 0.3 m wall
+RIDGE_GAIN = 1.0
 #: a seed has converged when its step is below this fraction of the feature spacing
 RIDGE_TOL = 1e-3
 
@@ -369,7 +370,7 @@ def _ridge_modes(z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
     """Feature centres on the ridge of measurement density, ``feature_spacing_m`` apart.
 
     Subspace-constrained mean shift: seeds (one per ``feature_spacing_m`` square of cells) move
-    only across the local direction of the boundary, by RIDGE_GAIN times the mean-shift vector
+    only across the local direction of the boundary, by the mean-shift vector (RIDGE_GAIN 1)
     m(x) - x, m(x) = sum_c w_c K_c(x) z_c / sum_c w_c K_c(x), K_c(x) = exp(-|z_c - x|^2 / 2 s_c^2),
     projected on the eigenvector of the smallest eigenvalue of the kernel-weighted covariance
     about m(x) (the normal of the boundary), so a noise band collapses onto its boundary line
