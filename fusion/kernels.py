@@ -16,9 +16,10 @@ from numba import njit
 
 
 @njit(cache=True, error_model="numpy")
-def ridge_shift(seeds: np.ndarray, z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
-                grid: np.ndarray, grid_origin: np.ndarray, square_m: float, reach_m: float,
-                kernel_scale: float, gain: float, tol_m: float, iterations: int):
+def ridge_shift_some(seeds: np.ndarray, z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
+                     grid: np.ndarray, grid_origin: np.ndarray, square_m: float, reach_m: float,
+                     kernel_scale: float, gain: float, tol_m: float, iterations: int,
+                     todo: np.ndarray):
     """Subspace-constrained mean shift of every seed, each until its step is below ``tol_m``.
 
     ``seeds`` (S, 2) start positions; ``z`` (Q, 2), ``info`` (Q,), ``point_var`` (Q,) the
@@ -26,11 +27,17 @@ def ridge_shift(seeds: np.ndarray, z: np.ndarray, info: np.ndarray, point_var: n
     ``grid_origin + (i, j)`` (-1 for none), cells of ``square_m``. The kernel reaches
     ``reach_m``. Returns the moved seeds (S, 2), the unit normals (S, 2) of the last
     evaluation and the kernel-weighted information (density) there (S,).
+
+    Only the seeds marked in ``todo`` (S,) are moved (the others are returned as given, with
+    zero normal and density). Also returns, per seed, the box (S, 4) of absolute square
+    indices (i0, i1, j0, j1), inclusive, that it looked at: its result depends only on the
+    squares in the box (and on the parameters), so it holds while none of them changes.
     """
     out = seeds.copy()
     normals = np.zeros((len(seeds), 2))
     normals[:, 1] = 1.0
     density = np.zeros(len(seeds))
+    box = np.zeros((len(seeds), 4), dtype=np.int64)
     span = int(math.ceil(reach_m / square_m)) + 1  # squares each side that can be in reach
     gx, gy = grid.shape
     reach2 = reach_m * reach_m
@@ -38,13 +45,24 @@ def ridge_shift(seeds: np.ndarray, z: np.ndarray, info: np.ndarray, point_var: n
     near = np.empty((2 * span + 1) ** 2, dtype=np.int64)  # the squares within reach
     weight = np.empty((2 * span + 1) ** 2)                 # and their kernel weights
     for s in range(len(seeds)):
+        if not todo[s]:
+            normals[s, 1] = 0.0
+            continue
         px, py = out[s, 0], out[s, 1]
+        box[s, 0], box[s, 2] = 1 << 62, 1 << 62
+        box[s, 1], box[s, 3] = -(1 << 62), -(1 << 62)
         for _ in range(iterations):
             # a square's mean lies inside it, so only squares from (p - reach) to (p + reach)
-            i0 = max(int(math.floor((px - reach_m) / square_m)) - grid_origin[0], 0)
-            i1 = min(int(math.floor((px + reach_m) / square_m)) - grid_origin[0] + 1, gx)
-            j0 = max(int(math.floor((py - reach_m) / square_m)) - grid_origin[1], 0)
-            j1 = min(int(math.floor((py + reach_m) / square_m)) - grid_origin[1] + 1, gy)
+            a0 = int(math.floor((px - reach_m) / square_m))
+            a1 = int(math.floor((px + reach_m) / square_m))
+            b0 = int(math.floor((py - reach_m) / square_m))
+            b1 = int(math.floor((py + reach_m) / square_m))
+            box[s, 0], box[s, 1] = min(box[s, 0], a0), max(box[s, 1], a1)
+            box[s, 2], box[s, 3] = min(box[s, 2], b0), max(box[s, 3], b1)
+            i0 = max(a0 - grid_origin[0], 0)
+            i1 = min(a1 - grid_origin[0] + 1, gx)
+            j0 = max(b0 - grid_origin[1], 0)
+            j1 = min(b1 - grid_origin[1] + 1, gy)
             m = 0
             total = 0.0
             wx = 0.0
@@ -89,6 +107,24 @@ def ridge_shift(seeds: np.ndarray, z: np.ndarray, info: np.ndarray, point_var: n
             if abs(step) < tol_m:
                 break
         out[s, 0], out[s, 1] = px, py
+    return out, normals, density, box
+
+
+@njit(cache=True, error_model="numpy")
+def ridge_shift(seeds: np.ndarray, z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
+                grid: np.ndarray, grid_origin: np.ndarray, square_m: float, reach_m: float,
+                kernel_scale: float, gain: float, tol_m: float, iterations: int):
+    """Subspace-constrained mean shift of every seed, each until its step is below ``tol_m``.
+
+    ``seeds`` (S, 2) start positions; ``z`` (Q, 2), ``info`` (Q,), ``point_var`` (Q,) the
+    squares of measurement density; ``grid`` (GX, GY) the index of the square at grid cell
+    ``grid_origin + (i, j)`` (-1 for none), cells of ``square_m``. The kernel reaches
+    ``reach_m``. Returns the moved seeds (S, 2), the unit normals (S, 2) of the last
+    evaluation and the kernel-weighted information (density) there (S,).
+    """
+    out, normals, density, _ = ridge_shift_some(
+        seeds, z, info, point_var, grid, grid_origin, square_m, reach_m, kernel_scale, gain,
+        tol_m, iterations, np.ones(len(seeds), dtype=np.bool_))
     return out, normals, density
 
 
@@ -244,8 +280,21 @@ def assign_cells(z: np.ndarray, point_var: np.ndarray, centres: np.ndarray, norm
                         m += 1
         if m == 0:
             continue
-        by_distance = np.argsort(cand_d2[:m], kind="mergesort")[:candidates]
         best_cost = np.inf
+        if m <= candidates:
+            # all of them are candidates: the least cost, on a tie the nearer (then the first
+            # found), as the loop in order of distance below picks it, without the sort
+            best_d2 = np.inf
+            for t in range(m):
+                j = cand_j[t]
+                dx, dy = z[i, 0] - centres[j, 0], z[i, 1] - centres[j, 1]
+                along = dx * -normals[j, 1] + dy * normals[j, 0]
+                across = dx * normals[j, 0] + dy * normals[j, 1]
+                cost = (along / half_spacing_m) ** 2 + across_weight * across ** 2 / point_var[i]
+                if cost < best_cost or (cost == best_cost and cand_d2[t] < best_d2):
+                    best_cost, best_d2, chosen[i] = cost, cand_d2[t], j
+            continue
+        by_distance = np.argsort(cand_d2[:m], kind="mergesort")[:candidates]
         for t in by_distance:
             j = cand_j[t]
             dx, dy = z[i, 0] - centres[j, 0], z[i, 1] - centres[j, 1]
@@ -257,6 +306,47 @@ def assign_cells(z: np.ndarray, point_var: np.ndarray, centres: np.ndarray, norm
     return chosen
 
 
+@njit(cache=True, error_model="numpy")
+def accumulate_scan(rows: np.ndarray, inverse: np.ndarray, pts: np.ndarray, w: float, bit: int,
+                    scan_key: np.ndarray, sigma_m: float, info: np.ndarray,
+                    weighted: np.ndarray, count: np.ndarray, sources: np.ndarray,
+                    last_key: np.ndarray, last_z: np.ndarray, last_sigma: np.ndarray) -> None:
+    """Add one scan to its cells, in place. Point p of ``pts`` (P, 2) goes to row
+    ``rows[inverse[p]]``; point by point, in order (the same sums as ``np.add.at``):
+    ``info`` += w, ``weighted`` += z w, ``count`` += 1. Each cell's ``sources`` gets ``bit``; a
+    cell whose ``last_key`` (-sigma, stamp, seq) ``scan_key`` is lexicographically greater
+    than takes the scan's key, the mean of the scan's points in it (``last_z``) and
+    ``sigma_m``."""
+    n_cells = len(rows)
+    mean = np.zeros((n_cells, 2))
+    n = np.zeros(n_cells, dtype=np.int64)
+    for p in range(len(pts)):
+        u = inverse[p]
+        r = rows[u]
+        info[r] += w
+        weighted[r, 0] += pts[p, 0] * w
+        weighted[r, 1] += pts[p, 1] * w
+        count[r] += 1
+        mean[u, 0] += pts[p, 0]
+        mean[u, 1] += pts[p, 1]
+        n[u] += 1
+    for u in range(n_cells):
+        r = rows[u]
+        sources[r] |= bit
+        greater = False
+        for j in range(3):
+            if scan_key[j] > last_key[r, j]:
+                greater = True
+                break
+            if not scan_key[j] == last_key[r, j]:
+                break
+        if greater:
+            last_key[r, 0], last_key[r, 1], last_key[r, 2] = scan_key[0], scan_key[1], scan_key[2]
+            last_z[r, 0] = mean[u, 0] / n[u]
+            last_z[r, 1] = mean[u, 1] / n[u]
+            last_sigma[r] = sigma_m
+
+
 def warm_up() -> None:
     """Load (or compile, the first time on a machine) every kernel, so that the first map a
     process extracts does not pay for it."""
@@ -266,6 +356,13 @@ def warm_up() -> None:
     seeds, normals, density = ridge_shift(z.copy(), z, ones, ones, grid,
                                           np.zeros(2, dtype=np.int64), 0.05, 0.1, 1.0, 2.0,
                                           1e-4, 2)
+    ridge_shift_some(z.copy(), z, ones, ones, grid, np.zeros(2, dtype=np.int64), 0.05, 0.1,
+                     1.0, 2.0, 1e-4, 2, np.ones(len(z), dtype=np.bool_))
     absorb_seeds(seeds, normals, np.argsort(-density), 0.1, 0.05)
     assign_cells(z, ones, seeds, normals, 9.0, 0.05, 0.1, 8)
     two_boundaries(z[:, 0].copy(), ones, ones, ones, 1e-4, 10)
+    rows = np.arange(len(z), dtype=np.int64)
+    accumulate_scan(rows, rows, z, 1.0, 1, np.zeros(3), 1.0, np.zeros(len(z)),
+                    np.zeros((len(z), 2)), np.zeros(len(z), dtype=np.int64),
+                    np.zeros(len(z), dtype=np.int64), np.full((len(z), 3), -np.inf),
+                    np.zeros((len(z), 2)), np.zeros(len(z)))

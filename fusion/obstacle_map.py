@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
@@ -48,7 +48,8 @@ from scipy.spatial import cKDTree
 from shapely.geometry import Point
 from shapely.ops import unary_union
 
-from fusion.kernels import absorb_seeds, assign_cells, ridge_shift, two_boundaries
+from fusion.kernels import (absorb_seeds, accumulate_scan, assign_cells, ridge_shift,
+                            ridge_shift_some, two_boundaries)
 from vehicles.sensors import Scan
 
 CHI2_2DOF_99 = 9.210340371976184
@@ -114,49 +115,85 @@ def feature_estimate(z0_m: np.ndarray, r0_m2: float, z_m: np.ndarray | None = No
     return x.reshape(2), p
 
 
+#: features updated together by :func:`feature_estimates` (one filterpy call)
+KF_BATCH = 8
+
+
+def feature_estimates(z0_m: np.ndarray, r0_m2: np.ndarray, z_m: np.ndarray, r_m2: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`feature_estimate` of n features at once, with one filterpy Kalman ``update``:
+    ``z0_m`` (n, 2), ``r0_m2`` (n,), ``z_m`` (n, 2), ``r_m2`` (n,); returns the estimates
+    (n, 2) and covariances (n, 2, 2).
+
+    The features are independent, so their states stack into one of 2n with block-diagonal
+    (here diagonal) P, R and H = I: every entry of the products filterpy forms is a single
+    product of the same numbers as for one feature alone (the other terms are exact zeros),
+    and the inverse of the diagonal S is its reciprocals, so each feature gets the same
+    numbers, bit for bit, as from its own update."""
+    n = len(r0_m2)
+    m, diag = 2 * n, np.arange(2 * n)
+    p = np.zeros((m, m))
+    p[diag, diag] = np.repeat(np.asarray(r0_m2, dtype=float), 2)
+    r = np.zeros((m, m))
+    r[diag, diag] = np.repeat(np.asarray(r_m2, dtype=float), 2)
+    x, p = kalman_update(np.asarray(z0_m, dtype=float).reshape(m, 1), p,
+                         np.asarray(z_m, dtype=float).reshape(m, 1), r, H=np.eye(m))
+    each = np.arange(n)
+    return x.reshape(n, 2), p.reshape(n, 2, n, 2)[each, :, each, :]
+
+
 _EYE2 = np.eye(2)
 _EYE2.flags.writeable = False
 
 
-@dataclass
 class _Cells:
-    """Grid cells with their accumulated information (arrays grow as cells appear)."""
+    """Grid cells with their accumulated information. The arrays (views of the first ``n``
+    rows of buffers that grow by doubling as cells appear): ``keys`` (n, 2) the cell (i, j),
+    ``info`` sum 1/sigma^2, ``weighted`` (n, 2) sum z/sigma^2, ``count``, ``sources`` a bitmask
+    of vehicles, ``last_key`` (n, 3) (-sigma, stamp, seq), ``last_z`` (n, 2), ``last_sigma``."""
 
-    index: dict[tuple[int, int], int] = field(default_factory=dict)
-    keys: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))  # (i, j)
-    info: np.ndarray = field(default_factory=lambda: np.zeros(0))          # sum 1/sigma^2
-    weighted: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # sum z/sigma^2
-    count: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    sources: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # bitmask
-    last_key: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # -sigma, stamp, seq
-    last_z: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
-    last_sigma: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    _FIELDS = (("keys", (2,), np.int64, 0), ("info", (), float, 0.0),
+               ("weighted", (2,), float, 0.0), ("count", (), np.int64, 0),
+               ("sources", (), np.int64, 0), ("last_key", (3,), float, -np.inf),
+               ("last_z", (2,), float, 0.0), ("last_sigma", (), float, 0.0))
 
-    def rows_for(self, keys: np.ndarray) -> np.ndarray:
-        """Row of each key (shape (K, 2) ints), creating rows for new keys."""
-        rows = np.empty(len(keys), dtype=np.int64)
-        new = []
-        for i, k in enumerate(map(tuple, keys.tolist())):
-            row = self.index.get(k)
-            if row is None:
-                row = len(self.index)
-                self.index[k] = row
-                new.append(k)
-            rows[i] = row
-        if new:
-            self._grow(np.array(new, dtype=np.int64))
+    def __init__(self) -> None:
+        #: row of each cell by its packed key (i << 32) + (j & 0xFFFFFFFF)
+        self.index: dict[int, int] = {}
+        self.n = 0
+        self._buffers = {name: np.full((0, *shape), fill, dtype=dtype)
+                         for name, shape, dtype, fill in self._FIELDS}
+        self._views()
+
+    def _views(self) -> None:
+        for name, buf in self._buffers.items():
+            setattr(self, name, buf[:self.n])
+
+    def rows_for(self, packed: np.ndarray, keys: np.ndarray) -> np.ndarray:
+        """Row of each cell (``packed`` (K,) its packed key, ``keys`` (K, 2) its (i, j)),
+        creating rows for new cells (in the order given)."""
+        index = self.index
+        found = [index.get(k, -1) for k in packed.tolist()]
+        rows = np.array(found, dtype=np.int64)
+        new = np.flatnonzero(rows < 0)
+        if len(new):
+            rows[new] = self.n + np.arange(len(new))
+            index.update(zip(packed[new].tolist(), rows[new].tolist()))
+            self._grow(keys[new])
         return rows
 
     def _grow(self, keys: np.ndarray) -> None:
-        n = len(keys)
-        self.keys = np.vstack([self.keys, keys])
-        self.info = np.concatenate([self.info, np.zeros(n)])
-        self.weighted = np.vstack([self.weighted, np.zeros((n, 2))])
-        self.count = np.concatenate([self.count, np.zeros(n, dtype=np.int64)])
-        self.sources = np.concatenate([self.sources, np.zeros(n, dtype=np.int64)])
-        self.last_key = np.vstack([self.last_key, np.full((n, 3), -np.inf)])
-        self.last_z = np.vstack([self.last_z, np.zeros((n, 2))])
-        self.last_sigma = np.concatenate([self.last_sigma, np.zeros(n)])
+        n_old, n_new = self.n, self.n + len(keys)
+        capacity = len(self._buffers["info"])
+        if n_new > capacity:
+            capacity = max(n_new, 2 * capacity, 64)
+            for name, shape, dtype, fill in self._FIELDS:
+                buf = np.full((capacity, *shape), fill, dtype=dtype)
+                buf[:n_old] = self._buffers[name][:n_old]
+                self._buffers[name] = buf
+        self._buffers["keys"][n_old:n_new] = keys
+        self.n = n_new
+        self._views()
 
 
 @dataclass(frozen=True, eq=False)
@@ -188,7 +225,9 @@ class ObstacleMap:
         self._applied: set[tuple[str, str, int]] = set()
         self._vehicles: list[str] = []
         self._features: list[Feature] | None = None
+        self._arrays: tuple[np.ndarray, np.ndarray] = (np.empty((0, 2)), np.empty((0, 2, 2)))
         self._kf_cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+        self._ridge_memo: dict = {}  # what the last ridge shift computed, to reuse
         self._fresh_kf: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
         self.points_applied = 0
 
@@ -212,23 +251,15 @@ class ObstacleMap:
         inverse = inverse.reshape(-1)
         first = np.zeros(len(uniq), dtype=np.int64)
         first[inverse[::-1]] = np.arange(len(pts))[::-1]
-        rows = self._cells.rows_for(ij[first])
+        rows = self._cells.rows_for(uniq, ij[first])
         c = self._cells
         w = 1.0 / scan.sigma_m ** 2
-        # (K1) as sums: I_c += 1/sigma^2, w_c += z/sigma^2
-        np.add.at(c.info, rows[inverse], w)
-        np.add.at(c.weighted, rows[inverse], pts * w)
-        np.add.at(c.count, rows[inverse], 1)
-        c.sources[rows] |= bit
+        # (K1) as sums: I_c += 1/sigma^2, w_c += z/sigma^2 (point by point, in order); and
         # "last measurement only": the most accurate sensor first, then the latest scan
-        scan_key = np.array([-scan.sigma_m, scan.stamp_s, scan.seq])
-        per_cell = np.zeros((len(uniq), 2))
-        np.add.at(per_cell, inverse, pts)
-        per_cell /= np.bincount(inverse, minlength=len(uniq))[:, None]
-        newer = _lexi_greater(scan_key, c.last_key[rows])
-        c.last_key[rows[newer]] = scan_key
-        c.last_z[rows[newer]] = per_cell[newer]
-        c.last_sigma[rows[newer]] = scan.sigma_m
+        accumulate_scan(rows, inverse.astype(np.int64, copy=False), pts, w, bit,
+                        np.array([-scan.sigma_m, scan.stamp_s, scan.seq], dtype=float),
+                        float(scan.sigma_m), c.info, c.weighted, c.count, c.sources,
+                        c.last_key, c.last_z, c.last_sigma)
         self.points_applied += len(pts)
         self._features = None
         return True
@@ -250,14 +281,14 @@ class ObstacleMap:
 
     def _extract_features(self) -> list[Feature]:
         c = self._cells
-        if not c.index:
+        if not len(c.keys):
             return []
         # a fixed order (grid position), so the map does not depend on the order of the scans
-        rows = np.lexsort((c.keys[:, 1], c.keys[:, 0]))  # row r holds the cell c.keys[r]
+        rows = _grid_order(c.keys)  # row r holds the cell c.keys[r]
         info, weighted, count = c.info[rows], c.weighted[rows], c.count[rows]
         z = weighted / info[:, None]
         point_var = count / info  # the mean per-point variance sigma^2 of each cell
-        centres, normals = _ridge_modes(z, info, point_var, self.config)
+        centres, normals = _ridge_modes(z, info, point_var, self.config, memo=self._ridge_memo)
         groups, owner = _assign(z, point_var, centres, normals, self.config)
         groups = _split_mixed(groups, owner, z, info, count, point_var, normals)
         # per-feature sums of the cells' (weighted) information, in one pass
@@ -277,22 +308,31 @@ class ObstacleMap:
             first = flat[starts[conf]]
             positions, covariances = self._filtered(first, r[starts[conf]], sizes[conf] > 1,
                                                     weighted, info, f_info[conf], f_w[conf])
+        if self.policy is Policy.LAST:
+            # per feature, among its cells (those that belong to it most, if any) the one of
+            # the lexicographically greatest (-sigma, stamp, seq), the last such on a tie
+            mine = r >= 0.5  # a shared cell counts where it belongs most
+            any_mine = np.bitwise_or.reduceat(mine, starts) if len(flat) else mine
+            eligible = mine | ~any_mine[gid]
+            at = np.flatnonzero(eligible)
+            lk = c.last_key[rows[flat[at]]]
+            by = np.lexsort((lk[:, 2], lk[:, 1], lk[:, 0], gid[at]))
+            g_sorted = gid[at][by]
+            ends = np.flatnonzero(np.r_[g_sorted[1:] != g_sorted[:-1], True])
+            best = np.empty(len(sizes), dtype=np.int64)
+            best[g_sorted[ends]] = rows[flat[at[by[ends]]]]
+            best = best[conf]
+            positions = c.last_z[best]
+            covariances = np.eye(2)[None] * (c.last_sigma[best] ** 2)[:, None, None]
         names = {}
         out = []
-        for k, g in enumerate(conf):
-            if f_src[g] not in names:
-                names[f_src[g]] = tuple(v for i, v in enumerate(self._vehicles)
-                                        if f_src[g] & (1 << i))
-            if self.policy is Policy.KALMAN:
-                position, cov = positions[k], covariances[k]
-            else:
-                members, shares = groups.of(g)
-                mine = members[shares >= 0.5]  # a shared cell counts where it belongs most
-                cells = rows[mine if len(mine) else members]
-                best = cells[_lexi_argmax(c.last_key[cells])]
-                position = c.last_z[best].copy()
-                cov = np.eye(2) * c.last_sigma[best] ** 2
-            out.append(Feature(len(out), position, cov, int(f_n[g]), names[f_src[g]]))
+        f_src_l, f_n_l = f_src.tolist(), f_n.tolist()
+        for k, g in enumerate(conf.tolist()):
+            src = f_src_l[g]
+            if src not in names:
+                names[src] = tuple(v for i, v in enumerate(self._vehicles) if src & (1 << i))
+            out.append(Feature(k, positions[k], covariances[k], f_n_l[g], names[src]))
+        self._arrays = (positions, covariances)
         return out
 
     def _filtered(self, first: np.ndarray, r0: np.ndarray, more: np.ndarray,
@@ -304,23 +344,29 @@ class ObstacleMap:
         whose inputs are the same as at the last extraction gets the same answer without
         running the update again."""
         keys = np.column_stack([weighted[first], info[first], r0, f_info, f_w, more])
-        positions = np.empty((len(first), 2))
-        covariances = np.empty((len(first), 2, 2))
-        for k in range(len(first)):
-            key = keys[k].tobytes()
-            hit = self._kf_cache.get(key)
-            if hit is None:
-                i = first[k]
-                z0, r0_m2 = weighted[i] / info[i], 1.0 / (r0[k] * info[i])
-                if more[k]:
-                    rest = f_info[k] - r0[k] * info[i]
-                    hit = feature_estimate(z0, r0_m2, (f_w[k] - r0[k] * weighted[i]) / rest,
-                                           1.0 / rest)
-                else:
-                    hit = feature_estimate(z0, r0_m2)
-            self._fresh_kf[key] = hit
-            positions[k], covariances[k] = hit
-        return positions, covariances
+        n, width = len(first), keys.shape[1] * keys.itemsize
+        blob = keys.tobytes()
+        key_list = [blob[k * width:(k + 1) * width] for k in range(n)]
+        cache = self._kf_cache
+        hits = [cache.get(key) for key in key_list]
+        updates = []
+        for k in [k for k, hit in enumerate(hits) if hit is None]:
+            i = first[k]
+            z0, r0_m2 = weighted[i] / info[i], 1.0 / (r0[k] * info[i])
+            if more[k]:
+                rest = f_info[k] - r0[k] * info[i]
+                updates.append((k, z0, r0_m2, (f_w[k] - r0[k] * weighted[i]) / rest, 1.0 / rest))
+            else:
+                hits[k] = feature_estimate(z0, r0_m2)
+        for lo in range(0, len(updates), KF_BATCH):
+            ks, z0s, r0s, zs, rs = zip(*updates[lo:lo + KF_BATCH])
+            xs, ps = feature_estimates(np.array(z0s), np.array(r0s), np.array(zs), np.array(rs))
+            for t, k in enumerate(ks):
+                hits[k] = (xs[t], ps[t])
+        self._fresh_kf.update(zip(key_list, hits))
+        if not n:
+            return np.empty((0, 2)), np.empty((0, 2, 2))
+        return np.array([hit[0] for hit in hits]), np.array([hit[1] for hit in hits])
 
     # -- queries for the planner -------------------------------------------------------------
     def points(self) -> tuple[np.ndarray, np.ndarray]:
@@ -328,8 +374,8 @@ class ObstacleMap:
         feats = self.features()
         if not feats:
             return np.empty((0, 2)), np.empty((0, 2, 2))
-        return (np.array([f.position_m for f in feats]),
-                np.array([f.covariance_m2 for f in feats]))
+        positions, covariances = self._arrays  # the features' own, as extracted
+        return positions.copy(), covariances.copy()
 
     def nearest_distance_m(self, x_m: float, y_m: float) -> float:
         """Distance from (x, y) to the nearest obstacle estimate (inf on an empty map)."""
@@ -351,22 +397,17 @@ class ObstacleMap:
         return len(self._applied)
 
 
-def _lexi_greater(key: np.ndarray, stored: np.ndarray) -> np.ndarray:
-    """Rows of ``stored`` (K, 3) that ``key`` (3,) is lexicographically greater than."""
-    greater = np.zeros(len(stored), dtype=bool)
-    equal = np.ones(len(stored), dtype=bool)
-    for j in range(stored.shape[1]):
-        greater |= equal & (key[j] > stored[:, j])
-        equal &= key[j] == stored[:, j]
-    return greater
-
-
-def _lexi_argmax(keys: np.ndarray) -> int:
-    return int(np.lexsort(keys.T[::-1])[-1])
+def _grid_order(keys: np.ndarray) -> np.ndarray:
+    """The order of the distinct cells ``keys`` (n, 2) by i, then j: ``np.lexsort((j, i))``,
+    computed as the sort of one int64 per cell, (i << 32) + (j + 2^31), where the keys fit."""
+    if len(keys) and keys.min() >= -(1 << 31) and keys.max() < (1 << 31):
+        return np.argsort((keys[:, 0] << 32) + (keys[:, 1] + (1 << 31)), kind="stable")
+    return np.lexsort((keys[:, 1], keys[:, 0]))
 
 
 def _ridge_modes(z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
-                config: MapConfig, iterations: int = 20) -> np.ndarray:
+                config: MapConfig, iterations: int = 20, memo: dict | None = None
+                ) -> np.ndarray:
     """Feature centres on the ridge of measurement density, ``feature_spacing_m`` apart.
 
     Subspace-constrained mean shift: seeds (one per ``feature_spacing_m`` square of cells) move
@@ -376,6 +417,9 @@ def _ridge_modes(z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
     about m(x) (the normal of the boundary), so a noise band collapses onto its boundary line
     and the seeds keep their place along it (:func:`fusion.kernels.ridge_shift`). Seeds that
     end closer than the spacing merge.
+
+    With a ``memo`` (a dict kept between calls), a seed none of whose squares in reach changed
+    since the last call keeps its last result instead of being moved again (the same numbers).
     """
     reach = KERNEL_REACH * KERNEL_SCALE * math.sqrt(float(point_var.max()))
     # the density is sampled on squares of the spacing (each at the information-weighted mean
@@ -395,15 +439,76 @@ def _ridge_modes(z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
     grid_origin = keys.min(axis=0)
     grid = np.full(tuple(keys.max(axis=0) - grid_origin + 1), -1, dtype=np.int64)
     grid[tuple((keys - grid_origin).T)] = np.arange(len(keys))
-    seeds = z[info >= SEED_FRACTION * np.percentile(info, 90)]
-    seeds, normals, density = ridge_shift(
-        seeds, z, info, point_var, grid, grid_origin, config.feature_spacing_m, reach,
-        KERNEL_SCALE, RIDGE_GAIN, RIDGE_TOL * config.feature_spacing_m, iterations)
+    is_seed = info >= SEED_FRACTION * np.percentile(info, 90)
+    seeds = z[is_seed]
+    if memo is None:
+        seeds, normals, density = ridge_shift(
+            seeds, z, info, point_var, grid, grid_origin, config.feature_spacing_m, reach,
+            KERNEL_SCALE, RIDGE_GAIN, RIDGE_TOL * config.feature_spacing_m, iterations)
+    else:
+        seeds, normals, density = _ridge_shift_reusing(
+            memo, packed[first], keys, z, info, point_var, is_seed, grid, grid_origin, reach,
+            config, iterations)
     # densest first, a kept seed absorbs the seeds within half the spacing along the boundary
     # and within the noise band across it (seeds that had not yet reached the ridge)
     order = np.lexsort((seeds[:, 1], seeds[:, 0], -density))
     keep = absorb_seeds(seeds, normals, order, reach, 0.5 * config.feature_spacing_m)
     return seeds[keep], normals[keep]
+
+
+def _ridge_shift_reusing(memo: dict, sq_packed: np.ndarray, keys: np.ndarray, z: np.ndarray,
+                         info: np.ndarray, point_var: np.ndarray, is_seed: np.ndarray,
+                         grid: np.ndarray, grid_origin: np.ndarray, reach: float,
+                         config: MapConfig, iterations: int):
+    """:func:`fusion.kernels.ridge_shift` of the seeds ``z[is_seed]``, reusing from ``memo``
+    the result of every seed that starts where it did at the last call and none of whose
+    squares (the box it looked at) has changed, appeared or vanished since. ``sq_packed`` (Q,)
+    are the squares' ascending packed keys, ``keys`` (Q, 2) their indices."""
+    params = (reach, config.feature_spacing_m, KERNEL_SCALE, RIDGE_GAIN, RIDGE_TOL, iterations)
+    values = np.column_stack([z, info, point_var]).view(np.int64)  # compared bit for bit
+    n_seeds = int(is_seed.sum())
+    todo = np.ones(n_seeds, dtype=bool)
+    seed_rows = np.flatnonzero(is_seed)
+    prev = memo.get("squares")
+    if prev is not None and memo.get("params") == params and len(prev[0]):
+        prev_packed, prev_keys, prev_values, prev_seeds = prev
+        # squares that changed, appeared or vanished, on a grid over old and new squares
+        pos = np.minimum(np.searchsorted(prev_packed, sq_packed), len(prev_packed) - 1)
+        same = (prev_packed[pos] == sq_packed) & np.all(prev_values[pos] == values, axis=1)
+        still = np.zeros(len(prev_packed), dtype=bool)
+        still[pos[prev_packed[pos] == sq_packed]] = True
+        dirty = np.concatenate([keys[~same], prev_keys[~still]])
+        lo = np.minimum(keys.min(axis=0), prev_keys.min(axis=0))
+        hi = np.maximum(keys.max(axis=0), prev_keys.max(axis=0))
+        counts = np.zeros(tuple(hi - lo + 2), dtype=np.int64)  # counts[1 + i, 1 + j]
+        counts[tuple((dirty - lo + 1).T)] = 1  # each a distinct square
+        summed = counts.cumsum(axis=0).cumsum(axis=1)
+        # the seeds that were seeds last time too, from the same start
+        p_packed, p_start, p_out, p_normals, p_density, p_box = prev_seeds
+        sp = sq_packed[seed_rows]
+        at = np.minimum(np.searchsorted(p_packed, sp), max(len(p_packed) - 1, 0))
+        if len(p_packed):
+            was = (p_packed[at] == sp) & \
+                np.all(p_start[at].view(np.int64) == z[seed_rows].view(np.int64), axis=1)
+            box = p_box[at]
+            i0 = np.clip(box[:, 0] - lo[0], 0, hi[0] - lo[0] + 1)
+            i1 = np.clip(box[:, 1] - lo[0] + 1, 0, hi[0] - lo[0] + 1)
+            j0 = np.clip(box[:, 2] - lo[1], 0, hi[1] - lo[1] + 1)
+            j1 = np.clip(box[:, 3] - lo[1] + 1, 0, hi[1] - lo[1] + 1)
+            n_dirty = summed[i1, j1] - summed[i0, j1] - summed[i1, j0] + summed[i0, j0]
+            todo = ~(was & (n_dirty == 0))
+    out, normals, density, box = ridge_shift_some(
+        z[seed_rows], z, info, point_var, grid, grid_origin, config.feature_spacing_m, reach,
+        KERNEL_SCALE, RIDGE_GAIN, RIDGE_TOL * config.feature_spacing_m, iterations, todo)
+    if not todo.all():
+        kept = ~todo
+        out[kept], normals[kept], density[kept] = p_out[at[kept]], p_normals[at[kept]], \
+            p_density[at[kept]]
+        box[kept] = p_box[at[kept]]
+    memo["params"] = params
+    memo["squares"] = (sq_packed, keys, values,
+                       (sq_packed[seed_rows], z[seed_rows], out, normals, density, box))
+    return out, normals, density
 
 
 def _assign(z: np.ndarray, point_var: np.ndarray, centres: np.ndarray, normals: np.ndarray,
