@@ -129,6 +129,24 @@ def ridge_shift(seeds: np.ndarray, z: np.ndarray, info: np.ndarray, point_var: n
 
 
 @njit(cache=True, error_model="numpy")
+def _buckets(points: np.ndarray, bucket_m: float):
+    """``points`` (P, 2) on a grid of square buckets of ``bucket_m`` from their lower-left
+    corner: that corner (x, y), each point's bucket column and row (P,), the grid's columns and
+    rows, the points in bucket order (P,), and each bucket's slice of that order, ``offsets``
+    (columns * rows + 1,), bucket (a, b) being number a * rows + b."""
+    lo_x, lo_y = np.min(points[:, 0]), np.min(points[:, 1])
+    bx = np.floor((points[:, 0] - lo_x) / bucket_m).astype(np.int64)
+    by = np.floor((points[:, 1] - lo_y) / bucket_m).astype(np.int64)
+    nbx, nby = np.max(bx) + 1, np.max(by) + 1
+    key = bx * nby + by
+    order = np.argsort(key, kind="mergesort")
+    offsets = np.zeros(nbx * nby + 1, dtype=np.int64)
+    for c in range(len(points)):
+        offsets[key[c] + 1] += 1
+    return lo_x, lo_y, bx, by, nbx, nby, order, np.cumsum(offsets)
+
+
+@njit(cache=True, error_model="numpy")
 def absorb_seeds(seeds: np.ndarray, normals: np.ndarray, order: np.ndarray, reach_m: float,
                  half_spacing_m: float) -> np.ndarray:
     """Greedy suppression of the seeds (S, 2) with unit normals (S, 2): in ``order``, a seed
@@ -140,16 +158,7 @@ def absorb_seeds(seeds: np.ndarray, normals: np.ndarray, order: np.ndarray, reac
     if n == 0:
         return kept
     # seeds bucketed on a grid of the reach, so each looks only at its 3 x 3 buckets
-    lo_x, lo_y = np.min(seeds[:, 0]), np.min(seeds[:, 1])
-    bx = np.floor((seeds[:, 0] - lo_x) / reach_m).astype(np.int64)
-    by = np.floor((seeds[:, 1] - lo_y) / reach_m).astype(np.int64)
-    nbx, nby = np.max(bx) + 1, np.max(by) + 1
-    key = bx * nby + by
-    by_bucket = np.argsort(key, kind="mergesort")
-    offsets = np.zeros(nbx * nby + 1, dtype=np.int64)
-    for c in range(n):
-        offsets[key[c] + 1] += 1
-    offsets = np.cumsum(offsets)
+    _, _, bx, by, nbx, nby, by_bucket, offsets = _buckets(seeds, reach_m)
     taken = np.zeros(n, dtype=np.bool_)
     reach2 = reach_m * reach_m
     count = 0
@@ -236,6 +245,17 @@ def two_boundaries(a_m: np.ndarray, info: np.ndarray, count: np.ndarray,
     return resp
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _assign_cost(z: np.ndarray, point_var: np.ndarray, centres: np.ndarray,
+                 normals: np.ndarray, i: int, j: int, half_spacing_m: float,
+                 across_weight: float) -> float:
+    """(along / half_spacing)^2 + across_weight (across / s_c)^2 of cell i to centre j."""
+    dx, dy = z[i, 0] - centres[j, 0], z[i, 1] - centres[j, 1]
+    along = dx * -normals[j, 1] + dy * normals[j, 0]
+    across = dx * normals[j, 0] + dy * normals[j, 1]
+    return (along / half_spacing_m) ** 2 + across_weight * across ** 2 / point_var[i]
+
+
 @njit(cache=True, error_model="numpy")
 def assign_cells(z: np.ndarray, point_var: np.ndarray, centres: np.ndarray, normals: np.ndarray,
                  gate_chi2: float, half_spacing_m: float, across_weight: float,
@@ -252,16 +272,7 @@ def assign_cells(z: np.ndarray, point_var: np.ndarray, centres: np.ndarray, norm
         return chosen
     # centres bucketed on a grid of the widest gate, so a cell looks only at its 3 x 3 buckets
     bucket_m = math.sqrt(gate_chi2 * np.max(point_var))
-    lo_x, lo_y = np.min(centres[:, 0]), np.min(centres[:, 1])
-    bx = np.floor((centres[:, 0] - lo_x) / bucket_m).astype(np.int64)
-    by = np.floor((centres[:, 1] - lo_y) / bucket_m).astype(np.int64)
-    nbx, nby = np.max(bx) + 1, np.max(by) + 1
-    key = bx * nby + by
-    order = np.argsort(key, kind="mergesort")
-    offsets = np.zeros(nbx * nby + 1, dtype=np.int64)
-    for c in range(len(centres)):
-        offsets[key[c] + 1] += 1
-    offsets = np.cumsum(offsets)
+    lo_x, lo_y, _, _, nbx, nby, order, offsets = _buckets(centres, bucket_m)
     cand_d2 = np.empty(len(centres))
     cand_j = np.empty(len(centres), dtype=np.int64)
     for i in range(n):
@@ -287,20 +298,16 @@ def assign_cells(z: np.ndarray, point_var: np.ndarray, centres: np.ndarray, norm
             best_d2 = np.inf
             for t in range(m):
                 j = cand_j[t]
-                dx, dy = z[i, 0] - centres[j, 0], z[i, 1] - centres[j, 1]
-                along = dx * -normals[j, 1] + dy * normals[j, 0]
-                across = dx * normals[j, 0] + dy * normals[j, 1]
-                cost = (along / half_spacing_m) ** 2 + across_weight * across ** 2 / point_var[i]
+                cost = _assign_cost(z, point_var, centres, normals, i, j, half_spacing_m,
+                                    across_weight)
                 if cost < best_cost or (cost == best_cost and cand_d2[t] < best_d2):
                     best_cost, best_d2, chosen[i] = cost, cand_d2[t], j
             continue
         by_distance = np.argsort(cand_d2[:m], kind="mergesort")[:candidates]
         for t in by_distance:
             j = cand_j[t]
-            dx, dy = z[i, 0] - centres[j, 0], z[i, 1] - centres[j, 1]
-            along = dx * -normals[j, 1] + dy * normals[j, 0]
-            across = dx * normals[j, 0] + dy * normals[j, 1]
-            cost = (along / half_spacing_m) ** 2 + across_weight * across ** 2 / point_var[i]
+            cost = _assign_cost(z, point_var, centres, normals, i, j, half_spacing_m,
+                                across_weight)
             if cost < best_cost:
                 best_cost, chosen[i] = cost, j
     return chosen
