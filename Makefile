@@ -11,8 +11,10 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
-# the fused map's compiled kernels are built once here, not by the first process that needs them
-WARM_UP := $(BIN)/python -c "from fusion.kernels import warm_up; warm_up()"
+# the compiled kernels (fused map, C-space checks, roadmap search) are built once here, not by
+# the first process that needs them
+WARM_UP := $(BIN)/python -c "import fusion.kernels, gcs.cspace, gcs.roadmap; \
+	fusion.kernels.warm_up(); gcs.cspace.warm_up(); gcs.roadmap.warm_up()"
 
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e .

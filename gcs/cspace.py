@@ -20,11 +20,13 @@ and membership), so the cone-like C-targets of moving targets (Proposition 4.2) 
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass, field
 from typing import Protocol, Sequence
 
 import numpy as np
 import shapely
+from numba import njit
 from scipy.spatial import cKDTree
 from shapely.geometry.base import BaseGeometry
 from shapely.ops import unary_union
@@ -97,6 +99,14 @@ class CObstacles:
         return float(self.radii_m.max()) if len(self.radii_m) else 0.0
 
     @functools.cached_property
+    def _by_x(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The disks' centre x, centre y and radius (M,) each, sorted by x (for the windowed
+        searches of the compiled checks)."""
+        order = np.argsort(self.centres_m[:, 0], kind="stable")
+        return (np.ascontiguousarray(self.centres_m[order, 0]),
+                np.ascontiguousarray(self.centres_m[order, 1]), self.radii_m[order].copy())
+
+    @functools.cached_property
     def _disk_key_list(self) -> list[tuple[int, int, int]]:
         q = np.rint(np.column_stack([self.centres_m, self.radii_m]) * 1000.0).astype(np.int64)
         return list(map(tuple, q.tolist()))
@@ -135,21 +145,16 @@ class CObstacles:
         """(N,) True where the straight segment from a to b (each (N, 2)) stays in C-free."""
         a = np.asarray(a_m, dtype=float).reshape(-1, 2)
         b = np.asarray(b_m, dtype=float).reshape(-1, 2)
-        free = self.in_arena(a) & self.in_arena(b)  # the arena is convex
         if not len(a):
-            return free
-        if self._tree is not None:
-            # a disk can meet a segment when its centre is within r + half the segment's length
-            # of the segment's midpoint
-            half = 0.5 * np.hypot(*(b - a).T)
-            seg, disk, dist = self.disks_near(0.5 * (a + b), float(half.max()) + self.max_radius_m)
-            near = dist <= half[seg] + self.radii_m[disk]
-            seg, disk = seg[near], disk[near]
-            if len(seg):
-                c = self.centres_m
-                _, d = _projection(c[:, 0][disk], c[:, 1][disk], a[:, 0][seg], a[:, 1][seg],
-                                   b[:, 0][seg], b[:, 1][seg])
-                free &= np.bincount(seg[d < self.radii_m[disk]], minlength=len(a)) == 0
+            return np.zeros(0, dtype=bool)
+        # both ends in the arena (it is convex), and no disk the segment comes closer to than
+        # its radius (d < r), among those in x-reach (compiled)
+        cx, cy, r = self._by_x
+        w, h = self.size_m
+        rv = self.radius_m
+        free = _segments_free_of_disks(a[:, 0].copy(), a[:, 1].copy(), b[:, 0].copy(),
+                                       b[:, 1].copy(), cx, cy, r, self.max_radius_m,
+                                       rv, w - rv, rv, h - rv)
         if self._union is not None:
             idx = np.flatnonzero(free)
             if len(idx):
@@ -183,9 +188,11 @@ class CObstacles:
         out = np.full(len(p), np.inf)
         if self._tree is not None and len(p):
             if np.isfinite(within_m):
-                # min over the disks of |p - c_j| - r_j, where that can be below within_m
-                i, j, dist = self.disks_near(p, within_m + self.max_radius_m)
-                np.minimum.at(out, i, dist - self.radii_m[j])
+                # min over the disks of |p - c_j| - r_j, where that can be below within_m (a
+                # disk further than within_m + r_max in x gives more; compiled)
+                cx, cy, r = self._by_x
+                out = _min_disk_clearance(p[:, 0].copy(), p[:, 1].copy(), cx, cy, r,
+                                          within_m + self.max_radius_m)
             else:
                 k = min(8, len(self.centres_m))
                 d, j = self._tree.query(p, k=k)
@@ -206,6 +213,77 @@ def _prepared_union(polygons: tuple[BaseGeometry, ...]) -> BaseGeometry:
     union = unary_union(polygons)
     shapely.prepare(union)
     return union
+
+
+#: slack on the windows of the compiled disk searches, far above the rounding of a coordinate
+_WINDOW_SLACK_M = 1e-9
+
+
+@njit(cache=True, error_model="numpy")
+def _segments_free_of_disks(ax: np.ndarray, ay: np.ndarray, bx: np.ndarray, by: np.ndarray,
+                            cx: np.ndarray, cy: np.ndarray, r: np.ndarray, r_max: float,
+                            x_lo: float, x_hi: float, y_lo: float, y_hi: float) -> np.ndarray:
+    """(N,) True where segment a b (coordinates (N,) each) has both ends in the box [x_lo, x_hi]
+    x [y_lo, y_hi] (the tests of :meth:`CObstacles.in_arena`) and comes no closer than r_j to
+    any disk centre c_j ((M,) each, sorted by x; r_max the largest r_j, 0 for none).
+
+    The distance is that of :func:`_projection`, operation for operation: t = clip((c - a).(b -
+    a) / |b - a|^2, 0, 1) (0 for a point), d = |a + t (b - a) - c| = hypot(e). Only the disks
+    whose x lies within r_max of the segment's x-range are looked at (the others have |e_x| >
+    r_max), and hypot(e) >= max(|e_x|, |e_y|), so a component at r_j or beyond settles d >= r_j.
+    """
+    n = len(ax)
+    out = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        x0, y0 = ax[i], ay[i]
+        if not (x0 >= x_lo and x0 <= x_hi and y0 >= y_lo and y0 <= y_hi and bx[i] >= x_lo and
+                bx[i] <= x_hi and by[i] >= y_lo and by[i] <= y_hi):
+            continue
+        out[i] = True
+        abx, aby = bx[i] - x0, by[i] - y0
+        denom = abx * abx + aby * aby
+        lo = np.searchsorted(cx, min(x0, bx[i]) - r_max - _WINDOW_SLACK_M)
+        hi = np.searchsorted(cx, max(x0, bx[i]) + r_max + _WINDOW_SLACK_M)
+        for j in range(lo, hi):
+            px, py = cx[j], cy[j]
+            t = 0.0
+            if denom > 0.0:
+                t = ((px - x0) * abx + (py - y0) * aby) / denom
+                t = min(max(t, 0.0), 1.0)
+            ex, ey = x0 + t * abx - px, y0 + t * aby - py
+            if abs(ex) < r[j] and abs(ey) < r[j] and math.hypot(ex, ey) < r[j]:
+                out[i] = False
+                break
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def _min_disk_clearance(px: np.ndarray, py: np.ndarray, cx: np.ndarray, cy: np.ndarray,
+                        r: np.ndarray, reach_m: float) -> np.ndarray:
+    """(N,) min over the disks j whose x is within ``reach_m`` of p's of |p - c_j| - r_j (inf
+    for none), with |p - c| = sqrt(dx^2 + dy^2) as the tree search computes it, bit for bit.
+    The disks ((M,) each) are sorted by x."""
+    n = len(px)
+    out = np.full(n, np.inf)
+    for i in range(n):
+        lo = np.searchsorted(cx, px[i] - reach_m - _WINDOW_SLACK_M)
+        hi = np.searchsorted(cx, px[i] + reach_m + _WINDOW_SLACK_M)
+        best = np.inf
+        for j in range(lo, hi):
+            dx, dy = px[i] - cx[j], py[i] - cy[j]
+            d = math.sqrt(dx * dx + dy * dy) - r[j]
+            if d < best:
+                best = d
+        out[i] = best
+    return out
+
+
+def warm_up() -> None:
+    """Load (or compile, the first time on a machine) the compiled checks, so that the first
+    plan a process makes does not pay for it."""
+    xy = np.zeros(1)
+    _segments_free_of_disks(xy, xy, xy, xy, xy, xy, np.ones(1), 1.0, 0.0, 1.0, 0.0, 1.0)
+    _min_disk_clearance(xy, xy, xy, xy, np.ones(1), 1.0)
 
 
 def segment_projection(p: np.ndarray, a: np.ndarray, b: np.ndarray

@@ -27,9 +27,11 @@ import numpy as np
 from fusion.obstacle_map import Policy
 from gcs.adp import PESSIMISTIC, Adjacency, QConfig, greedy_path, q_learning, warm_start
 from gcs.cspace import CObstacles, CSpaceConfig, DiskCTarget
+from gcs.cspace import warm_up as _warm_up_cspace
 from gcs.potential import PotentialParams, attractive, point_field_gradient, repulsive
 from gcs.roadmap import (Roadmap, RoadmapChange, RoadmapConfig, polyline_length_m,
                          project_onto, shortcut)
+from gcs.roadmap import warm_up as _warm_up_roadmap
 from vehicles.scenario import Obstacle, Scenario
 
 
@@ -148,6 +150,9 @@ class AdpPlanner:
         self.setup = setup
         self.config = config or AdpConfig()
         self.targets = setup.targets()
+        # the compiled collision checks' and searches' one-time load, before the first plan
+        _warm_up_cspace()
+        _warm_up_roadmap()
         self.roadmap = Roadmap(setup.size_m, setup.radius_m, setup.goals_m, self.config.roadmap)
         self._known = CObstacles.build(setup.size_m, setup.radius_m, known=setup.known_obstacles,
                                        config=self.config.cspace)

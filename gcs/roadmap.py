@@ -24,6 +24,7 @@ from typing import Sequence
 
 import networkx as nx
 import numpy as np
+from numba import njit
 from scipy.spatial import cKDTree
 
 from gcs.cspace import CObstacles, CTarget, segment_projection
@@ -91,11 +92,11 @@ class Roadmap:
         order = np.lexsort((dst_a, src_a))
         self.src, self.dst = src_a[order], dst_a[order]
         self.length_m = np.hypot(*(self.pos_m[self.dst] - self.pos_m[self.src]).T)
-        #: each edge's end points (E, 2), and the midpoints in a tree
+        #: each edge's end points (E, 2), and the midpoints in buckets of the grid's cells
         self._a_m, self._b_m = self.pos_m[self.src], self.pos_m[self.dst]
-        self._mid_tree = cKDTree(0.5 * (self._a_m + self._b_m))
+        self._mids = _Buckets(0.5 * (self._a_m + self._b_m), res)
         self._half_max_m = 0.5 * float(self.length_m.max()) if len(self.length_m) else 0.0
-        self._node_tree = cKDTree(self.pos_m)
+        self._nodes = _Buckets(self.pos_m, res)
         self.edge_free = np.zeros(len(self.src), dtype=bool)
         #: edges whose state in the networkx graph is behind ``edge_free``
         self._unsynced = np.zeros(len(self.src), dtype=bool)
@@ -132,7 +133,7 @@ class Roadmap:
             # an edge can meet a disk when its midpoint is within r + half its length of the
             # centre
             reach = float(disks[:, 2].max()) + self._half_max_m
-            candidates = _near(cKDTree(disks[:, :2]), self._mid_tree, reach)
+            candidates = self._mids.near(disks[:, :2], reach)
         free = cobstacles.segments_free(self._a_m[candidates], self._b_m[candidates])
         was = self.edge_free[candidates]
         added, removed = candidates[free & ~was], candidates[~free & was]
@@ -191,18 +192,72 @@ class Roadmap:
         c = np.asarray(centres_m, dtype=float).reshape(-1, 2)
         if not len(c):
             return np.empty(0, dtype=np.intp)
-        return _near(cKDTree(c), self._node_tree, reach_m)
+        return self._nodes.near(c, reach_m)
 
     def edge_slices(self) -> np.ndarray:
         """(N + 1,) offsets: the out-edges of node n are ``offsets[n]:offsets[n + 1]``."""
         return np.searchsorted(self.src, np.arange(self.n_nodes + 1))
 
 
-def _near(points: cKDTree, items: cKDTree, reach_m: float) -> np.ndarray:
-    """The indices (sorted) of ``items`` within ``reach_m`` of any of ``points``."""
-    pairs = points.sparse_distance_matrix(items, reach_m, output_type="ndarray")
-    hit = np.zeros(items.n, dtype=bool)
-    hit[pairs["j"]] = True
+def warm_up() -> None:
+    """Load (or compile, the first time on a machine) the compiled search, so that the first
+    repair a process makes does not pay for it."""
+    _Buckets(np.zeros((1, 2)), 1.0).near(np.zeros((1, 2)), 1.0)
+
+
+class _Buckets:
+    """Fixed points (M, 2) sorted into square buckets of ``cell_m``, for the searches of the
+    points within a reach of a few centres (the disks that changed) in a compiled loop over the
+    buckets each centre's reach covers."""
+
+    def __init__(self, points_m: np.ndarray, cell_m: float) -> None:
+        p = np.asarray(points_m, dtype=float).reshape(-1, 2)
+        self.n = len(p)
+        self.cell_m = float(cell_m)
+        self.origin_m = p.min(axis=0) if len(p) else np.zeros(2)
+        ij = np.floor((p - self.origin_m) / self.cell_m).astype(np.int64)
+        self.shape = (int(ij[:, 0].max(initial=0)) + 1, int(ij[:, 1].max(initial=0)) + 1)
+        cell = ij[:, 0] * self.shape[1] + ij[:, 1]
+        #: the points' indices by bucket; bucket k holds order[offsets[k]:offsets[k + 1]]
+        self.order = np.argsort(cell, kind="stable")
+        self.offsets = np.searchsorted(cell[self.order],
+                                       np.arange(self.shape[0] * self.shape[1] + 1))
+        self.x, self.y = p[self.order, 0].copy(), p[self.order, 1].copy()
+
+    def near(self, centres_m: np.ndarray, reach_m: float) -> np.ndarray:
+        """The indices (sorted) of the points within ``reach_m`` of any of ``centres_m``
+        (K, 2): |p - c| = sqrt(dx^2 + dy^2) <= reach."""
+        c = np.asarray(centres_m, dtype=float).reshape(-1, 2)
+        hit = np.zeros(self.n, dtype=bool)
+        if len(c) and self.n:
+            hit[self.order[_bucket_hits(self.x, self.y, self.offsets, self.shape[0],
+                                        self.shape[1], float(self.origin_m[0]),
+                                        float(self.origin_m[1]), self.cell_m,
+                                        c[:, 0].copy(), c[:, 1].copy(), float(reach_m))]] = True
+        return np.flatnonzero(hit)
+
+
+@njit(cache=True, error_model="numpy")
+def _bucket_hits(x: np.ndarray, y: np.ndarray, offsets: np.ndarray, nx_: int, ny: int,
+                 x0: float, y0: float, cell: float, cx: np.ndarray, cy: np.ndarray,
+                 reach: float) -> np.ndarray:
+    """The positions in the bucket order of the points (x, y) within ``reach`` of some centre
+    (cx, cy): for each centre, the buckets its reach's square covers (one bucket of slack on
+    each side for the rounding of floor), each point tested on sqrt(dx^2 + dy^2) <= reach."""
+    hit = np.zeros(len(x), dtype=np.bool_)
+    for k in range(len(cx)):
+        i0 = max(int(math.floor((cx[k] - reach - x0) / cell)) - 1, 0)
+        i1 = min(int(math.floor((cx[k] + reach - x0) / cell)) + 1, nx_ - 1)
+        j0 = max(int(math.floor((cy[k] - reach - y0) / cell)) - 1, 0)
+        j1 = min(int(math.floor((cy[k] + reach - y0) / cell)) + 1, ny - 1)
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                b = i * ny + j
+                for m in range(offsets[b], offsets[b + 1]):
+                    if not hit[m]:
+                        dx, dy = x[m] - cx[k], y[m] - cy[k]
+                        if math.sqrt(dx * dx + dy * dy) <= reach:
+                            hit[m] = True
     return np.flatnonzero(hit)
 
 

@@ -84,3 +84,49 @@ def test_clearance_within_a_distance_is_exact_below_it_and_inf_beyond():
     assert 50 < below.sum() < len(probe)
     assert near[below] == pytest.approx(exact[below], abs=1e-9)
     assert np.all(near[~below] == np.inf)
+
+
+def _tree_segments_free(cob, a, b):
+    """The disks' part of segments_free by the tree search and the vectorised projection (the
+    reference the compiled check must agree with, segment for segment)."""
+    from scipy.spatial import cKDTree
+
+    from gcs.cspace import segment_projection
+    free = cob.in_arena(a) & cob.in_arena(b)
+    for i in range(len(a)):
+        near = cKDTree(cob.centres_m).query_ball_point(0.5 * (a[i] + b[i]),
+                                                       0.5 * np.hypot(*(b[i] - a[i])) +
+                                                       cob.max_radius_m)
+        if near:
+            _, d = segment_projection(cob.centres_m[near], np.repeat(a[i][None], len(near), 0),
+                                      np.repeat(b[i][None], len(near), 0))
+            free[i] &= not np.any(d < cob.radii_m[near])
+    return free
+
+
+def test_compiled_segment_check_agrees_with_the_tree_search():
+    rng = np.random.default_rng(3)
+    pts = rng.uniform(0.5, 9.5, (150, 2))
+    cov = np.eye(2)[None] * rng.uniform(0.01, 0.15, 150)[:, None, None] ** 2
+    cob = CObstacles.build(ARENA, 0.15, pts, cov)
+    a = rng.uniform(0.0, 10.0, (400, 2))
+    b = a + rng.normal(0.0, 0.6, (400, 2))
+    b[:20] = a[:20]  # points as well as segments
+    free = cob.segments_free(a, b)
+    np.testing.assert_array_equal(free, _tree_segments_free(cob, a, b))
+    assert free.any() and not free.all()
+
+
+def test_compiled_clearance_is_the_tree_search_distance_bit_for_bit():
+    rng = np.random.default_rng(4)
+    pts = rng.uniform(0.5, 9.5, (120, 2))
+    cov = np.eye(2)[None] * rng.uniform(0.01, 0.15, 120)[:, None, None] ** 2
+    cob = CObstacles.build(ARENA, 0.15, pts, cov)
+    q = rng.uniform(0.0, 10.0, (500, 2))
+    got = cob.clearance_m(q, within_m=0.6)
+    i, j, dist = cob.disks_near(q, 0.6 + cob.max_radius_m)
+    want = np.full(len(q), np.inf)
+    np.minimum.at(want, i, dist - cob.radii_m[j])
+    want = np.where(want < 0.6, want, np.inf)
+    np.testing.assert_array_equal(got, want)
+    assert np.isfinite(got).any() and np.isinf(got).any()

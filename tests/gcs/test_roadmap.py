@@ -106,3 +106,16 @@ def test_repairs_through_disks_that_shrink_move_and_go_stay_equal_to_fresh_build
         gone = {tuple(d) for d in before.disks_m(before.disks_not_in(cob))}
         assert {tuple(d) for d in change.disks_m} == appeared | gone
         assert appeared and gone
+
+
+def test_bucket_search_finds_what_a_tree_finds():
+    from scipy.spatial import cKDTree
+    rm = Roadmap(ARENA, 0.15, [(1.0, 1.0), (5.0, 5.0)], RoadmapConfig(resolution_m=0.2))
+    rng = np.random.default_rng(5)
+    centres = rng.uniform(-0.5, 6.5, (40, 2))
+    for reach in (0.0, 0.13, 0.5, 1.7):
+        want = np.unique(np.concatenate(
+            [np.array(ix, dtype=np.intp) for ix in
+             cKDTree(rm.pos_m).query_ball_point(centres, reach)] + [np.empty(0, np.intp)]))
+        np.testing.assert_array_equal(rm.nodes_near(centres, reach), want)
+    assert len(rm.nodes_near(np.empty((0, 2)), 1.0)) == 0
