@@ -184,6 +184,7 @@ class MavlinkEndpoint:
         self.conn.first_byte = False  # stay on MAVLink 2 whatever arrives first
         self.bad_data = 0
         self.bad_reasons: dict[str, int] = {}
+        self._datagrams = isinstance(self.conn, mavutil.mavudp)
         if signing_key is not None:
             self.conn.setup_signing(signing_key, sign_outgoing=True,
                                     allow_unsigned_callback=lambda mav, msg_id: False)
@@ -203,6 +204,7 @@ class MavlinkEndpoint:
                 self._count_bad(type(exc).__name__)
                 continue
             if m is None:
+                self._drop_truncated_frame()
                 if not self.readable(0.0):
                     break
                 continue
@@ -211,6 +213,19 @@ class MavlinkEndpoint:
                 continue
             out.append(m)
         return out
+
+    def _drop_truncated_frame(self) -> None:
+        """Over UDP a frame never spans datagrams: what the parser holds after a datagram's last
+        whole frame is the start of a truncated one, and kept, it would swallow the frames of
+        the next datagram. It is counted and dropped. (On a stream link it is kept: the rest
+        of the frame is still to come.)"""
+        mav = self.conn.mav
+        if self._datagrams and mav.buf_len():
+            self._count_bad("truncated frame")
+            mav.buf = bytearray()
+            mav.buf_index = 0
+            mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+            mav.have_prefix_error = False
 
     def _count_bad(self, reason: str) -> None:
         self.bad_data += 1

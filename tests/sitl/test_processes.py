@@ -185,6 +185,21 @@ def test_garbage_datagrams_are_counted_and_ignored(start_vehicle):
     assert proc.alive()
 
 
+def test_a_truncated_frame_does_not_swallow_the_next_datagram(start_vehicle):
+    proc, link, ugv = start_vehicle(VehicleKind.ROVER, 2)
+    ugv.wait_heartbeat(20.0)
+    vehicle_addr = next(iter(link.endpoint.conn.clients))
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        # junk that ends with the start of a MAVLink 2 frame header (a 9-byte payload to come)
+        s.sendto(b"\x00" * 8 + bytes([0xFD, 9, 0, 0]), vehicle_addr)
+    time.sleep(0.2)  # let it arrive, alone, before the command's datagram
+    # no retry: the first COMMAND_LONG itself must get through
+    assert ugv.command(mavlink.MAV_CMD_DO_PARACHUTE, retries=0) == mavlink.MAV_RESULT_UNSUPPORTED
+    ugv.set_message_interval("SYS_STATUS", 0.2)
+    ugv.wait_until(lambda st: st.errors_comm >= 1, 5.0, "errors_comm count")
+    assert proc.alive()
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signals_end_the_process_cleanly(start_vehicle, sig):
     proc, _, client = start_vehicle(VehicleKind.ROVER, 2)
