@@ -13,8 +13,8 @@ $(BIN)/python:
 
 # the compiled kernels (fused map, C-space checks, roadmap search) are built once here, not by
 # the first process that needs them
-WARM_UP := $(BIN)/python -c "import fusion.kernels, gcs.cspace, gcs.roadmap; \
-	fusion.kernels.warm_up(); gcs.cspace.warm_up(); gcs.roadmap.warm_up()"
+WARM_UP := $(BIN)/python -c "import fusion.kernels, gcs.planner; \
+	fusion.kernels.warm_up(); gcs.planner.warm_up()"
 
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e .

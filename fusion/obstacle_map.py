@@ -246,7 +246,7 @@ class ObstacleMap:
             self._vehicles.append(scan.vehicle)
         bit = 1 << self._vehicles.index(scan.vehicle)
         ij = np.floor(pts / self.config.cell_m).astype(np.int64)
-        packed = (ij[:, 0] << 32) + (ij[:, 1] & 0xFFFFFFFF)  # one int64 per cell, for speed
+        packed = _packed(ij)
         uniq, inverse = np.unique(packed, return_inverse=True)
         inverse = inverse.reshape(-1)
         first = np.zeros(len(uniq), dtype=np.int64)
@@ -397,6 +397,12 @@ class ObstacleMap:
         return len(self._applied)
 
 
+def _packed(ij: np.ndarray) -> np.ndarray:
+    """One int64 per grid index (i, j) of ``ij`` (n, 2), (i << 32) + (j & 0xFFFFFFFF): equal
+    exactly where the indices are, so cells and squares are found and grouped by one number."""
+    return (ij[:, 0] << 32) + (ij[:, 1] & 0xFFFFFFFF)
+
+
 def _grid_order(keys: np.ndarray) -> np.ndarray:
     """The order of the distinct cells ``keys`` (n, 2) by i, then j: ``np.lexsort((j, i))``,
     computed as the sort of one int64 per cell, (i << 32) + (j + 2^31), where the keys fit."""
@@ -426,7 +432,7 @@ def _ridge_modes(z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
     # of its cells); every square holding enough information seeds one centre (the fringes of
     # a noise band seed nothing: their neighbours reach the same ridge)
     coarse = np.floor(z / config.feature_spacing_m).astype(np.int64)
-    packed = (coarse[:, 0] << 32) + (coarse[:, 1] & 0xFFFFFFFF)  # one int64 per square
+    packed = _packed(coarse)
     _, first, inverse = np.unique(packed, return_index=True, return_inverse=True)
     keys = coarse[first]
     inverse = inverse.reshape(-1)

@@ -52,7 +52,6 @@ class CObstacles:
     polygons: tuple[BaseGeometry, ...]
     size_m: tuple[float, float]
     radius_m: float
-    _tree: cKDTree | None = field(init=False, repr=False, compare=False)
     _union: BaseGeometry | None = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -60,7 +59,6 @@ class CObstacles:
         radii = np.asarray(self.radii_m, dtype=float).reshape(-1)
         object.__setattr__(self, "centres_m", centres)
         object.__setattr__(self, "radii_m", radii)
-        object.__setattr__(self, "_tree", cKDTree(centres) if len(centres) else None)
         object.__setattr__(self, "_union", _prepared_union(self.polygons)
                            if self.polygons else None)
 
@@ -99,6 +97,11 @@ class CObstacles:
         return float(self.radii_m.max()) if len(self.radii_m) else 0.0
 
     @functools.cached_property
+    def _tree(self) -> cKDTree:
+        """A k-d tree of the disks' centres, built only for the searches that need one."""
+        return cKDTree(self.centres_m)
+
+    @functools.cached_property
     def _by_x(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The disks' centre x, centre y and radius (M,) each, sorted by x (for the windowed
         searches of the compiled checks)."""
@@ -114,10 +117,6 @@ class CObstacles:
     @functools.cached_property
     def _disk_key_set(self) -> frozenset[tuple[int, int, int]]:
         return frozenset(self._disk_key_list)
-
-    def disk_keys(self) -> frozenset[tuple[int, int, int]]:
-        """The disks as millimetre keys (x, y, r), to compare two sets of C-obstacles."""
-        return self._disk_key_set
 
     def disks_not_in(self, other: "CObstacles") -> np.ndarray:
         """The indices of the disks here that ``other`` has not (compared by their keys)."""
@@ -171,7 +170,7 @@ class CObstacles:
         """Every pair of a point of ``points_m`` (N, 2) and a disk whose centre is within
         ``reach_m`` of it: point indices, disk indices and centre distances, each (P,)."""
         p = np.asarray(points_m, dtype=float).reshape(-1, 2)
-        if self._tree is None or not len(p):
+        if not len(self.centres_m) or not len(p):
             return np.empty(0, dtype=np.intp), np.empty(0, dtype=np.intp), np.empty(0)
         pairs = cKDTree(p).sparse_distance_matrix(self._tree, reach_m, output_type="ndarray")
         return pairs["i"].astype(np.intp), pairs["j"].astype(np.intp), pairs["v"]
@@ -186,7 +185,7 @@ class CObstacles:
         """
         p = np.asarray(points_m, dtype=float).reshape(-1, 2)
         out = np.full(len(p), np.inf)
-        if self._tree is not None and len(p):
+        if len(self.centres_m) and len(p):
             if np.isfinite(within_m):
                 # min over the disks of |p - c_j| - r_j, where that can be below within_m (a
                 # disk further than within_m + r_max in x gives more; compiled)

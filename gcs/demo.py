@@ -69,7 +69,6 @@ def demo_waypoints(scenario: Scenario) -> tuple[tuple[float, float], ...]:
 def run_demo(scenario_name: str, speedup: float, out_dir: Path) -> int:
     scenario = load_scenario(scenario_name)
     uav = scenario.vehicle_of_kind(VehicleKind.QUADROTOR)
-    ugv = scenario.vehicle_of_kind(VehicleKind.ROVER)
     waypoints = demo_waypoints(scenario)
     stamp = time.strftime("%Y%m%d-%H%M%S")
     run_dir = out_dir / f"demo-{stamp}"

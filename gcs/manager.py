@@ -224,7 +224,7 @@ class MissionManager:
             if self._trail_within(self.config.stall_distance_m):
                 self.record.stalled_at_m = ugv_xy
                 between = (f"between goal {self.next_goal} and goal {self.next_goal + 1}"
-                           if self.next_goal else f"before goal 1")
+                           if self.next_goal else "before goal 1")
                 self._finish(t_s, MissionStatus.FAILED,
                              f"stalled {between} at ({ugv_xy[0]:.2f}, {ugv_xy[1]:.2f})")
                 return True

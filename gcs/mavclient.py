@@ -16,19 +16,16 @@ from __future__ import annotations
 import logging
 import math
 from collections import deque
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Callable, Iterable, Sequence
 
 from vehicles.frames import enu_to_geodetic, enu_to_ned, ned_to_enu
-from vehicles.mavlink import GLOBAL_FRAMES, MAVLinkMessage, mavlink, mode_name, mode_number
+from vehicles.mavlink import (GLOBAL_FRAMES, POSITION_ONLY_MASK, VELOCITY_ONLY_MASK, MAVLinkMessage,
+                              mavlink, mode_name, mode_number)
 from vehicles.scenario import GeoOrigin
 
 from gcs.link import Link
 
-#: SET_POSITION_TARGET type_mask: use only the position (ignore velocity, acceleration, yaw)
-POSITION_ONLY_MASK = 0b0000_1101_1111_1000
-#: ... only the velocity
-VELOCITY_ONLY_MASK = 0b0000_1101_1100_0111
 
 log = logging.getLogger(__name__)
 
@@ -65,20 +62,22 @@ class ClientGroup:
     def wait_until(self, condition: Callable[[], bool], timeout_s: float,
                    what: str = "condition") -> None:
         """Pump every client until ``condition()`` holds; raises VehicleTimeout."""
+        if not self._pump(timeout_s, condition):
+            raise VehicleTimeout(f"no {what} within {timeout_s:g} s")
+
+    def spin(self, duration_s: float) -> None:
+        """Pump every client for ``duration_s`` (heartbeats out, telemetry in)."""
+        self._pump(duration_s, lambda: False)
+
+    def _pump(self, timeout_s: float, condition: Callable[[], bool]) -> bool:
+        """Pump every client until ``condition()`` holds (True) or ``timeout_s`` has passed."""
         lead = self.clients[0]
         deadline = lead.now() + timeout_s
         while not condition():
             if deadline - lead.now() <= _EPS_S:
-                raise VehicleTimeout(f"no {what} within {timeout_s:g} s")
+                return False
             lead.next_message(min(deadline - lead.now(), _SLICE_S))
-
-
-    def spin(self, duration_s: float) -> None:
-        """Pump every client for ``duration_s`` (heartbeats out, telemetry in)."""
-        lead = self.clients[0]
-        deadline = lead.now() + duration_s
-        while deadline - lead.now() > _EPS_S:
-            lead.next_message(min(deadline - lead.now(), _SLICE_S))
+        return True
 
 
 class VehicleError(Exception):
@@ -308,7 +307,8 @@ class VehicleClient:
             self._change(mission_seq=msg.seq, mission_total=msg.total,
                          mission_state=msg.mission_state)
         elif kind == "MISSION_ITEM_REACHED":
-            self._change(reached=self.state.reached + (msg.seq,))
+            reached = self._changes.get("reached", self._state.reached)
+            self._change(reached=reached + (msg.seq,))
         elif kind == "HOME_POSITION":
             self._change(home=(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3))
         elif kind == "SYS_STATUS":

@@ -32,7 +32,7 @@ from gcs.potential import PotentialParams, attractive, point_field_gradient, rep
 from gcs.roadmap import (Roadmap, RoadmapChange, RoadmapConfig, polyline_length_m,
                          project_onto, shortcut)
 from gcs.roadmap import warm_up as _warm_up_roadmap
-from vehicles.scenario import Obstacle, Scenario
+from vehicles.scenario import Obstacle, Scenario, VehicleKind
 
 
 class PlannerKind(enum.Enum):
@@ -112,6 +112,13 @@ class Planner(Protocol):
         ...
 
 
+def warm_up() -> None:
+    """Load (or compile, the first time on a machine) the planners' compiled collision checks
+    and roadmap searches, once per process, so that the first plan does not pay for them."""
+    _warm_up_cspace()
+    _warm_up_roadmap()
+
+
 def straight_route(ugv_xy_m: Sequence[float], goals_m: Sequence[Sequence[float]]
                    ) -> tuple[np.ndarray, tuple[int, ...]]:
     """The polyline from the UGV through the goals, and each goal's vertex index."""
@@ -150,9 +157,6 @@ class AdpPlanner:
         self.setup = setup
         self.config = config or AdpConfig()
         self.targets = setup.targets()
-        # the compiled collision checks' and searches' one-time load, before the first plan
-        _warm_up_cspace()
-        _warm_up_roadmap()
         self.roadmap = Roadmap(setup.size_m, setup.radius_m, setup.goals_m, self.config.roadmap)
         self._known = CObstacles.build(setup.size_m, setup.radius_m, known=setup.known_obstacles,
                                        config=self.config.cspace)
@@ -173,7 +177,6 @@ class AdpPlanner:
         #: per leg: the last Q and the Phi it was solved with
         self._q: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._adjacency = Adjacency(rm.src, rm.dst, rm.n_nodes)
-        self.last_sweeps = 0
 
     def cobstacles(self, request: PlanRequest) -> CObstacles:
         """The known obstacles (inflated once) with the disks of the request's map."""
@@ -340,6 +343,13 @@ class OraclePlanner:
         rm.update(self.cobstacles)
         self.roadmap = rm
         self.path_m, self.goal_vertices = self._shortest(start_xy_m)
+
+    @classmethod
+    def for_scenario(cls, scenario: Scenario) -> "OraclePlanner":
+        """The oracle of ``scenario``'s rover, from its start; raises PlanError if no path."""
+        ugv = scenario.vehicle_of_kind(VehicleKind.ROVER)
+        return cls(PlannerSetup.from_scenario(scenario, ugv.name), scenario.obstacles,
+                   ugv.start_m)
 
     def _shortest(self, start_xy_m: Sequence[float]) -> tuple[np.ndarray, tuple[int, ...]]:
         rm = self.roadmap

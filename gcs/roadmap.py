@@ -194,10 +194,6 @@ class Roadmap:
             return np.empty(0, dtype=np.intp)
         return self._nodes.near(c, reach_m)
 
-    def edge_slices(self) -> np.ndarray:
-        """(N + 1,) offsets: the out-edges of node n are ``offsets[n]:offsets[n + 1]``."""
-        return np.searchsorted(self.src, np.arange(self.n_nodes + 1))
-
 
 def warm_up() -> None:
     """Load (or compile, the first time on a machine) the compiled search, so that the first

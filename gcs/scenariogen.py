@@ -19,7 +19,7 @@ import numpy as np
 from shapely.geometry import Point
 from shapely.ops import unary_union
 
-from gcs.planner import OraclePlanner, PlanError, PlannerSetup
+from gcs.planner import OraclePlanner, PlanError
 from vehicles.scenario import (CircleObstacle, Goal, Obstacle, PolygonObstacle,
                                RectangleObstacle, Scenario, VehicleKind, load_scenario,
                                parse_scenario)
@@ -146,10 +146,8 @@ def feasible(scenario: Scenario) -> OraclePlanner | None:
     """The oracle of ``scenario`` if it finds a path through every goal, else None."""
     if len(scenario.goals) < 3:
         return None
-    ugv = scenario.vehicle_of_kind(VehicleKind.ROVER)
     try:
-        return OraclePlanner(PlannerSetup.from_scenario(scenario, ugv.name), scenario.obstacles,
-                             ugv.start_m)
+        return OraclePlanner.for_scenario(scenario)
     except PlanError:
         return None
 

@@ -16,12 +16,13 @@ from __future__ import annotations
 import enum
 import math
 import zlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from vehicles.frames import (enu_to_geodetic, enu_to_ned, geodetic_to_enu, ned_to_enu,
                              yaw_enu_to_heading)
-from vehicles.mavlink import (CopterMode, MAVLinkMessage, RoverMode, mav_type, mavlink,
-                              message_id, message_name)
+from vehicles.mavlink import (IGNORE_POSITION, IGNORE_VELOCITY, CopterMode,
+                              MAVLinkMessage, RoverMode, mav_type, mavlink, message_id,
+                              message_name)
 from vehicles.scenario import GeoOrigin, VehicleKind, VehicleSpec, World
 from sitl.mission import ARENA_TOLERANCE_M, MissionItem, MissionServer
 from sitl.params import ParamServer
@@ -30,9 +31,6 @@ SW_VERSION = (0, 1, 0)
 FORCE_ARM_MAGIC = 21196
 VELOCITY_TARGET_TIMEOUT_S = 3.0
 
-_POS_IGNORE = 0b111
-_VEL_IGNORE = 0b111000
-_YAW_IGNORE = 1 << 10
 
 
 class SetpointKind(enum.Enum):
@@ -525,7 +523,7 @@ class Autopilot:
                 n, e = c * n - s * e, s * n + c * e
             return ned_to_enu(n, e, d)
 
-        if mask & _POS_IGNORE != _POS_IGNORE:
+        if mask & IGNORE_POSITION != IGNORE_POSITION:
             dx, dy, dz = to_enu(msg.x, msg.y, msg.z)
             if offset:
                 x, y, z = nav.pos_enu_m
@@ -535,7 +533,7 @@ class Autopilot:
             if not self.is_copter:
                 target = (target[0], target[1], 0.0)
             return self._accept_position(target)
-        if mask & _VEL_IGNORE != _VEL_IGNORE:
+        if mask & IGNORE_VELOCITY != IGNORE_VELOCITY:
             vel = to_enu(msg.vx, msg.vy, msg.vz)
             self._accept_velocity(vel if self.is_copter else (vel[0], vel[1], 0.0), t_s)
         return []
@@ -545,12 +543,12 @@ class Autopilot:
         if not self._guided_allowed(nav):
             return []
         mask, frame = int(msg.type_mask), int(msg.coordinate_frame)
-        if mask & _POS_IGNORE != _POS_IGNORE:
+        if mask & IGNORE_POSITION != IGNORE_POSITION:
             e, n, _ = geodetic_to_enu(self.origin, msg.lat_int * 1e-7, msg.lon_int * 1e-7)
             up = msg.alt - self.origin.alt_m if frame in (mavlink.MAV_FRAME_GLOBAL,
                                                           mavlink.MAV_FRAME_GLOBAL_INT) else msg.alt
             return self._accept_position((e, n, up if self.is_copter else 0.0))
-        if mask & _VEL_IGNORE != _VEL_IGNORE:
+        if mask & IGNORE_VELOCITY != IGNORE_VELOCITY:
             vel = ned_to_enu(msg.vx, msg.vy, msg.vz)
             self._accept_velocity(vel if self.is_copter else (vel[0], vel[1], 0.0), t_s)
         return []

@@ -16,13 +16,13 @@ import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Iterable, Sequence, TextIO
+from typing import Sequence, TextIO
 
 import numpy as np
 
-from gcs.planner import PlannerKind
+from gcs.planner import OraclePlanner, PlannerKind
 from gcs.scenariogen import generate, scenario_toml
-from sitl.missionsim import MissionResult, oracle_for, run_mission
+from sitl.missionsim import MissionResult, run_mission
 from vehicles.scenario import ScenarioError, load_scenario, parse_scenario, resolve_scenario
 
 
@@ -87,7 +87,7 @@ def resolve_scenarios(text: str, seed: int) -> list[ScenarioSource]:
 def fly_scenario(source: ScenarioSource, planners: Sequence[PlannerKind]) -> list[MissionResult]:
     """Every planner on one scenario (the oracle built once for all of them)."""
     scenario = parse_scenario(source.text, source=source.source)
-    oracle = oracle_for(scenario)
+    oracle = OraclePlanner.for_scenario(scenario)
     return [run_mission(scenario, kind, oracle=oracle) for kind in planners]
 
 
@@ -159,8 +159,9 @@ def bench_planners(planners_text: str, scenarios_text: str, seed: int, jobs: int
     by_scenario: dict[str, list[MissionResult]] = {}
     if jobs > 1 and len(sources) > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = {s.name: pool.submit(fly_scenario, s, planners) for s in sources}
-            for name, future in _as_completed_in(futures):
+            futures = {pool.submit(fly_scenario, s, planners): s.name for s in sources}
+            for future in as_completed(futures):
+                name = futures[future]
                 by_scenario[name] = future.result()
                 progress.step(name)
     else:
@@ -184,12 +185,6 @@ def bench_planners(planners_text: str, scenarios_text: str, seed: int, jobs: int
             doc["planners"][kind.value] = entry
         json_path.write_text(json.dumps(doc, indent=2, default=_json_default))
     return 0
-
-
-def _as_completed_in(futures: dict) -> Iterable:
-    names = {f: n for n, f in futures.items()}
-    for f in as_completed(names):
-        yield names[f], f
 
 
 def _scenario_entry(r: MissionResult) -> dict:

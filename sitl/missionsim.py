@@ -14,13 +14,13 @@ import math
 import time
 from dataclasses import dataclass, field
 
-from fusion.kernels import warm_up
+from fusion.kernels import warm_up as warm_up_map
 from fusion.obstacle_map import ObstacleMap
 from gcs.manager import ManagerConfig, MapSnapshot, MissionManager, MissionStatus
 from gcs.mavclient import ClientGroup
 from gcs.planner import OraclePlanner, PlannerKind, PlannerSetup, make_planner
+from gcs.planner import warm_up as warm_up_planner
 from sitl.harness import Harness
-from vehicles.geometry import ObstacleField
 from vehicles.scenario import Scenario, VehicleKind
 
 CONTROL_PERIOD_S = 0.2
@@ -65,20 +65,16 @@ class MissionResult:
         return self.completion_time_s / self.oracle_time_s
 
 
-def oracle_for(scenario: Scenario) -> OraclePlanner:
-    setup = PlannerSetup.from_scenario(scenario)
-    ugv = scenario.vehicle_of_kind(VehicleKind.ROVER)
-    return OraclePlanner(setup, scenario.obstacles, ugv.start_m)
-
-
 def run_mission(scenario: Scenario, planner_kind: PlannerKind | str, seed: int | None = None,
                 with_uav: bool = True, oracle: OraclePlanner | None = None,
                 config: ManagerConfig | None = None) -> MissionResult:
     """Fly one mission of ``scenario`` with the planner of ``planner_kind``."""
-    warm_up()  # the map kernels' one-time load in this process is not part of the mission
+    # the compiled kernels' one-time load in this process is not part of the mission
+    warm_up_map()
+    warm_up_planner()
     wall0 = time.perf_counter()
     kind = PlannerKind(planner_kind)
-    oracle = oracle or oracle_for(scenario)
+    oracle = oracle or OraclePlanner.for_scenario(scenario)
     uav_name = scenario.vehicle_of_kind(VehicleKind.QUADROTOR).name
     ugv_spec = scenario.vehicle_of_kind(VehicleKind.ROVER)
     harness = Harness(scenario, seed)
@@ -96,8 +92,8 @@ def run_mission(scenario: Scenario, planner_kind: PlannerKind | str, seed: int |
     manager = MissionManager(setup, planner, scenario.world.origin, group,
                              clients[ugv_spec.name], clients.get(uav_name),
                              uav_spec.altitude_m or 2.0, scenario.mission.time_limit_s, config)
-    truth = ObstacleField(scenario.obstacles)
     ugv = harness.vehicles[ugv_spec.name]
+    truth = ugv.obstacles  # the true obstacles the simulated rover collides with
     uav = harness.vehicles[uav_name] if with_uav else None
     manager.start()
     for vehicle in harness.vehicles.values():

@@ -13,7 +13,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from vehicles import quadrotor, rover
-from vehicles.geometry import DiskGeometry, ObstacleField
+from vehicles.frames import clamp
+from vehicles.geometry import ROUNDING_SLACK_M, DiskGeometry, ObstacleField
 from vehicles.sensors import (DOWNWARD_FOOTPRINT, FORWARD_RANGE, Boundaries, FootprintSensor,
                               RangeSensor, Scan)
 from vehicles.mavlink import MAVLinkMessage
@@ -24,8 +25,6 @@ DEFAULT_DT_S = 0.02
 LAND_SPEED_MPS = 0.4
 #: A contact ends once the rover is this much farther than its radius from the obstacle.
 CONTACT_CLEAR_M = 0.01
-#: Slack on the free-disk test, far above the rounding of the distances it compares.
-FREE_DISK_MARGIN_M = 1e-9
 
 
 @dataclass(frozen=True)
@@ -50,7 +49,7 @@ class FreeDisk:
     def holds(self, x_m: float, y_m: float, reach_m: float) -> bool:
         """The disk of ``reach_m`` about (x, y) lies inside this one."""
         return math.hypot(x_m - self.x_m, y_m - self.y_m) + reach_m \
-            < self.radius_m - FREE_DISK_MARGIN_M
+            < self.radius_m - ROUNDING_SLACK_M
 
 
 class SimVehicle:
@@ -209,7 +208,7 @@ class SimVehicle:
         w, h = self._arena_m
         if 0.0 <= x <= w and 0.0 <= y <= h:
             return s  # inside, as on nearly every step
-        cx, cy = min(max(x, 0.0), w), min(max(y, 0.0), h)
+        cx, cy = clamp(x, 0.0, w), clamp(y, 0.0, h)
         if (cx, cy) == (x, y):  # NaN: not clamped
             return s
         if copter:

@@ -20,9 +20,18 @@ from vehicles.frames import wrap_pi
 from vehicles.scenario import CircleObstacle, Obstacle, SensorSpec
 
 _FULL_CIRCLE_RAD = 2.0 * math.pi - 1e-9
-#: how far a lower bound of an obstacle's distance, as computed, may exceed the distance as
-#: measured: both are exact but for rounding, which is far smaller
-_BOUND_SLACK_M = 1e-9
+#: Slack on the cheap tests (bounding boxes, lower bounds of distances) that stand in for exact
+#: distances and intersections: both are exact but for rounding, which is far smaller.
+ROUNDING_SLACK_M = 1e-9
+
+
+def box_gap(box: tuple[float, float, float, float], x_m: float, y_m: float
+            ) -> tuple[float, float]:
+    """How far (x, y) lies outside ``box`` (min_x, min_y, max_x, max_y) along x and along y
+    (0 inside its span); hypot of the two is the distance to the box, which bounds from below
+    the distance to anything inside it."""
+    min_x, min_y, max_x, max_y = box
+    return max(min_x - x_m, 0.0, x_m - max_x), max(min_y - y_m, 0.0, y_m - max_y)
 
 
 @dataclass(frozen=True)
@@ -145,15 +154,14 @@ class ObstacleField:
         """
         best = within_m
         for cx, cy, r in self._circle_list:
-            if math.hypot(cx - x_m, cy - y_m) - r >= best + _BOUND_SLACK_M:
+            if math.hypot(cx - x_m, cy - y_m) - r >= best + ROUNDING_SLACK_M:
                 continue
             # np.hypot, as distances_m measures it: math.hypot can differ in the last bit
             best = min(best, max(float(np.hypot(cx - x_m, cy - y_m)) - r, 0.0))
         point = None
-        for (minx, miny, maxx, maxy), poly in zip(self._bounds, self._polygons):
-            dx = max(minx - x_m, 0.0, x_m - maxx)
-            dy = max(miny - y_m, 0.0, y_m - maxy)
-            if math.hypot(dx, dy) >= best + _BOUND_SLACK_M:
+        for box, poly in zip(self._bounds, self._polygons):
+            dx, dy = box_gap(box, x_m, y_m)
+            if math.hypot(dx, dy) >= best + ROUNDING_SLACK_M:
                 continue
             if point is None:
                 point = Point(x_m, y_m)
@@ -164,10 +172,8 @@ class ObstacleField:
         """A lower bound of :meth:`clearance_m`, without shapely: the distance to each polygon's
         bounding box (never more than to the polygon) and the exact distance to each circle."""
         best = math.inf
-        for minx, miny, maxx, maxy in self._bounds:
-            dx = max(minx - x_m, 0.0, x_m - maxx)
-            dy = max(miny - y_m, 0.0, y_m - maxy)
-            best = min(best, math.hypot(dx, dy))
+        for box in self._bounds:
+            best = min(best, math.hypot(*box_gap(box, x_m, y_m)))
         for cx, cy, r in self._circle_list:
             best = min(best, math.hypot(cx - x_m, cy - y_m) - r)
         return max(best, 0.0)
@@ -216,10 +222,8 @@ class ObstacleField:
         """
         hits = []
         point = None
-        for i, (minx, miny, maxx, maxy), poly in zip(self._poly_index, self._bounds,
-                                                    self._polygons):
-            dx = max(minx - x_m, 0.0, x_m - maxx)
-            dy = max(miny - y_m, 0.0, y_m - maxy)
+        for i, box, poly in zip(self._poly_index, self._bounds, self._polygons):
+            dx, dy = box_gap(box, x_m, y_m)
             if dx * dx + dy * dy >= radius_m * radius_m:
                 continue
             point = point or Point(x_m, y_m)

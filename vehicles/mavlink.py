@@ -36,6 +36,22 @@ GLOBAL_FRAMES = GLOBAL_FRAMES_INT | {
     mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT,
 }
 
+#: SET_POSITION_TARGET_* type_mask bits of each group of fields (a set bit: ignore the field)
+IGNORE_POSITION = (mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE |
+                   mavlink.POSITION_TARGET_TYPEMASK_Y_IGNORE |
+                   mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE)
+IGNORE_VELOCITY = (mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE |
+                   mavlink.POSITION_TARGET_TYPEMASK_VY_IGNORE |
+                   mavlink.POSITION_TARGET_TYPEMASK_VZ_IGNORE)
+IGNORE_ACCELERATION = (mavlink.POSITION_TARGET_TYPEMASK_AX_IGNORE |
+                       mavlink.POSITION_TARGET_TYPEMASK_AY_IGNORE |
+                       mavlink.POSITION_TARGET_TYPEMASK_AZ_IGNORE)
+IGNORE_YAW = mavlink.POSITION_TARGET_TYPEMASK_YAW_IGNORE
+IGNORE_YAW_RATE = mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+#: a target of the position only, and of the velocity only
+POSITION_ONLY_MASK = IGNORE_VELOCITY | IGNORE_ACCELERATION | IGNORE_YAW | IGNORE_YAW_RATE
+VELOCITY_ONLY_MASK = IGNORE_POSITION | IGNORE_ACCELERATION | IGNORE_YAW | IGNORE_YAW_RATE
+
 
 class CopterMode(enum.IntEnum):
     """ArduPilot Copter custom_mode numbers (the subset this SITL flies)."""
@@ -147,7 +163,7 @@ class Codec:
 
     def _decode_frame(self, data: bytes) -> list[MAVLinkMessage]:
         """One whole frame decoded as parse_buffer would, without its byte-by-byte framing
-        (the bulk of its cost): the same checks (CRC, length, signature), counters and
+        (a few microseconds a message): the same checks (CRC, length, signature), counters and
         BAD_DATA accounting."""
         mav = self.mav
         mav.total_bytes_received += len(data)

@@ -18,14 +18,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vehicles.geometry import ROUNDING_SLACK_M, box_gap
 from vehicles.scenario import CircleObstacle, Obstacle, SensorSpec
 
 DEFAULT_RAY_STEP_RAD = math.radians(1.0)
 DEFAULT_SAMPLE_SPACING_M = 0.05
-#: Slack on the bounding-box tests of :class:`Boundaries`, far above the rounding of the exact
-#: distances and intersections they stand in for.
-BOX_MARGIN_M = 1e-9
-
 Box = tuple[float, float, float, float]  # min_x, min_y, max_x, max_y
 
 
@@ -58,11 +55,10 @@ class Boundaries:
     def near(self, x_m: float, y_m: float, range_m: float) -> set[int]:
         """The obstacles whose boundary may come within ``range_m`` of (x, y): all but those
         whose bounding box is farther. Nothing else can be hit by a ray or sampled there."""
-        reach = range_m + BOX_MARGIN_M
+        reach = range_m + ROUNDING_SLACK_M
         out = set()
-        for ob, (min_x, min_y, max_x, max_y) in self._boxes:
-            dx = min_x - x_m if x_m < min_x else x_m - max_x if x_m > max_x else 0.0
-            dy = min_y - y_m if y_m < min_y else y_m - max_y if y_m > max_y else 0.0
+        for ob, box in self._boxes:
+            dx, dy = box_gap(box, x_m, y_m)
             if dx * dx + dy * dy <= reach * reach:
                 out.add(ob)
         return out
@@ -71,7 +67,7 @@ class Boundaries:
         """Some boundary may lie in ``box``: False only when it overlaps no obstacle's
         bounding box."""
         min_x, min_y, max_x, max_y = box
-        m = BOX_MARGIN_M
+        m = ROUNDING_SLACK_M
         return any(b[0] <= max_x + m and min_x - m <= b[2] and b[1] <= max_y + m
                    and min_y - m <= b[3] for _, b in self._boxes)
 
@@ -191,11 +187,9 @@ def sector_box(x_m: float, y_m: float, start_rad: float, end_rad: float, radius_
     return min(xs), min(ys), max(xs), max(ys)
 
 
-def _nothing_seen(spec: SensorSpec, rng: np.random.Generator) -> SensorReading:
-    """The reading of a scan with nothing in range: no points (and no noise drawn for them)."""
-    no_points = np.empty((0, 2))
-    noisy = no_points + rng.normal(0.0, spec.sigma_m, no_points.shape)
-    return SensorReading(noisy, np.empty(0, dtype=int))
+def _nothing_seen() -> SensorReading:
+    """The reading of a scan with nothing in range: no points (and so no noise drawn)."""
+    return SensorReading(np.empty((0, 2)), np.empty(0, dtype=int))
 
 
 @dataclass(frozen=True)
@@ -215,7 +209,7 @@ class RangeSensor:
     def measure(self, x_m: float, y_m: float, yaw_rad: float, boundaries: Boundaries,
                 rng: np.random.Generator) -> SensorReading:
         if not self._may_see(x_m, y_m, yaw_rad, boundaries):
-            return _nothing_seen(self.spec, rng)  # most scans: no ray can hit anything
+            return _nothing_seen()  # most scans: no ray can hit anything
         angles = yaw_rad + self.ray_offsets_rad
         ranges, obstacle = cast_rays((x_m, y_m), angles, self.spec.range_m, boundaries)
         hit = np.isfinite(ranges)
@@ -259,7 +253,7 @@ class FootprintSensor:
                 rng: np.random.Generator) -> SensorReading:
         near = self.boundaries.near(x_m, y_m, self.spec.range_m)
         if not near:
-            return _nothing_seen(self.spec, rng)
+            return _nothing_seen()
         pts, obstacle = self._candidates(near)
         d = pts - np.array([x_m, y_m])
         inside = np.einsum("ij,ij->i", d, d) <= self.spec.range_m ** 2

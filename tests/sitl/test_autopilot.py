@@ -9,7 +9,7 @@ import pytest
 
 from vehicles.frames import geodetic_to_enu, ned_to_enu
 from vehicles.mavlink import mavlink
-from gcs.mavclient import (ClientGroup, CommandRefused, MissionRefused, VehicleClient,
+from gcs.mavclient import (ClientGroup, CommandRefused, MissionRefused,
                            VehicleError, waypoints_from_enu)
 from gcs.demo import start_missions
 from sitl.harness import Harness

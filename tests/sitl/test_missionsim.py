@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import pytest
 
-from sitl.missionsim import oracle_for, run_mission
+from gcs.planner import OraclePlanner
+from sitl.missionsim import run_mission
 
 
 @pytest.fixture(scope="module")
 def oracle(paper):
-    return oracle_for(paper)
+    return OraclePlanner.for_scenario(paper)
 
 
 def test_potential_field_ugv_stalls_in_the_cup_between_goal_1_and_goal_2(paper, oracle):
