@@ -37,6 +37,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import breadth_first_order
 
@@ -140,6 +141,16 @@ class Adjacency:
         return np.where(np.isfinite(pad[rows, col]), best, -1)
 
 
+def warm_up() -> None:
+    """Load (or compile, the first time on a machine) the compiled sweeps, once per process."""
+    src, dst = np.array([0, 1]), np.array([1, 2])
+    terminal = np.array([False, False, True])
+    ok = np.ones(2, dtype=bool)
+    adj = Adjacency(src, dst, 3)
+    result = q_learning(src, dst, -np.ones(2), ok, terminal, 3, adjacency=adj)
+    warm_start(result.q, np.zeros(3), 0.9, ok, terminal, adj)
+
+
 def reaching(src: np.ndarray, dst: np.ndarray, edge_ok: np.ndarray, terminal: np.ndarray,
              n_nodes: int) -> np.ndarray:
     """(N,) True for the nodes from which some usable path reaches a terminal node."""
@@ -184,43 +195,93 @@ def q_learning(src: np.ndarray, dst: np.ndarray, reward: np.ndarray, edge_ok: np
     # the first sweep: the usable edges (or those of ``first``) whose successor has an estimate
     edges = np.flatnonzero(usable) if first is None else np.asarray(first, dtype=np.intp)
     edges = edges[usable[edges] & (v[dst[edges]] > PESSIMISTIC)]
-    # each node's in-edges that are swept (the sentinel for the others); every edge has one
-    # successor, so the in-edges of distinct nodes are distinct
-    into = np.where(np.append(usable, False)[adj.into], adj.into, n_edges)
-    # the V(s') the in-edges of each node were last swept with
-    v_read = v.copy()
-    sweeps = 0
-    qe = new = np.empty(0)
-    while len(edges) and sweeps < config.max_sweeps:
-        qe = q[edges]
-        # (15): Q <- (1 - phi) Q + phi (R + gamma V(s')), with phi = 1 Q <- R + gamma V(s')
-        new = reward[edges] + gamma * v[dst[edges]]
-        if phi < 1.0:
-            new = (1.0 - phi) * qe + phi * new
-        q[edges] = new
-        sweeps += 1
-        swept = np.zeros(n_nodes, dtype=bool)
-        swept[src[edges]] = True
-        owners = np.flatnonzero(swept)
-        v_new = q[np.take(adj.out_t, owners, axis=1)].max(axis=0)
-        v[owners] = v_new
-        # the next sweep: the in-edges of the nodes whose V moved by tol since those edges read
-        # it (an edge left out would move by less than gamma tol), and, for phi < 1, the edges
-        # that still moved by tol (left out, one would move by (1 - phi) of its last move)
-        moved = np.abs(v_new - v_read[owners]) >= tol
-        owners = owners[moved]
-        v_read[owners] = v_new[moved]
-        nxt = np.take(into, owners, axis=0).ravel()
-        nxt = nxt[nxt < n_edges]
-        if phi < 1.0:
-            nxt = np.union1d(nxt, edges[np.abs(new - qe) >= tol])
-        edges = nxt
-    residual = float(np.max(np.abs(new - qe), initial=0.0))
+    q, v, sweeps, residual, left = _frontier_sweeps(
+        q, v, np.ascontiguousarray(reward, dtype=float), adj.src, adj.dst, adj.offsets,
+        adj.in_order, adj.in_offsets, usable, edges.astype(np.int64), gamma, phi, tol,
+        config.max_sweeps)
     # no estimate left at the end: no usable path to a terminal
     q = q[:n_edges]
     q[q <= PESSIMISTIC] = UNREACHABLE
     v[v <= PESSIMISTIC] = UNREACHABLE
-    return QResult(q, v, sweeps, residual, not len(edges))
+    return QResult(q, v, sweeps, residual, left == 0)
+
+
+@njit(cache=True, error_model="numpy")
+def _frontier_sweeps(q: np.ndarray, v: np.ndarray, reward: np.ndarray, src: np.ndarray,
+                     dst: np.ndarray, offsets: np.ndarray, in_order: np.ndarray,
+                     in_offsets: np.ndarray, usable: np.ndarray, edges: np.ndarray, gamma: float,
+                     phi: float, tol: float, max_sweeps: int):
+    """The synchronous frontier sweeps of :func:`q_learning`, compiled: ``q`` (E + 1,) and ``v``
+    (N,) are updated in place from the first sweep's ``edges`` (F,). Each sweep computes every
+    swept edge's (15) from the V(s') of before the sweep, so the order of the edges within a
+    sweep does not change any value. Returns q, v, the sweeps, the largest change of the last
+    sweep and the number of edges left for another sweep (0: converged)."""
+    n_nodes = len(v)
+    n_edges = len(src)
+    v_read = v.copy()  # the V(s') the in-edges of each node were last swept with
+    cur = np.empty(n_edges, dtype=np.int64)
+    nxt = np.empty(n_edges, dtype=np.int64)
+    new = np.empty(n_edges)
+    qe = np.empty(n_edges)
+    owners = np.empty(n_nodes, dtype=np.int64)
+    swept = np.zeros(n_nodes, dtype=np.bool_)
+    queued = np.zeros(n_edges, dtype=np.bool_)
+    m = len(edges)
+    cur[:m] = edges
+    sweeps = 0
+    residual = 0.0
+    while m > 0 and sweeps < max_sweeps:
+        residual = 0.0
+        for k in range(m):
+            e = cur[k]
+            qe[k] = q[e]
+            # (15): Q <- (1 - phi) Q + phi (R + gamma V(s')), with phi = 1 Q <- R + gamma V(s')
+            target = reward[e] + gamma * v[dst[e]]
+            new[k] = target if phi >= 1.0 else (1.0 - phi) * qe[k] + phi * target
+            residual = max(residual, abs(new[k] - qe[k]))
+        n_owners = 0
+        for k in range(m):
+            e = cur[k]
+            q[e] = new[k]
+            s = src[e]
+            if not swept[s]:
+                swept[s] = True
+                owners[n_owners] = s
+                n_owners += 1
+        sweeps += 1
+        # the next sweep: the usable in-edges of the nodes whose V moved by tol since those
+        # edges read it (an edge left out would move by less than gamma tol), and, for phi < 1,
+        # the edges that still moved by tol (left out, one would move by (1 - phi) of its
+        # last move)
+        n_next = 0
+        for k in range(n_owners):
+            s = owners[k]
+            swept[s] = False
+            best = -np.inf  # V(s) = max_a Q(s, a)
+            for e in range(offsets[s], offsets[s + 1]):
+                if q[e] > best:
+                    best = q[e]
+            v[s] = best
+            if abs(best - v_read[s]) >= tol:
+                v_read[s] = best
+                for i in range(in_offsets[s], in_offsets[s + 1]):
+                    e = in_order[i]
+                    if usable[e] and not queued[e]:
+                        queued[e] = True
+                        nxt[n_next] = e
+                        n_next += 1
+        if phi < 1.0:
+            for k in range(m):
+                e = cur[k]
+                if abs(new[k] - qe[k]) >= tol and not queued[e]:
+                    queued[e] = True
+                    nxt[n_next] = e
+                    n_next += 1
+        for k in range(n_next):
+            queued[nxt[k]] = False
+        cur, nxt = nxt, cur
+        m = n_next
+    return q, v, sweeps, residual, m
 
 
 def warm_start(q: np.ndarray, d_phi: np.ndarray, gamma: float, edge_ok: np.ndarray,
@@ -250,29 +311,11 @@ def warm_start(q: np.ndarray, d_phi: np.ndarray, gamma: float, edge_ok: np.ndarr
     the edges out of the reset nodes), and, where the terminals' Phi moved unevenly enough that
     a node's best edge now beats its path by ``tol`` or more, that node's in-edges.
 
-    The greedy paths are followed by pointer jumping: after j rounds each node points 2^j nodes
-    ahead (or at its path's end), knows the hops to there and whether a broken edge lies
-    between.
+    The greedy paths are followed in a compiled walk (:func:`_follow_greedy`).
     """
-    n = adjacency.n_nodes
     src, dst = adjacency.src, adjacency.dst
     finite = np.isfinite(q)
-    best = adjacency.greedy_edges(q)
-    has = (best >= 0) & ~terminal
-    best = np.maximum(best, 0)
-    succ = np.where(has, dst[best], np.arange(n))  # a path's end points at itself
-    hops = has.astype(np.int64)
-    broken = has & ~edge_ok[best]
-    for _ in range(int(np.ceil(np.log2(max(n, 2)))) + 1):
-        ahead = succ[succ]
-        if np.array_equal(ahead, succ):
-            break
-        broken |= broken[succ]
-        hops += hops[succ]
-        succ = ahead
-    # stale: a broken path, one that ends off a terminal (or none: the node had no value), or
-    # one still circling (the old solution had not converged)
-    stale = (broken | ~terminal[succ] | (succ[succ] != succ)) & ~terminal
+    best, has, succ, hops, stale = _follow_greedy(q, adjacency.offsets, dst, edge_ok, terminal)
     # c(x) = gamma^K(x) dPhi(tau(x)), so an edge into x moves by gamma c(x)
     c = np.where(stale, 0.0, np.power(gamma, hops) * d_phi[succ])
     q0 = q - d_phi[src] + gamma * c[dst]
@@ -289,6 +332,67 @@ def warm_start(q: np.ndarray, d_phi: np.ndarray, gamma: float, edge_ok: np.ndarr
         rose = np.take(adjacency.into, nodes[top - q0[best[nodes]] >= tol], axis=0)
         first[rose[rose < len(src)]] = True
     return q0, np.flatnonzero(first & usable)
+
+
+@njit(cache=True, error_model="numpy")
+def _follow_greedy(q: np.ndarray, offsets: np.ndarray, dst: np.ndarray, edge_ok: np.ndarray,
+                   terminal: np.ndarray):
+    """Every node's greedy edge (16) under ``q`` (E,) and where its greedy path ends.
+
+    Returns, per node (N,): ``best``, the greedy edge (the first of equal ones; 0 where there is
+    none), ``has``, whether there is one (some out-edge with a finite Q, and not a terminal),
+    ``end``, the node the path ends on, ``hops``, its length, and ``stale``: the path is broken
+    (runs on an edge that is not ``edge_ok``), ends off a terminal, or circles (the old
+    solution had not converged). ``end`` and ``hops`` are exact where the path is not stale.
+    Each node's answer is its successor's plus one hop, found once (memoised along the walk).
+    """
+    n = len(offsets) - 1
+    best = np.zeros(n, dtype=np.int64)
+    has = np.zeros(n, dtype=np.bool_)
+    for s in range(n):
+        if terminal[s]:
+            continue
+        top = -np.inf
+        for e in range(offsets[s], offsets[s + 1]):
+            if q[e] > top:
+                top = q[e]
+                best[s] = e
+        has[s] = np.isfinite(top)
+    end = np.arange(n)
+    hops = np.zeros(n, dtype=np.int64)
+    stale = np.zeros(n, dtype=np.bool_)
+    state = np.zeros(n, dtype=np.int8)  # 0 not seen, 1 on the current walk, 2 done
+    walk = np.empty(n, dtype=np.int64)
+    for s0 in range(n):
+        if state[s0] == 2:
+            continue
+        depth = 0
+        s = s0
+        # walk ahead to a node whose answer is known, a path's end or a node of this walk
+        while state[s] == 0 and has[s]:
+            state[s] = 1
+            walk[depth] = s
+            depth += 1
+            s = dst[best[s]]
+        if state[s] == 1:  # a cycle: everything on this walk circles
+            for k in range(depth):
+                x = walk[k]
+                stale[x] = True
+                state[x] = 2
+            continue
+        if state[s] == 0:  # the path's end: a terminal, or a node with no greedy edge
+            state[s] = 2
+            stale[s] = not terminal[s]
+        # back along the walk, each node one hop more than its successor
+        for k in range(depth - 1, -1, -1):
+            x = walk[k]
+            y = dst[best[x]]
+            end[x] = end[y]
+            hops[x] = hops[y] + 1
+            stale[x] = stale[y] or not edge_ok[best[x]]
+            state[x] = 2
+    return best, has, end, hops, stale
+
 
 
 def greedy_path(q: np.ndarray, offsets: np.ndarray, dst: np.ndarray, start: int,

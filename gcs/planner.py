@@ -27,6 +27,7 @@ import numpy as np
 from fusion.obstacle_map import Policy
 from gcs.adp import PESSIMISTIC, Adjacency, QConfig, greedy_path, q_learning, warm_start
 from gcs.cspace import CObstacles, CSpaceConfig, DiskCTarget
+from gcs.adp import warm_up as _warm_up_adp
 from gcs.cspace import warm_up as _warm_up_cspace
 from gcs.potential import PotentialParams, attractive, point_field_gradient, repulsive
 from gcs.roadmap import (Roadmap, RoadmapChange, RoadmapConfig, polyline_length_m,
@@ -113,10 +114,12 @@ class Planner(Protocol):
 
 
 def warm_up() -> None:
-    """Load (or compile, the first time on a machine) the planners' compiled collision checks
-    and roadmap searches, once per process, so that the first plan does not pay for them."""
+    """Load (or compile, the first time on a machine) the planners' compiled collision checks,
+    roadmap searches and sweeps, once per process, so that the first plan does not pay for
+    them."""
     _warm_up_cspace()
     _warm_up_roadmap()
+    _warm_up_adp()
 
 
 def straight_route(ugv_xy_m: Sequence[float], goals_m: Sequence[Sequence[float]]
