@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gcs.adp import (PESSIMISTIC, Adjacency, QConfig, greedy_path, q_learning, reaching,
-                     warm_start)
+from gcs.adp import (PESSIMISTIC, Adjacency, QConfig, _follow_greedy, greedy_path, q_learning,
+                     reaching, warm_start)
 
 
 def _graph(edges):
@@ -235,3 +235,20 @@ def test_pruning_drops_the_estimates_of_nodes_that_reach_no_terminal():
     result = q_learning(src, dst, reward, ok, terminal, 6, np.zeros(len(src)))
     assert result.converged and result.sweeps < 20
     assert np.all(result.v[4:] == -np.inf)
+
+
+def test_the_walk_along_the_greedy_paths_finds_ends_hops_and_stale_paths():
+    # 0 -> 1 -> 2 (terminal); 3 -> 4 -> 3 circles; 5 -> 6, and 6 has no usable value (dead end);
+    # 7 -> 1 over an edge that is no longer usable
+    src, dst, _ = _graph([(0, 1, 0.0), (1, 2, 0.0), (3, 4, 0.0), (4, 3, 0.0), (5, 6, 0.0),
+                          (6, 0, 0.0), (7, 1, 0.0)])
+    q = np.array([-1.0, -1.0, -1.0, -1.0, -1.0, -np.inf, -1.0])
+    terminal = np.zeros(8, dtype=bool)
+    terminal[2] = True
+    edge_ok = np.ones(7, dtype=bool)
+    edge_ok[6] = False  # 7 -> 1
+    adj = Adjacency(src, dst, 8)
+    best, has, end, hops, stale = _follow_greedy(q, adj.offsets, dst, edge_ok, terminal)
+    assert list(has) == [True, True, False, True, True, True, False, True]
+    assert (end[0], hops[0], end[1], hops[1]) == (2, 2, 2, 1)
+    assert list(stale) == [False, False, False, True, True, True, True, True]
