@@ -83,8 +83,9 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-MessageCallback = Callable[[str, dict[str, Any]], None]
-"""``callback(key, obj)``: the concrete key a message was put on and its decoded object."""
+MessageCallback = Callable[..., None]
+"""``callback(key, obj)``: the concrete key a message was put on and its decoded object (and,
+for a subscription ``with_bytes``, ``callback(key, obj, data)`` with the payload's bytes)."""
 
 Mode = Literal["peer", "client"]
 _MODES: tuple[str, ...] = ("peer", "client")
@@ -239,6 +240,20 @@ def _zenoh_reason(exc: BaseException) -> str:
 # --------------------------------------------------------------------------- bus
 
 
+#: keys with a declared publisher of their own, per bus (the rest go through session puts)
+MAX_PUBLISHERS = 1024
+
+
+class _SessionPut:
+    """A put on ``key`` through the session, for keys beyond MAX_PUBLISHERS."""
+
+    def __init__(self, session: zenoh.Session, key: str) -> None:
+        self.session, self.key = session, key
+
+    def put(self, data: bytes) -> None:
+        self.session.put(self.key, data, encoding=zenoh.Encoding.APPLICATION_JSON)
+
+
 class Bus:
     """One zenoh session publishing and subscribing JSON objects.
 
@@ -254,6 +269,9 @@ class Bus:
         self._counter_lock = threading.Lock()  # the three counters below
         self._session: zenoh.Session | None = None
         self._subscribers: list[zenoh.Subscriber[None]] = []
+        #: a declared publisher per key published on (a put through one costs a third of a
+        #: session put), up to MAX_PUBLISHERS keys
+        self._publishers: dict[str, zenoh.Publisher] = {}
         self._closed = False
         self._malformed: dict[str, int] = {}
         self._malformed_reasons: dict[str, str] = {}
@@ -289,9 +307,16 @@ class Bus:
         with self._state_lock:
             session, self._session = self._session, None
             subscribers, self._subscribers = self._subscribers, []
+            publishers, self._publishers = self._publishers, {}
             self._closed = True
         if session is None:
             return
+        for publisher in publishers.values():
+            try:
+                publisher.undeclare()
+            except zenoh.ZError as exc:
+                log.warning("bus: undeclaring publisher on %s failed: %s",
+                            publisher.key_expr, _zenoh_reason(exc))
         for subscriber in subscribers:
             try:
                 subscriber.undeclare()
@@ -337,14 +362,31 @@ class Bus:
             BusError: the bus is not open, or ``key`` is not a valid zenoh key.
         """
         data = encode_payload(payload)
-        session = self.session
         try:
-            session.put(key, data, encoding=zenoh.Encoding.APPLICATION_JSON)
+            self._publisher(key).put(data)
         except zenoh.ZError as exc:
             raise BusError(f"cannot publish on {key!r}: {_zenoh_reason(exc)}") from exc
 
-    def subscribe(self, key_expr: str, callback: MessageCallback) -> None:
-        """Call ``callback(key, obj)`` for every JSON object put on a key matching ``key_expr``.
+    def _publisher(self, key: str) -> "zenoh.Publisher | _SessionPut":
+        publisher = self._publishers.get(key)
+        if publisher is not None:
+            return publisher
+        with self._state_lock:
+            session = self.session
+            publisher = self._publishers.get(key)
+            if publisher is None:
+                if len(self._publishers) >= MAX_PUBLISHERS:
+                    return _SessionPut(session, key)
+                publisher = session.declare_publisher(
+                    key, encoding=zenoh.Encoding.APPLICATION_JSON)
+                self._publishers[key] = publisher
+            return publisher
+
+    def subscribe(self, key_expr: str, callback: MessageCallback, with_bytes: bool = False
+                  ) -> None:
+        """Call ``callback(key, obj)`` for every JSON object put on a key matching ``key_expr``
+        (``callback(key, obj, data)`` with the payload's bytes as well, ``with_bytes``: for a
+        subscriber that stores payloads as they came, such as the recorder).
 
         ``key_expr`` may use zenoh wildcards (``*`` one chunk, ``**`` any number). The callback
         runs on a zenoh thread. Malformed payloads and callback exceptions are counted and
@@ -357,24 +399,30 @@ class Bus:
         with self._state_lock:
             session = self.session
             try:
-                subscriber = session.declare_subscriber(key_expr, self._handler(callback))
+                subscriber = session.declare_subscriber(key_expr,
+                                                        self._handler(callback, with_bytes))
             except zenoh.ZError as exc:
                 raise BusError(f"cannot subscribe to {key_expr!r}: "
                                f"{_zenoh_reason(exc)}") from exc
             self._subscribers.append(subscriber)
 
-    def _handler(self, callback: MessageCallback) -> Callable[[zenoh.Sample], None]:
+    def _handler(self, callback: MessageCallback, with_bytes: bool = False
+                 ) -> Callable[[zenoh.Sample], None]:
         def on_sample(sample: zenoh.Sample) -> None:
             key = str(sample.key_expr)
             if sample.kind != zenoh.SampleKind.PUT:
                 return
+            data = sample.payload.to_bytes()
             try:
-                obj = decode_payload(sample.payload.to_bytes())
+                obj = decode_payload(data)
             except PayloadError as exc:
                 self._count_malformed(key, str(exc))
                 return
             try:
-                callback(key, obj)
+                if with_bytes:
+                    callback(key, obj, data)
+                else:
+                    callback(key, obj)
             except Exception:
                 with self._counter_lock:
                     self._callback_errors[key] = self._callback_errors.get(key, 0) + 1

@@ -18,7 +18,7 @@ from typing import Any
 
 from vehicles.clock import SimClock
 from vehicles.sensors import Scan
-from vehicles.signals import StopFlag
+from vehicles.signals import StopFlag, freeze_heap
 from fusion.bus import Bus, BusConfig
 from fusion.kernels import warm_up
 from fusion.obstacle_map import ObstacleMap, Policy
@@ -64,6 +64,7 @@ def run_fusion(opts: FusionOptions) -> int:
     """Run the node until SIGINT/SIGTERM; returns the exit status."""
     fmap = ObstacleMap(opts.policy)
     warm_up()  # the kernels' one-time load, before the first map is due
+    freeze_heap()
     clock = SimClock(opts.speedup, opts.epoch_wall_s or time.time())
     inbox = ScanInbox()
     period_s = 1.0 / opts.rate_hz

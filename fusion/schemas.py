@@ -6,6 +6,13 @@ codecs between them and the typed records.
 | ``coopnav/<vehicle>/obstacles`` | one sensor scan | :data:`SCAN_SCHEMA` |
 | ``coopnav/truth/<vehicle>/pose`` | a SITL vehicle's true pose | :data:`POSE_SCHEMA` |
 | ``coopnav/map/obstacles`` | the fused obstacle map | :data:`MAP_SCHEMA` |
+| ``coopnav/gcs/mavlink/<sysid>/<NAME>`` | one MAVLink message the GCS sent or received | :data:`MAVLINK_SCHEMA` |
+| ``coopnav/gcs/plan`` | the mission planner's current plan | :data:`PLAN_SCHEMA` |
+| ``coopnav/gcs/roadmap`` | the planner's roadmap (nodes and free edges) | :data:`ROADMAP_SCHEMA` |
+| ``coopnav/gcs/events`` | one mission event | :data:`EVENT_SCHEMA` |
+
+:func:`kind_of_key` tells which kind a key carries (``None`` for keys with no schema of their
+own, such as target tracks, which are recorded as plain JSON objects).
 
 Local frame ENU metres, yaw radians counter-clockwise from east, stamps in simulated seconds.
 Decoding checks a payload against its schema and raises :class:`SchemaError` (one line: the
@@ -96,8 +103,125 @@ MAP_SCHEMA: dict[str, Any] = {
     },
 }
 
-_VALIDATORS = {name: jsonschema.Draft202012Validator(schema) for name, schema in
-               (("scan", SCAN_SCHEMA), ("pose", POSE_SCHEMA), ("map", MAP_SCHEMA))}
+MAVLINK_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "$id": "https://coopnav.invalid/schemas/mavlink_message.json",
+    "title": "coopnav.MavlinkMessage",
+    "description": "One MAVLink message the ground station sent to (out) or received from (in) "
+                   "a vehicle, on coopnav/gcs/mavlink/<vehicle sysid>/<MESSAGE_NAME>.",
+    "type": "object",
+    "required": ["stamp_s", "direction", "vehicle", "sysid", "src_system", "src_component",
+                 "name", "fields"],
+    "additionalProperties": False,
+    "properties": {
+        "stamp_s": {**_NUMBER, "description": "simulated time it was sent or received [s]"},
+        "direction": {"enum": ["in", "out"]},
+        "vehicle": {"type": "string", "minLength": 1, "description": "the vehicle's name"},
+        "sysid": {"type": "integer", "minimum": 0, "maximum": 255,
+                  "description": "the vehicle's system id"},
+        "src_system": {"type": "integer", "minimum": 0, "maximum": 255},
+        "src_component": {"type": "integer", "minimum": 0, "maximum": 255},
+        "name": {"type": "string", "minLength": 1, "description": "MAVLink message name"},
+        "fields": {"type": "object", "description": "the message's fields, as pymavlink's "
+                                                    "to_dict() gives them"},
+    },
+}
+
+PLAN_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "$id": "https://coopnav.invalid/schemas/plan.json",
+    "title": "coopnav.Plan",
+    "description": "The mission planner's plan for the UGV, on coopnav/gcs/plan, each time it "
+                   "replans.",
+    "type": "object",
+    "required": ["stamp_s", "planner", "next_goal", "reachable", "path", "goal_vertices",
+                 "velocity", "roadmap_nodes", "roadmap_edges", "replan_ms", "map_version"],
+    "additionalProperties": False,
+    "properties": {
+        "stamp_s": _NUMBER,
+        "planner": {"enum": ["adp", "potential", "oracle"]},
+        "next_goal": {"type": "integer", "minimum": 0,
+                      "description": "index (from 0) of the goal the UGV is heading for"},
+        "reachable": {"type": "boolean"},
+        "path": {"type": "array", "items": _POINT,
+                 "description": "the path from the UGV through the goals [[x_m, y_m], ...]"},
+        "goal_vertices": {"type": "array", "items": {"type": "integer", "minimum": 0},
+                          "description": "the index in path of each goal still ahead"},
+        "velocity": {"oneOf": [{"type": "null"}, _POINT],
+                     "description": "a velocity target [vx, vy] m/s for velocity planners"},
+        "roadmap_nodes": {"type": "integer", "minimum": 0},
+        "roadmap_edges": {"type": "integer", "minimum": 0},
+        "replan_ms": {**_NUMBER, "description": "wall time the plan took [ms]"},
+        "map_version": {"type": "integer", "minimum": 0},
+    },
+}
+
+ROADMAP_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "$id": "https://coopnav.invalid/schemas/roadmap.json",
+    "title": "coopnav.Roadmap",
+    "description": "The planner's roadmap, on coopnav/gcs/roadmap when its free edges change.",
+    "type": "object",
+    "required": ["stamp_s", "nodes", "edges"],
+    "additionalProperties": False,
+    "properties": {
+        "stamp_s": _NUMBER,
+        "nodes": {"type": "array", "items": _POINT, "description": "[[x_m, y_m], ...]"},
+        "edges": {"type": "array", "description": "free edges as node index pairs, each pair "
+                                                  "once (either direction)",
+                  "items": {"type": "array", "items": {"type": "integer", "minimum": 0},
+                            "minItems": 2, "maxItems": 2}},
+    },
+}
+
+EVENT_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "$id": "https://coopnav.invalid/schemas/event.json",
+    "title": "coopnav.MissionEvent",
+    "description": "One mission event of the ground station, on coopnav/gcs/events.",
+    "type": "object",
+    "required": ["stamp_s", "kind", "level", "text", "data"],
+    "additionalProperties": False,
+    "properties": {
+        "stamp_s": _NUMBER,
+        "kind": {"type": "string", "minLength": 1,
+                 "description": "start, goal, end, unreachable, vehicle, link_lost, "
+                                "link_regained, ..."},
+        "level": {"enum": ["debug", "info", "warning", "error"]},
+        "text": {"type": "string"},
+        "data": {"type": "object", "description": "what the event is about, by kind: goal "
+                                                  "{goal, t_s}; end {status, goals_reached, "
+                                                  "completion_time_s, reason}; ..."},
+    },
+}
+
+_SCHEMAS = {"scan": SCAN_SCHEMA, "pose": POSE_SCHEMA, "map": MAP_SCHEMA,
+            "mavlink": MAVLINK_SCHEMA, "plan": PLAN_SCHEMA, "roadmap": ROADMAP_SCHEMA,
+            "event": EVENT_SCHEMA}
+_VALIDATORS = {name: jsonschema.Draft202012Validator(schema) for name, schema in _SCHEMAS.items()}
+
+
+def schema_of(kind: str) -> dict[str, Any]:
+    """The JSON Schema of a message kind (see :func:`kind_of_key`)."""
+    return _SCHEMAS[kind]
+
+
+def kind_of_key(key: str) -> str | None:
+    """The message kind a zenoh key carries: "scan", "pose", "map", "mavlink", "plan",
+    "roadmap", "event", or None for a key with no schema of its own."""
+    parts = key.split("/")
+    if len(parts) < 3 or parts[0] != "coopnav":
+        return None
+    if parts[1] == "map":
+        return "map" if parts[2:] == ["obstacles"] else None
+    if parts[1] == "truth":
+        return "pose" if len(parts) == 4 and parts[3] == "pose" else None
+    if parts[1] == "gcs":
+        if parts[2] == "mavlink":
+            return "mavlink" if len(parts) == 5 else None
+        return {"plan": "plan", "roadmap": "roadmap", "events": "event"}.get(parts[2]) \
+            if len(parts) == 3 else None
+    return "scan" if len(parts) == 3 and parts[2] == "obstacles" else None
 
 
 class SchemaError(ValueError):
@@ -105,7 +229,7 @@ class SchemaError(ValueError):
 
 
 def validate(kind: str, obj: Any) -> None:
-    """Check ``obj`` against the schema of ``kind`` ("scan", "pose", "map")."""
+    """Check ``obj`` against the schema of ``kind`` (see :func:`kind_of_key`)."""
     error = jsonschema.exceptions.best_match(_VALIDATORS[kind].iter_errors(obj))
     if error is not None:
         where = "/".join(str(p) for p in error.absolute_path) or "(top)"
@@ -147,3 +271,39 @@ def map_to_json(stamp_s: float, policy: str, scans_applied: int, points_applied:
                           "cov_m2": np.asarray(f.covariance_m2, dtype=float).tolist(),
                           "count": int(f.count), "sources": list(f.sources)}
                          for f in features]}
+
+
+def map_from_json(obj: Any) -> tuple[float, np.ndarray, np.ndarray]:
+    """The stamp, feature positions (N, 2) and covariances (N, 2, 2) of a map payload; raises
+    SchemaError. Checked field by field rather than with the JSON Schema validator, which
+    costs milliseconds on a map of a few hundred features, read twice a simulated second."""
+    if not isinstance(obj, dict):
+        raise SchemaError("map: (top): expected an object")
+    for name in MAP_SCHEMA["required"]:
+        if name not in obj:
+            raise SchemaError(f"map: (top): {name!r} is a required property")
+    stamp, features = obj["stamp_s"], obj["features"]
+    if not isinstance(stamp, (int, float)) or isinstance(stamp, bool):
+        raise SchemaError("map: stamp_s: expected a number")
+    if not isinstance(features, list):
+        raise SchemaError("map: features: expected an array")
+    points = np.empty((len(features), 2))
+    covariances = np.empty((len(features), 2, 2))
+    for i, f in enumerate(features):
+        try:
+            x, y, cov = f["x_m"], f["y_m"], f["cov_m2"]
+            ok = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (x, y)) \
+                and isinstance(cov, list) and len(cov) == 2 and \
+                all(isinstance(row, list) and len(row) == 2 and
+                    all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in row)
+                    for row in cov)
+        except (TypeError, KeyError):
+            ok = False
+        if not ok:
+            raise SchemaError(f"map: features/{i}: expected x_m, y_m numbers and cov_m2 a 2x2 "
+                              f"array of numbers")
+        points[i] = (x, y)
+        covariances[i] = cov
+    if len(features) and not (np.isfinite(points).all() and np.isfinite(covariances).all()):
+        raise SchemaError("map: features: expected finite numbers")
+    return float(stamp), points, covariances

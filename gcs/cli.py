@@ -1,11 +1,18 @@
 """The ``coopnav`` command line.
 
+    coopnav run [--scenario paper] [--planner adp|potential|oracle] [--speedup 10] [--out runs]
+                [--no-uav]
     coopnav sitl quadrotor|rover --scenario FILE|NAME --sysid N --mavlink CONN [--speedup K] ...
+    coopnav fusion [--policy kalman|last] [--rate 2] --zenoh-listen|--zenoh-connect ENDPOINT ...
+    coopnav gcs --scenario FILE|NAME --vehicle ugv=CONN [--vehicle uav=CONN] [--planner adp] ...
+    coopnav record --out FILE.mcap [--scenario FILE|NAME] --zenoh-listen|--zenoh-connect ...
+    coopnav replay LOG.mcap [--plot FILE.png [--at T]] [--csv DIR] [--publish --zenoh-...]
     coopnav demo [--scenario paper] [--speedup 10] [--out runs]
     coopnav bench sitl [--speedups 1,5,10,...] [--json FILE]
     coopnav bench fusion [--json FILE]
     coopnav bench planners [--planner adp,potential,oracle] [--scenarios paper,random:50]
                            [--seed S] [--jobs 2] [--json FILE]
+    coopnav bench system [--speedup 1,5,10,20,50] [--planner adp] [--json FILE]
     coopnav scenarios list | check FILE... | generate --count N [--seed S] --out DIR
 
 A user error (bad argument, bad scenario, a connection that cannot open, a vehicle that refuses)
@@ -84,6 +91,26 @@ def _speedups(text: str) -> tuple[float, ...]:
     return values
 
 
+def _vehicle(text: str) -> tuple[str, str]:
+    name, sep, connection = text.partition("=")
+    if not sep or not name or not connection:
+        raise argparse.ArgumentTypeError(f"expected NAME=CONNECTION (e.g. "
+                                         f"ugv=udpin:0.0.0.0:14550), got {text!r}")
+    return name, connection
+
+
+def _planner_choice(p: argparse.ArgumentParser, default: str = "adp") -> None:
+    p.add_argument("--planner", choices=["adp", "potential", "oracle"], default=default,
+                   help=f"the UGV's planner ({default})")
+
+
+def _clock_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--speedup", type=_positive, default=1.0,
+                   help="simulated seconds per wall second (default 1)")
+    p.add_argument("--epoch", type=float, default=None,
+                   help="wall-clock time (Unix s) of simulated t=0; default: now")
+
+
 def _zenoh_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT",
                    help="zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
@@ -137,6 +164,53 @@ def build_parser() -> argparse.ArgumentParser:
                    help="wall-clock time (Unix s) of simulated t=0; default: now")
     _zenoh_arguments(p)
 
+    p = sub.add_parser("run", help="fly a mission with every part as its own process, record it "
+                                   "and sum it up")
+    p.add_argument("--scenario", default="paper", help="scenario file or built-in name (paper)")
+    _planner_choice(p)
+    p.add_argument("--speedup", type=_positive, default=10.0,
+                   help="simulated seconds per wall second (10)")
+    p.add_argument("--out", type=Path, default=Path("runs"), help="folder for the run (runs)")
+    p.add_argument("--no-uav", action="store_true", help="the rover alone")
+
+    p = sub.add_parser("gcs", help="the ground-control mission planner (MAVLink + zenoh)")
+    p.add_argument("--scenario", required=True,
+                   help="scenario file or built-in name: the arena, goals and known obstacles")
+    p.add_argument("--vehicle", type=_vehicle, action="append", required=True,
+                   metavar="NAME=CONNECTION",
+                   help="a vehicle of the scenario and its pymavlink connection string, e.g. "
+                        "ugv=udpin:0.0.0.0:14551 (repeatable; the rover is required)")
+    _planner_choice(p)
+    _clock_arguments(p)
+    p.add_argument("--connect-timeout", type=_positive, default=60.0,
+                   help="simulated seconds to wait for each vehicle's heartbeat (60)")
+    p.add_argument("--signing-key", type=_hex_key, default=None,
+                   help="MAVLink 2 signing key (64 hex digits)")
+    _zenoh_arguments(p)
+
+    p = sub.add_parser("record", help="record coopnav/** to an MCAP log")
+    p.add_argument("--out", type=Path, required=True, help="the .mcap file to write")
+    p.add_argument("--scenario", default=None,
+                   help="scenario file or name, attached to the log (and drawn for Foxglove)")
+    p.add_argument("--planner", default="", help="the planner, for the run's metadata")
+    p.add_argument("--seed", type=int, default=None, help="the run's seed, for its metadata")
+    _clock_arguments(p)
+    _zenoh_arguments(p)
+
+    p = sub.add_parser("replay", help="measures, figure and tables of a recorded run; or play "
+                                      "it back onto zenoh")
+    p.add_argument("log", type=Path, help="the .mcap log")
+    p.add_argument("--plot", type=Path, default=None, help="draw the paper's figure to FILE.png")
+    p.add_argument("--at", type=float, default=None, metavar="T",
+                   help="simulated time of the figure (default: the end)")
+    p.add_argument("--csv", type=Path, default=None, metavar="DIR",
+                   help="write one CSV table per channel")
+    p.add_argument("--publish", action="store_true",
+                   help="play the bus messages back onto zenoh in simulated time")
+    p.add_argument("--speedup", type=_positive, default=1.0,
+                   help="playback speed for --publish (simulated seconds per wall second)")
+    _zenoh_arguments(p)
+
     p = sub.add_parser("demo", help="fly the obstacle-free demonstration mission with both vehicles")
     p.add_argument("--scenario", default="paper")
     p.add_argument("--speedup", type=_positive, default=10.0)
@@ -151,6 +225,13 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--json", type=Path, default=None, help="also write the results as JSON")
     b = bench.add_parser("fusion", help="map error of kalman and last fusion against the "
                                         "Cramer-Rao figure, and fusion throughput")
+    b.add_argument("--json", type=Path, default=None, help="also write the results as JSON")
+    b = bench.add_parser("system", help="the multi-process mission on a scenario at each "
+                                        "speedup: success, completion time, real-time factor")
+    b.add_argument("--speedup", type=_speedups, default=(1, 5, 10, 20, 50))
+    b.add_argument("--scenario", default="paper")
+    _planner_choice(b)
+    b.add_argument("--out", type=Path, default=Path("runs/bench-system"))
     b.add_argument("--json", type=Path, default=None, help="also write the results as JSON")
     b = bench.add_parser("planners", help="success, time against the oracle, collisions and "
                                           "replan latency of each planner on each scenario")
@@ -178,7 +259,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _configure_logging(verbosity: int, command: str) -> None:
-    quiet = logging.INFO if command in ("sitl", "fusion") else logging.WARNING  # say what it is
+    # the processes say what they are; the commands a user runs by hand say only what matters
+    quiet = logging.INFO if command in ("sitl", "fusion", "gcs", "record") else logging.WARNING
     level = quiet if verbosity == 0 else logging.INFO if verbosity == 1 else logging.DEBUG
     logging.basicConfig(level=level, format="%(asctime)s %(name)s %(levelname)s: %(message)s")
 
@@ -204,6 +286,53 @@ def _run_fusion(args: argparse.Namespace) -> int:
                                     epoch_wall_s=args.epoch))
 
 
+def _run_run(args: argparse.Namespace) -> int:
+    from gcs.planner import PlannerKind
+    from gcs.run import RunOptions, run_main
+
+    load_scenario(args.scenario)  # refuse a bad file before any process starts
+    return run_main(RunOptions(args.scenario, PlannerKind(args.planner), args.speedup, args.out,
+                               with_uav=not args.no_uav))
+
+
+def _run_gcs(args: argparse.Namespace) -> int:
+    from gcs.node import GcsOptions, run_gcs
+    from gcs.planner import PlannerKind
+
+    load_scenario(args.scenario)
+    vehicles = dict(args.vehicle)
+    if len(vehicles) != len(args.vehicle):
+        raise UsageError("--vehicle: each vehicle once")
+    if not (args.zenoh_connect or args.zenoh_listen):
+        log.warning("gcs: no zenoh endpoint given: the fused map reaches it only from peers "
+                    "that find it")
+    return run_gcs(GcsOptions(args.scenario, vehicles, PlannerKind(args.planner),
+                              _bus_config(args), args.speedup, args.epoch, args.connect_timeout,
+                              signing_key=args.signing_key))
+
+
+def _run_record(args: argparse.Namespace) -> int:
+    from gcs.record import RecordOptions, run_recorder
+
+    if args.scenario:
+        load_scenario(args.scenario)
+    if args.out.suffix != ".mcap":
+        raise UsageError(f"--out {args.out}: expected a file name ending in .mcap")
+    return run_recorder(RecordOptions(args.out, _bus_config(args), args.speedup, args.epoch,
+                                      args.scenario, args.planner, args.seed))
+
+
+def _run_replay(args: argparse.Namespace) -> int:
+    from gcs.replay import ReplayOptions, run_replay
+
+    if args.at is not None and args.plot is None:
+        raise UsageError("--at: only with --plot")
+    if args.publish and not (args.zenoh_connect or args.zenoh_listen):
+        raise UsageError("--publish: give --zenoh-connect or --zenoh-listen")
+    return run_replay(ReplayOptions(args.log, args.plot, args.at, args.csv, args.publish,
+                                    args.speedup, _bus_config(args) if args.publish else None))
+
+
 def _run_demo(args: argparse.Namespace) -> int:
     from gcs.demo import run_demo
 
@@ -222,6 +351,13 @@ def _run_bench(args: argparse.Namespace) -> int:
             raise UsageError(str(exc)) from None
     if args.bench == "fusion":
         return bench_fusion(args.json)
+    if args.bench == "system":
+        from gcs.planner import PlannerKind
+        from sitl.bench_system import bench_system
+
+        load_scenario(args.scenario)
+        return bench_system(args.scenario, PlannerKind(args.planner), args.speedup, args.out,
+                            args.json)
     return bench_sitl(args.scenario, args.speedups, args.json)
 
 
@@ -253,14 +389,26 @@ def _run_scenarios(args: argparse.Namespace) -> int:
     return status
 
 
+def _command_errors() -> tuple[type[Exception], ...]:
+    """The one-line errors of the commands' own modules."""
+    from gcs.mcaplog import LogError
+    from gcs.node import GcsError
+    from gcs.planner import PlanError
+    from gcs.run import RunError
+
+    return (LogError, GcsError, PlanError, RunError)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     _configure_logging(args.verbose, args.command)
-    handlers = {"sitl": _run_sitl, "fusion": _run_fusion, "demo": _run_demo, "bench": _run_bench,
-                "scenarios": _run_scenarios}
+    handlers = {"run": _run_run, "sitl": _run_sitl, "fusion": _run_fusion, "gcs": _run_gcs,
+                "record": _run_record, "replay": _run_replay, "demo": _run_demo,
+                "bench": _run_bench, "scenarios": _run_scenarios}
     try:
         return handlers[args.command](args)
-    except (ScenarioError, MavlinkConnectionError, VehicleError, UsageError, BusError) as exc:
+    except (ScenarioError, MavlinkConnectionError, VehicleError, UsageError, BusError,
+            *_command_errors()) as exc:
         print(f"coopnav: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

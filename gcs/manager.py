@@ -29,6 +29,7 @@ from gcs.mavclient import ClientGroup, VehicleClient, VehicleError, waypoints_fr
 from gcs.planner import Plan, Planner, PlannerSetup, PlanRequest
 from gcs.roadmap import Polyline
 from vehicles.mavlink import mavlink
+from vehicles.geometry import disk_entry_time
 from vehicles.scenario import GeoOrigin
 
 log = logging.getLogger(__name__)
@@ -75,9 +76,13 @@ class MapSnapshot:
 
 @dataclass(frozen=True)
 class MissionEvent:
+    """One thing that happened, at simulated time ``t_s``: its kind (start, goal, end,
+    unreachable, vehicle, ...), a line of text, and what it is about (``data``, by kind)."""
+
     t_s: float
     kind: str
     text: str
+    data: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -137,6 +142,10 @@ class MissionManager:
         self._last_uav_s = -math.inf
         self._trail: deque[tuple[float, float, float]] = deque()
         self._start_s = 0.0
+        #: False while the UAV cannot be reached (its link lost): it is not led meanwhile
+        self.uav_available = True
+        #: the UGV's position sample of the last period and when it arrived
+        self._last_sample: tuple[tuple[float, float], float] | None = None
 
     # -- start ---------------------------------------------------------------------------------
     def start(self) -> None:
@@ -162,6 +171,32 @@ class MissionManager:
             have = mavlink.enums["MAV_TYPE"][got].name if got in mavlink.enums["MAV_TYPE"] \
                 else str(got)
             raise MissionError(f"{role}: vehicle {client.sysid} is {have}, expected {want}")
+
+    def note(self, t_s: float, kind: str, text: str, **data: object) -> None:
+        """Add an event of the ground station's own (a link lost or back, a landing)."""
+        self._event(t_s, kind, text, **data)
+
+    def abort(self, t_s: float, reason: str) -> None:
+        """End the mission now as failed (UGV HOLD, UAV RTL)."""
+        if self.running:
+            self._finish(t_s, MissionStatus.FAILED, reason)
+
+    def expire_if_late(self, t_s: float) -> None:
+        """End the mission as failed once the time limit has passed, even while it is not
+        ticked (the UGV out of reach)."""
+        if self.running and t_s - self._start_s > self.time_limit_s:
+            self._finish(t_s, MissionStatus.FAILED, f"time limit {self.time_limit_s:g} s passed "
+                                                     f"before goal {self.next_goal + 1}")
+
+    def resume(self, t_s: float, reason: str) -> None:
+        """Take the mission up again after the UGV was out of reach (its link lost, its own
+        failsafe holding it): replan, upload the path again and put it back in AUTO; the
+        stall watch starts afresh."""
+        self._uploaded = self._settled = None
+        self._replan_now = True
+        self._trail.clear()
+        self._last_sample = None
+        self._event(t_s, "resume", f"mission resumed: {reason}")
 
     # -- the loop ------------------------------------------------------------------------------
     @property
@@ -198,13 +233,24 @@ class MissionManager:
         return None if p is None else (p[0], p[1])
 
     def _mark_goals(self, t_s: float, ugv_xy: tuple[float, float]) -> None:
+        """Mark the goals the UGV has reached: each at the time its track, straight between
+        the last two position samples, crossed into the goal's tolerance."""
+        sample_t = self.ugv.pos_time_s
+        sample_t = t_s if sample_t is None else sample_t
+        last, self._last_sample = self._last_sample, (ugv_xy, sample_t)
+        reached_t = -math.inf
         while self.next_goal < len(self.setup.goals_m):
             gx, gy = self.setup.goals_m[self.next_goal]
             if math.hypot(ugv_xy[0] - gx, ugv_xy[1] - gy) > self.setup.goal_tolerance_m:
                 return
-            self.record.goals_reached.append((self.next_goal, t_s - self._start_s))
+            crossed = sample_t if last is None else disk_entry_time(
+                last[0], last[1], ugv_xy, sample_t, (gx, gy), self.setup.goal_tolerance_m)
+            reached_t = max(crossed, reached_t)
+            self.record.goals_reached.append((self.next_goal, reached_t - self._start_s))
             self._event(t_s, "goal", f"goal {self.next_goal + 1} reached at "
-                                     f"({ugv_xy[0]:.2f}, {ugv_xy[1]:.2f})")
+                                     f"({ugv_xy[0]:.2f}, {ugv_xy[1]:.2f})",
+                        goal=self.next_goal + 1, mission_time_s=reached_t - self._start_s,
+                        x_m=ugv_xy[0], y_m=ugv_xy[1])
             self.next_goal += 1
             self._replan_now = True  # the next leg starts now
 
@@ -289,6 +335,7 @@ class MissionManager:
                 self._uploaded = self._settled = None
                 return
             if plan is self._settled:
+                self._keep_auto(t_s)
                 return
             waypoints = plan.path_m[1:]
             if self._path_changed(waypoints):
@@ -303,6 +350,14 @@ class MissionManager:
         except VehicleError as e:
             self._event(t_s, "vehicle", f"ugv: {e}")
 
+    def _keep_auto(self, t_s: float) -> None:
+        """Put the UGV back in AUTO if something else (its GCS failsafe, a pilot) took it out
+        while it has a path to fly, as a ground station does when it is back in charge."""
+        mode = self.ugv.state.mode
+        if self._uploaded is not None and mode != "AUTO":
+            self._event(t_s, "vehicle", f"ugv: in {mode or 'an unknown mode'}, back to AUTO")
+            self.ugv.set_mode("AUTO")
+
     def _path_changed(self, waypoints: np.ndarray) -> bool:
         old = self._uploaded
         if old is None or len(old) != len(waypoints):
@@ -310,7 +365,7 @@ class MissionManager:
         return bool(np.max(np.hypot(*(old - waypoints).T)) > self.config.path_change_m)
 
     def _lead_uav(self, t_s: float, ugv_xy: tuple[float, float]) -> None:
-        if self.uav is None or self.plan is None or \
+        if self.uav is None or self.plan is None or not self.uav_available or \
                 t_s - self._last_uav_s < self.config.uav_target_period_s:
             return
         path = self.path
@@ -328,7 +383,11 @@ class MissionManager:
         self.record.status = status
         self.record.reason = reason
         self.record.end_s = t_s - self._start_s
-        self._event(t_s, "end", reason)
+        record = self.record
+        self._event(t_s, "end", reason, status=status.value,
+                    goals_reached=len(record.goals_reached), goals=len(self.setup.goals_m),
+                    completion_time_s=record.completion_time_s,
+                    stalled_at_m=list(record.stalled_at_m) if record.stalled_at_m else None)
         try:
             self.ugv.set_mode("HOLD")
             if self.uav is not None:
@@ -336,6 +395,6 @@ class MissionManager:
         except VehicleError as e:
             self._event(t_s, "vehicle", str(e))
 
-    def _event(self, t_s: float, kind: str, text: str) -> None:
-        self.record.events.append(MissionEvent(t_s, kind, text))
+    def _event(self, t_s: float, kind: str, text: str, **data: object) -> None:
+        self.record.events.append(MissionEvent(t_s, kind, text, data))
         log.info("%7.1f s  %s", t_s, text)

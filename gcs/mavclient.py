@@ -175,6 +175,8 @@ class VehicleState:
     relative_alt_m: float | None = None
     heading_deg: float | None = None
     pos_ned_m: tuple[float, float, float] | None = None
+    #: when ``pos_ned_m`` arrived (link time, simulated seconds)
+    pos_time_s: float | None = None
     vel_ned_mps: tuple[float, float, float] | None = None
     home: tuple[float, float, float] | None = None
     mission_seq: int = 0
@@ -224,6 +226,11 @@ class VehicleClient:
         position every period, the rest of the state far less often."""
         ned = self._changes.get("pos_ned_m", self._state.pos_ned_m)
         return None if ned is None else ned_to_enu(*ned)
+
+    @property
+    def pos_time_s(self) -> float | None:
+        """``state.pos_time_s``, cheaply (as :attr:`pos_enu_m`)."""
+        return self._changes.get("pos_time_s", self._state.pos_time_s)
 
     def add_listener(self, fn: Callable[[MAVLinkMessage], None]) -> None:
         """Call ``fn`` with every message received from the vehicle."""
@@ -302,7 +309,8 @@ class VehicleClient:
                          alt_amsl_m=msg.alt * 1e-3, relative_alt_m=msg.relative_alt * 1e-3,
                          heading_deg=None if msg.hdg == 65535 else msg.hdg / 100.0)
         elif kind == "LOCAL_POSITION_NED":
-            self._change(pos_ned_m=(msg.x, msg.y, msg.z), vel_ned_mps=(msg.vx, msg.vy, msg.vz))
+            self._change(pos_ned_m=(msg.x, msg.y, msg.z), pos_time_s=self.link.now(),
+                         vel_ned_mps=(msg.vx, msg.vy, msg.vz))
         elif kind == "MISSION_CURRENT":
             self._change(mission_seq=msg.seq, mission_total=msg.total,
                          mission_state=msg.mission_state)

@@ -409,6 +409,12 @@ class OraclePlanner:
                     roadmap_edges=self.roadmap.n_free_edges)
 
 
+def map_policy_of(kind: PlannerKind | str) -> Policy | None:
+    """The fused map a planner of ``kind`` plans on (None: none, it knows the truth)."""
+    return {PlannerKind.ADP: AdpPlanner, PlannerKind.POTENTIAL: PotentialFieldPlanner,
+            PlannerKind.ORACLE: OraclePlanner}[PlannerKind(kind)].map_policy
+
+
 def make_planner(kind: PlannerKind | str, setup: PlannerSetup,
                  true_obstacles: Sequence[Obstacle] = (),
                  start_xy_m: Sequence[float] = (0.0, 0.0)) -> Planner:

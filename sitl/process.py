@@ -17,7 +17,7 @@ import numpy as np
 from vehicles.clock import SimClock
 from vehicles.mavlink import AUTOPILOT_COMPONENT, MavlinkEndpoint
 from vehicles.scenario import VehicleKind, load_scenario
-from vehicles.signals import StopFlag
+from vehicles.signals import StopFlag, freeze_heap
 from fusion.bus import Bus, BusConfig
 from fusion.schemas import pose_to_json, scan_to_json
 from sitl.autopilot import AutopilotConfig
@@ -27,6 +27,8 @@ log = logging.getLogger(__name__)
 
 #: The shortest sleep of the main loop (wall seconds) when no input arrives.
 MIN_WAKE_WALL_S = 0.002
+#: simulated seconds between true poses on ``coopnav/truth/<vehicle>/pose``
+TRUTH_PERIOD_S = 0.1
 
 
 @dataclass(frozen=True)
@@ -58,6 +60,7 @@ def build_vehicle(opts: SitlOptions) -> SimVehicle:
 def run_sitl(opts: SitlOptions) -> int:
     """Run one vehicle until SIGINT/SIGTERM; returns the exit status."""
     vehicle = build_vehicle(opts)
+    freeze_heap()
     clock = SimClock(opts.speedup, opts.epoch_wall_s if opts.epoch_wall_s else time.time())
     with contextlib.ExitStack() as stack:
         link = stack.enter_context(MavlinkEndpoint(opts.mavlink, opts.sysid, AUTOPILOT_COMPONENT,
@@ -66,10 +69,12 @@ def run_sitl(opts: SitlOptions) -> int:
         stop = stack.enter_context(StopFlag())
         log.info("%s sysid %d on %s, speedup %g%s", vehicle.spec.name, opts.sysid, opts.mavlink,
                  opts.speedup, ", publishing on zenoh" if bus else "")
+        next_truth_s = 0.0
         while not stop.requested:
             receive_commands(link, vehicle)
             step_to_present(link, vehicle, clock)
             publish_scans(bus, vehicle)
+            next_truth_s = publish_truth(bus, vehicle, next_truth_s)
             wait_for_input_or_next_step(link, vehicle, clock)
         log.info("%s stopped at t=%.2f s, %d collisions", vehicle.spec.name, vehicle.t_s,
                  vehicle.autopilot.counters.collisions)
@@ -91,16 +96,25 @@ def step_to_present(link: MavlinkEndpoint, vehicle: SimVehicle, clock: SimClock)
 
 
 def publish_scans(bus: Bus | None, vehicle: SimVehicle) -> None:
-    """Each new scan on ``coopnav/<vehicle>/obstacles``, with the true pose at that time on
-    ``coopnav/truth/<vehicle>/pose``."""
+    """Each new scan on ``coopnav/<vehicle>/obstacles``."""
     scans = vehicle.take_scans()
     if bus is None:
         return
-    name = vehicle.spec.name
     for scan in scans:
-        bus.publish(f"coopnav/{name}/obstacles", scan_to_json(scan))
-        bus.publish(f"coopnav/truth/{name}/pose",
-                    pose_to_json(name, scan.stamp_s, scan.pose, len(vehicle.collisions)))
+        bus.publish(f"coopnav/{vehicle.spec.name}/obstacles", scan_to_json(scan))
+
+
+def publish_truth(bus: Bus | None, vehicle: SimVehicle, due_s: float) -> float:
+    """The true pose and collision count on ``coopnav/truth/<vehicle>/pose`` once a
+    TRUTH_PERIOD_S (for the record only); returns when the next one is due."""
+    if bus is None or vehicle.t_s < due_s:
+        return due_s
+    nav = vehicle.nav()
+    x, y, z = nav.pos_enu_m
+    bus.publish(f"coopnav/truth/{vehicle.spec.name}/pose",
+                pose_to_json(vehicle.spec.name, vehicle.t_s, (x, y, z, nav.yaw_rad),
+                             len(vehicle.collisions)))
+    return max(due_s + TRUTH_PERIOD_S, vehicle.t_s)
 
 
 def send_all(link: MavlinkEndpoint, vehicle: SimVehicle, msgs: list) -> None:

@@ -34,6 +34,25 @@ def box_gap(box: tuple[float, float, float, float], x_m: float, y_m: float
     return max(min_x - x_m, 0.0, x_m - max_x), max(min_y - y_m, 0.0, y_m - max_y)
 
 
+def disk_entry_time(a_xy: tuple[float, float], t_a_s: float, b_xy: tuple[float, float],
+                    t_b_s: float, centre_xy: tuple[float, float], radius_m: float) -> float:
+    """When a point moving straight and evenly from ``a_xy`` (at ``t_a_s``) to ``b_xy`` (at
+    ``t_b_s``, inside the disk) first enters the disk of ``radius_m`` about ``centre_xy``: the
+    smaller root s in [0, 1] of |a + s (b - a) - c|^2 = r^2, at t_a + s (t_b - t_a) (``t_a_s``
+    when a is inside already). How the time a position sample first falls inside a goal's
+    tolerance is refined to the crossing between the last two samples."""
+    fx, fy = a_xy[0] - centre_xy[0], a_xy[1] - centre_xy[1]
+    dx, dy = b_xy[0] - a_xy[0], b_xy[1] - a_xy[1]
+    # A s^2 + B s + C = 0, A = |d|^2, B = 2 f.d, C = |f|^2 - r^2
+    a, b, c = dx * dx + dy * dy, 2.0 * (fx * dx + fy * dy), fx * fx + fy * fy - radius_m ** 2
+    if c <= 0.0:
+        return t_a_s
+    if a <= 0.0:
+        return t_b_s
+    s = (-b - math.sqrt(max(b * b - 4.0 * a * c, 0.0))) / (2.0 * a)
+    return t_a_s + min(max(s, 0.0), 1.0) * (t_b_s - t_a_s)
+
+
 @dataclass(frozen=True)
 class DiskGeometry:
     """Vehicle geometry A_i: a disk of ``radius_m`` about the vehicle's position."""

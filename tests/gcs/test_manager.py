@@ -23,6 +23,7 @@ class FakeVehicle:
 
     def __init__(self) -> None:
         self.pos_enu_m: tuple[float, float, float] | None = (1.0, 1.0, 0.0)
+        self.pos_time_s: float | None = None  # when pos_enu_m arrived (None: now)
         self.state = SimpleNamespace(mode="HOLD")
         self.missions: list[list] = []
         self.targets: list[tuple[float, float, float]] = []
@@ -148,3 +149,46 @@ def test_nothing_happens_before_the_first_position():
     ugv.pos_enu_m = None
     manager.tick(0.0, _map(0))
     assert manager.plan is None and manager.path is None
+
+
+def test_a_goal_is_timed_where_the_track_crosses_into_its_tolerance():
+    goal = SETUP.goals_m[0]
+    tol = SETUP.goal_tolerance_m
+    manager, ugv = _manager(ListPlanner([(1.0, 1.0), goal]))
+    # samples 1 s apart along x towards the goal: 0.5 m outside, then 0.1 m inside its edge
+    ugv.pos_enu_m, ugv.pos_time_s = (goal[0] - tol - 0.5, goal[1], 0.0), 10.0
+    manager.tick(10.1, _map(0))
+    ugv.pos_enu_m, ugv.pos_time_s = (goal[0] - tol + 0.1, goal[1], 0.0), 11.0
+    manager.tick(11.1, _map(0))
+    (index, t_s), = manager.record.goals_reached
+    assert index == 0 and t_s == pytest.approx(10.0 + 0.5 / 0.6)
+    event = next(e for e in manager.record.events if e.kind == "goal")
+    assert event.data["goal"] == 1
+    assert event.data["mission_time_s"] == pytest.approx(t_s)
+
+
+def test_a_ugv_taken_out_of_auto_is_put_back_and_an_absent_uav_is_not_led():
+    uav = FakeVehicle()
+    manager, ugv = _manager(ListPlanner([(1.0, 1.0), (9.0, 9.0)]), uav)
+    manager.tick(0.0, _map(0))
+    assert ugv.state.mode == "AUTO" and len(uav.targets) == 1
+    ugv.state.mode = "HOLD"  # its GCS failsafe, say
+    manager.uav_available = False
+    manager.tick(1.0, _map(0))
+    assert ugv.state.mode == "AUTO" and len(ugv.missions) == 1
+    assert manager.record.events[-1].text == "ugv: in HOLD, back to AUTO"
+    assert len(uav.targets) == 1
+
+
+def test_a_resumed_mission_uploads_again_and_a_late_one_expires_untouched():
+    manager, ugv = _manager(ListPlanner([(1.0, 1.0), (9.0, 9.0)]))
+    manager.time_limit_s = 30.0
+    manager.tick(0.0, _map(0))
+    manager.resume(5.0, "ugv link back")
+    manager.tick(5.2, _map(0))
+    assert len(ugv.missions) == 2 and manager.record.events[-1].kind != "end"
+    manager.expire_if_late(20.0)
+    assert manager.running
+    manager.expire_if_late(31.0)
+    assert not manager.running and "time limit 30 s passed" in manager.record.reason
+    assert manager.record.events[-1].data["status"] == "failed"

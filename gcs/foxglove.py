@@ -1,0 +1,473 @@
+"""Foxglove views of coopnav's bus messages: pure functions from bus payloads (JSON dicts, see
+:mod:`fusion.schemas`) to JSON messages of Foxglove's well-known schemas, and one JSON Schema per
+Foxglove type used (:data:`SCHEMAS`), so that an MCAP log opens in Foxglove with a 3D scene.
+
+The recorder calls :func:`convert` for every bus message it records and writes the pairs it
+returns on extra channels: schema name as in :data:`SCHEMAS` (encoding ``jsonschema``), message
+encoding ``json``. Nothing here does I/O.
+
+| topic | schema | from |
+|---|---|---|
+| ``/foxglove/obstacles`` | ``foxglove.SceneUpdate`` | the scenario (:func:`scene_obstacles`) |
+| ``/foxglove/map`` | ``foxglove.SceneUpdate`` | ``coopnav/map/obstacles`` |
+| ``/foxglove/roadmap`` | ``foxglove.SceneUpdate`` | ``coopnav/gcs/roadmap`` |
+| ``/foxglove/plan/path`` | ``foxglove.PosesInFrame`` | ``coopnav/gcs/plan`` |
+| ``/tf`` | ``foxglove.FrameTransform`` | ``coopnav/truth/<vehicle>/pose`` |
+| ``/foxglove/vehicles`` | ``foxglove.SceneUpdate`` | ``coopnav/truth/<vehicle>/pose`` |
+| ``/foxglove/<vehicle>/location`` | ``foxglove.LocationFix`` | GLOBAL_POSITION_INT received |
+| ``/foxglove/log`` | ``foxglove.Log`` | ``coopnav/gcs/events`` |
+
+Frames: the fixed frame ``world`` is coopnav's local ENU frame in metres (x east, y north, z up,
+origin at the arena's bottom-left corner); each vehicle has a frame named after it (``/tf``), at
+its true position, x along its heading. Yaw is radians counter-clockwise from east, orientation
+the quaternion (0, 0, sin(yaw/2), cos(yaw/2)). Timestamps are simulated seconds since the run's
+start, as Foxglove ``{"sec", "nsec"}``. Colours are RGBA in 0..1.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+from shapely.geometry.polygon import orient
+from shapely.ops import triangulate
+
+from fusion.schemas import kind_of_key
+from vehicles.scenario import Scenario, VehicleKind
+
+FIXED_FRAME = "world"
+OBSTACLE_HEIGHT_M = 0.5
+_ARC_SEGMENTS = 48  # segments of a full circle of field of view
+
+# --------------------------------------------------------------------------------------------
+# JSON Schemas (Draft 2020-12), following the field layout of docs.foxglove.dev
+
+
+def _obj(title: str, description: str, **props: Any) -> dict[str, Any]:
+    return {"title": title, "description": description, "type": "object", "properties": props,
+            "required": list(props), "additionalProperties": False}
+
+
+def _arr(items: dict[str, Any], n: int | None = None) -> dict[str, Any]:
+    extra = {} if n is None else {"minItems": n, "maxItems": n}
+    return {"type": "array", "items": items, **extra}
+
+
+def _enum(title: str, *names: str) -> dict[str, Any]:
+    return {"title": title, "oneOf": [{"title": n, "const": i} for i, n in enumerate(names)]}
+
+
+_NUM, _STR, _BOOL = {"type": "number"}, {"type": "string"}, {"type": "boolean"}
+_UINT = {"type": "integer", "minimum": 0}
+_TIME = _obj("time", "seconds and nanoseconds", sec=_UINT,
+             nsec={"type": "integer", "minimum": 0, "maximum": 999_999_999})
+_VEC3 = _obj("foxglove.Vector3", "a vector in 3D space", x=_NUM, y=_NUM, z=_NUM)
+_POINT3 = _obj("foxglove.Point3", "a position in 3D space", x=_NUM, y=_NUM, z=_NUM)
+_QUAT = _obj("foxglove.Quaternion", "an orientation in 3D space", x=_NUM, y=_NUM, z=_NUM, w=_NUM)
+_POSE = _obj("foxglove.Pose", "a position and orientation", position=_VEC3, orientation=_QUAT)
+_UNIT = {"type": "number", "minimum": 0, "maximum": 1}
+_COLOR = _obj("foxglove.Color", "RGBA colour, each in 0..1", r=_UNIT, g=_UNIT, b=_UNIT, a=_UNIT)
+_KV = _obj("foxglove.KeyValuePair", "a key and its value", key=_STR, value=_STR)
+_SIZED = dict(pose=_POSE, size=_VEC3, color=_COLOR)
+_ENTITY = _obj(
+    "foxglove.SceneEntity", "a visual element of a 3D scene", timestamp=_TIME,
+    frame_id=_STR, id=_STR, lifetime={**_TIME, "title": "duration"}, frame_locked=_BOOL,
+    metadata=_arr(_KV),
+    arrows=_arr(_obj("foxglove.ArrowPrimitive", "an arrow", pose=_POSE, shaft_length=_NUM,
+                     shaft_diameter=_NUM, head_length=_NUM, head_diameter=_NUM, color=_COLOR)),
+    cubes=_arr(_obj("foxglove.CubePrimitive", "a box", **_SIZED)),
+    spheres=_arr(_obj("foxglove.SpherePrimitive", "a sphere or ellipsoid (size: diameters)",
+                      **_SIZED)),
+    cylinders=_arr(_obj("foxglove.CylinderPrimitive", "a cylinder or truncated cone",
+                        **_SIZED, bottom_scale=_NUM, top_scale=_NUM)),
+    lines=_arr(_obj("foxglove.LinePrimitive", "points joined by lines",
+                    type=_enum("foxglove.LineType", "LINE_STRIP", "LINE_LOOP", "LINE_LIST"),
+                    pose=_POSE, thickness=_NUM, scale_invariant=_BOOL, points=_arr(_POINT3),
+                    color=_COLOR, colors=_arr(_COLOR), indices=_arr(_UINT))),
+    triangles=_arr(_obj("foxglove.TriangleListPrimitive", "triangles (point triples)",
+                        pose=_POSE, points=_arr(_POINT3), color=_COLOR, colors=_arr(_COLOR),
+                        indices=_arr(_UINT))),
+    texts=_arr(_obj("foxglove.TextPrimitive", "a text label", pose=_POSE, billboard=_BOOL,
+                    font_size=_NUM, scale_invariant=_BOOL, color=_COLOR, text=_STR)),
+    models=_arr(_obj("foxglove.ModelPrimitive", "a 3D model", pose=_POSE, scale=_VEC3,
+                     color=_COLOR, override_color=_BOOL, url=_STR, media_type=_STR,
+                     data={"type": "string", "contentEncoding": "base64"})),
+)
+_DELETION = _obj("foxglove.SceneEntityDeletion", "removes earlier entities", timestamp=_TIME,
+                 type=_enum("foxglove.SceneEntityDeletionType", "MATCHING_ID", "ALL"), id=_STR)
+
+
+def _top(schema: dict[str, Any]) -> dict[str, Any]:
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema", **schema}
+
+
+SCHEMAS: dict[str, dict[str, Any]] = {s["title"]: _top(s) for s in (
+    _obj("foxglove.SceneUpdate", "an update to the entities of a 3D scene",
+         deletions=_arr(_DELETION), entities=_arr(_ENTITY)),
+    _obj("foxglove.PosesInFrame", "timestamped poses in one frame", timestamp=_TIME,
+         frame_id=_STR, poses=_arr(_POSE)),
+    _obj("foxglove.FrameTransform", "the pose of a child frame in its parent", timestamp=_TIME,
+         parent_frame_id=_STR, child_frame_id=_STR, translation=_VEC3, rotation=_QUAT),
+    _obj("foxglove.LocationFix", "a satellite navigation fix", timestamp=_TIME, frame_id=_STR,
+         latitude=_NUM, longitude=_NUM, altitude=_NUM, position_covariance=_arr(_NUM, 9),
+         position_covariance_type=_enum("foxglove.PositionCovarianceType", "UNKNOWN",
+                                        "APPROXIMATED", "DIAGONAL_KNOWN", "KNOWN")),
+    _obj("foxglove.Log", "a log message", timestamp=_TIME,
+         level=_enum("foxglove.LogLevel", "UNKNOWN", "DEBUG", "INFO", "WARNING", "ERROR",
+                     "FATAL"),
+         message=_STR, name=_STR, file=_STR, line=_UINT),
+)}
+
+
+@dataclass(frozen=True)
+class FoxgloveChannel:
+    topic: str
+    schema_name: str
+
+
+CHANNELS: tuple[FoxgloveChannel, ...] = tuple(FoxgloveChannel(t, s) for t, s in (
+    ("/foxglove/obstacles", "foxglove.SceneUpdate"), ("/foxglove/map", "foxglove.SceneUpdate"),
+    ("/foxglove/roadmap", "foxglove.SceneUpdate"), ("/foxglove/plan/path", "foxglove.PosesInFrame"),
+    ("/tf", "foxglove.FrameTransform"), ("/foxglove/vehicles", "foxglove.SceneUpdate"),
+    ("/foxglove/log", "foxglove.Log")))
+"""The fixed topics; each vehicle adds ``location_topic(name)`` (``foxglove.LocationFix``)."""
+_TOPIC_SCHEMAS = {c.topic: c.schema_name for c in CHANNELS}
+
+
+def location_topic(vehicle_name: str) -> str:
+    return f"/foxglove/{vehicle_name}/location"
+
+
+def channel_schema(topic: str) -> str:
+    """The schema name of a Foxglove topic; KeyError for a topic this module never emits."""
+    parts = topic.split("/")
+    if len(parts) == 4 and parts[:2] == ["", "foxglove"] and parts[2] and parts[3] == "location":
+        return "foxglove.LocationFix"
+    return _TOPIC_SCHEMAS[topic]
+
+
+# --------------------------------------------------------------------------------------------
+# Building blocks
+
+
+def timestamp(t_s: float) -> dict[str, int]:
+    """Foxglove time of ``t_s`` simulated seconds (>= 0): sec = floor, nsec = the rest rounded,
+    carried so that nsec < 1e9. ValueError for a negative or non-finite time."""
+    t = float(t_s)
+    if not math.isfinite(t) or t < 0.0:
+        raise ValueError(f"timestamp: expected a finite time >= 0 s, got {t_s!r}")
+    sec = math.floor(t)
+    nsec = round((t - sec) * 1e9)
+    if nsec >= 1_000_000_000:
+        sec, nsec = sec + 1, nsec - 1_000_000_000
+    return {"sec": int(sec), "nsec": int(nsec)}
+
+
+_ZERO = {"sec": 0, "nsec": 0}
+
+
+def _num(d: dict[str, Any], key: str) -> float:
+    """A finite number field of a payload (TypeError / ValueError otherwise; bools refused)."""
+    v = d[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ValueError(f"{key}: expected a finite number, got {v!r}")
+    return float(v)
+
+
+def _text(d: dict[str, Any], key: str) -> str:
+    v = d[key]
+    if not isinstance(v, str) or not v:
+        raise ValueError(f"{key}: expected a non-empty string, got {v!r}")
+    return v
+
+
+def _xy_array(v: Any) -> np.ndarray:
+    """(N, 2) float array of a [[x, y], ...] list (ValueError for anything else)."""
+    if not isinstance(v, list) or any(isinstance(q, bool) for p in v for q in p):
+        raise ValueError("expected [[x, y], ...]")
+    a = np.asarray(v, dtype=float) if v else np.zeros((0, 2))
+    if a.ndim != 2 or a.shape[1] != 2 or not np.isfinite(a).all():
+        raise ValueError("expected [[x, y], ...] of finite numbers")
+    return a
+
+
+def _vec(x: float, y: float, z: float) -> dict[str, float]:
+    return {"x": float(x), "y": float(y), "z": float(z)}
+
+
+def _quat(yaw_rad: float) -> dict[str, float]:
+    return {"x": 0.0, "y": 0.0, "z": math.sin(yaw_rad / 2.0), "w": math.cos(yaw_rad / 2.0)}
+
+
+def _pose(x: float = 0.0, y: float = 0.0, z: float = 0.0, yaw_rad: float = 0.0) -> dict:
+    return {"position": _vec(x, y, z), "orientation": _quat(yaw_rad)}
+
+
+def _rgba(r: float, g: float, b: float, a: float = 1.0) -> dict[str, float]:
+    return {"r": r, "g": g, "b": b, "a": a}
+
+
+def _points(xyz: np.ndarray) -> list[dict[str, float]]:
+    """Point3 list of an (N, 3) array."""
+    return [{"x": x, "y": y, "z": z}
+            for x, y, z in np.asarray(xyz, dtype=float).reshape(-1, 3).tolist()]
+
+
+def _line(kind: int, xyz: np.ndarray, color: dict, thickness: float = 0.02) -> dict[str, Any]:
+    """LinePrimitive (kind 0 LINE_STRIP, 1 LINE_LOOP, 2 LINE_LIST) through (N, 3) points,
+    thickness in metres."""
+    return {"type": kind, "pose": _pose(), "thickness": thickness, "scale_invariant": False,
+            "points": _points(xyz), "color": color, "colors": [], "indices": []}
+
+
+def _triangles(xyz: np.ndarray, color: dict) -> dict[str, Any]:
+    """TriangleListPrimitive of (3T, 3) vertices, one triangle per consecutive triple."""
+    return {"pose": _pose(), "points": _points(xyz), "color": color, "colors": [],
+            "indices": []}
+
+
+def _sphere(x: float, y: float, z: float, diameter_m: float, color: dict) -> dict[str, Any]:
+    return {"pose": _pose(x, y, z), "size": _vec(diameter_m, diameter_m, diameter_m),
+            "color": color}
+
+
+def _entity(entity_id: str, stamp: dict, frame_id: str = FIXED_FRAME,
+            frame_locked: bool = False, metadata: dict[str, str] | None = None,
+            **primitives: list) -> dict[str, Any]:
+    """SceneEntity with every primitive array present (empty unless given)."""
+    entity = {"timestamp": stamp, "frame_id": frame_id, "id": entity_id, "lifetime": dict(_ZERO),
+              "frame_locked": frame_locked,
+              "metadata": [{"key": k, "value": str(v)} for k, v in (metadata or {}).items()]}
+    for name in ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts",
+                 "models"):
+        entity[name] = primitives.pop(name, [])
+    if primitives:
+        raise TypeError(f"unknown primitive arrays: {sorted(primitives)}")
+    return entity
+
+
+def _scene(*entities: dict[str, Any]) -> dict[str, Any]:
+    """SceneUpdate; an entity replaces the earlier one of the same id on its topic."""
+    return {"deletions": [], "entities": list(entities)}
+
+
+# --------------------------------------------------------------------------------------------
+# Builders
+
+
+def _triangulate(polygon: Polygon) -> list[Polygon]:
+    """Triangles tiling ``polygon``: constrained Delaunay (shapely >= 2.1), else the Delaunay
+    triangles of its vertices whose centre lies inside it (exact for convex polygons)."""
+    if hasattr(shapely, "constrained_delaunay_triangles"):
+        return list(shapely.constrained_delaunay_triangles(polygon).geoms)
+    return [t for t in triangulate(polygon) if polygon.contains(t.centroid)]
+
+
+def _prism(polygon: Polygon, height_m: float) -> np.ndarray:
+    """(3T, 3) triangle vertices of a prism over ``polygon`` from z = 0 to ``height_m``: top and
+    bottom (see :func:`_triangulate`) and two triangles per boundary edge, all facing out."""
+    polygon = orient(polygon, 1.0)
+    tris = []
+    for tri in _triangulate(polygon):
+        a, b, c = np.asarray(tri.exterior.coords)[:3]
+        if (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]) < 0:
+            b, c = c, b  # counter-clockwise seen from above
+        tris += [(a, b, c, height_m), (a, c, b, 0.0)]
+    verts = [[(*p, z) for p in t] for *t, z in tris]
+    for ring in (polygon.exterior, *polygon.interiors):
+        xy = np.asarray(ring.coords)
+        for (x0, y0), (x1, y1) in zip(xy[:-1], xy[1:]):
+            lo0, lo1 = (x0, y0, 0.0), (x1, y1, 0.0)
+            hi0, hi1 = (x0, y0, height_m), (x1, y1, height_m)
+            verts += [[lo0, lo1, hi1], [lo0, hi1, hi0]]
+    return np.asarray(verts, dtype=float).reshape(-1, 3)
+
+
+def scene_obstacles(scenario: Scenario, t_s: float = 0.0) -> dict[str, Any]:
+    """SceneUpdate for ``/foxglove/obstacles``: one entity ``obstacle_<i>`` per true obstacle (a
+    black prism 0.5 m high), one entity ``goals`` (gold spheres numbered "1".."N" in mission
+    order) and one entity ``arena`` (its outline, a LINE_LOOP)."""
+    stamp = timestamp(t_s)
+    black, gold = _rgba(0.0, 0.0, 0.0), _rgba(1.0, 0.84, 0.0)
+    entities = [_entity(f"obstacle_{i}", stamp, metadata={"type": type(o).__name__},
+                        triangles=[_triangles(_prism(o.polygon(), OBSTACLE_HEIGHT_M), black)])
+                for i, o in enumerate(scenario.obstacles)]
+    goals = [g.position_m for g in scenario.goals]
+    entities.append(_entity(
+        "goals", stamp, spheres=[_sphere(x, y, 0.1, 0.2, gold) for x, y in goals],
+        texts=[{"pose": _pose(x, y, 0.45), "billboard": True, "font_size": 18.0,
+                "scale_invariant": True, "color": gold, "text": str(n)}
+               for n, (x, y) in enumerate(goals, start=1)]))
+    w, h = scenario.world.size_m
+    outline = np.array([[0, 0, 0], [w, 0, 0], [w, h, 0], [0, h, 0]], dtype=float)
+    entities.append(_entity("arena", stamp, lines=[_line(1, outline, _rgba(0.6, 0.6, 0.6))]))
+    return _scene(*entities)
+
+
+_SOURCE_COLORS = {frozenset({"uav"}): _rgba(1.0, 0.0, 1.0, 0.8),
+                  frozenset({"ugv"}): _rgba(0.0, 0.3, 1.0, 0.8),
+                  frozenset({"uav", "ugv"}): _rgba(0.0, 0.8, 0.0, 0.8)}
+_OTHER_SOURCES = _rgba(0.5, 0.5, 0.5, 0.8)
+MAP_Z_M = 0.25  # height of the map's spheres (mid-height of the obstacle prisms)
+
+
+def scene_map(map_payload: dict[str, Any]) -> dict[str, Any]:
+    """SceneUpdate for ``/foxglove/map``: entity ``fused_map`` (replacing the previous one), a
+    sphere per feature of diameter 4 sigma (a 2-sigma radius, sigma = sqrt(trace(P)/2)),
+    magenta when only the UAV saw it, blue when only the UGV, green when both."""
+    spheres = []
+    for f in map_payload["features"]:
+        cov = _xy_array(f["cov_m2"])
+        sources = f["sources"]
+        if cov.shape != (2, 2) or not all(isinstance(v, str) for v in sources):
+            raise ValueError("map: expected a 2x2 cov_m2 and a list of vehicle names")
+        sigma = math.sqrt(max(float(np.trace(cov)), 0.0) / 2.0)
+        color = _SOURCE_COLORS.get(frozenset(sources), _OTHER_SOURCES)
+        spheres.append(_sphere(_num(f, "x_m"), _num(f, "y_m"), MAP_Z_M, 4.0 * sigma, color))
+    meta = {k: map_payload[k] for k in ("policy", "scans_applied") if k in map_payload}
+    return _scene(_entity("fused_map", timestamp(_num(map_payload, "stamp_s")),
+                          metadata={**meta, "features": len(spheres)}, spheres=spheres))
+
+
+def scene_roadmap(roadmap_payload: dict[str, Any]) -> dict[str, Any]:
+    """SceneUpdate for ``/foxglove/roadmap``: entity ``roadmap``, one thin grey LINE_LIST of the
+    free edges at z = 0.01 m: the nodes as its points once, each edge a pair of indices into
+    them (a tenth of the JSON of two points per edge)."""
+    nodes = _xy_array(roadmap_payload["nodes"])
+    edges = np.asarray(roadmap_payload["edges"])
+    edges = edges.reshape(0, 2) if edges.size == 0 else edges
+    if edges.ndim != 2 or edges.shape[1] != 2 or (edges.size and edges.dtype.kind not in "iu"):
+        raise ValueError("roadmap: expected edges [[i, j], ...] of node indices")
+    if edges.size and (edges.min() < 0 or edges.max() >= len(nodes)):
+        raise IndexError("roadmap: an edge names a node that does not exist")
+    xyz = np.column_stack([nodes, np.full(len(nodes), 0.01)])
+    line = _line(2, xyz, _rgba(0.6, 0.6, 0.6, 0.6), 0.01)
+    line["indices"] = edges.reshape(-1).tolist()
+    return _scene(_entity("roadmap", timestamp(_num(roadmap_payload, "stamp_s")),
+                          metadata={"nodes": len(nodes), "edges": len(edges)}, lines=[line]))
+
+
+def path_poses(plan_payload: dict[str, Any]) -> dict[str, Any]:
+    """PosesInFrame for ``/foxglove/plan/path``: a pose per path point at z = 0.02 m, heading
+    along the segment leaving it (the last point and repeated points keep the previous one)."""
+    xy = _xy_array(plan_payload["path"])
+    poses, yaw = [], 0.0
+    for i, (x, y) in enumerate(xy):
+        j = min(i + 1, len(xy) - 1)
+        dx, dy = xy[j] - xy[i]
+        if j != i and (dx or dy):
+            yaw = math.atan2(dy, dx)
+        poses.append(_pose(x, y, 0.02, yaw))
+    return {"timestamp": timestamp(_num(plan_payload, "stamp_s")), "frame_id": FIXED_FRAME,
+            "poses": poses}
+
+
+def vehicle_transform(pose_payload: dict[str, Any]) -> dict[str, Any]:
+    """FrameTransform for ``/tf``: the vehicle's frame (named after it) in ``world``."""
+    p = pose_payload
+    return {"timestamp": timestamp(_num(p, "stamp_s")), "parent_frame_id": FIXED_FRAME,
+            "child_frame_id": _text(p, "vehicle"),
+            "translation": _vec(_num(p, "x_m"), _num(p, "y_m"), _num(p, "z_m")),
+            "rotation": _quat(_num(p, "yaw_rad"))}
+
+
+def fov_outline(range_m: float, fov_rad: float) -> np.ndarray:
+    """(N, 2) outline of a field of view in the sensor's frame, centred on +x: a circle of
+    ``range_m`` for fov >= 360 deg (N = 48), else the wedge from the origin out to the arc."""
+    if fov_rad >= 2.0 * math.pi - 1e-9:
+        a = np.linspace(0.0, 2.0 * math.pi, _ARC_SEGMENTS, endpoint=False)
+        return range_m * np.column_stack([np.cos(a), np.sin(a)])
+    n = max(2, math.ceil(_ARC_SEGMENTS * fov_rad / (2.0 * math.pi)) + 1)
+    a = np.linspace(-fov_rad / 2.0, fov_rad / 2.0, n)
+    return np.vstack([[0.0, 0.0], range_m * np.column_stack([np.cos(a), np.sin(a)])])
+
+
+def scene_vehicles(scenario: Scenario, pose_payload: dict[str, Any]) -> dict[str, Any]:
+    """SceneUpdate for ``/foxglove/vehicles``: entity ``<vehicle>`` in the vehicle's own frame
+    (frame_locked): its body (a cylinder of its radius; a rover 0.2 m high standing on its frame,
+    a quadrotor flat) and its field of view on the ground (z = -z_m of the pose, + 1 cm) as a
+    LINE_LOOP (the UGV's wedge, the UAV's circle) over a semi-transparent fill."""
+    name = _text(pose_payload, "vehicle")
+    spec = scenario.vehicles[name]
+    rover = spec.kind is VehicleKind.ROVER
+    height = 0.2 if rover else 0.04
+    color = _rgba(0.0, 0.8, 0.8) if rover else _rgba(1.0, 0.5, 0.0)
+    body = {"pose": _pose(0.0, 0.0, height / 2.0 if rover else 0.0),
+            "size": _vec(2 * spec.radius_m, 2 * spec.radius_m, height), "bottom_scale": 1.0,
+            "top_scale": 1.0, "color": color}
+    ground = 0.01 - _num(pose_payload, "z_m")
+    outline = fov_outline(spec.sensor.range_m, spec.sensor.fov_rad)
+    xyz = np.column_stack([outline, np.full(len(outline), ground)])
+    wedge = spec.sensor.fov_rad < 2.0 * math.pi - 1e-9  # outline[0] is then the apex
+    fill = xyz if wedge else np.vstack([[0.0, 0.0, ground], xyz])
+    n = len(fill) - 1  # triangles (0, i, i + 1) fan out from point 0 over the arc
+    fan = {**_triangles(fill, {**color, "a": 0.15}),
+           "indices": [k for i in range(1, n + (0 if wedge else 1))
+                       for k in (0, i, i % n + 1)]}
+    return _scene(_entity(
+        name, timestamp(_num(pose_payload, "stamp_s")), frame_id=name, frame_locked=True,
+        metadata={"kind": spec.kind.value, "collisions": pose_payload.get("collisions", 0)},
+        cylinders=[body], lines=[_line(1, xyz, {**color, "a": 0.9})],
+        triangles=[fan]))
+
+
+def location_fix(mavlink_payload: dict[str, Any], vehicle_name: str) -> dict[str, Any] | None:
+    """LocationFix for ``/foxglove/<vehicle>/location`` from a received GLOBAL_POSITION_INT (lat,
+    lon 1e-7 deg; alt mm above mean sea level); None for any other message."""
+    m = mavlink_payload
+    if m.get("direction") != "in" or m.get("name") != "GLOBAL_POSITION_INT":
+        return None
+    f = m["fields"]
+    return {"timestamp": timestamp(_num(m, "stamp_s")), "frame_id": vehicle_name,
+            "latitude": _num(f, "lat") * 1e-7, "longitude": _num(f, "lon") * 1e-7,
+            "altitude": _num(f, "alt") * 1e-3, "position_covariance": [0.0] * 9,
+            "position_covariance_type": 0}
+
+
+_LOG_LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4}
+
+
+def log_entry(event_payload: dict[str, Any]) -> dict[str, Any]:
+    """Log for ``/foxglove/log`` of a mission event (name ``coopnav.gcs``, message its text)."""
+    e = event_payload
+    if not isinstance(e["text"], str):
+        raise ValueError("event: expected a text string")
+    return {"timestamp": timestamp(_num(e, "stamp_s")), "level": _LOG_LEVELS[e["level"]],
+            "message": e["text"], "name": "coopnav.gcs", "file": "", "line": 0}
+
+
+def convert(topic: str, payload: dict[str, Any], scenario: Scenario | None,
+            vehicle_names_by_sysid: dict[int, str]) -> list[tuple[str, dict[str, Any]]]:
+    """The (Foxglove topic, message) pairs one bus message yields: [] for a key with no Foxglove
+    view or a payload that lacks, or mistypes, a field its view reads (payloads are not checked
+    against the whole bus schema, so that new bus fields never hide a view); never raises.
+    A truth pose of a vehicle the scenario does not know yields its transform only."""
+    try:
+        kind = kind_of_key(topic)
+        if kind in (None, "scan") or not isinstance(payload, dict):
+            return []
+        out: list[tuple[str, dict[str, Any]]] = []
+        if kind == "map":
+            out = [("/foxglove/map", scene_map(payload))]
+        elif kind == "roadmap":
+            out = [("/foxglove/roadmap", scene_roadmap(payload))]
+        elif kind == "plan":
+            out = [("/foxglove/plan/path", path_poses(payload))]
+        elif kind == "event":
+            out = [("/foxglove/log", log_entry(payload))]
+        elif kind == "pose":
+            out = [("/tf", vehicle_transform(payload))]
+            if scenario is not None and payload["vehicle"] in scenario.vehicles:
+                out.append(("/foxglove/vehicles", scene_vehicles(scenario, payload)))
+        elif kind == "mavlink" and type(payload["sysid"]) is int \
+                and payload["sysid"] in vehicle_names_by_sysid:
+            name = vehicle_names_by_sysid[payload["sysid"]]
+            fix = location_fix(payload, name)
+            out = [] if fix is None else [(location_topic(name), fix)]
+        return out  # every number in it came through _num or _xy_array: finite
+    except Exception:  # a bad payload must not stop the recorder
+        return []
