@@ -27,7 +27,7 @@ $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 	touch $@ $(VENV)/.installed
 
 run: $(VENV)/.installed
-	$(BIN)/coopnav demo --scenario paper --speedup $(SPEEDUP) --out $(OUT)
+	$(BIN)/coopnav run --scenario paper --planner adp --speedup $(SPEEDUP) --out $(OUT)
 
 # pytest exits 5 when it collected no test: that is a failure too.
 test: $(VENV)/.installed-test

@@ -1,2 +1,2 @@
-"""Ground control: the MAVLink client of the mission manager, the command line, and (as they
-land) the planner, recorder, replay and analysis."""
+"""Ground control: the planner and the mission manager, the ground-station process and its
+MAVLink client, the recorder, replay and analysis, ``coopnav run``, and the command line."""

@@ -6,7 +6,8 @@ One ``tick`` is a recipe of named steps:
 
 1. follow the UGV's telemetry and mark the goals it reaches (within the goal tolerance);
 2. end the mission when every goal is reached, the time limit passes, or the UGV has stalled;
-3. replan when the fused map changed, the UGV left its path, or it reached a goal;
+3. replan when the fused map changed, the UGV left its path, reached a goal, or reports its
+   mission complete (MISSION_CURRENT) short of the next goal;
 4. drive the UGV: upload the path as a mission (re-uploaded when it changes) and fly it in AUTO,
    or, for a planner that steers by velocity, GUIDED velocity targets;
 5. lead the UAV: a GUIDED position target ``uav_lead_m`` ahead of the UGV along its path, which
@@ -296,9 +297,22 @@ class MissionManager:
         if snapshot.version != self._map_version and \
                 t_s - self._last_replan_s >= self.config.replan_period_s:
             return True
+        if self._finished_short(t_s):
+            return True
         path = self.path
         off = math.dist(path.point_at(path.project(ugv_xy)), ugv_xy)
         return off > self.config.deviation_m
+
+    def _finished_short(self, t_s: float) -> bool:
+        """Whether the UGV reports its uploaded mission complete (MISSION_CURRENT) while goals
+        remain: its path ended short of the goal, so it is replanned (once a replan period)."""
+        if self._uploaded is None or t_s - self._last_replan_s < self.config.replan_period_s:
+            return False
+        if getattr(self.ugv.state, "mission_state", 0) != mavlink.MISSION_STATE_COMPLETE:
+            return False
+        self._event(t_s, "mission", f"ugv: mission complete short of goal {self.next_goal + 1}; "
+                                    f"replanning")
+        return True
 
     def _replan(self, t_s: float, ugv_xy: tuple[float, float], snapshot: MapSnapshot) -> None:
         request = PlanRequest(ugv_xy, self.next_goal, snapshot.points_m,

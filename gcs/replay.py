@@ -368,8 +368,11 @@ def _colour(scenario: Scenario, vehicle: str) -> str:
 def plot_at(run_log: RunLog, path: Path, at_s: float | None = None,
             scene_out: list[Scene] | None = None) -> Path:
     """Write a PNG of the paper's Fig. 2/3 view at log time ``at_s`` (default: the end of the
-    log) and return its path. ``scene_out``, when given, receives the :class:`Scene` drawn."""
+    mission, else of the log) and return its path. ``scene_out``, when given, receives the :class:`Scene` drawn."""
     scenario = run_log.scenario()
+    if at_s is None:  # the mission's end, where there is one (the UAV lands after it)
+        ends = [m.log_time_s for m in run_log.on(EVENTS_TOPIC) if m.data.get("kind") == "end"]
+        at_s = ends[0] if ends else None
     scene = scene_at(run_log, at_s)
     if scene_out is not None:
         scene_out.append(scene)
@@ -378,14 +381,15 @@ def plot_at(run_log: RunLog, path: Path, at_s: float | None = None,
     try:
         for ob in scenario.obstacles:
             xs, ys = ob.polygon().exterior.xy
-            ax.fill(xs, ys, color="black", zorder=2)
+            ax.fill(xs, ys, color="black", zorder=3)
         for vehicle, pts in scene.scan_points.items():
             if len(pts):
+                # the coarse UAV cloud beneath the obstacles, the fine UGV points above them
                 spec = scenario.vehicles.get(vehicle)
-                small = spec is not None and spec.kind is VehicleKind.QUADROTOR
-                ax.scatter(pts[:, 0], pts[:, 1], s=2 if small else 5,
-                           color=_colour(scenario, vehicle), alpha=0.6, linewidths=0,
-                           zorder=3, label=f"{vehicle} scans")
+                coarse = spec is not None and spec.kind is VehicleKind.QUADROTOR
+                ax.scatter(pts[:, 0], pts[:, 1], s=1 if coarse else 4,
+                           color=_colour(scenario, vehicle), alpha=0.25 if coarse else 0.8,
+                           linewidths=0, zorder=2 if coarse else 4, label=f"{vehicle} scans")
         for vehicle, track in scene.tracks.items():
             if len(track):
                 ax.plot(track[:, 0], track[:, 1], ":", color=_colour(scenario, vehicle),
@@ -510,6 +514,10 @@ def publish_log(run_log: RunLog, bus: Publisher, speedup: float = 1.0,
 
 # ============================================================================ entry point
 
+#: wall seconds between opening the bus and the first message played back, so the sessions it
+#: connects to have declared their subscriptions to it (zenoh drops what nobody subscribes to)
+PUBLISH_SETTLE_WALL_S = 1.0
+
 
 @dataclass(frozen=True)
 class ReplayOptions:
@@ -538,6 +546,7 @@ def run_replay(opts: ReplayOptions, out: Callable[[str], Any] = print) -> int:
         from fusion.bus import Bus, BusConfig
 
         with Bus(opts.bus or BusConfig()) as bus:
+            time.sleep(PUBLISH_SETTLE_WALL_S)  # the peers' subscriptions reach this session
             n = publish_log(run_log, bus, opts.speedup)
         out(f"published {n} messages at speedup {opts.speedup:g}")
     return 0

@@ -131,7 +131,9 @@ class Follower:
             return
         wall = time.monotonic()
         with self.lock:
-            if self.first_stamp_s is None:
+            # the clock counts from the first pose after simulated t = 0 (before the common
+            # epoch the vehicles wait at t = 0)
+            if self.first_stamp_s is None and t > 0.0:
                 self.first_stamp_s, self.first_wall_s = t, wall
             self.last_stamp_s, self.last_wall_s = t, wall
             prev = self.pose

@@ -62,3 +62,52 @@ def test_pose_and_map_payloads_match_their_schemas():
     obj["policy"] = "best"
     with pytest.raises(SchemaError, match="map: policy"):
         validate("map", obj)
+
+
+def test_map_from_json_gives_the_arrays_and_refuses_what_is_not_a_map():
+    from fusion.schemas import map_from_json
+
+    feats = [Feature(i, np.array([i, 2.0 * i]), np.eye(2) * (i + 1) * 1e-3, 3, ("ugv",))
+             for i in range(3)]
+    stamp, points, covariances = map_from_json(map_to_json(4.0, "kalman", 1, 9, 0, feats))
+    assert stamp == 4.0 and points.tolist() == [[0, 0], [1, 2], [2, 4]]
+    assert covariances[2].tolist() == [[3e-3, 0.0], [0.0, 3e-3]]
+    obj = map_to_json(4.0, "kalman", 1, 9, 0, feats)
+    obj["features"][1]["cov_m2"] = [1.0, 2.0]
+    with pytest.raises(SchemaError, match="map: features/1: "):
+        map_from_json(obj)
+    obj = map_to_json(4.0, "kalman", 1, 9, 0, feats)
+    obj["features"][0]["x_m"] = float("nan")
+    with pytest.raises(SchemaError, match="finite"):
+        map_from_json(obj)
+
+
+@settings(max_examples=150)
+@given(st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=5),
+                    lambda kids: st.lists(kids, max_size=4) | st.dictionaries(
+                        st.sampled_from(["stamp_s", "features", "x_m", "y_m", "cov_m2",
+                                         "policy"]), kids, max_size=6), max_leaves=14))
+def test_arbitrary_json_is_refused_cleanly_as_a_map(obj):
+    from fusion.schemas import map_from_json
+
+    base = {"policy": "kalman", "scans_applied": 0, "points_applied": 0, "malformed": 0}
+    for candidate in (obj, {**base, **obj} if isinstance(obj, dict) else obj):
+        try:
+            map_from_json(candidate)
+        except SchemaError:
+            pass
+
+
+@pytest.mark.parametrize("key, kind", [
+    ("coopnav/ugv/obstacles", "scan"), ("coopnav/map/obstacles", "map"),
+    ("coopnav/truth/uav/pose", "pose"), ("coopnav/gcs/mavlink/1/HEARTBEAT", "mavlink"),
+    ("coopnav/gcs/plan", "plan"), ("coopnav/gcs/roadmap", "roadmap"),
+    ("coopnav/gcs/events", "event"), ("coopnav/ugv/targets", None),
+    ("coopnav/map/targets", None), ("coopnav/gcs/mavlink/1", None), ("other/ugv/obstacles", None),
+])
+def test_each_key_carries_its_kind(key, kind):
+    from fusion.schemas import kind_of_key, schema_of
+
+    assert kind_of_key(key) == kind
+    if kind is not None:
+        assert schema_of(kind)["title"].startswith("coopnav.")

@@ -8,6 +8,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from vehicles.mavlink import mavlink
 from gcs.manager import ManagerConfig, MapSnapshot, MissionManager, MissionStatus
 from gcs.mavclient import VehicleError
 from gcs.planner import Plan, PlannerSetup, PlanRequest
@@ -192,3 +193,18 @@ def test_a_resumed_mission_uploads_again_and_a_late_one_expires_untouched():
     manager.expire_if_late(31.0)
     assert not manager.running and "time limit 30 s passed" in manager.record.reason
     assert manager.record.events[-1].data["status"] == "failed"
+
+
+def test_a_mission_complete_short_of_the_goal_is_replanned_once_a_period():
+    planner = ListPlanner([(1.0, 1.0), (5.0, 5.0)])
+    manager, ugv = _manager(planner)
+    manager.tick(0.0, _map(0))
+    ugv.state.mission_state = mavlink.MISSION_STATE_COMPLETE  # it stopped at (5, 5)
+    ugv.pos_enu_m = (5.0, 5.0, 0.0)
+    manager.tick(0.5, _map(0))  # within the replan period of the first plan
+    assert len(planner.requests) == 1
+    manager.tick(1.2, _map(0))
+    assert len(planner.requests) == 2
+    assert manager.record.events[-1].text == "ugv: mission complete short of goal 1; replanning"
+    manager.tick(1.4, _map(0))
+    assert len(planner.requests) == 2

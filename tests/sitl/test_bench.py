@@ -1,4 +1,5 @@
-"""``coopnav bench sitl``, ``bench fusion`` and ``bench planners``: what they run and report."""
+"""``coopnav bench sitl``, ``bench fusion``, ``bench planners`` and ``bench system``: what they run
+and report."""
 
 from __future__ import annotations
 
@@ -113,3 +114,17 @@ def test_bench_planners_names_the_bad_file_in_a_directory(tmp_path, paper):
     assert result.returncode == 2
     line = result.stderr.strip()
     assert "bad.toml" in line and "obstacles[3].radius" in line and "\n" not in line
+
+
+@pytest.mark.integration
+def test_bench_system_runs_the_multi_process_mission_at_each_speedup(tmp_path):
+    out = tmp_path / "system.json"
+    result = subprocess.run(coopnav_argv("bench", "system", "--speedup", "20", "--out",
+                                         str(tmp_path / "runs"), "--json", str(out)),
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    run, = json.loads(out.read_text())["runs"]
+    assert run["speedup"] == 20.0 and run["goals"] == 4
+    assert run["realtime_factor"] > 1.0 and Path(run["log"]).is_file()
+    assert set(run["cpu_share"]) == {"record", "fusion", "uav", "ugv", "gcs"}
+    assert "achieved" in result.stdout and " 20x" in result.stdout

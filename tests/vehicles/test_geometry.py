@@ -84,3 +84,16 @@ def test_clearance_bound_never_exceeds_the_clearance(paper, x, y):
     field = ObstacleField(paper.obstacles)
     bound = field.clearance_bound_m(x, y)
     assert 0.0 <= bound <= field.clearance_m(x, y) + 1e-12
+
+
+def test_disk_entry_time_is_where_a_straight_track_crosses_into_the_disk():
+    from vehicles.geometry import disk_entry_time
+
+    # from 1 m left of a unit disk's edge to its centre in 2 s: in at half the way, t = 1 s
+    assert disk_entry_time((-2.0, 0.0), 0.0, (0.0, 0.0), 2.0, (0.0, 0.0), 1.0) == \
+        pytest.approx(1.0)
+    # a chord: y = 0.6 enters x^2 + 0.36 = 1 at x = -0.8
+    assert disk_entry_time((-1.8, 0.6), 10.0, (0.2, 0.6), 12.0, (0.0, 0.0), 1.0) == \
+        pytest.approx(11.0)
+    assert disk_entry_time((0.1, 0.0), 3.0, (0.2, 0.0), 4.0, (0.0, 0.0), 1.0) == 3.0  # inside
+    assert disk_entry_time((0.0, 0.0), 3.0, (0.0, 0.0), 4.0, (5.0, 0.0), 1.0) == 4.0  # still
