@@ -223,3 +223,46 @@ def test_a_rover_link_lost_for_a_while_is_an_event_and_the_mission_resumes(tmp_p
     kinds = [m.data["kind"] for m in read_log(run_dir / "run.mcap").on("coopnav/gcs/events")]
     assert "link_lost" in kinds and "link_regained" in kinds and "resume" in kinds, kinds
     assert code == 0 and "goals reached    4/4" in stdout, stdout
+
+
+def _wait_for(run: CoopnavRun, name: str, seconds_after: float) -> None:
+    deadline = time.monotonic() + 60
+    while name not in run.pids() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(seconds_after)
+    assert run.popen.poll() is None, run.stdout
+
+
+def test_ctrl_c_stops_every_process_and_still_closes_the_log(tmp_path):
+    run = CoopnavRun(tmp_path, "--scenario", "paper", "--speedup", f"{SPEEDUP:g}")
+    try:
+        _wait_for(run, "gcs", 5.0)
+        children = run.pids()
+        run.popen.send_signal(signal.SIGINT)
+        code = run.wait(60)
+        stdout = run.stdout
+        run_dir = run.run_dir()
+    finally:
+        run.close()
+    assert code == 130, stdout
+    assert "interrupted" in stdout and "log:" in stdout
+    assert not any(_ours(pid) for pid in children.values())
+    log = read_log(run_dir / "run.mcap")
+    assert log.complete and log.on("coopnav/truth/ugv/pose")
+
+
+def test_a_crashed_child_stops_the_others_and_the_run_fails_naming_it(tmp_path):
+    run = CoopnavRun(tmp_path, "--scenario", "paper", "--speedup", f"{SPEEDUP:g}")
+    try:
+        _wait_for(run, "gcs", 5.0)
+        children = run.pids()
+        os.kill(children["fusion"], signal.SIGKILL)
+        code = run.wait(60)
+        stdout = run.stdout
+        run_dir = run.run_dir()
+    finally:
+        run.close()
+    assert code == 1 and "fusion ended unexpectedly" in stdout, stdout
+    assert "crashed          fusion" in stdout
+    assert not any(_ours(pid) for pid in children.values())
+    assert read_log(run_dir / "run.mcap").complete
