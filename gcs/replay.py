@@ -39,7 +39,7 @@ from vehicles.geometry import FieldOfView, ObstacleField, disk_entry_time  # noq
 from vehicles.scenario import Scenario, ScenarioError, VehicleKind, VehicleSpec  # noqa: E402
 
 from gcs.mcaplog import LogError, LogMessage, RunLog, read_log  # noqa: E402
-from gcs.plots import VEHICLE_COLOURS  # noqa: E402
+from gcs.plots import VEHICLE_COLOURS, draw_arena, finish_axes  # noqa: E402
 
 if TYPE_CHECKING:
     from fusion.bus import BusConfig
@@ -376,12 +376,9 @@ def plot_at(run_log: RunLog, path: Path, at_s: float | None = None,
     scene = scene_at(run_log, at_s)
     if scene_out is not None:
         scene_out.append(scene)
-    w, h = scenario.world.size_m
     fig, ax = plt.subplots(figsize=(6, 6), dpi=110)
     try:
-        for ob in scenario.obstacles:
-            xs, ys = ob.polygon().exterior.xy
-            ax.fill(xs, ys, color="black", zorder=3)
+        draw_arena(ax, scenario)
         for vehicle, pts in scene.scan_points.items():
             if len(pts):
                 # the coarse UAV cloud beneath the obstacles, the fine UGV points above them
@@ -406,24 +403,12 @@ def plot_at(run_log: RunLog, path: Path, at_s: float | None = None,
                 ax.add_patch(plt.Circle((x, y), spec.sensor.range_m, color=colour, alpha=0.12,
                                         linewidth=0, zorder=3))
             ax.plot(x, y, "o", color=colour, markersize=5, zorder=5)
-        if scene.plan_path is not None and len(scene.plan_path):
+        if scene.plan_path is not None and len(scene.plan_path) > 1:
             p = scene.plan_path
             ax.plot(p[:, 0], p[:, 1], "--", color="tab:green", linewidth=0.8, zorder=4,
                     label="plan")
-        for i, g in enumerate(scenario.goals, start=1):
-            ax.plot(*g.position_m, marker="*", color="gold", markersize=14,
-                    markeredgecolor="k", zorder=6)
-            ax.annotate(str(i), g.position_m, textcoords="offset points", xytext=(6, 6))
-        ax.set_xlim(0, w)
-        ax.set_ylim(0, h)
-        ax.set_aspect("equal")
-        ax.set_xlabel("x east [m]")
-        ax.set_ylabel("y north [m]")
         planner = run_log.run.get("planner") or scene.planner or "?"
-        ax.set_title(f"{scenario.name}, planner {planner}, t = {scene.t_s:.1f} s")
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(loc="best", fontsize=7, framealpha=0.8)
-        ax.grid(alpha=0.3)
+        finish_axes(ax, scenario, f"{scenario.name}, planner {planner}, t = {scene.t_s:.1f} s")
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(path)
