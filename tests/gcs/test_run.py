@@ -19,7 +19,7 @@ from gcs.replay import measures
 
 pytestmark = pytest.mark.integration
 
-SPEEDUP = 20.0
+SPEEDUP = 10.0
 #: the ground station's position telemetry period (LOCAL_POSITION_NED at 4 Hz)
 TELEMETRY_PERIOD_S = 0.25
 
