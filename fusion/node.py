@@ -22,12 +22,11 @@ from vehicles.signals import StopFlag, freeze_heap
 from fusion.bus import Bus, BusConfig
 from fusion.kernels import warm_up
 from fusion.obstacle_map import ObstacleMap, Policy
-from fusion.schemas import SchemaError, map_to_json, scan_from_json
+from fusion.schemas import MAP_KEY, SchemaError, map_to_json, scan_from_json
 
 log = logging.getLogger(__name__)
 
 SCANS_KEY = "coopnav/*/obstacles"
-MAP_KEY = "coopnav/map/obstacles"
 
 
 @dataclass(frozen=True)

@@ -28,6 +28,13 @@ import numpy as np
 
 from vehicles.sensors import Scan
 
+#: the bus's keys (DESIGN section 5)
+MAP_KEY = "coopnav/map/obstacles"
+MAVLINK_PREFIX = "coopnav/gcs/mavlink"
+PLAN_KEY = "coopnav/gcs/plan"
+ROADMAP_KEY = "coopnav/gcs/roadmap"
+EVENTS_KEY = "coopnav/gcs/events"
+
 _NUMBER = {"type": "number"}
 _POINT = {"type": "array", "items": _NUMBER, "minItems": 2, "maxItems": 2}
 

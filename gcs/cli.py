@@ -411,6 +411,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             *_command_errors()) as exc:
         print(f"coopnav: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # a file or folder that cannot be written or read
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"coopnav: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         return 130
 

@@ -312,6 +312,7 @@ class MissionManager:
             return False
         self._event(t_s, "mission", f"ugv: mission complete short of goal {self.next_goal + 1}; "
                                     f"replanning")
+        self._uploaded = self._settled = None  # the new path goes up even if it looks the same
         return True
 
     def _replan(self, t_s: float, ugv_xy: tuple[float, float], snapshot: MapSnapshot) -> None:
@@ -357,6 +358,9 @@ class MissionManager:
                 self._uploaded = waypoints
                 self._settled = plan
                 self.record.uploads += 1
+                # ArduPilot keeps executing the item it had before an upload: start the new
+                # path from its first waypoint, as a ground station does
+                self.ugv.set_current(1)
                 if self.ugv.state.mode != "AUTO":
                     self.ugv.set_mode("AUTO")
             else:
@@ -402,12 +406,14 @@ class MissionManager:
                     goals_reached=len(record.goals_reached), goals=len(self.setup.goals_m),
                     completion_time_s=record.completion_time_s,
                     stalled_at_m=list(record.stalled_at_m) if record.stalled_at_m else None)
-        try:
-            self.ugv.set_mode("HOLD")
-            if self.uav is not None:
-                self.uav.set_mode("RTL")
-        except VehicleError as e:
-            self._event(t_s, "vehicle", str(e))
+        # each vehicle on its own: a rover out of reach must not keep the copter in the air
+        for role, client, mode in (("ugv", self.ugv, "HOLD"), ("uav", self.uav, "RTL")):
+            if client is None:
+                continue
+            try:
+                client.set_mode(mode)
+            except VehicleError as e:
+                self._event(t_s, "vehicle", f"{role}: {e}")
 
     def _event(self, t_s: float, kind: str, text: str, **data: object) -> None:
         self.record.events.append(MissionEvent(t_s, kind, text, data))

@@ -33,7 +33,7 @@ from typing import Any, BinaryIO
 
 import zstandard
 from mcap import records
-from mcap.exceptions import McapError
+from mcap.exceptions import EndOfFile, McapError
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
@@ -55,8 +55,16 @@ class LogError(Exception):
     """A file that is not a coopnav MCAP log (one line: the file and what is wrong)."""
 
 
+#: the latest time a log holds (simulated seconds): far beyond any run, within MCAP's uint64 ns
+MAX_TIME_S = 1e9
+
+
 def _ns(t_s: float) -> int:
-    return max(int(round(t_s * _NS)), 0)
+    """Simulated seconds as MCAP nanoseconds, clamped to [0, MAX_TIME_S] (NaN as 0)."""
+    t = float(t_s)
+    if not t > 0.0:
+        return 0
+    return int(round(min(t, MAX_TIME_S) * _NS))
 
 
 def bus_schema(topic: str) -> dict[str, Any]:
@@ -228,7 +236,8 @@ def read_log(path: Path | str) -> RunLog:
     metadata: dict[str, dict[str, str]] = {}
     attachments: dict[str, bytes] = {}
     complete, problem, undecodable = False, "", 0
-    reader = StreamReader(io.BytesIO(data), skip_magic=False, emit_chunks=False)
+    reader = StreamReader(io.BytesIO(data), skip_magic=False, emit_chunks=False,
+                          validate_crcs=True)
     try:
         for rec in reader.records:
             if isinstance(rec, records.Schema):
@@ -255,8 +264,12 @@ def read_log(path: Path | str) -> RunLog:
     except (McapError, struct.error, EOFError, ValueError, zstandard.ZstdError) as exc:
         reason = type(exc).__name__ if not str(exc) else str(exc)
         end = messages[-1].log_time_s if messages else 0.0
-        problem = (f"the log ends early ({reason}): its writer did not finish it; read up to "
-                   f"t = {end:.1f} s")
+        if isinstance(exc, (EndOfFile, struct.error, EOFError)):
+            problem = (f"the log ends early ({reason}): its writer did not finish it; read up "
+                       f"to t = {end:.1f} s")
+        else:  # bytes that are there but wrong
+            problem = (f"the log is damaged ({reason}); read up to t = {end:.1f} s, where the "
+                       f"damage begins")
     if not complete and not problem:
         problem = "the log has no footer: its writer did not finish it"
     messages.sort(key=lambda m: m.log_time_s)

@@ -10,15 +10,12 @@ from typing import Any
 import numpy as np
 
 from vehicles.mavlink import MAVLinkMessage
+from fusion.schemas import MAVLINK_PREFIX
 
 from gcs.manager import MissionEvent
 from gcs.planner import Plan
 from gcs.roadmap import Roadmap
 
-MAVLINK_PREFIX = "coopnav/gcs/mavlink"
-PLAN_KEY = "coopnav/gcs/plan"
-ROADMAP_KEY = "coopnav/gcs/roadmap"
-EVENTS_KEY = "coopnav/gcs/events"
 
 #: event kinds that are warnings (the others are information)
 WARNING_KINDS = frozenset({"unreachable", "vehicle", "link_lost"})

@@ -26,21 +26,21 @@ from typing import Any, Mapping
 from vehicles.clock import SimClock
 from vehicles.mavlink import MAVLinkMessage
 from vehicles.scenario import Scenario, VehicleKind, load_scenario
-from vehicles.signals import StopFlag, freeze_heap
+from vehicles.signals import StopFlag, StopRequested, freeze_heap
 from fusion.bus import Bus, BusConfig, BusError, PayloadError
-from fusion.schemas import SchemaError, map_from_json
+from fusion.schemas import (EVENTS_KEY, MAP_KEY, PLAN_KEY, ROADMAP_KEY, SchemaError,
+                            map_from_json)
 
 from gcs.link import EndpointLink
 from gcs.manager import MapSnapshot, MissionError, MissionManager, MissionStatus
 from gcs.mavclient import ClientGroup, VehicleClient, VehicleError
-from gcs.messages import (EVENTS_KEY, PLAN_KEY, ROADMAP_KEY, event_to_json, mavlink_key,
-                          mavlink_to_json, plan_to_json, roadmap_to_json)
+from gcs.messages import (event_to_json, mavlink_key, mavlink_to_json, plan_to_json,
+                          roadmap_to_json)
 from gcs.planner import (OraclePlanner, PlannerKind, PlannerSetup, PlanRequest, make_planner,
                          warm_up as warm_up_planner)
 
 log = logging.getLogger(__name__)
 
-MAP_KEY = "coopnav/map/obstacles"
 #: simulated seconds between the mission manager's control periods (as in the harness)
 CONTROL_PERIOD_S = 0.2
 #: simulated seconds without a vehicle heartbeat after which its link counts as lost
@@ -313,12 +313,21 @@ class GroundStation:
         self._roadmap_sent_s = t_s
         self.publisher.put(ROADMAP_KEY, roadmap_to_json(t_s, roadmap))
 
+    def abandon(self, reason: str) -> None:
+        """End the mission at once, without waiting for the landing: the rover holds, the
+        copter returns (each as far as it can be reached)."""
+        self.manager.abort(self.clock.now(), reason)
+        self.publish_news()
+
     def finish(self, interrupted: bool) -> None:
-        """End the mission if it still runs (UGV HOLD, UAV RTL), wait for the UAV to land."""
+        """End the mission if it still runs (UGV HOLD, UAV RTL)."""
         self.manager.abort(self.clock.now(), "interrupted" if interrupted else "stopped")
         self.publish_news()
+
+    def wait_for_landing(self) -> None:
+        """Wait for the UAV (if it can be reached) to land and disarm after its RTL."""
         uav = self.clients.get(self.uav_name) if self.uav_name else None
-        if uav is not None and not interrupted and self.uav_name not in self.watch.lost:
+        if uav is not None and self.uav_name not in self.watch.lost:
             try:
                 uav.wait_until(lambda s: not s.armed, self.opts.land_timeout_s, "landing")
                 self.manager.note(self.clock.now(), "landed", f"{self.uav_name}: landed and "
@@ -338,14 +347,31 @@ def run_gcs(opts: GcsOptions) -> int:
         stop = stack.enter_context(StopFlag())
         station.prepare(scenario.vehicles[station.ugv_name].start_m)
         freeze_heap()
-        station.connect()
         try:
-            station.start()
+            with stop.interrupting():
+                station.connect()
+        except StopRequested:
+            return 130  # nothing was commanded yet
+        try:
+            with stop.interrupting():
+                station.start()
+            while station.manager.running and not stop.requested:
+                station.step()
+        except StopRequested:
+            pass
         except (VehicleError, MissionError) as exc:
+            station.abandon(str(exc))
             raise GcsError(str(exc)) from None
-        while station.manager.running and not stop.requested:
-            station.step()
+        except BaseException:
+            station.abandon("the ground station failed")  # the vehicles hold and come back
+            raise
         station.finish(interrupted=stop.requested)
+        if not stop.requested:
+            try:
+                with stop.interrupting():
+                    station.wait_for_landing()
+            except StopRequested:
+                pass
         record = station.manager.record
         print(f"gcs: {record.reason}; {len(record.goals_reached)}/{len(scenario.goals)} goals"
               + (f" in {record.completion_time_s:.1f} s" if record.completion_time_s else ""),

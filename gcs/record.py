@@ -24,7 +24,7 @@ from vehicles.signals import StopFlag, freeze_heap
 from fusion.bus import Bus, BusConfig, PayloadError, encode_payload
 
 from gcs import foxglove
-from gcs.mcaplog import LogWriter, bus_schema
+from gcs.mcaplog import MAX_TIME_S, LogWriter, bus_schema
 
 log = logging.getLogger(__name__)
 
@@ -87,6 +87,8 @@ class Recording:
         self._last_foxglove_s: dict[tuple[str, str], float] = {}
         self.converted = 0
         self.conversion_errors = 0
+        #: messages that could not be written at all (logged)
+        self.record_errors = 0
 
     def start(self, t_s: float) -> None:
         """The static scene: true obstacles, goals and the arena."""
@@ -96,7 +98,8 @@ class Recording:
 
     def record(self, t_s: float, key: str, obj: dict[str, Any], data: bytes) -> None:
         stamp = obj.get("stamp_s")
-        publish = float(stamp) if isinstance(stamp, (int, float)) and stamp >= 0 else None
+        publish = float(stamp) if isinstance(stamp, (int, float)) and not isinstance(stamp, bool) \
+            and 0.0 <= stamp <= MAX_TIME_S else None
         self.writer.write(key, t_s, data, bus_schema(key), publish)
         if obj.get("vehicle") and isinstance(obj.get("sysid"), int):
             self.vehicles_by_sysid.setdefault(obj["sysid"], str(obj["vehicle"]))
@@ -157,7 +160,11 @@ def drain(inbox: Inbox, recording: Recording, flush: Flusher) -> int:
             t_s, key, obj, data = inbox.queue.get_nowait()
         except queue.Empty:
             return n
-        recording.record(t_s, key, obj, data)
+        try:
+            recording.record(t_s, key, obj, data)
+        except Exception:  # no message may cost the log the ones after it
+            recording.record_errors += 1
+            log.exception("recorder: a message on %s not recorded", key)
         flush()
         n += 1
 
@@ -169,8 +176,11 @@ def run_recorder(opts: RecordOptions) -> int:
     epoch = opts.epoch_wall_s or time.time()
     clock = SimClock(opts.speedup, epoch)
     inbox = Inbox(clock)
-    with LogWriter(opts.out, run_metadata(opts, scenario, epoch), text) as writer, \
-            Bus(opts.bus) as bus, StopFlag() as stop:
+    # the log closes before the bus does (a zenoh session's close can take a while when its
+    # peers are going away too)
+    with Bus(opts.bus) as bus, \
+            LogWriter(opts.out, run_metadata(opts, scenario, epoch), text) as writer, \
+            StopFlag() as stop:
         recording = Recording(writer, scenario)
         recording.start(max(clock.now(), 0.0))
         freeze_heap()

@@ -34,7 +34,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from fusion.schemas import kind_of_key  # noqa: E402
+from fusion.schemas import EVENTS_KEY, MAP_KEY, PLAN_KEY, kind_of_key  # noqa: E402
 from vehicles.geometry import FieldOfView, ObstacleField, disk_entry_time  # noqa: E402
 from vehicles.scenario import Scenario, ScenarioError, VehicleKind, VehicleSpec  # noqa: E402
 
@@ -46,9 +46,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-EVENTS_TOPIC = "coopnav/gcs/events"
-PLAN_TOPIC = "coopnav/gcs/plan"
-MAP_TOPIC = "coopnav/map/obstacles"
+EVENTS_TOPIC, PLAN_TOPIC, MAP_TOPIC = EVENTS_KEY, PLAN_KEY, MAP_KEY
 TRUTH_PATTERN = "coopnav/truth/*/pose"
 BUS_PREFIX = "coopnav/"
 
@@ -139,8 +137,16 @@ def _events(run_log: RunLog, kind: str) -> list[dict[str, Any]]:
 
 
 def _max_collisions(poses: list[dict[str, Any]]) -> int:
-    counts = [int(d.get("collisions", 0) or 0) for d in poses]
-    return max(counts, default=0)
+    """The largest collision count of the poses (a pose whose count is not an integer is
+    skipped)."""
+    counts = [d.get("collisions") for d in poses]
+    return max((c for c in counts if isinstance(c, int) and not isinstance(c, bool)), default=0)
+
+
+def path_length_m(xy_m: np.ndarray) -> float:
+    """The length of a track (N, 2) of positions in time order: sum |p_k+1 - p_k|."""
+    xy = np.asarray(xy_m, dtype=float).reshape(-1, 2)
+    return float(np.hypot(*np.diff(xy, axis=0).T).sum()) if len(xy) > 1 else 0.0
 
 
 def _goal_times(poses: list[dict[str, Any]], scenario: Scenario, start_s: float
@@ -231,7 +237,7 @@ def measures(run_log: RunLog) -> RunMeasures:
     obstacles = ObstacleField(scenario.obstacles)
     if span:
         xy = np.array([(float(d["x_m"]), float(d["y_m"])) for d in span])
-        path_length = float(np.hypot(*np.diff(xy, axis=0).T).sum()) if len(xy) > 1 else 0.0
+        path_length = path_length_m(xy)
         clearance = min(obstacles.clearance_m(x, y) for x, y in xy) if obstacles.obstacles \
             else math.inf
         min_clearance: float | None = clearance - ugv.radius_m
@@ -520,7 +526,12 @@ def run_replay(opts: ReplayOptions, out: Callable[[str], Any] = print) -> int:
     write CSV and publish as asked, printing where each went. Returns 0, also for a log cut
     short (which the measures report)."""
     run_log = read_log(opts.log)
-    out(format_measures(measures(run_log)))
+    try:
+        out(format_measures(measures(run_log)))
+    except LogError as exc:  # a log recorded without its scenario: tables and playback only
+        out(f"no measures: {exc}")
+        if opts.plot is not None:
+            raise
     if opts.plot is not None:
         at = f" at t = {opts.at_s:.1f} s" if opts.at_s is not None else ""
         out(f"figure{at}: {plot_at(run_log, opts.plot, opts.at_s)}")

@@ -23,9 +23,11 @@ from vehicles.clock import SimClock
 from vehicles.scenario import Scenario, VehicleKind, load_scenario, resolve_scenario
 from vehicles.signals import StopFlag
 from fusion.bus import Bus, BusConfig
+from fusion.schemas import EVENTS_KEY
 
-from gcs.messages import EVENTS_KEY
+from gcs.mcaplog import LogError, read_log
 from gcs.planner import PlannerKind, map_policy_of
+from gcs.replay import path_length_m, plot_at
 from sitl.launcher import ProcessGroup, coopnav_argv, free_port, sitl_argv, wait_for
 
 log = logging.getLogger(__name__)
@@ -104,10 +106,12 @@ class Follower:
     def __init__(self, ugv: str) -> None:
         self.ugv = ugv
         self.lock = threading.Lock()
+        self.malformed = 0
         self.events: list[dict[str, Any]] = []
         self.pose: dict[str, Any] | None = None
         self.collisions = 0
-        self.path_length_m = 0.0
+        #: the rover's true positions as they came: (t, x, y)
+        self.track: list[tuple[float, float, float]] = []
         self.started_s: float | None = None
         self.ended_s: float | None = None
         self.first_stamp_s: float | None = None
@@ -127,7 +131,8 @@ class Follower:
         try:
             x, y, t = float(obj["x_m"]), float(obj["y_m"]), float(obj["stamp_s"])
             collisions = int(obj["collisions"])
-        except (KeyError, TypeError, ValueError):
+        except (KeyError, TypeError, ValueError, OverflowError):
+            self.malformed += 1  # counted; the run's progress goes on without it
             return
         wall = time.monotonic()
         with self.lock:
@@ -136,13 +141,17 @@ class Follower:
             if self.first_stamp_s is None and t > 0.0:
                 self.first_stamp_s, self.first_wall_s = t, wall
             self.last_stamp_s, self.last_wall_s = t, wall
-            prev = self.pose
-            in_mission = self.started_s is not None and t >= self.started_s and \
-                (self.ended_s is None or t <= self.ended_s)
-            if prev is not None and in_mission:
-                self.path_length_m += math.hypot(x - prev["x_m"], y - prev["y_m"])
+            self.track.append((t, x, y))
             self.pose = {"x_m": x, "y_m": y, "stamp_s": t}
             self.collisions = max(self.collisions, collisions)
+
+    def path_length_m(self) -> float:
+        """The rover's path from the mission's start to its end (as replay measures it)."""
+        with self.lock:
+            start = self.started_s if self.started_s is not None else math.inf
+            end = self.ended_s if self.ended_s is not None else math.inf
+            track = sorted(p for p in self.track if start <= p[0] <= end)
+        return path_length_m([(x, y) for _, x, y in track])
 
     def end_event(self) -> dict[str, Any] | None:
         with self.lock:
@@ -293,7 +302,7 @@ def run(opts: RunOptions) -> RunSummary:
     return RunSummary(scenario.name, opts.planner.value, success, status, reason,
                       len(scenario.goals), reached,
                       float(completion) if completion is not None else None,
-                      follower.collisions, follower.path_length_m, mission_s, wall_s,
+                      follower.collisions, follower.path_length_m(), mission_s, wall_s,
                       follower.achieved_realtime_factor(), mission.log_path, plot_path,
                       crashed, interrupted, dict(mission.cpu_s))
 
@@ -328,9 +337,6 @@ def _wait(mission: MissionRun, follower: Follower, stop: StopFlag,
 def _plot(log_path: Path, png: Path) -> Path | None:
     """The paper's figure drawn from the log (None, with a warning, when it cannot be)."""
     try:
-        from gcs.mcaplog import LogError, read_log
-        from gcs.replay import plot_at
-
         return plot_at(read_log(log_path), png)
     except (LogError, OSError, ValueError) as exc:
         log.warning("no plot: %s", exc)

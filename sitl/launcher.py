@@ -1,8 +1,13 @@
 """Starting and stopping coopnav processes: free loopback ports, one common epoch, every child
-ended by its own pid (SIGTERM, then SIGKILL), even when the caller fails."""
+ended by its own pid (SIGTERM, then SIGKILL), even when the caller fails.
+
+Each child runs in a session of its own, so a Ctrl-C at the terminal reaches only the process
+that started it, which then stops its children in its own order (the recorder last); and each
+is sent SIGTERM by the kernel should that process die without stopping it (Linux)."""
 
 from __future__ import annotations
 
+import ctypes
 import logging
 import os
 import signal
@@ -16,6 +21,14 @@ from pathlib import Path
 from vehicles.scenario import VehicleKind
 
 log = logging.getLogger(__name__)
+
+
+def _die_with_parent() -> None:
+    """In the child, before it runs: SIGTERM when its parent dies (prctl PR_SET_PDEATHSIG)."""
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # 1: PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass  # not Linux: the caller's own stop has to do
 
 
 def free_port(kind: int = socket.SOCK_DGRAM) -> int:
@@ -89,9 +102,11 @@ class ProcessGroup:
         """Start a child; its output goes to ``log_dir/NAME.log`` (or, ``interactive``, to
         pipes the caller reads and writes as text)."""
         path = None
+        session = {"start_new_session": True, "preexec_fn": _die_with_parent}
         if interactive:
             popen = subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     stderr=subprocess.STDOUT, env=env, text=True, bufsize=1)
+                                     stderr=subprocess.STDOUT, env=env, text=True, bufsize=1,
+                                     **session)
         else:
             out = subprocess.DEVNULL
             if self.log_dir is not None:
@@ -99,7 +114,7 @@ class ProcessGroup:
                 path = self.log_dir / f"{name}.log"
                 out = path.open("wb")
             popen = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=out,
-                                     stderr=subprocess.STDOUT, env=env)
+                                     stderr=subprocess.STDOUT, env=env, **session)
             if out is not subprocess.DEVNULL:
                 out.close()
         proc = ManagedProcess(name, popen, path)

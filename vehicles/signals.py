@@ -3,19 +3,43 @@ cleanly on either), and the heap settling every long-running process does after 
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import signal
 
 
+class StopRequested(Exception):
+    """SIGINT or SIGTERM arrived during a wait that :meth:`StopFlag.interrupting` guards."""
+
+
 class StopFlag:
-    """Set by SIGINT or SIGTERM while active; the previous handlers come back on exit."""
+    """Set by SIGINT or SIGTERM while active; the previous handlers come back on exit, unless a
+    stop was requested (then the process is ending, and further signals only set the flag).
+
+    A main loop checks :attr:`requested`; a long wait inside it (a heartbeat, a take-off, a
+    landing) is wrapped in :meth:`interrupting`, so the signal ends the wait at once."""
 
     def __init__(self) -> None:
         self.requested = False
         self._previous: dict[int, object] = {}
+        self._raise = False
 
     def _handler(self, signum: int, frame: object) -> None:
         self.requested = True
+        if self._raise:
+            self._raise = False  # once: the code that handles it may wait again
+            raise StopRequested(signal.Signals(signum).name)
+
+    @contextlib.contextmanager
+    def interrupting(self):
+        """Within the block, the signal raises StopRequested (at once if it came already)."""
+        if self.requested:
+            raise StopRequested("stop requested")
+        self._raise = True
+        try:
+            yield self
+        finally:
+            self._raise = False
 
     def __enter__(self) -> "StopFlag":
         for sig in (signal.SIGINT, signal.SIGTERM):
@@ -23,6 +47,10 @@ class StopFlag:
         return self
 
     def __exit__(self, *exc: object) -> None:
+        if self.requested:
+            # the process is shutting down: a signal that follows the first (a parent's death
+            # can bring several) must not kill it half way through closing its log or session
+            return
         for sig, handler in self._previous.items():
             signal.signal(sig, handler)
 

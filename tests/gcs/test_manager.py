@@ -39,6 +39,10 @@ class FakeVehicle:
     def set_mode(self, name: str) -> None:
         self.state.mode = name
 
+    def set_current(self, seq: int) -> None:
+        self.current = seq
+        self.state.mission_state = mavlink.MISSION_STATE_ACTIVE
+
     def set_position_target_enu(self, x_m: float, y_m: float, z_m: float) -> None:
         self.targets.append((x_m, y_m, z_m))
 
@@ -204,7 +208,10 @@ def test_a_mission_complete_short_of_the_goal_is_replanned_once_a_period():
     manager.tick(0.5, _map(0))  # within the replan period of the first plan
     assert len(planner.requests) == 1
     manager.tick(1.2, _map(0))
-    assert len(planner.requests) == 2
-    assert manager.record.events[-1].text == "ugv: mission complete short of goal 1; replanning"
+    assert len(planner.requests) == 2 and len(ugv.missions) == 2  # uploaded again, restarted
+    assert any(e.text == "ugv: mission complete short of goal 1; replanning"
+               for e in manager.record.events)
+    assert ugv.current == 1 and ugv.state.mission_state == mavlink.MISSION_STATE_ACTIVE
     manager.tick(1.4, _map(0))
+    manager.tick(2.4, _map(0))
     assert len(planner.requests) == 2

@@ -127,3 +127,21 @@ def test_the_scenario_comes_back_from_the_attachment(tmp_path):
     with pytest.raises(LogError, match="unreadable"):
         read_log(tmp_path / "bad.mcap").scenario()
     assert RUN_METADATA == "coopnav.run"
+
+
+def test_a_damaged_chunk_is_reported_as_damage_not_as_a_log_cut_short(tmp_path):
+    path = tmp_path / "run.mcap"
+    with LogWriter(path, {}) as w:
+        for k in range(200):
+            w.write("coopnav/a/targets", 0.1 * k, encode_payload({"k": k, "pad": "x" * 50}),
+                    ANY_JSON_SCHEMA)
+            if k % 50 == 49:
+                w.flush()
+    data = bytearray(path.read_bytes())
+    for i in range(len(data) // 2, len(data) // 2 + 40):  # inside the third chunk
+        data[i] ^= 0xFF
+    path.write_bytes(bytes(data))
+    log = read_log(path)
+    assert not log.complete and log.problem.startswith("the log is damaged")
+    assert [m.data["k"] for m in log.messages] == list(range(len(log.messages)))
+    assert 50 <= len(log.messages) < 200

@@ -37,12 +37,15 @@ def test_each_bus_message_is_kept_as_it_came_with_its_foxglove_views(tmp_path):
         m = map_to_json(1.0, "kalman", 3, 40, 0, [feature])
         rec.record(1.0, "coopnav/map/obstacles", m, encode_payload(m))
         rec.record(1.5, "coopnav/gcs/events", {"bad": "event"}, b'{"bad": "event"}')
+        for stamp in (float("inf"), 1e300, -5.0, True):  # none of these may stop the recorder
+            rec.record(1.6, "coopnav/ugv/targets", {"stamp_s": stamp}, b'{"stamp_s": 1}')
     log = read_log(path)
     topics = log.topics()
     assert topics["coopnav/truth/ugv/pose"] == 30 and topics["/tf"] == 30
     assert topics["/foxglove/vehicles"] == 1  # fixed in its frame: /tf moves it
     assert topics["/foxglove/obstacles"] == 1 and topics["/foxglove/map"] == 1
     assert topics["coopnav/gcs/events"] == 1 and "/foxglove/log" not in topics
+    assert [m.publish_time_s for m in log.on("coopnav/ugv/targets")] == [1.6] * 4
     first = log.on("coopnav/truth/ugv/pose")[0]
     assert first.data == _pose(0.0) and first.publish_time_s == 0.0
     assert first.log_time_s == pytest.approx(0.01)

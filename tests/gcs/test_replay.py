@@ -417,3 +417,29 @@ def test_publish_log_over_zenoh(tmp_path):
     assert n == 21
     assert [k for k, _ in got] == [m.topic for m in run_log.messages if m.topic != "/foxglove/log"]
     assert got[-1][1]["kind"] == "start"
+
+
+def test_a_log_without_its_scenario_still_gives_its_tables(tmp_path):
+    from gcs.mcaplog import ANY_JSON_SCHEMA, LogError
+
+    path = tmp_path / "bare.mcap"
+    with LogWriter(path, {}) as w:
+        w.write("coopnav/ugv/targets", 1.0, encode_payload({"a": 1}), ANY_JSON_SCHEMA)
+    lines: list[str] = []
+    assert run_replay(ReplayOptions(log=path, csv_dir=tmp_path / "csv"), out=lines.append) == 0
+    assert lines[0].startswith("no measures: ") and "no scenario.toml" in lines[0]
+    assert (tmp_path / "csv" / "coopnav__ugv__targets.csv").is_file()
+    with pytest.raises(LogError, match="no scenario.toml"):
+        run_replay(ReplayOptions(log=path, plot=tmp_path / "f.png"), out=lines.append)
+
+
+def test_an_unwritable_figure_is_one_line(tmp_path):
+    import subprocess
+    import sys
+
+    path = tmp_path / "run.mcap"
+    make_log(path)
+    done = subprocess.run([sys.executable, "-m", "gcs", "replay", str(path), "--plot",
+                           "/proc/no/such/dir/f.png"], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert done.stderr.strip().startswith("coopnav: error: /proc/no")

@@ -33,9 +33,11 @@ class CoopnavRun:
         self.stdout_path = out / "stdout.txt"
         out.mkdir(parents=True, exist_ok=True)
         with self.stdout_path.open("w") as f:
+            # a session of its own, as a shell gives a command: a terminal's Ctrl-C goes to
+            # its process group
             self.popen = subprocess.Popen(
                 [sys.executable, "-m", "gcs", "run", "--out", str(out), *args],
-                stdout=f, stderr=subprocess.STDOUT)
+                stdout=f, stderr=subprocess.STDOUT, start_new_session=True)
 
     def run_dir(self) -> Path | None:
         dirs = [d for d in self.out.iterdir() if d.is_dir()]
@@ -238,17 +240,38 @@ def test_ctrl_c_stops_every_process_and_still_closes_the_log(tmp_path):
     try:
         _wait_for(run, "gcs", 5.0)
         children = run.pids()
-        run.popen.send_signal(signal.SIGINT)
+        os.killpg(run.popen.pid, signal.SIGINT)  # Ctrl-C at the terminal: its process group
         code = run.wait(60)
+        left = [name for name, pid in children.items() if _ours(pid)]
         stdout = run.stdout
         run_dir = run.run_dir()
     finally:
         run.close()
     assert code == 130, stdout
     assert "interrupted" in stdout and "log:" in stdout
-    assert not any(_ours(pid) for pid in children.values())
+    assert left == []  # stopped by the run itself, before it exited
     log = read_log(run_dir / "run.mcap")
     assert log.complete and log.on("coopnav/truth/ugv/pose")
+    end, = [m.data for m in log.on("coopnav/gcs/events") if m.data["kind"] == "end"]
+    assert end["text"] == "interrupted"  # the ground station's last word is in the log
+
+
+def test_children_of_a_run_killed_outright_stop_and_close_the_log(tmp_path):
+    run = CoopnavRun(tmp_path, "--scenario", "paper", "--speedup", f"{SPEEDUP:g}")
+    try:
+        _wait_for(run, "gcs", 3.0)
+        children = run.pids()
+        run.popen.kill()  # no chance to stop its children: the kernel tells them
+        run.wait(10)
+        deadline = time.monotonic() + 30
+        while any(_ours(pid) for pid in children.values()) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        left = [name for name, pid in children.items() if _ours(pid)]
+        run_dir = run.run_dir()
+    finally:
+        run.close()
+    assert left == []
+    assert read_log(run_dir / "run.mcap").complete
 
 
 def test_a_crashed_child_stops_the_others_and_the_run_fails_naming_it(tmp_path):
@@ -258,11 +281,12 @@ def test_a_crashed_child_stops_the_others_and_the_run_fails_naming_it(tmp_path):
         children = run.pids()
         os.kill(children["fusion"], signal.SIGKILL)
         code = run.wait(60)
+        left = [name for name, pid in children.items() if _ours(pid)]
         stdout = run.stdout
         run_dir = run.run_dir()
     finally:
         run.close()
     assert code == 1 and "fusion ended unexpectedly" in stdout, stdout
     assert "crashed          fusion" in stdout
-    assert not any(_ours(pid) for pid in children.values())
+    assert left == []
     assert read_log(run_dir / "run.mcap").complete
