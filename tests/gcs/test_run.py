@@ -235,18 +235,25 @@ def _wait_for(run: CoopnavRun, name: str, seconds_after: float) -> None:
     assert run.popen.poll() is None, run.stdout
 
 
-def test_ctrl_c_stops_every_process_and_still_closes_the_log(tmp_path):
+def _disturbed(tmp_path, disturb) -> tuple[int, str, Path, list[str]]:
+    """A run on ``paper``, ``disturb(run, children)`` 5 s in: its exit status, output, folder
+    and the children still alive when it had exited."""
     run = CoopnavRun(tmp_path, "--scenario", "paper", "--speedup", f"{SPEEDUP:g}")
     try:
         _wait_for(run, "gcs", 5.0)
         children = run.pids()
-        os.killpg(run.popen.pid, signal.SIGINT)  # Ctrl-C at the terminal: its process group
+        disturb(run, children)
         code = run.wait(60)
         left = [name for name, pid in children.items() if _ours(pid)]
-        stdout = run.stdout
-        run_dir = run.run_dir()
+        return code, run.stdout, run.run_dir(), left
     finally:
         run.close()
+
+
+def test_ctrl_c_stops_every_process_and_still_closes_the_log(tmp_path):
+    # Ctrl-C at the terminal: the signal goes to the run's process group
+    code, stdout, run_dir, left = _disturbed(
+        tmp_path, lambda run, _: os.killpg(run.popen.pid, signal.SIGINT))
     assert code == 130, stdout
     assert "interrupted" in stdout and "log:" in stdout
     assert left == []  # stopped by the run itself, before it exited
@@ -275,17 +282,8 @@ def test_children_of_a_run_killed_outright_stop_and_close_the_log(tmp_path):
 
 
 def test_a_crashed_child_stops_the_others_and_the_run_fails_naming_it(tmp_path):
-    run = CoopnavRun(tmp_path, "--scenario", "paper", "--speedup", f"{SPEEDUP:g}")
-    try:
-        _wait_for(run, "gcs", 5.0)
-        children = run.pids()
-        os.kill(children["fusion"], signal.SIGKILL)
-        code = run.wait(60)
-        left = [name for name, pid in children.items() if _ours(pid)]
-        stdout = run.stdout
-        run_dir = run.run_dir()
-    finally:
-        run.close()
+    code, stdout, run_dir, left = _disturbed(
+        tmp_path, lambda _, children: os.kill(children["fusion"], signal.SIGKILL))
     assert code == 1 and "fusion ended unexpectedly" in stdout, stdout
     assert "crashed          fusion" in stdout
     assert left == []
