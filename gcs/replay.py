@@ -274,8 +274,8 @@ def format_measures(m: RunMeasures) -> str:
     """A short table of ``m``, one measure a line; an incomplete log is said first."""
     lines = []
     if not m.complete:
-        lines.append(f"log cut short: read up to t = {m.end_s:.1f} s, the measures cover only "
-                     f"that")
+        what = "log damaged" if m.problem.startswith("the log is damaged") else "log cut short"
+        lines.append(f"{what}: read up to t = {m.end_s:.1f} s, the measures cover only that")
         lines.append(f"  ({m.problem or 'its writer did not finish it'})")
     goal_times = ", ".join(f"{t:.1f}" for t in m.goal_times_s) or "-"
     rows = [
@@ -529,6 +529,8 @@ def run_replay(opts: ReplayOptions, out: Callable[[str], Any] = print) -> int:
     try:
         out(format_measures(measures(run_log)))
     except LogError as exc:  # a log recorded without its scenario: tables and playback only
+        if not run_log.complete:
+            out(f"log incomplete: {run_log.problem}")
         out(f"no measures: {exc}")
         if opts.plot is not None:
             raise
