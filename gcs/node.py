@@ -77,23 +77,28 @@ class GcsOptions:
 
 class MirroredLink:
     """A :class:`~gcs.link.Link` that hands every message it sends or receives to ``mirror``
-    (direction "out" or "in", the message)."""
+    (direction "out" or "in", the message, the sysid of its ``client``'s vehicle: None until
+    the client has locked onto one)."""
 
     def __init__(self, link: EndpointLink, mirror) -> None:
         self.link = link
         self.mirror = mirror
+        self.client: VehicleClient | None = None
+
+    def _sysid(self) -> int | None:
+        return self.client.sysid if self.client is not None else None
 
     def now(self) -> float:
         return self.link.now()
 
     def send(self, msg: MAVLinkMessage) -> None:
         self.link.send(msg)
-        self.mirror("out", msg)
+        self.mirror("out", msg, self._sysid())
 
     def recv(self, timeout_s: float) -> MAVLinkMessage | None:
         msg = self.link.recv(timeout_s)
         if msg is not None:
-            self.mirror("in", msg)
+            self.mirror("in", msg, self._sysid())
         return msg
 
     def close(self) -> None:
@@ -118,9 +123,9 @@ class Publisher:
             self.failures += 1
             log.warning("not published on %s: %s", key, exc)
 
-    def mirror_for(self, vehicle: str, client_sysid):
-        def mirror(direction: str, msg: MAVLinkMessage) -> None:
-            sysid = client_sysid() or (msg.get_srcSystem() if direction == "in" else 0)
+    def mirror_for(self, vehicle: str):
+        def mirror(direction: str, msg: MAVLinkMessage, sysid: int | None) -> None:
+            sysid = sysid or (msg.get_srcSystem() if direction == "in" else 0)
             self.put(mavlink_key(sysid, msg.get_type()),
                      mavlink_to_json(self.clock.now(), direction, vehicle, sysid, msg))
         return mirror
@@ -211,10 +216,8 @@ class GroundStation:
         for name in [self.ugv_name] + ([self.uav_name] if self.uav_name else []):
             link = stack.enter_context(EndpointLink(opts.vehicles[name], clock,
                                                     signing_key=opts.signing_key))
-            holder: dict[str, VehicleClient] = {}
-            mirrored = MirroredLink(link, self.publisher.mirror_for(
-                name, lambda h=holder: h["c"].sysid if "c" in h else None))
-            holder["c"] = self.clients[name] = VehicleClient(mirrored, group=self.group)
+            mirrored = MirroredLink(link, self.publisher.mirror_for(name))
+            self.clients[name] = mirrored.client = VehicleClient(mirrored, group=self.group)
         uav_spec = scenario.vehicles[self.uav_name] if self.uav_name else None
         self.manager = MissionManager(
             self.setup, self.planner, scenario.world.origin, self.group,

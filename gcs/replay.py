@@ -46,7 +46,6 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-EVENTS_TOPIC, PLAN_TOPIC, MAP_TOPIC = EVENTS_KEY, PLAN_KEY, MAP_KEY
 TRUTH_PATTERN = "coopnav/truth/*/pose"
 BUS_PREFIX = "coopnav/"
 
@@ -133,7 +132,7 @@ def _truth_poses(run_log: RunLog, vehicle: str) -> list[dict[str, Any]]:
 
 
 def _events(run_log: RunLog, kind: str) -> list[dict[str, Any]]:
-    return [m.data for m in run_log.on(EVENTS_TOPIC) if m.data.get("kind") == kind]
+    return [m.data for m in run_log.on(EVENTS_KEY) if m.data.get("kind") == kind]
 
 
 def _max_collisions(poses: list[dict[str, Any]]) -> int:
@@ -181,7 +180,7 @@ def _goal_times(poses: list[dict[str, Any]], scenario: Scenario, start_s: float
 
 
 def _map_error(run_log: RunLog, field_: ObstacleField) -> tuple[float | None, int | None]:
-    maps = run_log.on(MAP_TOPIC)
+    maps = run_log.on(MAP_KEY)
     if not maps:
         return None, None
     features = maps[-1].data.get("features") or []
@@ -190,7 +189,7 @@ def _map_error(run_log: RunLog, field_: ObstacleField) -> tuple[float | None, in
         try:
             pts.append((float(f["x_m"]), float(f["y_m"])))
         except (KeyError, TypeError, ValueError):
-            log.warning("%s: a feature without x_m, y_m (skipped)", MAP_TOPIC)
+            log.warning("%s: a feature without x_m, y_m (skipped)", MAP_KEY)
     if not pts or not field_.obstacles:
         return None, len(features)
     d = field_.boundary_distances_m(np.array(pts))
@@ -352,7 +351,7 @@ def scene_at(run_log: RunLog, t_s: float | None = None) -> Scene:
                 continue
             tracks.setdefault(vehicle, []).append((x, y))
             poses[vehicle] = (x, y, yaw)
-        elif m.topic == PLAN_TOPIC:
+        elif m.topic == PLAN_KEY:
             plan = m
     return Scene(
         t_s=t,
@@ -377,7 +376,7 @@ def plot_at(run_log: RunLog, path: Path, at_s: float | None = None,
     mission, else of the log) and return its path. ``scene_out``, when given, receives the :class:`Scene` drawn."""
     scenario = run_log.scenario()
     if at_s is None:  # the mission's end, where there is one (the UAV lands after it)
-        ends = [m.log_time_s for m in run_log.on(EVENTS_TOPIC) if m.data.get("kind") == "end"]
+        ends = [m.log_time_s for m in run_log.on(EVENTS_KEY) if m.data.get("kind") == "end"]
         at_s = ends[0] if ends else None
     scene = scene_at(run_log, at_s)
     if scene_out is not None:

@@ -19,7 +19,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from vehicles.clock import SimClock
 from vehicles.scenario import Scenario, VehicleKind, load_scenario, resolve_scenario
 from vehicles.signals import StopFlag
 from fusion.bus import Bus, BusConfig

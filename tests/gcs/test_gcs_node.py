@@ -104,11 +104,10 @@ def test_the_mirror_puts_every_message_both_ways_on_its_key():
     heartbeat, text = list(_msgs())[:2]
     for m in (heartbeat, text):
         m.pack(MAV)
-    sysid = {"value": None}
-    link = MirroredLink(FakeLink([heartbeat]), publisher.mirror_for("ugv",
-                                                                     lambda: sysid["value"]))
+    link = MirroredLink(FakeLink([heartbeat]), publisher.mirror_for("ugv"))
+    link.client = SimpleNamespace(sysid=None)  # not locked onto a vehicle yet
     assert link.recv(0.1) is heartbeat and link.recv(0.1) is None
-    sysid["value"] = 2
+    link.client.sysid = 2
     link.send(text)
     (k_in, p_in), (k_out, p_out) = bus.sent
     assert k_in == "coopnav/gcs/mavlink/2/HEARTBEAT" and p_in["direction"] == "in"
