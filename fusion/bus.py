@@ -50,6 +50,8 @@ holding an object is dropped, counted per key in :attr:`Bus.malformed` (last rea
 :attr:`Bus.malformed_reasons`) and logged as one warning. An exception raised by a callback is
 caught, counted per key in :attr:`Bus.callback_errors` and logged with its traceback; the
 subscriber keeps delivering later messages. Delete samples carry no payload and are skipped.
+Every successful :meth:`Bus.publish` is counted per key (:meth:`Bus.sent_counts`): the lockstep
+clock (:mod:`fusion.clocks`) tells receivers how many messages to wait for.
 
 :meth:`Bus.close` must be called (or the bus used as a context manager). zenoh-python runs each
 callback subscriber on a non-daemon Python thread; while a subscriber is declared, interpreter
@@ -266,7 +268,7 @@ class Bus:
     def __init__(self, config: BusConfig | None = None) -> None:
         self.config: BusConfig = config if config is not None else BusConfig()
         self._state_lock = threading.Lock()  # session and subscriber list
-        self._counter_lock = threading.Lock()  # the three counters below
+        self._counter_lock = threading.Lock()  # the four counters below
         self._session: zenoh.Session | None = None
         self._subscribers: list[zenoh.Subscriber[None]] = []
         #: a declared publisher per key published on (a put through one costs a third of a
@@ -276,6 +278,8 @@ class Bus:
         self._malformed: dict[str, int] = {}
         self._malformed_reasons: dict[str, str] = {}
         self._callback_errors: dict[str, int] = {}
+        #: key -> number of payloads this bus has put on it (see :meth:`sent_counts`)
+        self._sent: dict[str, int] = {}
 
     # ---------------------------------------------------------------- lifecycle
 
@@ -366,6 +370,8 @@ class Bus:
             self._publisher(key).put(data)
         except zenoh.ZError as exc:
             raise BusError(f"cannot publish on {key!r}: {_zenoh_reason(exc)}") from exc
+        with self._counter_lock:  # counted once zenoh has taken it (the lockstep clock's sent)
+            self._sent[key] = self._sent.get(key, 0) + 1
 
     def _publisher(self, key: str) -> "zenoh.Publisher | _SessionPut":
         publisher = self._publishers.get(key)
@@ -438,6 +444,13 @@ class Bus:
         log.warning("bus: dropped malformed payload on %s: %s", key, reason)
 
     # ---------------------------------------------------------------- counters
+
+    def sent_counts(self) -> dict[str, int]:
+        """Key -> number of payloads :meth:`publish` has put on it since the bus was created
+        (a snapshot copy). A put is counted once zenoh has accepted it; a publish that raised is
+        not counted. The lockstep clock (:mod:`fusion.clocks`) reports these counts."""
+        with self._counter_lock:
+            return dict(self._sent)
 
     @property
     def malformed(self) -> dict[str, int]:

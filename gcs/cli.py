@@ -1,6 +1,7 @@
 """The ``coopnav`` command line.
 
-    coopnav run [--scenario paper] [--planner adp|potential|oracle] [--speedup 10] [--out runs]
+    coopnav run [--scenario paper] [--planner adp|potential|oracle] [--speedup 10|max]
+                [--hold-timeout 60] [--out runs]
                 [--no-uav]
     coopnav sitl quadrotor|rover --scenario FILE|NAME --sysid N --mavlink CONN [--speedup K] ...
     coopnav fusion [--policy kalman|last] [--rate 2] --zenoh-listen|--zenoh-connect ENDPOINT ...
@@ -12,7 +13,7 @@
     coopnav bench fusion [--json FILE]
     coopnav bench planners [--planner adp,potential,oracle] [--scenarios paper,random:50]
                            [--seed S] [--jobs 2] [--json FILE]
-    coopnav bench system [--speedup 1,5,10,20,50] [--planner adp] [--json FILE]
+    coopnav bench system [--speedup 1,10,50,max] [--planner adp] [--json FILE]
     coopnav scenarios list | check FILE... | generate --count N [--seed S] --out DIR
 
 A user error (bad argument, bad scenario, a connection that cannot open, a vehicle that refuses)
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import sys
 from pathlib import Path
 from typing import Sequence
@@ -81,11 +83,13 @@ def _count(text: str) -> int:
 
 
 def _speedups(text: str) -> tuple[float, ...]:
+    """Speedups separated by commas; "max" is as fast as the processes go."""
     try:
-        values = tuple(float(v) for v in text.split(","))
+        values = tuple(math.inf if v.strip().lower() == "max" else float(v)
+                       for v in text.split(","))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected numbers separated by commas, got {text!r}") \
-            from None
+        raise argparse.ArgumentTypeError(f"expected numbers (or max) separated by commas, got "
+                                         f"{text!r}") from None
     if not values or any(v <= 0 for v in values):
         raise argparse.ArgumentTypeError(f"expected positive numbers, got {text!r}")
     return values
@@ -104,11 +108,22 @@ def _planner_choice(p: argparse.ArgumentParser, default: str = "adp") -> None:
                    help=f"the UGV's planner ({default})")
 
 
+def _speedup(text: str) -> float:
+    """A speedup > 0, or "max" (as fast as every process of the run can go)."""
+    return math.inf if text.strip().lower() == "max" else _positive(text)
+
+
 def _clock_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--speedup", type=_positive, default=1.0,
-                   help="simulated seconds per wall second (default 1)")
+    p.add_argument("--clock", choices=["wall", "lockstep"], default="wall",
+                   help="wall: simulated time is the wall clock times --speedup from --epoch "
+                        "(default, for real vehicles and stock tools); lockstep: a participant "
+                        "of coopnav run's lockstep clock on zenoh (coopnav/clock/**)")
+    p.add_argument("--speedup", type=_speedup, default=1.0,
+                   help="on the wall clock, simulated seconds per wall second (default 1); on "
+                        "the lockstep clock the run's (K or max), for the record")
     p.add_argument("--epoch", type=float, default=None,
-                   help="wall-clock time (Unix s) of simulated t=0; default: now")
+                   help="on the wall clock, the wall time (Unix s) of simulated t=0; "
+                        "default: now")
 
 
 def _zenoh_arguments(p: argparse.ArgumentParser) -> None:
@@ -139,14 +154,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sysid", type=_sysid, required=True, help="MAVLink system id")
     p.add_argument("--mavlink", required=True,
                    help="pymavlink connection string, e.g. udpout:127.0.0.1:14550")
-    p.add_argument("--speedup", type=_positive, default=1.0,
-                   help="simulated seconds per wall second (default 1)")
+    _clock_arguments(p)
     p.add_argument("--gcs-timeout", type=_positive, default=5.0,
                    help="simulated seconds without a GCS heartbeat before the failsafe (5)")
     p.add_argument("--gcs-failsafe", choices=["hold", "rtl"], default="hold",
                    help="quadrotor failsafe action: hold (LOITER, default) or rtl")
-    p.add_argument("--epoch", type=float, default=None,
-                   help="wall-clock time (Unix s) of simulated t=0; default: now")
     p.add_argument("--signing-key", type=_hex_key, default=None,
                    help="MAVLink 2 signing key (64 hex digits): refuse unsigned input")
     p.add_argument("--seed", type=int, default=None, help="random seed (default: scenario's)")
@@ -156,20 +168,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--policy", choices=["kalman", "last"], default="kalman",
                    help="kalman: filterpy fusion of every scan (default); last: the paper's "
                         "last-measurement-only rule")
-    p.add_argument("--rate", type=_positive, default=2.0,
-                   help="map publications per simulated second (2)")
-    p.add_argument("--speedup", type=_positive, default=1.0,
-                   help="simulated seconds per wall second (default 1)")
-    p.add_argument("--epoch", type=float, default=None,
-                   help="wall-clock time (Unix s) of simulated t=0; default: now")
+    p.add_argument("--rate", type=_positive, default=1.0,
+                   help="map publications per simulated second at the most, when the map has "
+                        "changed (1)")
+    _clock_arguments(p)
     _zenoh_arguments(p)
 
     p = sub.add_parser("run", help="fly a mission with every part as its own process, record it "
                                    "and sum it up")
     p.add_argument("--scenario", default="paper", help="scenario file or built-in name (paper)")
     _planner_choice(p)
-    p.add_argument("--speedup", type=_positive, default=10.0,
-                   help="simulated seconds per wall second (10)")
+    p.add_argument("--speedup", type=_speedup, default=10.0,
+                   help="simulated seconds per wall second at the most, or max: as fast as "
+                        "every process can go (10); the run flies the same at any speedup")
+    p.add_argument("--hold-timeout", type=_positive, default=60.0,
+                   help="wall seconds a process may hold the world (stopped, stuck) before "
+                        "the run fails naming it (60)")
     p.add_argument("--out", type=Path, default=Path("runs"), help="folder for the run (runs)")
     p.add_argument("--no-uav", action="store_true", help="the rover alone")
 
@@ -227,8 +241,11 @@ def build_parser() -> argparse.ArgumentParser:
                                         "Cramer-Rao figure, and fusion throughput")
     b.add_argument("--json", type=Path, default=None, help="also write the results as JSON")
     b = bench.add_parser("system", help="the multi-process mission on a scenario at each "
-                                        "speedup: success, completion time, real-time factor")
-    b.add_argument("--speedup", type=_speedups, default=(1, 5, 10, 20, 50))
+                                        "speedup (and max): success, goal times, real-time "
+                                        "factor, the clock's cost")
+    b.add_argument("--speedup", type=_speedups, default=(1, 10, 50, math.inf),
+                   help="speedups separated by commas, max for as fast as the processes go "
+                        "(1,10,50,max)")
     b.add_argument("--scenario", default="paper")
     _planner_choice(b)
     b.add_argument("--out", type=Path, default=Path("runs/bench-system"))
@@ -274,7 +291,21 @@ def _run_sitl(args: argparse.Namespace) -> int:
         mavlink=args.mavlink, speedup=args.speedup, gcs_timeout_s=args.gcs_timeout,
         gcs_failsafe_rtl=args.gcs_failsafe == "rtl", epoch_wall_s=args.epoch,
         signing_key=args.signing_key, seed=args.seed,
-        bus=_bus_config(args) if args.zenoh_connect or args.zenoh_listen else None))
+        bus=_bus_config(args) if args.zenoh_connect or args.zenoh_listen else None,
+        lockstep=_lockstep(args)))
+
+
+def _lockstep(args: argparse.Namespace) -> bool:
+    """``--clock lockstep``, which needs a zenoh endpoint."""
+    if args.clock != "lockstep":
+        if math.isinf(args.speedup):
+            raise UsageError("--speedup max: only with --clock lockstep (the wall clock needs "
+                             "a number)")
+        return False
+    if not (args.zenoh_connect or args.zenoh_listen):
+        raise UsageError("--clock lockstep: give --zenoh-connect or --zenoh-listen (the clock "
+                         "is on zenoh)")
+    return True
 
 
 def _run_fusion(args: argparse.Namespace) -> int:
@@ -283,7 +314,7 @@ def _run_fusion(args: argparse.Namespace) -> int:
 
     return run_fusion(FusionOptions(policy=Policy(args.policy), rate_hz=args.rate,
                                     bus=_bus_config(args), speedup=args.speedup,
-                                    epoch_wall_s=args.epoch))
+                                    epoch_wall_s=args.epoch, lockstep=_lockstep(args)))
 
 
 def _run_run(args: argparse.Namespace) -> int:
@@ -292,7 +323,7 @@ def _run_run(args: argparse.Namespace) -> int:
 
     load_scenario(args.scenario)  # refuse a bad file before any process starts
     return run_main(RunOptions(args.scenario, PlannerKind(args.planner), args.speedup, args.out,
-                               with_uav=not args.no_uav))
+                               with_uav=not args.no_uav, hold_timeout_s=args.hold_timeout))
 
 
 def _run_gcs(args: argparse.Namespace) -> int:
@@ -308,7 +339,7 @@ def _run_gcs(args: argparse.Namespace) -> int:
                     "that find it")
     return run_gcs(GcsOptions(args.scenario, vehicles, PlannerKind(args.planner),
                               _bus_config(args), args.speedup, args.epoch, args.connect_timeout,
-                              signing_key=args.signing_key))
+                              signing_key=args.signing_key, lockstep=_lockstep(args)))
 
 
 def _run_record(args: argparse.Namespace) -> int:
@@ -319,7 +350,8 @@ def _run_record(args: argparse.Namespace) -> int:
     if args.out.suffix != ".mcap":
         raise UsageError(f"--out {args.out}: expected a file name ending in .mcap")
     return run_recorder(RecordOptions(args.out, _bus_config(args), args.speedup, args.epoch,
-                                      args.scenario, args.planner, args.seed))
+                                      args.scenario, args.planner, args.seed,
+                                      lockstep=_lockstep(args)))
 
 
 def _run_replay(args: argparse.Namespace) -> int:

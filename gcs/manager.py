@@ -2,7 +2,10 @@
 
 It talks to the vehicles only through :class:`~gcs.mavclient.VehicleClient` (MAVLink), and is
 handed the fused map; the same object runs in the deterministic harness and in ``coopnav gcs``.
-One ``tick`` is a recipe of named steps:
+It never waits: every request to a vehicle is an exchange (:mod:`gcs.exchanges`) submitted to
+its client and looked at again on later periods, a failed one an event. :meth:`start` submits
+the start (UGV HOLD and armed, UAV taken off) and the mission starts on the period that finds
+it done. One ``tick`` is a recipe of named steps:
 
 1. follow the UGV's telemetry and mark the goals it reaches (within the goal tolerance);
 2. end the mission when every goal is reached, the time limit passes, or the UGV has stalled;
@@ -26,6 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gcs.exchanges import Exchange
 from gcs.mavclient import ClientGroup, VehicleClient, VehicleError, waypoints_from_enu
 from gcs.planner import Plan, Planner, PlannerSetup, PlanRequest
 from gcs.roadmap import Polyline
@@ -147,22 +151,44 @@ class MissionManager:
         self.uav_available = True
         #: the UGV's position sample of the last period and when it arrived
         self._last_sample: tuple[tuple[float, float], float] | None = None
+        #: the start's exchanges until the mission has started (None after)
+        self._starting: list[Exchange] | None = None
+        #: the path upload in flight: its exchange, waypoints and plan
+        self._upload: tuple[Exchange, np.ndarray, Plan] | None = None
+        #: exchanges whose failure is to be told as an event: (role, exchange)
+        self._watched: list[tuple[str, Exchange]] = []
+        #: the end's mode changes (UGV HOLD, UAV RTL), once the mission has ended
+        self.end_exchanges: list[tuple[str, Exchange]] = []
 
     # -- start ---------------------------------------------------------------------------------
     def start(self) -> None:
-        """Check the vehicle types, arm the UGV, take the UAV off to its altitude."""
+        """Check the vehicle types; submit the UGV's HOLD and arming and the UAV's take-off to
+        its altitude. The mission starts on the first :meth:`tick` that finds them done."""
         self._expect_type(self.ugv, mavlink.MAV_TYPE_GROUND_ROVER, "ugv")
         if self.uav is not None:
             self._expect_type(self.uav, mavlink.MAV_TYPE_QUADROTOR, "uav")
-        try:
-            self.ugv.set_mode("HOLD")
-            self.ugv.arm()
-            if self.uav is not None:
-                self.uav.take_off_to(self.uav_altitude_m)
-        except VehicleError as e:
-            raise MissionError(f"mission start: {e}") from None
-        self._start_s = self.ugv.now()
-        self._event(self._start_s, "start", "mission started")
+        self._starting = [self.ugv.begin_mode("HOLD"), self.ugv.begin_arm()]
+        if self.uav is not None:
+            self._starting.append(self.uav.begin_take_off(self.uav_altitude_m))
+
+    @property
+    def starting(self) -> bool:
+        """Whether the start's exchanges are still under way."""
+        return self._starting is not None
+
+    def _started(self, t_s: float) -> bool:
+        """Whether the mission has started (at ``t_s`` when the start has just ended)."""
+        if self._starting is None:
+            return True
+        for exchange in self._starting:
+            if exchange.error is not None:
+                raise MissionError(f"mission start: {exchange.error}")
+        if not all(e.ok for e in self._starting):
+            return False
+        self._starting = None
+        self._start_s = t_s
+        self._event(t_s, "start", "mission started")
+        return True
 
     @staticmethod
     def _expect_type(client: VehicleClient, mav_type: int, role: str) -> None:
@@ -194,6 +220,7 @@ class MissionManager:
         failsafe holding it): replan, upload the path again and put it back in AUTO; the
         stall watch starts afresh."""
         self._uploaded = self._settled = None
+        self._upload = None
         self._replan_now = True
         self._trail.clear()
         self._last_sample = None
@@ -218,6 +245,9 @@ class MissionManager:
 
     def tick(self, t_s: float, snapshot: MapSnapshot) -> None:
         """One control period of the mission (see the module docstring)."""
+        if not self._started(t_s):
+            return
+        self._report_failures(t_s)
         ugv_xy = self._ugv_xy()
         if ugv_xy is None:
             return
@@ -336,45 +366,75 @@ class MissionManager:
 
     def _drive_ugv(self, t_s: float) -> None:
         plan = self.plan
-        if plan is None:
+        if plan is None or not self._upload_settled():
+            return  # one upload at a time; the plan is compared again once it has ended
+        if plan.velocity_enu_mps is not None:
+            self._ensure_mode("ugv", self.ugv, "GUIDED")
+            self._send("ugv", t_s, lambda: self.ugv.set_velocity_target_enu(*plan.velocity_enu_mps))
             return
-        try:
-            if plan.velocity_enu_mps is not None:
-                if self.ugv.state.mode != "GUIDED":
-                    self.ugv.set_mode("GUIDED")
-                self.ugv.set_velocity_target_enu(*plan.velocity_enu_mps)
-                return
-            if not plan.reachable and len(plan.path_m) < 2:
-                if self.ugv.state.mode != "HOLD":
-                    self.ugv.set_mode("HOLD")
-                self._uploaded = self._settled = None
-                return
-            if plan is self._settled:
-                self._keep_auto(t_s)
-                return
-            waypoints = plan.path_m[1:]
-            if self._path_changed(waypoints):
-                self.ugv.upload_mission(waypoints_from_enu(self.origin, waypoints, 0.0))
-                self._uploaded = waypoints
-                self._settled = plan
-                self.record.uploads += 1
-                # ArduPilot keeps executing the item it had before an upload: start the new
-                # path from its first waypoint, as a ground station does
-                self.ugv.set_current(1)
-                if self.ugv.state.mode != "AUTO":
-                    self.ugv.set_mode("AUTO")
-            else:
-                self._settled = plan
-        except VehicleError as e:
-            self._event(t_s, "vehicle", f"ugv: {e}")
+        if not plan.reachable and len(plan.path_m) < 2:
+            self._ensure_mode("ugv", self.ugv, "HOLD")
+            self._uploaded = self._settled = None
+            return
+        if plan is self._settled:
+            self._keep_auto(t_s)
+            return
+        waypoints = plan.path_m[1:]
+        if self._path_changed(waypoints):
+            # uploaded, restarted from its first waypoint (ArduPilot keeps the item it had
+            # before an upload), and flown in AUTO
+            exchange = self.ugv.begin_fly_mission(waypoints_from_enu(self.origin, waypoints, 0.0))
+            self._upload = (exchange, waypoints, plan)
+            self._watched.append(("ugv", exchange))
+        else:
+            self._settled = plan
+
+    def _upload_settled(self) -> bool:
+        """Whether no path upload is under way; one that has just succeeded is now the
+        uploaded path."""
+        if self._upload is None:
+            return True
+        exchange, waypoints, uploaded_plan = self._upload
+        if not exchange.finished:
+            return False
+        self._upload = None
+        if exchange.ok:
+            self._uploaded, self._settled = waypoints, uploaded_plan
+            self.record.uploads += 1
+        return True
 
     def _keep_auto(self, t_s: float) -> None:
         """Put the UGV back in AUTO if something else (its GCS failsafe, a pilot) took it out
         while it has a path to fly, as a ground station does when it is back in charge."""
         mode = self.ugv.state.mode
-        if self._uploaded is not None and mode != "AUTO":
+        if self._uploaded is not None and mode != "AUTO" and \
+                not self.ugv.pending(what="mode AUTO"):
             self._event(t_s, "vehicle", f"ugv: in {mode or 'an unknown mode'}, back to AUTO")
-            self.ugv.set_mode("AUTO")
+            self._ensure_mode("ugv", self.ugv, "AUTO")
+
+    def _ensure_mode(self, role: str, client: VehicleClient, name: str) -> None:
+        """Ask for mode ``name`` unless the vehicle is in it or a change to it is under way."""
+        if client.state.mode != name and not client.pending(what=f"mode {name}"):
+            self._watched.append((role, client.begin_mode(name)))
+
+    def _send(self, role: str, t_s: float, send) -> None:
+        """A message that has no answer (a guided target); a failure to send is an event."""
+        try:
+            send()
+        except VehicleError as e:
+            self._event(t_s, "vehicle", f"{role}: {e}")
+
+    def _report_failures(self, t_s: float) -> None:
+        """Each watched exchange that failed since the last period, as a "vehicle" event."""
+        if not self._watched:
+            return
+        still = []
+        for role, exchange in self._watched:
+            if not exchange.finished:
+                still.append((role, exchange))
+            elif exchange.error is not None:
+                self._event(t_s, "vehicle", f"{role}: {exchange.error}")
+        self._watched = still
 
     def _path_changed(self, waypoints: np.ndarray) -> bool:
         old = self._uploaded
@@ -388,12 +448,8 @@ class MissionManager:
             return
         path = self.path
         x, y = path.point_at(path.project(ugv_xy) + self.config.uav_lead_m)
-        try:
-            if self.uav.state.mode != "GUIDED":
-                self.uav.set_mode("GUIDED")
-            self.uav.set_position_target_enu(x, y, self.uav_altitude_m)
-        except VehicleError as e:
-            self._event(t_s, "vehicle", f"uav: {e}")
+        self._ensure_mode("uav", self.uav, "GUIDED")
+        self._send("uav", t_s, lambda: self.uav.set_position_target_enu(x, y, self.uav_altitude_m))
         self._last_uav_s = t_s
 
     # -- the end -------------------------------------------------------------------------------
@@ -406,14 +462,24 @@ class MissionManager:
                     goals_reached=len(record.goals_reached), goals=len(self.setup.goals_m),
                     completion_time_s=record.completion_time_s,
                     stalled_at_m=list(record.stalled_at_m) if record.stalled_at_m else None)
-        # each vehicle on its own: a rover out of reach must not keep the copter in the air
+        # each vehicle on its own: a rover out of reach must not keep the copter in the air;
+        # what was still to be sent to them is dropped for it
+        self._report_failures(t_s)
         for role, client, mode in (("ugv", self.ugv, "HOLD"), ("uav", self.uav, "RTL")):
             if client is None:
                 continue
-            try:
-                client.set_mode(mode)
-            except VehicleError as e:
-                self._event(t_s, "vehicle", f"{role}: {e}")
+            client.cancel("the mission ended")
+            self.end_exchanges.append((role, client.begin_mode(mode)))
+
+    def end_settled(self, t_s: float) -> bool:
+        """Whether the end's mode changes have ended; each failed one is told as an event."""
+        if any(not e.finished for _, e in self.end_exchanges):
+            return False
+        for role, exchange in self.end_exchanges:
+            if exchange.error is not None:
+                self._event(t_s, "vehicle", f"{role}: {exchange.error}")
+        self.end_exchanges = []
+        return True
 
     def _event(self, t_s: float, kind: str, text: str, **data: object) -> None:
         self.record.events.append(MissionEvent(t_s, kind, text, data))

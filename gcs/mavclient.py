@@ -6,9 +6,17 @@ heartbeat once a (simulated) second, sets modes by ArduPilot name, arms, takes o
 downloads missions with the mission protocol's timeouts and retries, and follows the telemetry
 into a typed :class:`VehicleState`.
 
-Single-threaded: every call pumps the link (receives, updates the state, sends the heartbeat when
-it is due), and a ground-station loop calls :meth:`VehicleClient.poll` between other work.
-All times are simulated seconds of the link's clock.
+Two ways to use it, one implementation:
+
+- **Never waiting** (the ground station's loop): the loop hands the client each message it
+  received (:meth:`VehicleClient.accept`) and, once a period, the time
+  (:meth:`VehicleClient.service`: heartbeat when due, the exchanges' timeouts); requests are
+  :mod:`gcs.exchanges` submitted with the ``begin_*`` methods and looked at on later periods.
+- **Waiting** (scripts, tests, ``coopnav demo``): ``set_mode``, ``upload_mission`` and the other
+  plain methods submit the same exchange and pump the link (``recv``) until it ends, raising
+  its error.
+
+All times are simulated seconds of the clock in use.
 """
 
 from __future__ import annotations
@@ -24,13 +32,19 @@ from vehicles.mavlink import (GLOBAL_FRAMES, POSITION_ONLY_MASK, VELOCITY_ONLY_M
                               mavlink, mode_name, mode_number)
 from vehicles.scenario import GeoOrigin
 
+from gcs.exchanges import (MAX_RETRIES, RESPONSE_TIMEOUT_S, Chain, Command, CommandRefused,
+                           Exchange, ExchangeStatus, MessageWait, MissionDownload,
+                           MissionRefused, MissionUpload, Request, StateWait, VehicleError,
+                           VehicleTimeout)
 from gcs.link import Link
+
+__all__ = ["ClientGroup", "CommandRefused", "Exchange", "ExchangeStatus", "MissionItemSpec",
+           "MissionRefused", "VehicleClient", "VehicleError", "VehicleState", "VehicleTimeout",
+           "waypoints_from_enu"]
 
 
 log = logging.getLogger(__name__)
 
-RESPONSE_TIMEOUT_S = 1.5
-MAX_RETRIES = 5
 HEARTBEAT_PERIOD_S = 1.0
 _EPS_S = 1e-6
 _SLICE_S = 0.05
@@ -55,9 +69,10 @@ class ClientGroup:
         return group, clients
 
     def service(self, busy: "VehicleClient | None" = None) -> None:
+        """Every client but ``busy``: what has arrived, the heartbeat, the exchanges."""
         for client in self.clients:
             if client is not busy:
-                client.service()
+                client.pump_once()
 
     def wait_until(self, condition: Callable[[], bool], timeout_s: float,
                    what: str = "condition") -> None:
@@ -78,33 +93,6 @@ class ClientGroup:
                 return False
             lead.next_message(min(deadline - lead.now(), _SLICE_S))
         return True
-
-
-class VehicleError(Exception):
-    """A vehicle did not do what was asked; the message says what and why."""
-
-
-class VehicleTimeout(VehicleError):
-    pass
-
-
-class CommandRefused(VehicleError):
-    def __init__(self, command: int, result: int, detail: str = "") -> None:
-        self.command = command
-        self.result = result
-        name = mavlink.enums["MAV_CMD"][command].name if command in mavlink.enums["MAV_CMD"] \
-            else str(command)
-        res = mavlink.enums["MAV_RESULT"][result].name if result in mavlink.enums["MAV_RESULT"] \
-            else str(result)
-        super().__init__(f"{name} refused: {res}{': ' + detail if detail else ''}")
-
-
-class MissionRefused(VehicleError):
-    def __init__(self, result: int, detail: str = "") -> None:
-        self.result = result
-        enum = mavlink.enums["MAV_MISSION_RESULT"]
-        name = enum[result].name if result in enum else str(result)
-        super().__init__(f"mission refused: {name}{': ' + detail if detail else ''}")
 
 
 @dataclass(frozen=True)
@@ -192,7 +180,8 @@ class VehicleState:
 
 
 class VehicleClient:
-    """The mission manager's client of one vehicle over a :class:`~gcs.link.Link`."""
+    """The mission manager's client of one vehicle over a :class:`~gcs.link.Link` (which it
+    sends on; what it receives comes through :meth:`accept` or, waiting, from ``recv``)."""
 
     def __init__(self, link: Link, sysid: int | None = None,
                  heartbeat_period_s: float = HEARTBEAT_PERIOD_S,
@@ -205,14 +194,18 @@ class VehicleClient:
         self.target_component = mavlink.MAV_COMP_ID_AUTOPILOT1
         self.heartbeat_period_s = heartbeat_period_s
         self.send_heartbeats = send_heartbeat
+        #: the latest time the client was given (simulated seconds)
+        self.t_s = 0.0
         self._next_heartbeat_s = -math.inf
         self._state = VehicleState(sysid=sysid or 0)
         self._changes: dict[str, object] = {}  # not yet in _state; see state
         self._texts: deque[tuple[int, str]] = deque(maxlen=50)
         self._chunks: dict[int, list[str]] = {}
         self._listeners: list[Callable[[MAVLinkMessage], None]] = []
+        #: the exchanges submitted, the running one first
+        self._queue: deque[Exchange] = deque()
 
-    # -- pumping ----------------------------------------------------------------------------
+    # -- state --------------------------------------------------------------------------------
     @property
     def state(self) -> VehicleState:
         if self._changes:
@@ -239,49 +232,25 @@ class VehicleClient:
     def now(self) -> float:
         return self.link.now()
 
-    def poll(self, timeout_s: float = 0.0) -> list[MAVLinkMessage]:
-        """Every message from the vehicle that arrives within ``timeout_s`` (and any queued)."""
-        out = []
-        deadline = self.link.now() + timeout_s
-        while True:
-            msg = self.next_message(deadline - self.link.now())
-            if msg is None:
-                return out
-            out.append(msg)
+    def target_sysid(self) -> int:
+        if self.sysid is None:
+            raise VehicleError("no vehicle yet: wait for its heartbeat first")
+        return self.sysid
 
-    def next_message(self, timeout_s: float) -> MAVLinkMessage | None:
-        """The next message from the vehicle within ``timeout_s``, or None."""
-        deadline = self.link.now() + timeout_s
-        while True:
-            self._heartbeat_if_due()
-            if self.group is not None:
-                self.group.service(busy=self)
-            remaining = deadline - self.link.now()
-            msg = self.link.recv(min(max(remaining, 0.0), _SLICE_S))
-            if msg is not None:
-                if self._accept(msg):
-                    return msg
-                continue
-            if remaining <= _EPS_S:
-                return None
+    _sysid = target_sysid
 
-    def service(self) -> None:
-        """Send the heartbeat if due and take in what has already arrived, without waiting."""
-        self._heartbeat_if_due()
-        while (msg := self.link.recv(0.0)) is not None:
-            self._accept(msg)
+    def last_warning(self) -> str:
+        """The latest STATUSTEXT of warning severity or worse ("" if none)."""
+        for sev, text in reversed(self._texts):
+            if sev <= mavlink.MAV_SEVERITY_WARNING:
+                return text
+        return ""
 
-    def _heartbeat_if_due(self) -> None:
-        if not self.send_heartbeats:
-            return
-        t = self.link.now()
-        if t >= self._next_heartbeat_s:
-            self._next_heartbeat_s = t + self.heartbeat_period_s
-            self.link.send(mavlink.MAVLink_heartbeat_message(
-                mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
-                mavlink.MAV_STATE_ACTIVE, 3))
-
-    def _accept(self, msg: MAVLinkMessage) -> bool:
+    # -- the loop that never waits ------------------------------------------------------------
+    def accept(self, msg: MAVLinkMessage, t_s: float) -> bool:
+        """One message received at ``t_s``: locks onto the first vehicle heartbeat, updates the
+        state and hands it to the running exchange; False for a message of another system."""
+        self.t_s = t_s
         kind = msg.get_type()
         src = msg.get_srcSystem()
         if self.sysid is None:
@@ -291,25 +260,242 @@ class VehicleClient:
             self._change(sysid=src)
         if src != self.sysid:
             return False
-        self._update(msg, kind)
+        self._update(msg, kind, t_s)
         for fn in self._listeners:
             fn(msg)
+        if self._queue:
+            self._queue[0].on_message(self, msg, t_s)
+            self._advance_queue(t_s)
         return True
 
-    def _update(self, msg: MAVLinkMessage, kind: str) -> None:
+    def service(self, t_s: float) -> None:
+        """The period's housekeeping at ``t_s``: the GCS heartbeat when due, the running
+        exchange's timeouts and retries, the next exchange started when one ends."""
+        self.t_s = t_s
+        self._heartbeat_if_due(t_s)
+        if self._queue:
+            self._queue[0].on_time(self, t_s)
+            self._advance_queue(t_s)
+
+    def submit(self, exchange: Exchange) -> Exchange:
+        """Queue ``exchange``; it starts at once when nothing else runs (its first message goes
+        out now). Returns it, to be looked at later."""
+        self._queue.append(exchange)
+        if len(self._queue) == 1:
+            self._start_front(self.t_s)
+        return exchange
+
+    @property
+    def busy(self) -> bool:
+        """Whether an exchange runs or waits."""
+        return bool(self._queue)
+
+    def pending(self, kind: type[Exchange] | None = None, what: str | None = None) -> bool:
+        """Whether a queued exchange of this class (and ``what``) has not ended."""
+        return any((kind is None or isinstance(e, kind)) and (what is None or e.what == what)
+                   for e in self._queue)
+
+    def cancel(self, reason: str) -> None:
+        """End every queued exchange, the running one too, as failed with ``reason``."""
+        for exchange in self._queue:
+            exchange.fail(self.t_s, VehicleError(f"{exchange.what} cancelled: {reason}"))
+        self._queue.clear()
+
+    def _start_front(self, t_s: float) -> None:
+        while self._queue:
+            front = self._queue[0]
+            if front.status is ExchangeStatus.WAITING:
+                try:
+                    front.start(self, t_s)
+                except VehicleError as exc:
+                    front.fail(t_s, exc)
+            if not front.finished:
+                return
+            self._queue.popleft()
+
+    def _advance_queue(self, t_s: float) -> None:
+        if self._queue and self._queue[0].finished:
+            self._queue.popleft()
+            self._start_front(t_s)
+
+    def _heartbeat_if_due(self, t_s: float) -> None:
+        if not self.send_heartbeats:
+            return
+        if t_s >= self._next_heartbeat_s:
+            self._next_heartbeat_s = t_s + self.heartbeat_period_s
+            self.link.send(mavlink.MAVLink_heartbeat_message(
+                mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                mavlink.MAV_STATE_ACTIVE, 3))
+
+    # -- the exchanges ------------------------------------------------------------------------
+    def begin_command(self, command: int, *params: float, must_accept: bool = True,
+                      timeout_s: float = RESPONSE_TIMEOUT_S,
+                      retries: int = MAX_RETRIES) -> Exchange:
+        """COMMAND_LONG until its ACK (see :class:`~gcs.exchanges.Command`)."""
+        return self.submit(Command(command, params, must_accept, timeout_s=timeout_s,
+                                   retries=retries))
+
+    def _mode_steps(self, name: str, timeout_s: float) -> list:
+        def command(client: "VehicleClient") -> Exchange:
+            number = mode_number(client.state.mav_type, name)
+            if number is None:
+                raise VehicleError(f"vehicle {client.target_sysid()}: no mode {name!r} for its "
+                                   f"type")
+            return Command(mavlink.MAV_CMD_DO_SET_MODE,
+                           (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number))
+
+        def shown(client: "VehicleClient") -> Exchange:
+            number = mode_number(client.state.mav_type, name)
+            return StateWait(lambda s: s.custom_mode == number, timeout_s, f"mode {name}")
+        return [command, shown]
+
+    def begin_mode(self, name: str, timeout_s: float = 3.0) -> Exchange:
+        """Change to the ArduPilot mode ``name`` (e.g. "GUIDED"), until the heartbeat shows
+        it; its ``what`` is ``"mode NAME"``."""
+        return self.submit(Chain(f"mode {name}", self._mode_steps(name, timeout_s)))
+
+    def _arm_steps(self, arm: bool, force: bool, timeout_s: float) -> list:
+        return [Command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1 if arm else 0,
+                                                               21196 if force else 0)),
+                StateWait((lambda s: s.armed) if arm else (lambda s: not s.armed), timeout_s,
+                          "armed heartbeat" if arm else "disarmed heartbeat")]
+
+    def begin_arm(self, force: bool = False, timeout_s: float = 3.0) -> Exchange:
+        return self.submit(Chain("arm", self._arm_steps(True, force, timeout_s)))
+
+    def begin_disarm(self, force: bool = False, timeout_s: float = 3.0) -> Exchange:
+        return self.submit(Chain("disarm", self._arm_steps(False, force, timeout_s)))
+
+    @staticmethod
+    def _takeoff_command(alt_m: float) -> Command:
+        return Command(mavlink.MAV_CMD_NAV_TAKEOFF,
+                       (0, 0, 0, math.nan, math.nan, math.nan, alt_m))
+
+    def begin_take_off(self, alt_m: float, timeout_s: float = 30.0,
+                       tolerance_m: float = 0.15) -> Exchange:
+        """A copter's take-off as a ground station does it: GUIDED, arm, NAV_TAKEOFF, until
+        the relative altitude is within ``tolerance_m`` of ``alt_m``."""
+        return self.submit(Chain("take-off", [
+            *self._mode_steps("GUIDED", 3.0), *self._arm_steps(True, False, 3.0),
+            self._takeoff_command(alt_m),
+            StateWait(lambda s: (s.relative_alt_m or 0.0) > alt_m - tolerance_m, timeout_s,
+                      f"take-off to {alt_m:g} m")]))
+
+    def begin_message_interval(self, message: str, interval_s: float) -> Exchange:
+        """Stream ``message`` every ``interval_s`` (<= 0 stops it)."""
+        mid = getattr(mavlink, f"MAVLINK_MSG_ID_{message}")
+        return self.submit(Command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                                   (mid, interval_s * 1e6 if interval_s > 0 else -1),
+                                   what=f"{message} interval"))
+
+    def _request_message_steps(self, message: str, timeout_s: float) -> list:
+        mid = getattr(mavlink, f"MAVLINK_MSG_ID_{message}")
+        return [Command(mavlink.MAV_CMD_REQUEST_MESSAGE, (mid,)),
+                MessageWait(lambda m: m.get_type() == message, timeout_s,
+                            f"{message} after request")]
+
+    def begin_request_message(self, message: str,
+                              timeout_s: float = RESPONSE_TIMEOUT_S) -> Exchange:
+        """REQUEST_MESSAGE for one message; the result is the message."""
+        return self.submit(Chain(f"request {message}",
+                                 self._request_message_steps(message, timeout_s)))
+
+    def begin_set_current(self, seq: int) -> Exchange:
+        return self.submit(Command(mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, (seq,)))
+
+    def upload_steps(self, items: Sequence[MissionItemSpec],
+                     home: MissionItemSpec | None = None) -> list:
+        """The steps of a mission upload: when neither ``home`` nor the vehicle's home is
+        known, HOME_POSITION is asked for first (item 0 carries it, as QGroundControl sends
+        it; without an answer item 0 goes empty)."""
+        steps: list = []
+        if home is None and self.state.home is None:
+            steps.append(Chain("home", self._request_message_steps("HOME_POSITION",
+                                                                   RESPONSE_TIMEOUT_S)))
+
+        def upload(client: "VehicleClient") -> Exchange:
+            h = home
+            if h is None:
+                g = client.state.home or (0.0, 0.0, 0.0)
+                h = MissionItemSpec(mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_FRAME_GLOBAL_INT, *g)
+            return MissionUpload(items, h)
+        return steps + [upload]
+
+    def begin_upload(self, items: Sequence[MissionItemSpec],
+                     home: MissionItemSpec | None = None) -> Exchange:
+        """Upload ``items`` as items 1..n (see :class:`~gcs.exchanges.MissionUpload`)."""
+        steps = self.upload_steps(items, home)
+        return self.submit(Chain("mission upload", steps,
+                                 tolerate=_home_unknown if len(steps) > 1 else None))
+
+    def begin_fly_mission(self, items: Sequence[MissionItemSpec]) -> Exchange:
+        """Fly ``items`` as a ground station starts a new mission: upload them, restart at
+        item 1 (ArduPilot keeps the index it had before an upload) and, if the vehicle is not
+        in it, AUTO; its ``what`` is ``"path upload"``."""
+        steps = self.upload_steps(items)
+        tolerate = _home_unknown if len(steps) > 1 else None
+        steps.append(Command(mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, (1,)))
+        steps.append(lambda c: None if c.state.mode == "AUTO" else
+                     Chain("mode AUTO", c._mode_steps("AUTO", 3.0)))
+        return self.submit(Chain("path upload", steps, tolerate=tolerate))
+
+    def begin_download(self) -> Exchange:
+        return self.submit(MissionDownload())
+
+    def _request(self, make: Callable[["VehicleClient"], MAVLinkMessage],
+                 predicate: Callable[[MAVLinkMessage], bool], what: str) -> Exchange:
+        return self.submit(Request(make, predicate, what))
+
+    # -- guided targets (MAVLink gives no answer to them) -------------------------------------
+    def set_position_target_enu(self, x_m: float, y_m: float, z_m: float = 0.0) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED with a position (local ENU converted to NED); the
+        vehicle must be in GUIDED."""
+        n, e, d = enu_to_ned(x_m, y_m, z_m)
+        self.link.send(mavlink.MAVLink_set_position_target_local_ned_message(
+            self._boot_ms(), self.target_sysid(), self.target_component,
+            mavlink.MAV_FRAME_LOCAL_NED, POSITION_ONLY_MASK, n, e, d, 0.0, 0.0, 0.0, 0.0, 0.0,
+            0.0, 0.0, 0.0))
+
+    def set_velocity_target_enu(self, vx_mps: float, vy_mps: float, vz_mps: float = 0.0) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED with a velocity (ENU converted to NED); the vehicle
+        holds it for 3 s (ArduPilot's timeout) unless sent again."""
+        vn, ve, vd = enu_to_ned(vx_mps, vy_mps, vz_mps)
+        self.link.send(mavlink.MAVLink_set_position_target_local_ned_message(
+            self._boot_ms(), self.target_sysid(), self.target_component,
+            mavlink.MAV_FRAME_LOCAL_NED, VELOCITY_ONLY_MASK, 0.0, 0.0, 0.0, vn, ve, vd, 0.0,
+            0.0, 0.0, 0.0, 0.0))
+
+    def _boot_ms(self) -> int:
+        return int(self.t_s * 1000.0) & 0xFFFFFFFF
+
+    def mission_item_message(self, seq: int, item: MissionItemSpec,
+                             as_int: bool) -> MAVLinkMessage:
+        p1, p2, p3, p4 = item.params
+        if as_int:
+            x, y = item.int_xy()
+            return mavlink.MAVLink_mission_item_int_message(
+                self.target_sysid(), self.target_component, seq, item.frame, item.command, 0,
+                item.autocontinue, p1, p2, p3, p4, x, y, item.z, mavlink.MAV_MISSION_TYPE_MISSION)
+        return mavlink.MAVLink_mission_item_message(
+            self.target_sysid(), self.target_component, seq, item.frame, item.command, 0,
+            item.autocontinue, p1, p2, p3, p4, item.x, item.y, item.z,
+            mavlink.MAV_MISSION_TYPE_MISSION)
+
+    # -- telemetry ----------------------------------------------------------------------------
+    def _update(self, msg: MAVLinkMessage, kind: str, t_s: float) -> None:
         if kind == "HEARTBEAT":
             if msg.type == mavlink.MAV_TYPE_GCS or msg.get_srcComponent() != self.target_component:
                 return
             armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
             self._change(mav_type=msg.type, custom_mode=msg.custom_mode,
                          mode=mode_name(msg.type, msg.custom_mode), armed=armed,
-                         system_status=msg.system_status, last_heartbeat_s=self.link.now())
+                         system_status=msg.system_status, last_heartbeat_s=t_s)
         elif kind == "GLOBAL_POSITION_INT":
             self._change(lat_deg=msg.lat * 1e-7, lon_deg=msg.lon * 1e-7,
                          alt_amsl_m=msg.alt * 1e-3, relative_alt_m=msg.relative_alt * 1e-3,
                          heading_deg=None if msg.hdg == 65535 else msg.hdg / 100.0)
         elif kind == "LOCAL_POSITION_NED":
-            self._change(pos_ned_m=(msg.x, msg.y, msg.z), pos_time_s=self.link.now(),
+            self._change(pos_ned_m=(msg.x, msg.y, msg.z), pos_time_s=t_s,
                          vel_ned_mps=(msg.vx, msg.vy, msg.vz))
         elif kind == "MISSION_CURRENT":
             self._change(mission_seq=msg.seq, mission_total=msg.total,
@@ -346,6 +532,40 @@ class VehicleClient:
             return None
         return "".join(self._chunks.pop(ident))
 
+    # -- waiting: pumping the link ------------------------------------------------------------
+    def pump_once(self) -> None:
+        """Take in what has already arrived and service the client, without waiting."""
+        while (msg := self.link.recv(0.0)) is not None:
+            self.accept(msg, self.link.now())
+        self.service(self.link.now())
+
+    def next_message(self, timeout_s: float) -> MAVLinkMessage | None:
+        """The next message from the vehicle within ``timeout_s`` (every other client of the
+        group serviced meanwhile), or None."""
+        deadline = self.link.now() + timeout_s
+        while True:
+            self.service(self.link.now())
+            if self.group is not None:
+                self.group.service(busy=self)
+            remaining = deadline - self.link.now()
+            msg = self.link.recv(min(max(remaining, 0.0), _SLICE_S))
+            if msg is not None:
+                if self.accept(msg, self.link.now()):
+                    return msg
+                continue
+            if remaining <= _EPS_S:
+                return None
+
+    def poll(self, timeout_s: float = 0.0) -> list[MAVLinkMessage]:
+        """Every message from the vehicle that arrives within ``timeout_s`` (and any queued)."""
+        out = []
+        deadline = self.link.now() + timeout_s
+        while True:
+            msg = self.next_message(deadline - self.link.now())
+            if msg is None:
+                return out
+            out.append(msg)
+
     def wait_for(self, predicate: Callable[[MAVLinkMessage], bool],
                  timeout_s: float) -> MAVLinkMessage | None:
         """The first message from the vehicle that satisfies ``predicate``, or None."""
@@ -372,226 +592,106 @@ class VehicleClient:
         """Wait for the vehicle's heartbeat (locking onto the first vehicle if sysid is None)."""
         return self.wait_until(lambda s: s.last_heartbeat_s is not None, timeout_s, "heartbeat")
 
-    # -- commands -----------------------------------------------------------------------------
+    def _wait(self, submit: Callable[[], Exchange]):
+        """``submit()`` an exchange now (link time) and :meth:`complete` it."""
+        self.t_s = self.link.now()
+        return self.complete(submit())
+
+    def complete(self, exchange: Exchange):
+        """Pump until ``exchange`` ends; its result, or its error raised."""
+        while not exchange.finished:
+            self.next_message(_SLICE_S)
+        if exchange.error is not None:
+            raise exchange.error
+        return exchange.result
+
+    # -- waiting: the exchanges as plain calls ------------------------------------------------
     def command(self, command: int, *params: float, timeout_s: float = RESPONSE_TIMEOUT_S,
                 retries: int = MAX_RETRIES) -> int:
-        """COMMAND_LONG with the protocol's retries (confirmation counts up); returns the result.
+        """COMMAND_LONG with the protocol's retries; returns the MAV_RESULT (VehicleTimeout
+        when no COMMAND_ACK comes after every retry)."""
+        return self._wait(lambda: self.begin_command(
+            command, *params, must_accept=False, timeout_s=timeout_s, retries=retries))
 
-        Raises VehicleTimeout when no COMMAND_ACK comes after every retry.
-        """
-        p = list(params) + [0.0] * (7 - len(params))
-        for attempt in range(retries + 1):
-            self.link.send(mavlink.MAVLink_command_long_message(
-                self._sysid(), self.target_component, command, min(attempt, 255), *p))
-            ack = self.wait_for(lambda m: m.get_type() == "COMMAND_ACK" and m.command == command
-                                and m.result != mavlink.MAV_RESULT_IN_PROGRESS, timeout_s)
-            if ack is not None:
-                return int(ack.result)
-        raise VehicleTimeout(f"vehicle {self._sysid()}: no COMMAND_ACK for command {command}")
-
-    def command_ok(self, command: int, *params: float, detail: str = "") -> None:
+    def command_ok(self, command: int, *params: float) -> None:
         """:meth:`command` that raises CommandRefused unless the vehicle accepted."""
-        result = self.command(command, *params)
-        if result != mavlink.MAV_RESULT_ACCEPTED:
-            raise CommandRefused(command, result, detail or self._last_warning())
-
-    def _last_warning(self) -> str:
-        for sev, text in reversed(self._texts):
-            if sev <= mavlink.MAV_SEVERITY_WARNING:
-                return text
-        return ""
-
-    def _sysid(self) -> int:
-        if self.sysid is None:
-            raise VehicleError("no vehicle yet: call wait_heartbeat() first")
-        return self.sysid
+        self._wait(lambda: self.begin_command(command, *params))
 
     def set_mode(self, name: str, timeout_s: float = 3.0) -> VehicleState:
-        """Change to the ArduPilot mode ``name`` (e.g. "GUIDED") and wait until it shows."""
-        number = mode_number(self.state.mav_type, name)
-        if number is None:
-            raise VehicleError(f"vehicle {self._sysid()}: no mode {name!r} for its type")
-        self.command_ok(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-                        number)
-        return self.wait_until(lambda s: s.custom_mode == number, timeout_s, f"mode {name}")
+        self._wait(lambda: self.begin_mode(name, timeout_s))
+        return self.state
 
     def arm(self, force: bool = False, timeout_s: float = 3.0) -> VehicleState:
-        self.command_ok(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, 21196 if force else 0)
-        return self.wait_until(lambda s: s.armed, timeout_s, "armed heartbeat")
+        self._wait(lambda: self.begin_arm(force, timeout_s))
+        return self.state
 
     def disarm(self, force: bool = False, timeout_s: float = 3.0) -> VehicleState:
-        self.command_ok(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196 if force else 0)
-        return self.wait_until(lambda s: not s.armed, timeout_s, "disarmed heartbeat")
+        self._wait(lambda: self.begin_disarm(force, timeout_s))
+        return self.state
 
     def takeoff(self, alt_m: float) -> None:
         """NAV_TAKEOFF to ``alt_m`` above home (the vehicle must be armed in GUIDED)."""
-        self.command_ok(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, alt_m)
+        self._wait(lambda: self.submit(self._takeoff_command(alt_m)))
 
     def take_off_to(self, alt_m: float, timeout_s: float = 30.0,
                     tolerance_m: float = 0.15) -> VehicleState:
-        """A copter's take-off as a ground station does it: GUIDED, arm, NAV_TAKEOFF, and wait
-        until the relative altitude is within ``tolerance_m`` of ``alt_m``."""
-        self.set_mode("GUIDED")
-        self.arm()
-        self.takeoff(alt_m)
-        return self.wait_until(lambda s: (s.relative_alt_m or 0.0) > alt_m - tolerance_m,
-                               timeout_s, f"take-off to {alt_m:g} m")
+        self._wait(lambda: self.begin_take_off(alt_m, timeout_s, tolerance_m))
+        return self.state
 
     def set_message_interval(self, message: str, interval_s: float) -> None:
-        """Stream ``message`` every ``interval_s`` (<= 0 stops it)."""
-        mid = getattr(mavlink, f"MAVLINK_MSG_ID_{message}")
-        self.command_ok(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mid,
-                        interval_s * 1e6 if interval_s > 0 else -1)
+        self._wait(lambda: self.begin_message_interval(message, interval_s))
 
     def request_message(self, message: str, timeout_s: float = RESPONSE_TIMEOUT_S) -> MAVLinkMessage:
-        """REQUEST_MESSAGE for one message; returns it."""
-        mid = getattr(mavlink, f"MAVLINK_MSG_ID_{message}")
-        self.command_ok(mavlink.MAV_CMD_REQUEST_MESSAGE, mid)
-        msg = self.wait_for(lambda m: m.get_type() == message, timeout_s)
-        if msg is None:
-            raise VehicleTimeout(f"vehicle {self._sysid()}: {message} not sent after request")
-        return msg
+        return self._wait(lambda: self.begin_request_message(message, timeout_s))
 
     def set_current(self, seq: int) -> None:
-        self.command_ok(mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, seq)
+        self._wait(lambda: self.begin_set_current(seq))
 
-    # -- guided targets -----------------------------------------------------------------------
-    def set_position_target_enu(self, x_m: float, y_m: float, z_m: float = 0.0) -> None:
-        """SET_POSITION_TARGET_LOCAL_NED with a position (local ENU converted to NED); the
-        vehicle must be in GUIDED. MAVLink gives no answer to it."""
-        n, e, d = enu_to_ned(x_m, y_m, z_m)
-        self.link.send(mavlink.MAVLink_set_position_target_local_ned_message(
-            self._boot_ms(), self._sysid(), self.target_component, mavlink.MAV_FRAME_LOCAL_NED,
-            POSITION_ONLY_MASK, n, e, d, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    def upload_mission(self, items: Sequence[MissionItemSpec],
+                       home: MissionItemSpec | None = None) -> None:
+        self._wait(lambda: self.begin_upload(items, home))
 
-    def set_velocity_target_enu(self, vx_mps: float, vy_mps: float, vz_mps: float = 0.0) -> None:
-        """SET_POSITION_TARGET_LOCAL_NED with a velocity (ENU converted to NED); the vehicle
-        holds it for 3 s (ArduPilot's timeout) unless sent again."""
-        vn, ve, vd = enu_to_ned(vx_mps, vy_mps, vz_mps)
-        self.link.send(mavlink.MAVLink_set_position_target_local_ned_message(
-            self._boot_ms(), self._sysid(), self.target_component, mavlink.MAV_FRAME_LOCAL_NED,
-            VELOCITY_ONLY_MASK, 0.0, 0.0, 0.0, vn, ve, vd, 0.0, 0.0, 0.0, 0.0, 0.0))
+    def download_mission(self) -> list[MAVLinkMessage]:
+        return self._wait(lambda: self.begin_download())
 
-    def _boot_ms(self) -> int:
-        return int(self.link.now() * 1000.0) & 0xFFFFFFFF
+    def clear_mission(self) -> None:
+        ack = self._wait(lambda: self._request(
+            lambda c: mavlink.MAVLink_mission_clear_all_message(c.target_sysid(),
+                                                                c.target_component, 0),
+            lambda m: m.get_type() == "MISSION_ACK", "MISSION_ACK"))
+        if ack.type != mavlink.MAV_MISSION_ACCEPTED:
+            raise MissionRefused(ack.type)
 
-    # -- parameters ---------------------------------------------------------------------------
     def get_param(self, name: str) -> float:
         """PARAM_REQUEST_READ by name; returns the value (VehicleTimeout if unknown)."""
-        req = mavlink.MAVLink_param_request_read_message(self._sysid(), self.target_component,
-                                                         name.encode(), -1)
-        return float(self._request(req, lambda m: _param_is(m, name), f"parameter {name}")
-                     .param_value)
+        return float(self._wait(lambda: self._request(
+            lambda c: mavlink.MAVLink_param_request_read_message(
+                c.target_sysid(), c.target_component, name.encode(), -1),
+            lambda m: _param_is(m, name), f"parameter {name}")).param_value)
 
     def set_param(self, name: str, value: float) -> float:
         """PARAM_SET and wait for the PARAM_VALUE echo; raises VehicleError if the vehicle kept
         another value (read-only or out of range)."""
-        req = mavlink.MAVLink_param_set_message(self._sysid(), self.target_component,
-                                                name.encode(), value,
-                                                mavlink.MAV_PARAM_TYPE_REAL32)
-        now = float(self._request(req, lambda m: _param_is(m, name), f"parameter {name}")
-                    .param_value)
+        now = float(self._wait(lambda: self._request(
+            lambda c: mavlink.MAVLink_param_set_message(
+                c.target_sysid(), c.target_component, name.encode(), value,
+                mavlink.MAV_PARAM_TYPE_REAL32),
+            lambda m: _param_is(m, name), f"parameter {name}")).param_value)
         if not math.isclose(now, value, rel_tol=1e-6, abs_tol=1e-6):
-            raise VehicleError(f"vehicle {self._sysid()}: {name} stays {now:g} (asked {value:g})")
+            raise VehicleError(f"vehicle {self.target_sysid()}: {name} stays {now:g} "
+                               f"(asked {value:g})")
         return now
-
-    # -- missions -----------------------------------------------------------------------------
-    def _mission_item(self, seq: int, item: MissionItemSpec, as_int: bool) -> MAVLinkMessage:
-        p1, p2, p3, p4 = item.params
-        if as_int:
-            x, y = item.int_xy()
-            return mavlink.MAVLink_mission_item_int_message(
-                self._sysid(), self.target_component, seq, item.frame, item.command, 0,
-                item.autocontinue, p1, p2, p3, p4, x, y, item.z, mavlink.MAV_MISSION_TYPE_MISSION)
-        return mavlink.MAVLink_mission_item_message(
-            self._sysid(), self.target_component, seq, item.frame, item.command, 0,
-            item.autocontinue, p1, p2, p3, p4, item.x, item.y, item.z,
-            mavlink.MAV_MISSION_TYPE_MISSION)
-
-    def upload_mission(self, items: Sequence[MissionItemSpec],
-                       home: MissionItemSpec | None = None) -> None:
-        """Upload ``items`` as items 1..n (item 0 is home, as on ArduPilot).
-
-        Follows the mission protocol: MISSION_COUNT, then each MISSION_REQUEST(_INT) answered,
-        until MISSION_ACK. A silence of 1.5 s resends the last message, at most 5 times.
-        Raises MissionRefused with the vehicle's MAV_MISSION_RESULT, or VehicleTimeout.
-        """
-        if home is None:
-            if self.state.home is None:  # item 0 carries the vehicle's own home, as QGC sends it
-                try:
-                    self.request_message("HOME_POSITION")
-                except VehicleError:
-                    log.warning("vehicle %d: no HOME_POSITION; item 0 sent empty", self._sysid())
-            h = self.state.home or (0.0, 0.0, 0.0)
-            home = MissionItemSpec(mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_FRAME_GLOBAL_INT, *h)
-        all_items = [home, *items]
-        sysid = self._sysid()
-        last: MAVLinkMessage = mavlink.MAVLink_mission_count_message(
-            sysid, self.target_component, len(all_items), mavlink.MAV_MISSION_TYPE_MISSION)
-        self.link.send(last)
-        retries = 0
-        sent_last_item = False
-        while True:
-            msg = self.wait_for(lambda m: m.get_type() in (
-                "MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK")
-                and getattr(m, "mission_type", 0) == 0, RESPONSE_TIMEOUT_S)
-            if msg is None:
-                if retries >= MAX_RETRIES:
-                    raise VehicleTimeout(f"vehicle {sysid}: mission upload got no answer")
-                retries += 1
-                self.link.send(last)
-                continue
-            retries = 0
-            if msg.get_type() == "MISSION_ACK":
-                if msg.type == mavlink.MAV_MISSION_ACCEPTED and sent_last_item:
-                    return
-                if msg.type == mavlink.MAV_MISSION_ACCEPTED:
-                    continue  # an ACK of an earlier transaction
-                raise MissionRefused(msg.type, self._last_warning())
-            if not 0 <= msg.seq < len(all_items):
-                raise MissionRefused(mavlink.MAV_MISSION_INVALID_SEQUENCE,
-                                     f"vehicle asked for item {msg.seq} of {len(all_items)}")
-            last = self._mission_item(msg.seq, all_items[msg.seq],
-                                      msg.get_type() == "MISSION_REQUEST_INT")
-            self.link.send(last)
-            sent_last_item = msg.seq == len(all_items) - 1
-
-    def download_mission(self) -> list[MAVLinkMessage]:
-        """The vehicle's mission as MISSION_ITEM_INT messages, item 0 (home) first."""
-        sysid = self._sysid()
-        req = mavlink.MAVLink_mission_request_list_message(sysid, self.target_component, 0)
-        count_msg = self._request(req, lambda m: m.get_type() == "MISSION_COUNT"
-                                  and getattr(m, "mission_type", 0) == 0, "MISSION_COUNT")
-        items = []
-        for seq in range(count_msg.count):
-            req = mavlink.MAVLink_mission_request_int_message(sysid, self.target_component, seq, 0)
-            items.append(self._request(req, lambda m, s=seq: m.get_type() == "MISSION_ITEM_INT"
-                                       and m.seq == s, f"MISSION_ITEM_INT {seq}"))
-        self.link.send(mavlink.MAVLink_mission_ack_message(sysid, self.target_component,
-                                                           mavlink.MAV_MISSION_ACCEPTED, 0))
-        return items
-
-    def clear_mission(self) -> None:
-        sysid = self._sysid()
-        req = mavlink.MAVLink_mission_clear_all_message(sysid, self.target_component, 0)
-        ack = self._request(req, lambda m: m.get_type() == "MISSION_ACK", "MISSION_ACK")
-        if ack.type != mavlink.MAV_MISSION_ACCEPTED:
-            raise MissionRefused(ack.type)
-
-    def _request(self, msg: MAVLinkMessage, predicate: Callable[[MAVLinkMessage], bool],
-                 what: str) -> MAVLinkMessage:
-        for _ in range(MAX_RETRIES + 1):
-            self.link.send(msg)
-            answer = self.wait_for(predicate, RESPONSE_TIMEOUT_S)
-            if answer is not None:
-                return answer
-        raise VehicleTimeout(f"vehicle {self._sysid()}: no {what}")
 
     def wait_reached(self, seqs: Iterable[int], timeout_s: float) -> VehicleState:
         """Wait until MISSION_ITEM_REACHED has come for every item of ``seqs``."""
         wanted = set(seqs)
         return self.wait_until(lambda s: wanted <= set(s.reached), timeout_s,
                                f"MISSION_ITEM_REACHED for {sorted(wanted)}")
+
+
+def _home_unknown(index: int, error: VehicleError) -> bool:
+    """An upload goes on without the vehicle's home (step 0 asks for it), item 0 empty."""
+    return index == 0
 
 
 def _param_is(msg: MAVLinkMessage, name: str) -> bool:

@@ -5,23 +5,26 @@ channel per key with the JSON Schema of its kind, the payload's bytes as they we
 plus the Foxglove channels derived from them (:mod:`gcs.foxglove`) and, at the start, the true
 obstacles and goals as a Foxglove scene. Flushes the log four times a simulated second, so a
 recorder killed with SIGKILL loses well under the last second; SIGINT and SIGTERM close it
-cleanly.
+cleanly. A message's log time is the simulated time it was taken in (on the lockstep clock of
+``coopnav run``: the start of the round after the one it was sent in), its publish time the
+stamp it carries. The lockstep clock's own keys are not recorded.
 """
 
 from __future__ import annotations
 
 import logging
-import queue
+import math
 import time
 from dataclasses import dataclass
 from importlib import metadata as importlib_metadata
 from pathlib import Path
 from typing import Any
 
-from vehicles.clock import SimClock
 from vehicles.scenario import Scenario, load_scenario, resolve_scenario
+from vehicles.clock import round_start_s
 from vehicles.signals import StopFlag, freeze_heap
 from fusion.bus import Bus, BusConfig, PayloadError, encode_payload
+from fusion.clocks import LockstepClock, ParticipantClock, WallClock
 
 from gcs import foxglove
 from gcs.mcaplog import MAX_TIME_S, LogWriter, bus_schema
@@ -46,6 +49,11 @@ class RecordOptions:
     seed: int | None = None
     #: simulated seconds between flushes of the log
     flush_period_s: float = 0.25
+    #: on the lockstep clock of a run, else on the wall clock
+    lockstep: bool = False
+
+#: the participant's name on the lockstep clock
+CLOCK_NAME = "record"
 
 
 def software_version() -> str:
@@ -55,25 +63,18 @@ def software_version() -> str:
         return "unknown"
 
 
+def speedup_text(speedup: float) -> str:
+    """A speedup as the command line takes it: K, or "max"."""
+    return "max" if math.isinf(speedup) else f"{speedup:g}"
+
+
 def run_metadata(opts: RecordOptions, scenario: Scenario | None, epoch_wall_s: float
                  ) -> dict[str, str]:
     return {"scenario": scenario.name if scenario else "", "scenario_source": opts.scenario or "",
-            "planner": opts.planner, "speedup": f"{opts.speedup:g}",
+            "planner": opts.planner, "speedup": speedup_text(opts.speedup),
             "seed": "" if opts.seed is None else str(opts.seed),
             "software": f"coopnav {software_version()}", "epoch_wall_s": repr(epoch_wall_s),
             "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(epoch_wall_s))}
-
-
-class Inbox:
-    """Messages taken on zenoh's threads, stamped with the simulated time they arrived."""
-
-    def __init__(self, clock: SimClock) -> None:
-        self.clock = clock
-        self.queue: queue.SimpleQueue[tuple[float, str, dict[str, Any], bytes]] = \
-            queue.SimpleQueue()
-
-    def on_message(self, key: str, obj: dict[str, Any], data: bytes) -> None:
-        self.queue.put((self.clock.now(), key, obj, data))
 
 
 class Recording:
@@ -136,37 +137,40 @@ class Recording:
 class Flusher:
     """Flushes the log once ``period_s`` of simulated time has passed since the last flush."""
 
-    def __init__(self, writer: LogWriter, clock: SimClock, period_s: float) -> None:
-        self.writer, self.clock, self.period_s = writer, clock, period_s
-        self.next_s = clock.now() + period_s
+    def __init__(self, writer: LogWriter, period_s: float) -> None:
+        self.writer, self.period_s = writer, period_s
+        self.next_s = period_s
 
-    def __call__(self) -> None:
-        now = self.clock.now()
-        if now >= self.next_s:
+    def __call__(self, t_s: float) -> None:
+        if t_s >= self.next_s:
             self.writer.flush()
-            self.next_s = max(self.next_s + self.period_s, now)
-
-    def wait_s(self) -> float:
-        """Wall seconds until the next flush is due."""
-        return max(self.clock.wall_seconds(self.next_s - self.clock.now()), 0.0)
+            self.next_s = max(self.next_s + self.period_s, t_s)
 
 
-def drain(inbox: Inbox, recording: Recording, flush: Flusher) -> int:
-    """Record everything that has arrived, flushing whenever a flush falls due in between
-    (so a long stretch of messages does not hold a flush back)."""
-    n = 0
-    while True:
+class Taker:
+    """Each bus message into the recording at the recorder's current simulated time; no
+    message may cost the log the ones after it."""
+
+    def __init__(self, recording: Recording, flush: Flusher) -> None:
+        self.recording, self.flush = recording, flush
+        self.t_s = 0.0
+        self.taken = 0
+
+    def on_message(self, key: str, obj: dict[str, Any], data: bytes | None = None) -> None:
         try:
-            t_s, key, obj, data = inbox.queue.get_nowait()
-        except queue.Empty:
-            return n
-        try:
-            recording.record(t_s, key, obj, data)
-        except Exception:  # no message may cost the log the ones after it
-            recording.record_errors += 1
+            self.recording.record(self.t_s, key, obj, encode_payload(obj) if data is None
+                                  else data)
+        except Exception:
+            self.recording.record_errors += 1
             log.exception("recorder: a message on %s not recorded", key)
-        flush()
-        n += 1
+        self.taken += 1
+        self.flush(self.t_s)
+
+
+def open_clock(opts: RecordOptions, bus: Bus) -> ParticipantClock:
+    if opts.lockstep:
+        return LockstepClock(bus, CLOCK_NAME)
+    return WallClock(bus, opts.speedup, opts.epoch_wall_s, opts.flush_period_s / 2)
 
 
 def run_recorder(opts: RecordOptions) -> int:
@@ -174,24 +178,27 @@ def run_recorder(opts: RecordOptions) -> int:
     scenario = load_scenario(opts.scenario) if opts.scenario else None
     text = resolve_scenario(opts.scenario).read_text() if opts.scenario else None
     epoch = opts.epoch_wall_s or time.time()
-    clock = SimClock(opts.speedup, epoch)
-    inbox = Inbox(clock)
     # the log closes before the bus does (a zenoh session's close can take a while when its
     # peers are going away too)
     with Bus(opts.bus) as bus, \
             LogWriter(opts.out, run_metadata(opts, scenario, epoch), text) as writer, \
-            StopFlag() as stop:
+            open_clock(opts, bus) as clock, StopFlag() as stop:
         recording = Recording(writer, scenario)
-        recording.start(max(clock.now(), 0.0))
+        recording.start(0.0)
+        flush = Flusher(writer, opts.flush_period_s)
+        taker = Taker(recording, flush)
+        clock.subscribe(RECORD_KEY, taker.on_message)
         freeze_heap()
-        bus.subscribe(RECORD_KEY, inbox.on_message, with_bytes=True)
         log.info("recording %s to %s", RECORD_KEY, opts.out)
-        flush = Flusher(writer, clock, opts.flush_period_s)
+        clock.ready()
         while not stop.requested:
-            drain(inbox, recording, flush)
-            flush()
-            time.sleep(min(0.02, max(flush.wait_s(), 0.001)))
-        drain(inbox, recording, flush)
+            before = clock.now_s
+            taker.t_s = max(before or 0.0, 0.0)
+            t_s = clock.advance(lambda: stop.requested)  # the round's messages recorded
+            if t_s is None:
+                break
+            flush(max(round_start_s(isinstance(clock, LockstepClock), before, t_s) or 0.0, 0.0))
+            clock.done(t_s)
         bad = sum(bus.malformed.values())
     log.info("recorded %d messages (%d Foxglove) to %s; %d malformed payloads dropped",
              writer.messages, recording.converted, opts.out, bad)

@@ -1,11 +1,17 @@
-"""``coopnav run``: one mission with every part as its own OS process.
+"""``coopnav run``: one mission with every part as its own OS process, on one lockstep clock.
 
 Starts the recorder (which listens for zenoh on a free loopback port; everyone else connects to
 it), the fusion node, both SITL vehicles (MAVLink 2 over UDP on free ports) and the ground
-station, all on one start epoch and speedup; shows progress (simulated time, goals reached, the
-UGV's position); when the ground station ends the mission, stops the others, closes the log,
-draws the paper's figure from it and prints a summary. Exits 0 when the mission succeeded, 1
-when it failed, and on Ctrl-C or a crashed child stops all the others and still closes the log.
+station, each a participant of the lockstep clock whose master this process is
+(:class:`~sitl.clockmaster.ClockMaster`, DESIGN section 2): simulated t = 0 when all are ready,
+then a quantum at a time, paced to the wall clock at ``--speedup K`` or as fast as they go at
+``--speedup max``. So the run flies the same whatever the speedup and however busy the machine:
+a process that is slow, starved or stopped holds the world. Shows progress (simulated time,
+goals reached, the UGV's position); when the ground station ends the mission, stops the others,
+closes the log, draws the paper's figure from it and prints a summary. Exits 0 when the mission
+succeeded, 1 when it failed (a crashed child, which is dropped from the clock at once, or a
+world held longer than ``--hold-timeout`` wall seconds, both named), and on Ctrl-C stops all
+the others and still closes the log.
 """
 
 from __future__ import annotations
@@ -23,16 +29,17 @@ from vehicles.scenario import Scenario, VehicleKind, load_scenario, resolve_scen
 from vehicles.signals import StopFlag
 from fusion.bus import Bus, BusConfig
 from fusion.schemas import EVENTS_KEY
+from vehicles.clock import QUANTUM_S
 
 from gcs.mcaplog import LogError, read_log
+from gcs.record import speedup_text
 from gcs.planner import PlannerKind, map_policy_of
 from gcs.replay import path_length_m, plot_at
+from sitl.clockmaster import ClockMaster
 from sitl.launcher import ProcessGroup, coopnav_argv, free_port, sitl_argv, wait_for
 
 log = logging.getLogger(__name__)
 
-#: wall seconds from the start of the children to the run's simulated t = 0 (their start-up)
-STARTUP_WALL_S = 3.0
 #: wall seconds between progress lines
 PROGRESS_WALL_S = 2.0
 UAV_SYSID, UGV_SYSID = 1, 2
@@ -46,11 +53,14 @@ class RunError(Exception):
 class RunOptions:
     scenario: str = "paper"
     planner: PlannerKind = PlannerKind.ADP
+    #: simulated seconds per wall second at the most (math.inf: as fast as the processes go)
     speedup: float = 10.0
     out: Path = Path("runs")
     with_uav: bool = True
     #: printed progress (None: quiet)
     progress: Callable[[str], None] | None = print
+    #: wall seconds the world may be held by a participant before the run fails
+    hold_timeout_s: float = 60.0
 
 
 @dataclass
@@ -77,7 +87,17 @@ class RunSummary:
     interrupted: bool = False
     #: CPU seconds of each child over the run (to its last sample)
     cpu_s: dict[str, float] = field(default_factory=dict)
-
+    #: wall seconds from the start of the children until every one was ready (t = 0)
+    startup_wall_s: float | None = None
+    #: the participants that held the world past the hold timeout (the run failed)
+    held_by: list[str] = field(default_factory=list)
+    #: the clock's grants and the wall seconds they took (grant 0 to the last)
+    grants: int = 0
+    clock_wall_s: float = 0.0
+    #: CPU seconds of this process (the clock master and the progress) over the run
+    master_cpu_s: float = 0.0
+    #: mission time of each goal reached (simulated s from the mission's start), in order
+    goal_times_s: list[float] = field(default_factory=list)
     def lines(self) -> list[str]:
         done = f"{self.completion_time_s:.1f} s" if self.completion_time_s is not None else "-"
         verdict = "SUCCEEDED" if self.success else "FAILED"
@@ -88,11 +108,18 @@ class RunSummary:
                f"  path length      {self.path_length_m:.2f} m",
                f"  mission          {self.mission_s:.1f} s simulated, real-time factor "
                f"{self.realtime_factor:.1f}x ({self.wall_s:.1f} s wall in all)"]
+        if self.startup_wall_s is not None:
+            out.append(f"  start-up         {self.startup_wall_s:.1f} s wall, before t = 0")
+        if self.grants > 1 and self.clock_wall_s > 0:
+            out.append(f"  clock            {self.grants} grants, "
+                       f"{(self.grants - 1) / self.clock_wall_s:.0f} per wall second")
         if self.cpu_s:
             out.append("  CPU seconds      " + ", ".join(f"{n} {c:.1f}"
                                                          for n, c in self.cpu_s.items()))
         if self.crashed:
             out.append(f"  crashed          {', '.join(self.crashed)}")
+        if self.held_by:
+            out.append(f"  held by          {', '.join(self.held_by)}")
         out.append(f"log:  {self.log_path}")
         out.append(f"plot: {self.plot_path if self.plot_path else '-'}")
         return out
@@ -152,6 +179,13 @@ class Follower:
             track = sorted(p for p in self.track if start <= p[0] <= end)
         return path_length_m([(x, y) for _, x, y in track])
 
+    def goal_times_s(self) -> list[float]:
+        """The mission time of each goal reached, from the ground station's goal events."""
+        with self.lock:
+            return [float(e["data"]["mission_time_s"]) for e in self.events
+                    if e.get("kind") == "goal" and isinstance(e.get("data"), dict)
+                    and isinstance(e["data"].get("mission_time_s"), (int, float))]
+
     def end_event(self) -> dict[str, Any] | None:
         with self.lock:
             return next((e for e in self.events if e.get("kind") == "end"), None)
@@ -196,13 +230,23 @@ class MissionRun:
         self.source = str(resolve_scenario(opts.scenario))
         self.cpu_s: dict[str, float] = {}
 
-    def start(self, epoch_wall_s: float) -> None:
+    def participants(self) -> list[str]:
+        """The names of the children on the lockstep clock (every child is one)."""
+        names = ["record"]
+        if map_policy_of(self.opts.planner) is not None:
+            names.append("fusion")
+        if self.opts.with_uav:
+            names.append(self.uav)
+        return names + [self.ugv, "gcs"]
+
+    def start(self) -> None:
         o = self.opts
-        common = ("--speedup", f"{o.speedup:g}", "--epoch", repr(epoch_wall_s))
+        common = ("--clock", "lockstep")
         connect = ("--zenoh-connect", self.endpoint)
         self.procs.start("record", coopnav_argv(
             "record", "--out", str(self.log_path), "--scenario", self.source, "--planner",
-            o.planner.value, "--zenoh-listen", self.endpoint, *common))
+            o.planner.value, "--zenoh-listen", self.endpoint, *common,
+            "--speedup", speedup_text(o.speedup)))
         if not wait_for(lambda: _tcp_port_open(self.zenoh_port) or
                         not self.procs.processes[0].alive(), 30.0):
             raise RunError("the recorder did not open its zenoh port within 30 s")
@@ -219,8 +263,8 @@ class MissionRun:
             kind = VehicleKind.QUADROTOR if name == self.uav else VehicleKind.ROVER
             sysid = UAV_SYSID if name == self.uav else UGV_SYSID
             self.procs.start(name, sitl_argv(kind, self.source, sysid,
-                                             f"udpout:127.0.0.1:{port}", o.speedup,
-                                             epoch_wall_s, extra=connect))
+                                             f"udpout:127.0.0.1:{port}",
+                                             extra=(*connect, *common)))
         vehicles = []
         for name, port in ports.items():
             vehicles += ["--vehicle", f"{name}=udpin:127.0.0.1:{port}"]
@@ -255,6 +299,16 @@ class MissionRun:
         self.child("record").stop(timeout_s=15.0)
 
 
+@dataclass
+class Outcome:
+    """How the wait for the ground station ended, besides its end of mission."""
+
+    crashed: list[str] = field(default_factory=list)
+    interrupted: bool = False
+    held_by: list[str] = field(default_factory=list)
+    startup_wall_s: float | None = None
+
+
 def run(opts: RunOptions) -> RunSummary:
     """Fly one mission with real processes; returns its summary (see :class:`RunSummary`)."""
     scenario = load_scenario(opts.scenario)
@@ -267,19 +321,21 @@ def run(opts: RunOptions) -> RunSummary:
     say = opts.progress or (lambda line: None)
     mission = MissionRun(opts, scenario, run_dir)
     follower = Follower(mission.ugv)
-    epoch = time.time() + STARTUP_WALL_S
     wall0 = time.monotonic()
-    crashed: list[str] = []
-    interrupted = False
+    cpu0 = time.process_time()
+    outcome = Outcome()
+    stats = None
     with StopFlag() as stop:
         try:
-            mission.start(epoch)
-            say(f"run: {scenario.name}, planner {opts.planner.value}, speedup "
-                f"{opts.speedup:g}, processes in {run_dir}")
             with Bus(BusConfig(connect=(mission.endpoint,))) as bus:
                 bus.subscribe(EVENTS_KEY, follower.on_event)
                 bus.subscribe(f"coopnav/truth/{mission.ugv}/pose", follower.on_pose)
-                crashed, interrupted = _wait(mission, follower, stop, say, len(scenario.goals))
+                with ClockMaster(bus, mission.participants(), opts.speedup, QUANTUM_S) as master:
+                    mission.start()
+                    say(f"run: {scenario.name}, planner {opts.planner.value}, speedup "
+                        f"{speedup_text(opts.speedup)}, processes in {run_dir}")
+                    outcome = _wait(mission, master, follower, stop, say, len(scenario.goals))
+                    stats = master.stats()
         finally:
             mission.stop()
     wall_s = time.monotonic() - wall0
@@ -288,11 +344,14 @@ def run(opts: RunOptions) -> RunSummary:
     data = (end or {}).get("data", {})
     reached = int(data.get("goals_reached", 0) or 0)
     status = str(data.get("status", "failed"))
-    reason = (end or {}).get("text") or ("interrupted" if interrupted else
-                                         f"{', '.join(crashed)} ended unexpectedly" if crashed
-                                         else "no end of mission from the ground station")
+    crashed, interrupted = outcome.crashed, outcome.interrupted
+    reason = (end or {}).get("text") or (
+        "interrupted" if interrupted else
+        f"{', '.join(crashed)} ended unexpectedly" if crashed else
+        f"held by {', '.join(outcome.held_by)} for {opts.hold_timeout_s:g} s"
+        if outcome.held_by else "no end of mission from the ground station")
     success = status == "succeeded" and follower.collisions == 0 and not crashed and \
-        not interrupted and gcs_status == 0
+        not interrupted and not outcome.held_by and gcs_status == 0
     plot_path = _plot(mission.log_path, run_dir / "run.png")
     mission_s = 0.0
     if follower.started_s is not None and follower.ended_s is not None:
@@ -303,26 +362,46 @@ def run(opts: RunOptions) -> RunSummary:
                       float(completion) if completion is not None else None,
                       follower.collisions, follower.path_length_m(), mission_s, wall_s,
                       follower.achieved_realtime_factor(), mission.log_path, plot_path,
-                      crashed, interrupted, dict(mission.cpu_s))
+                      crashed, interrupted, dict(mission.cpu_s), outcome.startup_wall_s,
+                      outcome.held_by, stats.grants if stats else 0,
+                      stats.wall_s if stats else 0.0, time.process_time() - cpu0,
+                      follower.goal_times_s())
 
 
-def _wait(mission: MissionRun, follower: Follower, stop: StopFlag,
-          say: Callable[[str], None], goals: int) -> tuple[list[str], bool]:
-    """Until the ground station ends (or a child crashes, or Ctrl-C); shows progress."""
-    next_line = time.monotonic() + PROGRESS_WALL_S
+def _wait(mission: MissionRun, master: ClockMaster, follower: Follower, stop: StopFlag,
+          say: Callable[[str], None], goals: int) -> Outcome:
+    """Until the ground station ends (or a child crashes, or the world is held too long, or
+    Ctrl-C); drops the children that end from the clock, shows progress."""
+    outcome = Outcome()
+    started = time.monotonic()
+    next_line = started + PROGRESS_WALL_S
     last = ""
+    hold_timeout_s = mission.opts.hold_timeout_s
     while True:
         if stop.requested:
             say("run: interrupted; stopping every process")
-            return [], True
-        gcs = mission.child("gcs")
-        if not gcs.alive():
-            return [], False
-        dead = [p.name for p in mission.procs.processes if p.name != "gcs" and not p.alive()]
+            outcome.interrupted = True
+            return outcome
+        if outcome.startup_wall_s is None and master.started:
+            outcome.startup_wall_s = time.monotonic() - started
+            say(f"run: every process ready in {outcome.startup_wall_s:.1f} s; t = 0")
+        dead = [p.name for p in mission.procs.processes if not p.alive()]
+        for name in dead:
+            master.drop(name)  # the world goes on without it
+        if "gcs" in dead:
+            return outcome
         if dead:
             say(f"run: {', '.join(dead)} ended unexpectedly; stopping every process "
                 f"(see {mission.run_dir})")
-            return dead, False
+            outcome.crashed = dead
+            return outcome
+        if master.held_wall_s() > hold_timeout_s:
+            outcome.held_by = master.held_by()
+            say(f"run: the world held for {hold_timeout_s:g} s wall by "
+                f"{', '.join(outcome.held_by) or 'nobody'} "
+                f"({'at start-up' if not master.started else f't={master.granted_s:.1f} s'}); "
+                f"stopping every process")
+            return outcome
         if time.monotonic() >= next_line:
             mission.sample_cpu()
             line = follower.progress(goals)

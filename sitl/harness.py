@@ -3,7 +3,11 @@
 No sockets and no wall clock. Each vehicle is the same :class:`~sitl.vehicle.SimVehicle` the
 ``coopnav sitl`` process runs; its MAVLink traffic is packed to bytes and parsed back through the
 real codec on an in-memory link, and :meth:`Harness.link` gives a ground-station link with the
-same interface as a socket one, whose ``recv`` advances the simulation while it waits. A given
+same interface as a socket one, whose ``recv`` advances the simulation while it waits (for
+scripts and tests that wait), and whose :meth:`HarnessLink.take` hands over what the vehicle
+sent (for a ground station that never waits, stepped a quantum at a time as in ``coopnav
+run``). As the ground station's UDP socket of a run (``udpin``), the link learns where the
+vehicle is from its first message: nothing sent before that reaches the vehicle. A given
 scenario, seed and sequence of commands always produce the same run.
 """
 
@@ -12,13 +16,11 @@ from __future__ import annotations
 from collections import deque
 from typing import Mapping
 
-import numpy as np
-
 from vehicles.mavlink import (AUTOPILOT_COMPONENT, GCS_COMPONENT, GCS_SYSID, Codec,
                               MAVLinkMessage)
 from vehicles.scenario import Scenario
 from sitl.autopilot import AutopilotConfig
-from sitl.vehicle import DEFAULT_DT_S, SimVehicle
+from sitl.vehicle import DEFAULT_DT_S, SimVehicle, vehicle_rng
 
 
 def default_sysids(scenario: Scenario) -> dict[str, int]:
@@ -36,12 +38,15 @@ class HarnessLink:
         self.vehicle_codec = Codec(sysid, AUTOPILOT_COMPONENT)
         self.to_vehicle: deque[bytes] = deque()
         self.to_gcs: deque[MAVLinkMessage] = deque()
+        #: whether the ground station's end has heard from the vehicle (and so can answer)
+        self.peer_known = False
 
     def now(self) -> float:
         return self.harness.t_s
 
     def send(self, msg: MAVLinkMessage) -> None:
-        self.to_vehicle.append(self.gcs_codec.encode(msg))
+        if self.peer_known:
+            self.to_vehicle.append(self.gcs_codec.encode(msg))
 
     def send_raw(self, data: bytes) -> None:
         """Inject raw bytes (corrupt datagrams in tests)."""
@@ -53,7 +58,17 @@ class HarnessLink:
         deadline = harness.t_s + timeout_s
         while not to_gcs and harness.t_s + 1e-9 < deadline:
             harness.step()
-        return to_gcs.popleft() if to_gcs else None
+        if not to_gcs:
+            return None
+        self.peer_known = True
+        return to_gcs.popleft()
+
+    def take(self) -> list[MAVLinkMessage]:
+        """Everything the vehicle has sent and the ground station not yet taken, in order."""
+        out = list(self.to_gcs)
+        self.to_gcs.clear()
+        self.peer_known |= bool(out)
+        return out
 
     def _deliver(self, vehicle: SimVehicle) -> list[MAVLinkMessage]:
         if not self.to_vehicle:  # the usual step: nothing sent, and so no new bad input either
@@ -81,13 +96,13 @@ class Harness:
         self.steps = 0
         self.t_s = 0.0  # steps * dt_s, kept with steps: read on every poll of every link
         sysids = default_sysids(scenario)
-        seeds = np.random.SeedSequence(scenario.mission.seed if seed is None else seed)
+        seed = scenario.mission.seed if seed is None else seed
         self.vehicles: dict[str, SimVehicle] = {}
         self.links: dict[str, HarnessLink] = {}
-        for (name, spec), child in zip(scenario.vehicles.items(), seeds.spawn(len(sysids))):
+        for name, spec in scenario.vehicles.items():
             config = (configs or {}).get(name) or AutopilotConfig(sysid=sysids[name])
-            self.vehicles[name] = SimVehicle(spec, scenario, config, np.random.default_rng(child),
-                                             dt_s)
+            self.vehicles[name] = SimVehicle(spec, scenario, config,
+                                             vehicle_rng(seed, config.sysid), dt_s)
             self.links[name] = HarnessLink(self, name, config.sysid)
 
     def link(self, name: str) -> HarnessLink:
@@ -103,6 +118,9 @@ class Harness:
         self.t_s = self.steps * self.dt_s
 
     def run_for(self, duration_s: float) -> None:
-        end = self.t_s + duration_s
-        while self.t_s + 1e-9 < end:
+        self.run_to(self.t_s + duration_s)
+
+    def run_to(self, t_s: float) -> None:
+        """Step until the clock reaches ``t_s`` (as :meth:`SimVehicle.advance_to`)."""
+        while self.t_s + self.dt_s <= t_s + 1e-9:
             self.step()

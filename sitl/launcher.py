@@ -43,11 +43,14 @@ def coopnav_argv(*args: str) -> list[str]:
     return [sys.executable, "-m", "gcs", *args]
 
 
-def sitl_argv(kind: VehicleKind, scenario: str, sysid: int, mavlink: str, speedup: float,
-              epoch_wall_s: float | None = None, gcs_timeout_s: float | None = None,
-              extra: tuple[str, ...] = ()) -> list[str]:
+def sitl_argv(kind: VehicleKind, scenario: str, sysid: int, mavlink: str,
+              speedup: float | None = None, epoch_wall_s: float | None = None,
+              gcs_timeout_s: float | None = None, extra: tuple[str, ...] = ()) -> list[str]:
+    """``coopnav sitl`` of a vehicle (``speedup`` and ``epoch_wall_s`` for the wall clock)."""
     argv = ["sitl", kind.value, "--scenario", scenario, "--sysid", str(sysid),
-            "--mavlink", mavlink, "--speedup", f"{speedup:g}"]
+            "--mavlink", mavlink]
+    if speedup is not None:
+        argv += ["--speedup", f"{speedup:g}"]
     if epoch_wall_s is not None:
         argv += ["--epoch", repr(epoch_wall_s)]
     if gcs_timeout_s is not None:

@@ -14,19 +14,16 @@ import math
 import time
 from dataclasses import dataclass, field
 
-from fusion.kernels import warm_up as warm_up_map
-from fusion.obstacle_map import ObstacleMap
-from gcs.manager import ManagerConfig, MapSnapshot, MissionManager, MissionStatus
-from gcs.mavclient import ClientGroup
-from gcs.planner import OraclePlanner, PlannerKind, PlannerSetup, make_planner
-from gcs.planner import warm_up as warm_up_planner
-from sitl.harness import Harness
+from vehicles.clock import round_time_s
 from vehicles.scenario import Scenario, VehicleKind
-
-CONTROL_PERIOD_S = 0.2
-#: the fused map is extracted for the planner at most this often: the manager replans on a
-#: changed map at most once a second, so extracting it more often would feed nobody
-MAP_PERIOD_S = ManagerConfig().replan_period_s
+from fusion.fuser import Fuser
+from fusion.kernels import warm_up as warm_up_map
+from fusion.schemas import MAP_KEY
+from gcs.manager import ManagerConfig, MissionStatus
+from gcs.planner import OraclePlanner, PlannerKind
+from gcs.planner import warm_up as warm_up_planner
+from gcs.station import Station, StationConfig
+from sitl.harness import Harness
 
 
 @dataclass
@@ -68,7 +65,13 @@ class MissionResult:
 def run_mission(scenario: Scenario, planner_kind: PlannerKind | str, seed: int | None = None,
                 with_uav: bool = True, oracle: OraclePlanner | None = None,
                 config: ManagerConfig | None = None) -> MissionResult:
-    """Fly one mission of ``scenario`` with the planner of ``planner_kind``."""
+    """Fly one mission of ``scenario`` with the planner of ``planner_kind``.
+
+    The rounds are those of ``coopnav run``'s lockstep clock: in each, the vehicles take what
+    the ground station sent in earlier rounds and step a quantum, the fusion node takes the
+    scans of earlier rounds, and the ground station takes the telemetry and maps of earlier
+    rounds; what any of them sends is handled in the next round.
+    """
     # the compiled kernels' one-time load in this process is not part of the mission
     warm_up_map()
     warm_up_planner()
@@ -81,43 +84,47 @@ def run_mission(scenario: Scenario, planner_kind: PlannerKind | str, seed: int |
     names = [ugv_spec.name] + ([uav_name] if with_uav else [])
     if not with_uav:
         harness.vehicles[uav_name].sensing = False
-    group, clients = ClientGroup.connect({n: harness.link(n) for n in names}, 5.0)
-    setup = PlannerSetup.from_scenario(scenario, ugv_spec.name)
-    planner = oracle if kind is PlannerKind.ORACLE else make_planner(kind, setup)
-    fused = ObstacleMap(planner.map_policy) if planner.map_policy is not None else None
-    if fused is None:
-        for vehicle in harness.vehicles.values():
-            vehicle.sensing = False  # nobody would read the scans
-    uav_spec = scenario.vehicles[uav_name]
-    manager = MissionManager(setup, planner, scenario.world.origin, group,
-                             clients[ugv_spec.name], clients.get(uav_name),
-                             uav_spec.altitude_m or 2.0, scenario.mission.time_limit_s, config)
+    station = Station(scenario, kind, {n: harness.link(n) for n in names},
+                      StationConfig(manager=config))
+    if kind is PlannerKind.ORACLE:
+        station.manager.planner = station.planner = oracle
+    policy = station.planner.map_policy
+    fuser = Fuser(policy) if policy is not None else None
+    station.prepare()
+    manager = station.manager
     ugv = harness.vehicles[ugv_spec.name]
     truth = ugv.obstacles  # the true obstacles the simulated rover collides with
     uav = harness.vehicles[uav_name] if with_uav else None
-    manager.start()
-    for vehicle in harness.vehicles.values():
-        vehicle.take_scans()  # what was sensed before the start is not part of the mission
-    snapshot, last_map_s, version = MapSnapshot.empty(), -math.inf, 0
-    pending = False
+    scans: list = []  # sensed in the last round, fused in this one
+    maps: list[dict] = []  # put out in the last round, read by the ground station in this one
     leads: list[float] = []
     # the least clearance of the UGV's centre; the least of the UGV's own is that less its
     # radius (subtraction rounds monotonically, so that is the least of the differences)
     min_centre_clearance = math.inf
     path_length = 0.0
     last_xy = ugv.nav().pos_enu_m[:2]
+    index = 0
     while manager.running:
-        group.spin(CONTROL_PERIOD_S)
-        # the vehicles' scans into the fused map, the map to the planner at its rate
-        for vehicle in harness.vehicles.values():
-            for scan in vehicle.take_scans():
-                pending |= fused.apply(scan) and len(scan.points_m) > 0
-        if fused is not None and pending and harness.t_s - last_map_s >= MAP_PERIOD_S - 1e-9:
-            points, covariances = fused.points()
-            version += 1
-            snapshot = MapSnapshot(points, covariances, version)
-            last_map_s, pending = harness.t_s, False
-        manager.tick(harness.t_s, snapshot)
+        t0 = round_time_s(index)
+        index += 1
+        inbound = {n: harness.link(n).take() for n in names}
+        # the vehicles: a quantum from t0, with what the ground station sent before
+        harness.run_to(round_time_s(index))
+        sensed = [scan for name in sorted(harness.vehicles)
+                  for scan in harness.vehicles[name].take_scans()]
+        # the fusion node: the scans of the last round, by vehicle (as by key on the bus)
+        if fuser is not None:
+            for scan in sorted(scans, key=lambda s: s.vehicle):
+                fuser.apply(scan)
+            new_maps = [fuser.take_map(t0)] if fuser.due(t0) else []
+        else:
+            new_maps = []
+        scans = sensed
+        # the ground station: the telemetry and the maps of the last round
+        for obj in maps:
+            station.maps.on_map(MAP_KEY, obj)
+        maps = new_maps
+        station.step(t0, inbound)
         # truth, for the measures only
         xy = ugv.nav().pos_enu_m[:2]
         path_length += math.dist(xy, last_xy)
@@ -143,4 +150,3 @@ def run_mission(scenario: Scenario, planner_kind: PlannerKind | str, seed: int |
         replan_ms=list(record.replan_ms), roadmap_nodes=record.roadmap_nodes,
         roadmap_edges=record.roadmap_edges, stalled_at_m=record.stalled_at_m,
         goal_times_s=[t for _, t in record.goals_reached], uav_lead_m=leads)
-

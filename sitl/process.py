@@ -1,34 +1,40 @@
 """``coopnav sitl quadrotor|rover``: one simulated vehicle as an OS process on a MAVLink link.
 
-A thin shell around :class:`~sitl.vehicle.SimVehicle`: it maps the wall clock to simulated time,
-hands each received message to the vehicle, steps it to the present and sends what it says.
-SIGINT and SIGTERM end it cleanly.
+A thin shell around :class:`~sitl.vehicle.SimVehicle`. Each round of its clock is a recipe:
+take the messages the ground station sent (on the lockstep clock of ``coopnav run``, exactly
+those sent in earlier rounds), step the vehicle to the round's end, put its scans and true pose
+on the bus, and say the round is done. On the wall clock (``--clock wall``, the default) a
+round ends at the next physics step or when a message arrives. SIGINT and SIGTERM end it
+cleanly.
 """
 
 from __future__ import annotations
 
 import contextlib
 import logging
-import time
 from dataclasses import dataclass
 
-import numpy as np
-
-from vehicles.clock import SimClock
 from vehicles.mavlink import AUTOPILOT_COMPONENT, MavlinkEndpoint
 from vehicles.scenario import VehicleKind, load_scenario
 from vehicles.signals import StopFlag, freeze_heap
 from fusion.bus import Bus, BusConfig
+from fusion.clocks import LockstepClock, ParticipantClock, WallClock
 from fusion.schemas import pose_to_json, scan_to_json
 from sitl.autopilot import AutopilotConfig
-from sitl.vehicle import DEFAULT_DT_S, SimVehicle
+from sitl.vehicle import DEFAULT_DT_S, SimVehicle, vehicle_rng
 
 log = logging.getLogger(__name__)
 
-#: The shortest sleep of the main loop (wall seconds) when no input arrives.
+#: The shortest wall time between rounds on the wall clock when no input arrives.
 MIN_WAKE_WALL_S = 0.002
 #: simulated seconds between true poses on ``coopnav/truth/<vehicle>/pose``
 TRUTH_PERIOD_S = 0.1
+
+
+def mavlink_stream(vehicle: str, direction: str) -> str:
+    """The lockstep stream name of a vehicle's MAVLink link: "up" from the vehicle to the
+    ground station, "down" from the ground station to it."""
+    return f"mavlink/{vehicle}/{direction}"
 
 
 @dataclass(frozen=True)
@@ -45,6 +51,8 @@ class SitlOptions:
     dt_s: float = DEFAULT_DT_S
     seed: int | None = None
     bus: BusConfig | None = None  # zenoh: publish scans and truth when given
+    #: on the lockstep clock of a run (needs ``bus``), else on the wall clock
+    lockstep: bool = False
 
 
 def build_vehicle(opts: SitlOptions) -> SimVehicle:
@@ -53,46 +61,71 @@ def build_vehicle(opts: SitlOptions) -> SimVehicle:
     config = AutopilotConfig(sysid=opts.sysid, gcs_timeout_s=opts.gcs_timeout_s,
                              gcs_failsafe_rtl=opts.gcs_failsafe_rtl)
     seed = scenario.mission.seed if opts.seed is None else opts.seed
-    rng = np.random.default_rng([seed, opts.sysid])
-    return SimVehicle(spec, scenario, config, rng, opts.dt_s, sensing=opts.bus is not None)
+    return SimVehicle(spec, scenario, config, vehicle_rng(seed, opts.sysid), opts.dt_s,
+                      sensing=opts.bus is not None)
 
 
 def run_sitl(opts: SitlOptions) -> int:
     """Run one vehicle until SIGINT/SIGTERM; returns the exit status."""
     vehicle = build_vehicle(opts)
-    freeze_heap()
-    clock = SimClock(opts.speedup, opts.epoch_wall_s if opts.epoch_wall_s else time.time())
+    name = vehicle.spec.name
     with contextlib.ExitStack() as stack:
         link = stack.enter_context(MavlinkEndpoint(opts.mavlink, opts.sysid, AUTOPILOT_COMPONENT,
                                                    opts.signing_key))
         bus = stack.enter_context(Bus(opts.bus)) if opts.bus is not None else None
+        clock = stack.enter_context(open_clock(opts, bus, link, name))
         stop = stack.enter_context(StopFlag())
-        log.info("%s sysid %d on %s, speedup %g%s", vehicle.spec.name, opts.sysid, opts.mavlink,
-                 opts.speedup, ", publishing on zenoh" if bus else "")
+        freeze_heap()
+        log.info("%s sysid %d on %s, %s%s", name, opts.sysid, opts.mavlink,
+                 "lockstep" if opts.lockstep else f"speedup {opts.speedup:g}",
+                 ", publishing on zenoh" if bus else "")
+        clock.ready()
         next_truth_s = 0.0
+        down, up = mavlink_stream(name, "down"), mavlink_stream(name, "up")
         while not stop.requested:
-            receive_commands(link, vehicle)
-            step_to_present(link, vehicle, clock)
+            t_s = clock.advance(lambda: stop.requested)
+            if t_s is None or not receive_commands(link, vehicle, clock, down, stop):
+                break
+            step_to(link, vehicle, t_s)
             publish_scans(bus, vehicle)
             next_truth_s = publish_truth(bus, vehicle, next_truth_s)
-            wait_for_input_or_next_step(link, vehicle, clock)
-        log.info("%s stopped at t=%.2f s, %d collisions", vehicle.spec.name, vehicle.t_s,
+            clock.done(t_s, {up: link.sent})
+        log.info("%s stopped at t=%.2f s, %d collisions", name, vehicle.t_s,
                  vehicle.autopilot.counters.collisions)
         if link.bad_data:
             reasons = ", ".join(f"{r}: {n}" for r, n in sorted(link.bad_reasons.items()))
-            log.warning("%s ignored %d bad datagrams (%s)", vehicle.spec.name, link.bad_data,
-                        reasons)
+            log.warning("%s ignored %d bad datagrams (%s)", name, link.bad_data, reasons)
     return 0
 
 
-def receive_commands(link: MavlinkEndpoint, vehicle: SimVehicle) -> None:
-    for msg in link.poll():
+def open_clock(opts: SitlOptions, bus: Bus | None, link: MavlinkEndpoint,
+               name: str) -> ParticipantClock:
+    """The lockstep clock of a run, or the wall clock with a round per physics step (at least
+    MIN_WAKE_WALL_S apart at high speedups) that ends early when a message arrives."""
+    if opts.lockstep:
+        if bus is None:
+            raise ValueError("the lockstep clock needs the zenoh bus")
+        return LockstepClock(bus, name)
+    return WallClock(None, opts.speedup, opts.epoch_wall_s,
+                     max(opts.dt_s, MIN_WAKE_WALL_S * opts.speedup), link.readable)
+
+
+def receive_commands(link: MavlinkEndpoint, vehicle: SimVehicle, clock: ParticipantClock,
+                     stream: str, stop: StopFlag) -> bool:
+    """Hand the vehicle what the ground station sent (on the lockstep clock, exactly what it
+    counted as sent); False if a stop came while waiting for it."""
+    total = clock.expected(stream) if isinstance(clock, LockstepClock) else None
+    msgs = link.take(total, lambda: stop.requested)
+    if msgs is None:
+        return False
+    for msg in msgs:
         send_all(link, vehicle, vehicle.receive(msg))
     vehicle.autopilot.bad_input_count = link.bad_data
+    return True
 
 
-def step_to_present(link: MavlinkEndpoint, vehicle: SimVehicle, clock: SimClock) -> None:
-    send_all(link, vehicle, vehicle.advance_to(clock.now()))
+def step_to(link: MavlinkEndpoint, vehicle: SimVehicle, t_s: float) -> None:
+    send_all(link, vehicle, vehicle.advance_to(t_s))
 
 
 def publish_scans(bus: Bus | None, vehicle: SimVehicle) -> None:
@@ -124,11 +157,3 @@ def send_all(link: MavlinkEndpoint, vehicle: SimVehicle, msgs: list) -> None:
         if msg.get_type() == "STATUSTEXT":
             log.info("%s t=%.2f s: %s", vehicle.spec.name, vehicle.t_s,
                      msg.text.decode("utf-8", "replace") if isinstance(msg.text, bytes) else msg.text)
-
-
-def wait_for_input_or_next_step(link: MavlinkEndpoint, vehicle: SimVehicle,
-                                clock: SimClock) -> None:
-    """Sleep until input arrives or the next step is due; at high speedups the steps due are
-    taken in batches, at most every MIN_WAKE_WALL_S, so the loop does not spin per step."""
-    next_step_s = vehicle.t_s + vehicle.dt_s
-    link.readable(max(clock.wall_seconds(next_step_s - clock.now()), MIN_WAKE_WALL_S))

@@ -52,6 +52,12 @@ class FreeDisk:
             < self.radius_m - ROUNDING_SLACK_M
 
 
+def vehicle_rng(seed: int, sysid: int) -> np.random.Generator:
+    """The random numbers of the vehicle of ``sysid`` in a mission of ``seed``: the same in the
+    harness and in a vehicle process, so that both fly the same."""
+    return np.random.default_rng([seed, sysid])
+
+
 class SimVehicle:
     """A vehicle of the scenario with its autopilot; ``t_s`` is its simulated time."""
 

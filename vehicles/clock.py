@@ -29,3 +29,22 @@ class SimClock:
         delay = self.wall_seconds(t_s - self.now())
         if delay > 0:
             time.sleep(delay)
+
+
+#: simulated seconds of one lockstep round (DESIGN section 2): every process of a run advances
+#: by this much per grant, and messages sent in one round are handled in the next; the
+#: deterministic harness steps the same rounds
+QUANTUM_S = 0.1
+
+
+def round_time_s(index: int, quantum_s: float = QUANTUM_S) -> float:
+    """Simulated time at the end of round ``index``: computed, not summed, and rounded to the
+    nanosecond, so that the clock master, every process and the harness agree to the bit."""
+    return round(index * quantum_s, 9)
+
+
+def round_start_s(lockstep: bool, previous_s: float | None, now_s: float) -> float | None:
+    """The simulated time at which a participant does a round's work: on the lockstep clock the
+    start of the round, the previous grant (None for grant 0, which has no work: it only starts
+    the world); on the wall clock, now."""
+    return previous_s if lockstep else now_s

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import enum
 import os
+from collections import deque
+from typing import Callable
 
 os.environ["MAVLINK20"] = "1"  # must precede the first import of pymavlink.mavutil
 
@@ -201,6 +203,12 @@ class MavlinkEndpoint:
         self.bad_data = 0
         self.bad_reasons: dict[str, int] = {}
         self._datagrams = isinstance(self.conn, mavutil.mavudp)
+        #: messages handed to the transport (a lockstep round's count of what it sent)
+        self.sent = 0
+        #: what :meth:`take` has read and not yet handed out: a message, or None for bad data
+        self._inbox: deque[MAVLinkMessage | None] = deque()
+        #: messages and bad datagrams handed out by :meth:`take`
+        self.taken = 0
         if signing_key is not None:
             self.conn.setup_signing(signing_key, sign_outgoing=True,
                                     allow_unsigned_callback=lambda mav, msg_id: False)
@@ -260,11 +268,41 @@ class MavlinkEndpoint:
             return False
         return bool(ready)
 
-    def send(self, msg: MAVLinkMessage) -> None:
+    def send(self, msg: MAVLinkMessage) -> bool:
+        """Send ``msg``; False when it could not go anywhere: a ``udpin`` end that has not yet
+        heard from its peer (so does not know where it is), or a transport error (nobody
+        listening yet on ``udpout``, TCP reconnecting: MAVLink is lossy anyway)."""
+        if self._datagrams and self.conn.udp_server and not self.conn.clients:
+            return False
         try:
             self.conn.mav.send(msg)
         except OSError:
-            pass  # nobody listening yet (udpout, tcp reconnecting): MAVLink is lossy anyway
+            return False
+        self.sent += 1
+        return True
+
+    def take(self, total: int | None = None, stop: Callable[[], bool] | None = None,
+             poll_wall_s: float = 0.05) -> list[MAVLinkMessage] | None:
+        """What has arrived, in order (``total`` None); or, for a lockstep round, exactly
+        what makes ``total`` messages and bad datagrams taken since the start, waiting for
+        them (the peer counted them as sent, so they are on their way). None if ``stop()``
+        becomes true first (checked every ``poll_wall_s`` wall seconds)."""
+        while total is not None and self.taken + len(self._inbox) < total:
+            if stop is not None and stop():
+                return None
+            if self.readable(poll_wall_s):
+                self._fill()
+        if total is None:
+            self._fill()
+        n = len(self._inbox) if total is None else total - self.taken
+        out = [self._inbox.popleft() for _ in range(n)]
+        self.taken += n
+        return [m for m in out if m is not None]
+
+    def _fill(self) -> None:
+        bad = self.bad_data
+        self._inbox.extend(self.poll())
+        self._inbox.extend([None] * (self.bad_data - bad))
 
     def close(self) -> None:
         try:

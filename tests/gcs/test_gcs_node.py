@@ -19,7 +19,6 @@ from gcs.messages import (event_to_json, mavlink_key, mavlink_to_json, plan_to_j
 from gcs.node import GcsError, LinkWatch, MapInbox, MirroredLink, Publisher, vehicle_names
 from gcs.planner import Plan
 from gcs.roadmap import Roadmap
-from vehicles.clock import SimClock
 from vehicles.mavlink import mavlink
 from vehicles.scenario import load_scenario
 
@@ -100,7 +99,7 @@ class FakeLink:
 
 def test_the_mirror_puts_every_message_both_ways_on_its_key():
     bus = FakeBus()
-    publisher = Publisher(bus, SimClock(1.0, 0.0))
+    publisher = Publisher(bus, lambda: 0.0)
     heartbeat, text = list(_msgs())[:2]
     for m in (heartbeat, text):
         m.pack(MAV)

@@ -10,6 +10,7 @@ import pytest
 
 from vehicles.mavlink import mavlink
 from gcs.manager import ManagerConfig, MapSnapshot, MissionManager, MissionStatus
+from gcs.exchanges import Exchange
 from gcs.mavclient import VehicleError
 from gcs.planner import Plan, PlannerSetup, PlanRequest
 from gcs.roadmap import point_along, project_onto
@@ -19,8 +20,18 @@ SETUP = PlannerSetup((10.0, 10.0), 0.15, 0.5, ((9.0, 9.0),), 0.2)
 ORIGIN = GeoOrigin(47.0, 8.0, 400.0)
 
 
+def _ended(error: VehicleError | None = None) -> Exchange:
+    """An exchange that has already ended (a stand-in vehicle answers at once)."""
+    exchange = Exchange()
+    if error is None:
+        exchange.succeed(0.0)
+    else:
+        exchange.fail(0.0, error)
+    return exchange
+
+
 class FakeVehicle:
-    """What the manager reads and calls of a VehicleClient."""
+    """What the manager reads and calls of a VehicleClient; every exchange ends at once."""
 
     def __init__(self) -> None:
         self.pos_enu_m: tuple[float, float, float] | None = (1.0, 1.0, 0.0)
@@ -30,18 +41,25 @@ class FakeVehicle:
         self.targets: list[tuple[float, float, float]] = []
         self.failures = 0
 
-    def upload_mission(self, items) -> None:
+    def begin_fly_mission(self, items) -> Exchange:
         if self.failures:
             self.failures -= 1
-            raise VehicleError("mission upload got no answer")
+            return _ended(VehicleError("mission upload got no answer"))
         self.missions.append(list(items))
-
-    def set_mode(self, name: str) -> None:
-        self.state.mode = name
-
-    def set_current(self, seq: int) -> None:
-        self.current = seq
+        self.current = 1
         self.state.mission_state = mavlink.MISSION_STATE_ACTIVE
+        self.state.mode = "AUTO"
+        return _ended()
+
+    def begin_mode(self, name: str) -> Exchange:
+        self.state.mode = name
+        return _ended()
+
+    def pending(self, kind=None, what=None) -> bool:
+        return False
+
+    def cancel(self, reason: str) -> None:
+        pass
 
     def set_position_target_enu(self, x_m: float, y_m: float, z_m: float) -> None:
         self.targets.append((x_m, y_m, z_m))
@@ -87,12 +105,12 @@ def test_a_path_is_uploaded_when_it_changes_and_again_after_a_failed_upload():
     ugv.failures = 1
     manager.tick(2.4, _map(2))  # the other path: its upload fails ...
     assert len(planner.requests) == 3 and len(ugv.missions) == 1
-    assert manager.record.events[-1].kind == "vehicle"
-    manager.tick(2.6, _map(2))  # ... and is tried again the next period
+    manager.tick(2.6, _map(2))  # ... is told the next period and tried again
+    assert [e.text for e in manager.record.events] == ["ugv: mission upload got no answer"]
     assert len(planner.requests) == 3 and len(ugv.missions) == 2
-    assert manager.record.uploads == 2
     manager.tick(2.8, _map(2))
     assert len(ugv.missions) == 2
+    assert manager.record.uploads == 2  # counted once the vehicle has taken it
 
 
 def test_an_unreachable_goal_holds_the_ugv_and_the_next_path_is_uploaded_again():
