@@ -244,6 +244,10 @@ def _zenoh_reason(exc: BaseException) -> str:
 
 #: keys with a declared publisher of their own, per bus (the rest go through session puts)
 MAX_PUBLISHERS = 1024
+#: a put waits for room in a full transmission queue rather than being dropped (zenoh's
+#: default for data): on the lockstep clock a message counted as sent must arrive, or its
+#: receiver would hold the world; a slow subscriber slows its publishers instead
+CONGESTION = zenoh.CongestionControl.BLOCK
 
 
 class _SessionPut:
@@ -253,7 +257,8 @@ class _SessionPut:
         self.session, self.key = session, key
 
     def put(self, data: bytes) -> None:
-        self.session.put(self.key, data, encoding=zenoh.Encoding.APPLICATION_JSON)
+        self.session.put(self.key, data, encoding=zenoh.Encoding.APPLICATION_JSON,
+                         congestion_control=CONGESTION)
 
 
 class Bus:
@@ -384,7 +389,8 @@ class Bus:
                 if len(self._publishers) >= MAX_PUBLISHERS:
                     return _SessionPut(session, key)
                 publisher = session.declare_publisher(
-                    key, encoding=zenoh.Encoding.APPLICATION_JSON)
+                    key, encoding=zenoh.Encoding.APPLICATION_JSON,
+                    congestion_control=CONGESTION)
                 self._publishers[key] = publisher
             return publisher
 

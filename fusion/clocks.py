@@ -57,8 +57,8 @@ multiple of ``period_s`` of simulated time, or earlier when a subscribed message
 ``wake`` (e.g. a MAVLink socket becoming readable) says there is something to do. ``ready`` and
 ``done`` do nothing and :meth:`WallClock.expected` is 0.
 
-:func:`work_time` says at which simulated time a round's work is done on either clock (on the
-lockstep clock, the round the dispatched messages were sent in).
+A round's work is stamped :func:`vehicles.clock.round_start_s`: on the lockstep clock the
+previous grant (the round the dispatched messages were sent in), on the wall clock now.
 
 Threads: the bus calls back on zenoh's threads; the clocks only queue there. Handlers always run
 on the thread that calls ``advance``. Messages on ``coopnav/clock/**`` are never delivered
@@ -105,7 +105,6 @@ __all__ = [
     "parse_grant",
     "parse_ready",
     "ready_key",
-    "work_time",
 ]
 
 log = logging.getLogger(__name__)
@@ -764,21 +763,3 @@ class WallClock:
     def __repr__(self) -> str:
         return (f"WallClock(speedup={self._sim.speedup}, period_s={self.period_s}, "
                 f"now_s={self._now_s})")
-
-
-# --------------------------------------------------------------------------- helpers
-
-
-def work_time(clock: ParticipantClock, before_s: float | None, t_s: float) -> float | None:
-    """The simulated time (s) at which a round's work is done, for a loop that called
-    ``before_s = clock.now_s; t_s = clock.advance()``.
-
-    On the lockstep clock the messages dispatched by ``advance`` to ``t_s`` were sent in the
-    round that began at ``before_s`` (the previous grant), so the round's work is stamped
-    ``before_s`` (the deterministic harness, :mod:`sitl.missionsim`, takes the fusion map at
-    the start of the round that applies the previous round's scans); None on the first round
-    (grant 0: nothing can have been sent before it). On the wall clock it is ``t_s``, now.
-    """
-    if isinstance(clock, LockstepClock):
-        return before_s
-    return t_s

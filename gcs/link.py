@@ -15,7 +15,8 @@ from vehicles.mavlink import GCS_COMPONENT, GCS_SYSID, MAVLinkMessage, MavlinkEn
 
 
 class Link(Protocol):
-    def send(self, msg: MAVLinkMessage) -> None: ...
+    def send(self, msg: MAVLinkMessage) -> bool | None:
+        """Send ``msg``; False when it could not go anywhere yet (no peer)."""
 
     def recv(self, timeout_s: float) -> MAVLinkMessage | None: ...
 
@@ -35,8 +36,9 @@ class EndpointLink:
     def now(self) -> float:
         return self.clock.now()
 
-    def send(self, msg: MAVLinkMessage) -> None:
-        self.endpoint.send(msg)
+    def send(self, msg: MAVLinkMessage) -> bool:
+        """Send ``msg``; False when it could not go anywhere (see MavlinkEndpoint.send)."""
+        return self.endpoint.send(msg)
 
     def recv(self, timeout_s: float) -> MAVLinkMessage | None:
         deadline = self.clock.now() + max(timeout_s, 0.0)

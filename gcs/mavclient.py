@@ -322,10 +322,11 @@ class VehicleClient:
         if not self.send_heartbeats:
             return
         if t_s >= self._next_heartbeat_s:
-            self._next_heartbeat_s = t_s + self.heartbeat_period_s
-            self.link.send(mavlink.MAVLink_heartbeat_message(
+            sent = self.link.send(mavlink.MAVLink_heartbeat_message(
                 mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
                 mavlink.MAV_STATE_ACTIVE, 3))
+            if sent is not False:  # one that could not go out goes as soon as it can
+                self._next_heartbeat_s = t_s + self.heartbeat_period_s
 
     # -- the exchanges ------------------------------------------------------------------------
     def begin_command(self, command: int, *params: float, must_accept: bool = True,

@@ -97,9 +97,11 @@ class MirroredLink:
     def now(self) -> float:
         return self.link.now()
 
-    def send(self, msg: MAVLinkMessage) -> None:
-        if self.link.endpoint.send(msg):
+    def send(self, msg: MAVLinkMessage) -> bool:
+        sent = self.link.send(msg)
+        if sent is not False:  # what never left is not mirrored as sent
             self.mirror("out", msg, self._sysid())
+        return sent is not False
 
     def received(self, msg: MAVLinkMessage) -> None:
         """Mirror a message the ground station took from this link."""

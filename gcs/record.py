@@ -156,10 +156,9 @@ class Taker:
         self.t_s = 0.0
         self.taken = 0
 
-    def on_message(self, key: str, obj: dict[str, Any], data: bytes | None = None) -> None:
+    def on_message(self, key: str, obj: dict[str, Any], data: bytes) -> None:
         try:
-            self.recording.record(self.t_s, key, obj, encode_payload(obj) if data is None
-                                  else data)
+            self.recording.record(self.t_s, key, obj, data)
         except Exception:
             self.recording.record_errors += 1
             log.exception("recorder: a message on %s not recorded", key)
@@ -187,7 +186,7 @@ def run_recorder(opts: RecordOptions) -> int:
         recording.start(0.0)
         flush = Flusher(writer, opts.flush_period_s)
         taker = Taker(recording, flush)
-        clock.subscribe(RECORD_KEY, taker.on_message)
+        clock.subscribe(RECORD_KEY, taker.on_message, with_bytes=True)
         freeze_heap()
         log.info("recording %s to %s", RECORD_KEY, opts.out)
         clock.ready()

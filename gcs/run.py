@@ -333,7 +333,8 @@ def run(opts: RunOptions) -> RunSummary:
                 with ClockMaster(bus, mission.participants(), opts.speedup, QUANTUM_S) as master:
                     mission.start()
                     say(f"run: {scenario.name}, planner {opts.planner.value}, speedup "
-                        f"{speedup_text(opts.speedup)}, processes in {run_dir}")
+                        f"{speedup_text(opts.speedup)}, processes in {run_dir}, zenoh on "
+                        f"{mission.endpoint}")
                     outcome = _wait(mission, master, follower, stop, say, len(scenario.goals))
                     stats = master.stats()
         finally:

@@ -21,6 +21,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
+import numpy as np
+
 from vehicles.mavlink import MAVLinkMessage
 from vehicles.scenario import Scenario, VehicleKind
 from fusion.schemas import SchemaError, map_from_json
@@ -69,7 +71,8 @@ class StationConfig:
 
 class MapInbox:
     """The latest fused map from the bus, as a :class:`MapSnapshot` whose version counts the
-    maps received; a malformed one is dropped, counted and logged, the last good one kept."""
+    different maps received (a map the same as the last, put out again for late subscribers,
+    keeps it); a malformed one is dropped, counted and logged, the last good one kept."""
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
@@ -85,7 +88,11 @@ class MapInbox:
             log.warning("dropped a map on %s: %s", key, exc)
             return
         with self._lock:
-            self._snapshot = MapSnapshot(points, covariances, self._snapshot.version + 1)
+            last = self._snapshot
+            if np.array_equal(points, last.points_m) and \
+                    np.array_equal(covariances, last.covariances_m2) and last.version:
+                return
+            self._snapshot = MapSnapshot(points, covariances, last.version + 1)
 
     def snapshot(self) -> MapSnapshot:
         with self._lock:

@@ -25,6 +25,7 @@ from typing import Any, Self
 from fusion.bus import Bus, BusError
 from fusion.clocks import (DONE_KEYS, GRANT_KEY, READY_KEYS, T_EPS_S, ClockError,
                            MalformedClockMessage, check_name, parse_done, parse_ready)
+from vehicles.clock import QUANTUM_S, round_time_s
 
 __all__ = ["Barrier", "ClockError", "ClockMaster", "ClockStats", "GrantDelta"]
 
@@ -64,7 +65,8 @@ class Barrier:
     fast as the participants go. ``quantum_s``: simulated seconds between grants.
     ``wall_start_s``: when the master started (wall s), for :meth:`held_wall_s` before grant 0.
 
-    Grant n is at ``n * quantum_s`` (rounded to 1e-9 s, so 0.3 is 0.3). Grant 0 is allowed once
+    Grant n is at ``round_time_s(n, quantum_s)`` (``n * quantum_s`` rounded to 1e-9 s, so 0.3
+    is 0.3, as every process and the harness compute it). Grant 0 is allowed once
     every live participant is ready; grant n+1 once every live participant's done has reached
     grant n and, at a finite speedup, ``wall_now_s >= wall(grant 0) + t / speedup``. With no live
     participant left, no grant is allowed.
@@ -74,8 +76,8 @@ class Barrier:
             not > 0 (``quantum_s`` finite).
     """
 
-    def __init__(self, participants: Iterable[str], speedup: float, quantum_s: float = 0.1,
-                 wall_start_s: float = 0.0) -> None:
+    def __init__(self, participants: Iterable[str], speedup: float,
+                 quantum_s: float = QUANTUM_S, wall_start_s: float = 0.0) -> None:
         names = list(participants)
         for name in names:
             check_name(name)
@@ -192,7 +194,7 @@ class Barrier:
     # ---------------------------------------------------------------- the rule
 
     def _next_t_s(self) -> float:
-        return round(self._grants * self.quantum_s, 9)
+        return round_time_s(self._grants, self.quantum_s)
 
     def pending(self) -> bool:
         """Whether nothing but (at a finite speedup) the wall clock holds the next grant."""
@@ -307,7 +309,7 @@ class ClockMaster:
     """
 
     def __init__(self, bus: Bus, participants: Iterable[str], speedup: float,
-                 quantum_s: float = 0.1) -> None:
+                 quantum_s: float = QUANTUM_S) -> None:
         self._bus = bus
         self._cond = threading.Condition()
         self._barrier = Barrier(participants, speedup, quantum_s, wall_start_s=time.monotonic())

@@ -44,9 +44,11 @@ class HarnessLink:
     def now(self) -> float:
         return self.harness.t_s
 
-    def send(self, msg: MAVLinkMessage) -> None:
+    def send(self, msg: MAVLinkMessage) -> bool:
+        """Queue ``msg`` for the vehicle; False before the link has heard from it."""
         if self.peer_known:
             self.to_vehicle.append(self.gcs_codec.encode(msg))
+        return self.peer_known
 
     def send_raw(self, data: bytes) -> None:
         """Inject raw bytes (corrupt datagrams in tests)."""

@@ -23,7 +23,7 @@ from fusion.bus import Bus, BusConfig, BusError, PayloadError
 from fusion.clocks import (GRANT_KEY, READY_REPEAT_WALL_S, ClockError, Done, Grant,
                            LockstepClock, MalformedClockMessage, ParticipantClock, Ready,
                            WallClock, check_name, done_key, is_clock_key, parse_done,
-                           parse_grant, parse_ready, ready_key, work_time)
+                           parse_grant, parse_ready, ready_key)
 from sitl.launcher import free_port
 
 pytestmark = pytest.mark.timeout(60)
@@ -186,6 +186,11 @@ def test_ready_lists_subscriptions_and_repeats_until_the_first_grant(fake, clock
         clock.subscribe("coopnav/x", Recorder())
 
 
+def test_subscribe_rejects_an_invalid_key_expression(clock):
+    with pytest.raises(ClockError, match="invalid key expression"):
+        clock.subscribe("coopnav//x", Recorder())
+
+
 def test_advance_and_done_need_ready_and_a_grant(fake, clock):
     with pytest.raises(ClockError, match="before ready"):
         clock.advance()
@@ -302,21 +307,6 @@ def test_a_subscription_with_bytes_gets_the_payload_too(fake, clock):
     grant(fake, 0.1, {"coopnav/uav/obstacles": 1})
     assert clock.advance() == 0.1
     assert got == [("coopnav/uav/obstacles", {"i": 0}, b'{"i": 0}')]
-
-
-def test_work_time_is_the_round_the_messages_were_sent_in(fake, clock):
-    clock.ready()
-    grant(fake, 0.0)
-    before = clock.now_s
-    t = clock.advance()
-    assert t == 0.0 and work_time(clock, before, t) is None  # grant 0: nothing sent before
-    clock.done(t)
-    grant(fake, 0.1)
-    before = clock.now_s
-    t = clock.advance()
-    assert t == 0.1 and work_time(clock, before, t) == 0.0
-    with WallClock(None) as wall:
-        assert work_time(wall, None, 3.5) == 3.5 and work_time(wall, 3.0, 3.5) == 3.5
 
 
 def test_a_malformed_grant_is_dropped_and_counted(fake, clock, caplog):

@@ -124,7 +124,7 @@ def test_bench_system_runs_the_multi_process_mission_at_each_speedup(tmp_path):
                             capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     run, = json.loads(out.read_text())["runs"]
-    assert run["speedup"] == 20.0 and run["goals"] == 4
+    assert run["speedup"] == "20" and run["goals"] == 4 and run["goal_times_s"]
     assert run["realtime_factor"] > 1.0 and Path(run["log"]).is_file()
     assert set(run["cpu_share"]) == {"record", "fusion", "uav", "ugv", "gcs"}
     assert "achieved" in result.stdout and " 20x" in result.stdout
