@@ -280,6 +280,10 @@ class ParticipantClock(Protocol):
         """How many messages ``stream`` has carried by the current time, as far as known."""
         ...
 
+    def drain(self) -> int:
+        """Dispatch every message still queued (a participant that is stopping); how many."""
+        ...
+
     def done(self, t_s: float, sent: Mapping[str, int] | None = None) -> None:
         """Say all work up to simulated ``t_s`` is done; ``sent``: cumulative counts of the
         caller's own (MAVLink) streams."""
@@ -340,6 +344,12 @@ class LockstepClock:
         self._totals: dict[str, int] = {}  # cumulative, from the grants
         self._pending: set[str] = set()  # subscribed keys whose total is beyond the dispatched
         self._granted_s: float | None = None
+        #: rounds advanced, and the wall seconds spent waiting in :meth:`advance` (for grants
+        #: and inputs) and working between two calls of it: where a participant's time goes
+        self.rounds = 0
+        self.wait_wall_s = 0.0
+        self.work_wall_s = 0.0
+        self._left_wall_s: float | None = None
         self._now_s: float | None = None
         self._reported: dict[str, int] = {}  # the counts of the streams sent in dones so far
         self._ready = False
@@ -511,6 +521,9 @@ class LockstepClock:
         """
         if not poll_wall_s > 0:
             raise ClockError(f"poll_wall_s must be > 0, not {poll_wall_s!r}")
+        wall0 = time.perf_counter()
+        if self._left_wall_s is not None:
+            self.work_wall_s += wall0 - self._left_wall_s
         with self._cond:
             if not self._ready:
                 raise ClockError(f"{self.name}: advance() before ready()")
@@ -523,6 +536,9 @@ class LockstepClock:
             batch = self._take_due()
             assert self._granted_s is not None
             self._now_s = now = self._granted_s
+        self._left_wall_s = time.perf_counter()
+        self.wait_wall_s += self._left_wall_s - wall0
+        self.rounds += 1
         for sub, key, (obj, data) in batch:
             try:
                 _call(sub.handler, sub.with_bytes, key, obj, data)
@@ -531,6 +547,25 @@ class LockstepClock:
                 log.exception("clock %s: handler %s raised on %s", self.name,
                               _handler_name(sub.handler), key)
         return now
+
+    def drain(self) -> int:
+        """Call the handlers for every message still queued, within the totals or not (sorted
+        by key, FIFO within a key): for a participant that is stopping, so that what its peers
+        sent last (a ground station's last events, say) is not lost. Returns how many."""
+        with self._cond:
+            batch = []
+            for (index, key), queue in sorted(self._queues.items(), key=lambda kv: kv[0][1]):
+                while queue:
+                    batch.append((self._subs[index], key, queue.popleft()))
+                self._dispatched[(index, key)] = self._received.get((index, key), 0)
+        for sub, key, (obj, data) in batch:
+            try:
+                _call(sub.handler, sub.with_bytes, key, obj, data)
+            except Exception:
+                self.handler_errors += 1
+                log.exception("clock %s: handler %s raised on %s", self.name,
+                              _handler_name(sub.handler), key)
+        return len(batch)
 
     def expected(self, stream: str) -> int:
         """The cumulative total of ``stream`` in the grants received so far (0 if none): how
@@ -606,6 +641,9 @@ class LockstepClock:
         """Stop repeating ready and wake a waiting :meth:`advance` (it returns None). Later
         messages are ignored. The bus stays open (it is the caller's). Idempotent."""
         with self._cond:
+            if not self._closed and self.rounds:
+                log.info("clock %s: %d rounds, %.2f s wall waiting, %.2f s working", self.name,
+                         self.rounds, self.wait_wall_s, self.work_wall_s)
             self._closed = True
             self._cond.notify_all()
         self._stop_ready.set()
@@ -732,19 +770,24 @@ class WallClock:
                 with self._cond:
                     if not self._queue and not self._closed:
                         self._cond.wait(timeout)
-        with self._cond:
-            batch, self._queue = self._queue, deque()
         now = self._sim.now()
         if last is not None and now < last:
             now = last
         self._now_s = now
+        self.drain()
+        return now
+
+    def drain(self) -> int:
+        """Call the handlers for every queued message, in the order they came; how many."""
+        with self._cond:
+            batch, self._queue = self._queue, deque()
         for handler, with_bytes, key, obj, data in batch:
             try:
                 _call(handler, with_bytes, key, obj, data)
             except Exception:
                 self.handler_errors += 1
                 log.exception("wall clock: handler %s raised on %s", _handler_name(handler), key)
-        return now
+        return len(batch)
 
     def close(self) -> None:
         """Wake a waiting :meth:`advance` (it returns None); later messages are ignored."""

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from vehicles.clock import round_start_s
-from vehicles.signals import StopFlag, freeze_heap
+from vehicles.signals import StopFlag, freeze_heap, process_age_s
 from fusion.bus import Bus, BusConfig
 from fusion.clocks import LockstepClock, ParticipantClock, WallClock
 from fusion.fuser import Fuser
@@ -73,6 +73,7 @@ def run_fusion(opts: FusionOptions) -> int:
         freeze_heap()
         log.info("fusion (%s) publishing %s at %g Hz at most", opts.policy.value, MAP_KEY,
                  opts.rate_hz)
+        log.info("%s ready in %.2f s", "fusion", process_age_s())
         clock.ready()
         while not stop.requested:
             before = clock.now_s

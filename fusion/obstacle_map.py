@@ -37,7 +37,6 @@ not matter):
 
 from __future__ import annotations
 
-import enum
 import math
 from dataclasses import dataclass
 from functools import cached_property
@@ -48,6 +47,7 @@ from scipy.spatial import cKDTree
 from shapely.geometry import Point
 from shapely.ops import unary_union
 
+from fusion.policy import Policy
 from fusion.kernels import (absorb_seeds, accumulate_scan, assign_cells, ridge_shift,
                             ridge_shift_some, two_boundaries)
 from vehicles.sensors import Scan
@@ -67,11 +67,6 @@ KERNEL_REACH = 2.0
 RIDGE_GAIN = 1.0
 #: a seed has converged when its step is below this fraction of the feature spacing
 RIDGE_TOL = 1e-3
-
-
-class Policy(enum.Enum):
-    KALMAN = "kalman"
-    LAST = "last"
 
 
 @dataclass(frozen=True)

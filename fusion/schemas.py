@@ -252,9 +252,36 @@ def scan_to_json(scan: Scan) -> dict[str, Any]:
             "points": np.asarray(scan.points_m, dtype=float).reshape(-1, 2).tolist()}
 
 
+_SCAN_FIELDS = frozenset(SCAN_SCHEMA["required"])
+_POSE_FIELDS = frozenset(SCAN_SCHEMA["properties"]["pose"]["required"])
+
+
+def _number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _plainly_a_scan(obj: Any) -> bool:
+    """Whether ``obj`` is a scan by SCAN_SCHEMA, checked field by field: a fast path for the
+    scans a fusion node reads many times a simulated second (the JSON Schema validator costs a
+    millisecond a scan); anything it does not accept goes to the validator, for its reason."""
+    if not isinstance(obj, dict) or obj.keys() != _SCAN_FIELDS:
+        return False
+    pose, points, seq = obj["pose"], obj["points"], obj["seq"]
+    return (isinstance(obj["vehicle"], str) and obj["vehicle"] != ""
+            and isinstance(obj["sensor"], str) and obj["sensor"] != ""
+            and isinstance(seq, int) and not isinstance(seq, bool) and seq >= 0
+            and _number(obj["stamp_s"]) and _number(obj["sigma_m"]) and obj["sigma_m"] > 0
+            and isinstance(pose, dict) and pose.keys() == _POSE_FIELDS
+            and all(_number(v) for v in pose.values())
+            and isinstance(points, list)
+            and all(isinstance(p, list) and len(p) == 2 and _number(p[0]) and _number(p[1])
+                    for p in points))
+
+
 def scan_from_json(obj: Any) -> Scan:
     """The Scan of a decoded payload; raises SchemaError."""
-    validate("scan", obj)
+    if not _plainly_a_scan(obj):
+        validate("scan", obj)
     p = obj["pose"]
     return Scan(obj["vehicle"], obj["sensor"], obj["seq"], float(obj["stamp_s"]),
                 (float(p["x_m"]), float(p["y_m"]), float(p["z_m"]), float(p["yaw_rad"])),

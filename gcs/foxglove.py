@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import shapely
@@ -441,18 +441,22 @@ def log_entry(event_payload: dict[str, Any]) -> dict[str, Any]:
 
 
 def convert(topic: str, payload: dict[str, Any], scenario: Scenario | None,
-            vehicle_names_by_sysid: dict[int, str]) -> list[tuple[str, dict[str, Any]]]:
+            vehicle_names_by_sysid: dict[int, str],
+            wanted: Callable[[str], bool] | None = None) -> list[tuple[str, dict[str, Any]]]:
     """The (Foxglove topic, message) pairs one bus message yields: [] for a key with no Foxglove
     view or a payload that lacks, or mistypes, a field its view reads (payloads are not checked
     against the whole bus schema, so that new bus fields never hide a view); never raises.
-    A truth pose of a vehicle the scenario does not know yields its transform only."""
+    A truth pose of a vehicle the scenario does not know yields its transform only. With
+    ``wanted``, the scenes of the fused map and of the vehicles are made only when
+    ``wanted(topic)`` (the costly ones, which a recorder thins)."""
+    want = wanted or (lambda _: True)
     try:
         kind = kind_of_key(topic)
         if kind in (None, "scan") or not isinstance(payload, dict):
             return []
         out: list[tuple[str, dict[str, Any]]] = []
         if kind == "map":
-            out = [("/foxglove/map", scene_map(payload))]
+            out = [("/foxglove/map", scene_map(payload))] if want("/foxglove/map") else []
         elif kind == "roadmap":
             out = [("/foxglove/roadmap", scene_roadmap(payload))]
         elif kind == "plan":
@@ -461,7 +465,8 @@ def convert(topic: str, payload: dict[str, Any], scenario: Scenario | None,
             out = [("/foxglove/log", log_entry(payload))]
         elif kind == "pose":
             out = [("/tf", vehicle_transform(payload))]
-            if scenario is not None and payload["vehicle"] in scenario.vehicles:
+            if scenario is not None and payload["vehicle"] in scenario.vehicles and \
+                    want("/foxglove/vehicles"):
                 out.append(("/foxglove/vehicles", scene_vehicles(scenario, payload)))
         elif kind == "mavlink" and type(payload["sysid"]) is int \
                 and payload["sysid"] in vehicle_names_by_sysid:

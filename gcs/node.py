@@ -31,7 +31,7 @@ from typing import Any, Callable, Mapping
 from vehicles.clock import round_start_s
 from vehicles.mavlink import MAVLinkMessage
 from vehicles.scenario import load_scenario
-from vehicles.signals import StopFlag, freeze_heap
+from vehicles.signals import StopFlag, freeze_heap, process_age_s
 from fusion.bus import Bus, BusConfig, BusError, PayloadError
 from fusion.clocks import LockstepClock, ParticipantClock, WallClock
 from fusion.schemas import EVENTS_KEY, MAP_KEY, PLAN_KEY, ROADMAP_KEY
@@ -281,6 +281,7 @@ def run_gcs(opts: GcsOptions) -> int:
         stop = stack.enter_context(StopFlag())
         log.info("planner %s ready in %.2f s", opts.planner.value, gs.station.prepare())
         freeze_heap()
+        log.info("%s ready in %.2f s", "gcs", process_age_s())
         gs.clock.ready()
         interrupted = False
         try:

@@ -24,7 +24,7 @@ from typing import Protocol, Sequence
 import networkx as nx
 import numpy as np
 
-from fusion.obstacle_map import Policy
+from fusion.policy import Policy
 from gcs.adp import PESSIMISTIC, Adjacency, QConfig, greedy_path, q_learning, warm_start
 from gcs.cspace import CObstacles, CSpaceConfig, DiskCTarget
 from gcs.adp import warm_up as _warm_up_adp

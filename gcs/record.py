@@ -22,7 +22,7 @@ from typing import Any
 
 from vehicles.scenario import Scenario, load_scenario, resolve_scenario
 from vehicles.clock import round_start_s
-from vehicles.signals import StopFlag, freeze_heap
+from vehicles.signals import StopFlag, freeze_heap, process_age_s
 from fusion.bus import Bus, BusConfig, PayloadError, encode_payload
 from fusion.clocks import LockstepClock, ParticipantClock, WallClock
 
@@ -106,22 +106,28 @@ class Recording:
             self.vehicles_by_sysid.setdefault(obj["sysid"], str(obj["vehicle"]))
         if self.scenario is None:
             return
+        vehicle = str(obj.get("vehicle", ""))
         try:
-            out = foxglove.convert(key, obj, self.scenario, self.vehicles_by_sysid)
+            out = foxglove.convert(key, obj, self.scenario, self.vehicles_by_sysid,
+                                   lambda topic: self._due(topic, vehicle, t_s))
         except Exception:  # a converter bug must not cost the log its bus messages
             self.conversion_errors += 1
             log.exception("recorder: no Foxglove message for %s", key)
             return
-        self._write_foxglove(out, t_s, publish, str(obj.get("vehicle", "")))
+        self._write_foxglove(out, t_s, publish, vehicle)
+
+    def _due(self, topic: str, vehicle: str, t_s: float) -> bool:
+        """Whether a thinned Foxglove topic (FOXGLOVE_PERIOD_S) is due again at ``t_s``."""
+        period = FOXGLOVE_PERIOD_S.get(topic)
+        return period is None or \
+            t_s - self._last_foxglove_s.get((topic, vehicle), -math.inf) >= period
 
     def _write_foxglove(self, out: list[tuple[str, dict]], t_s: float,
                         publish: float | None = None, vehicle: str = "") -> None:
         for topic, message in out:
-            period = FOXGLOVE_PERIOD_S.get(topic)
-            if period is not None:
-                last = self._last_foxglove_s.get((topic, vehicle), -float("inf"))
-                if t_s - last < period:
-                    continue
+            if not self._due(topic, vehicle, t_s):
+                continue
+            if topic in FOXGLOVE_PERIOD_S:
                 self._last_foxglove_s[(topic, vehicle)] = t_s
             try:
                 data = encode_payload(message)
@@ -189,6 +195,7 @@ def run_recorder(opts: RecordOptions) -> int:
         clock.subscribe(RECORD_KEY, taker.on_message, with_bytes=True)
         freeze_heap()
         log.info("recording %s to %s", RECORD_KEY, opts.out)
+        log.info("%s ready in %.2f s", "record", process_age_s())
         clock.ready()
         while not stop.requested:
             before = clock.now_s
@@ -198,6 +205,8 @@ def run_recorder(opts: RecordOptions) -> int:
                 break
             flush(max(round_start_s(isinstance(clock, LockstepClock), before, t_s) or 0.0, 0.0))
             clock.done(t_s)
+        taker.t_s = max(clock.now_s or 0.0, 0.0)
+        clock.drain()  # the last words of the others (a ground station's end, say)
         bad = sum(bus.malformed.values())
     log.info("recorded %d messages (%d Foxglove) to %s; %d malformed payloads dropped",
              writer.messages, recording.converted, opts.out, bad)

@@ -40,6 +40,8 @@ from sitl.launcher import ProcessGroup, coopnav_argv, free_port, sitl_argv, wait
 
 log = logging.getLogger(__name__)
 
+#: wall seconds the children may take to be ready (loaded, connected, subscribed)
+STARTUP_TIMEOUT_WALL_S = 120.0
 #: wall seconds between progress lines
 PROGRESS_WALL_S = 2.0
 UAV_SYSID, UGV_SYSID = 1, 2
@@ -396,11 +398,15 @@ def _wait(mission: MissionRun, master: ClockMaster, follower: Follower, stop: St
                 f"(see {mission.run_dir})")
             outcome.crashed = dead
             return outcome
-        if master.held_wall_s() > hold_timeout_s:
+        if not master.started and time.monotonic() - started > STARTUP_TIMEOUT_WALL_S:
+            outcome.held_by = master.held_by()
+            say(f"run: {', '.join(outcome.held_by)} not ready within "
+                f"{STARTUP_TIMEOUT_WALL_S:g} s wall; stopping every process")
+            return outcome
+        if master.started and master.held_wall_s() > hold_timeout_s:
             outcome.held_by = master.held_by()
             say(f"run: the world held for {hold_timeout_s:g} s wall by "
-                f"{', '.join(outcome.held_by) or 'nobody'} "
-                f"({'at start-up' if not master.started else f't={master.granted_s:.1f} s'}); "
+                f"{', '.join(outcome.held_by) or 'nobody'} (at t={master.granted_s:.1f} s); "
                 f"stopping every process")
             return outcome
         if time.monotonic() >= next_line:

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 from vehicles.mavlink import AUTOPILOT_COMPONENT, MavlinkEndpoint
 from vehicles.scenario import VehicleKind, load_scenario
-from vehicles.signals import StopFlag, freeze_heap
+from vehicles.signals import StopFlag, freeze_heap, process_age_s
 from fusion.bus import Bus, BusConfig
 from fusion.clocks import LockstepClock, ParticipantClock, WallClock
 from fusion.schemas import pose_to_json, scan_to_json
@@ -79,6 +79,7 @@ def run_sitl(opts: SitlOptions) -> int:
         log.info("%s sysid %d on %s, %s%s", name, opts.sysid, opts.mavlink,
                  "lockstep" if opts.lockstep else f"speedup {opts.speedup:g}",
                  ", publishing on zenoh" if bus else "")
+        log.info("%s ready in %.2f s", name, process_age_s())
         clock.ready()
         next_truth_s = 0.0
         down, up = mavlink_stream(name, "down"), mavlink_stream(name, "up")

@@ -1,11 +1,15 @@
 """SIGINT and SIGTERM as a flag that a process's main loop checks (every coopnav process ends
-cleanly on either), and the heap settling every long-running process does after start-up."""
+cleanly on either), the heap settling every long-running process does after start-up, and how
+long its start-up took."""
 
 from __future__ import annotations
 
 import contextlib
 import gc
+import math
+import os
 import signal
+from pathlib import Path
 
 
 class StopRequested(Exception):
@@ -62,3 +66,14 @@ def freeze_heap() -> None:
     pass over a planner's graph stalled a ground station's control loop for tens of ms)."""
     gc.collect()
     gc.freeze()
+
+
+def process_age_s() -> float:
+    """Wall seconds since this process started (Linux /proc; nan elsewhere): how long a
+    process took to be ready."""
+    try:
+        fields = Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()
+        uptime_s = float(Path("/proc/uptime").read_text().split()[0])
+        return uptime_s - int(fields[19]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return math.nan

@@ -111,3 +111,19 @@ def test_each_key_carries_its_kind(key, kind):
     assert kind_of_key(key) == kind
     if kind is not None:
         assert schema_of(kind)["title"].startswith("coopnav.")
+
+
+@settings(max_examples=200)
+@given(st.builds(
+    lambda base, drop, over: {k: v for k, v in {**base, **over}.items() if k != drop},
+    st.just(scan_to_json(Scan("uav", "s", 1, 0.5, (0, 0, 2, 0), 0.15, np.array([[1.0, 2.0]])))),
+    st.sampled_from(["", "seq", "pose", "points"]),
+    st.dictionaries(st.sampled_from(["vehicle", "seq", "sigma_m", "points", "pose", "extra"]),
+                    st.none() | st.booleans() | st.integers(-2, 2) | st.floats() |
+                    st.text(max_size=2) | st.lists(st.lists(st.floats(), max_size=3),
+                                                   max_size=2), max_size=2)))
+def test_the_fast_scan_check_accepts_only_what_the_schema_accepts(obj):
+    from fusion.schemas import _plainly_a_scan
+
+    if _plainly_a_scan(obj):
+        validate("scan", obj)  # raises if the fast path let through a bad scan
