@@ -22,6 +22,7 @@ import pytest
 from fusion.bus import Bus, BusConfig
 from gcs.mcaplog import read_log
 from gcs.replay import measures
+from sitl.missionsim import run_mission
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(600)]
 
@@ -234,6 +235,12 @@ def test_replay_draws_the_papers_figure(adp_run, tmp_path):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert (tmp_path / "csv" / "coopnav__gcs__plan.csv").is_file()
     assert "goals" in done.stdout
+
+
+def test_the_processes_fly_the_in_process_harness_mission_to_the_millisecond(adp_run, paper):
+    # the same rounds, the same order of messages, the same code: the same mission
+    harness = run_mission(paper, "adp")
+    assert _goal_times(adp_run[2]) == pytest.approx(harness.goal_times_s, abs=1e-3)
 
 
 def test_the_potential_field_ugv_stalls_and_the_run_says_where(tmp_path):
