@@ -78,13 +78,14 @@ def bench_system(scenario: str, planner: PlannerKind, speedups: Sequence[float],
         done = f"{r.completion_time_s:8.1f}" if r.completion_time_s is not None else "       -"
         spread = goal_spread_s(r, rows[0])
         cpu = " ".join(f"{r.cpu_share.get(n, float('nan')):6.0%}" for n in PROCESSES)
-        print(f"{speedup_text(r.speedup):>6s}x  {'yes' if r.success else 'NO':>7s}  "
+        k = speedup_text(r.speedup)
+        print(f"{k if k == 'max' else k + 'x':>7s}  {'yes' if r.success else 'NO':>7s}  "
               f"{r.goals_reached}/{r.goals}  {done}  {spread:6.3f}  {r.collisions:7d}  "
               f"{r.realtime_factor:7.1f}x  {r.wall_s:7.1f}  {r.grants_per_wall_s:8.0f}  "
               f"{r.master_share:5.0%}      {cpu}", file=out)
     for r in rows:
         if not r.success:
-            print(f"  {speedup_text(r.speedup)}x: {r.reason} ({r.log})", file=out)
+            print(f"  {speedup_text(r.speedup)}: {r.reason} ({r.log})", file=out)
     print("  vs 1st: the largest difference of the goal times from the first row's (s); "
           "clock: coopnav run's share of a core (the clock master)", file=out)
     if json_path is not None:

@@ -68,8 +68,10 @@ class Barrier:
     Grant n is at ``round_time_s(n, quantum_s)`` (``n * quantum_s`` rounded to 1e-9 s, so 0.3
     is 0.3, as every process and the harness compute it). Grant 0 is allowed once
     every live participant is ready; grant n+1 once every live participant's done has reached
-    grant n and, at a finite speedup, ``wall_now_s >= wall(grant 0) + t / speedup``. With no live
-    participant left, no grant is allowed.
+    grant n and, at a finite speedup, ``wall_now_s >= wall(grant 0) + t / speedup``. A grant
+    later than that by more than a round (a participant held the world) moves the pace on by as
+    much: the world goes on at K simulated seconds per wall second, not in a burst to catch up.
+    With no live participant left, no grant is allowed.
 
     Raises:
         ClockError: no participant, a duplicate or invalid name, ``speedup`` or ``quantum_s``
@@ -104,6 +106,9 @@ class Barrier:
         self._grants = 0
         self._granted_s: float | None = None
         self._wall_grant0_s: float | None = None
+        #: the wall time the pace counts from: grant 0's, moved on by each hold that made a
+        #: grant later than a round, so that a held world goes on at its pace, not in a burst
+        self._wall_anchor_s: float | None = None
         self._wall_last_s = float(wall_start_s)  # the last grant, or the start before grant 0
         self._warned: set[str] = set()  # unknown names already warned about
 
@@ -208,9 +213,9 @@ class Barrier:
     def wall_due(self) -> float | None:
         """The wall time (s) from which pacing allows the next grant; None when pacing does not
         constrain it (before grant 0, or at infinite speedup)."""
-        if self._wall_grant0_s is None or math.isinf(self.speedup):
+        if self._wall_anchor_s is None or math.isinf(self.speedup):
             return None
-        return self._wall_grant0_s + self._next_t_s() / self.speedup
+        return self._wall_anchor_s + self._next_t_s() / self.speedup
 
     def next_grant(self, wall_now_s: float) -> GrantDelta | None:
         """Issue the next grant if allowed at wall time ``wall_now_s``: returns its simulated
@@ -228,7 +233,9 @@ class Barrier:
         self._granted_s = t_s
         self._wall_last_s = float(wall_now_s)
         if self._wall_grant0_s is None:
-            self._wall_grant0_s = float(wall_now_s)
+            self._wall_grant0_s = self._wall_anchor_s = float(wall_now_s)
+        elif due is not None and wall_now_s - due > self.quantum_s / self.speedup:
+            self._wall_anchor_s += wall_now_s - due  # held: no catch-up after it
         return t_s, delta
 
     def held_by(self) -> list[str]:

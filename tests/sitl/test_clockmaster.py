@@ -117,10 +117,13 @@ def test_max_speedup_grants_at_once_and_finite_speedup_paces_by_wall_time():
     assert slow.next_grant(50.05) == (0.1, {})
     slow.on_done("a", 0.1)
     assert slow.wall_due() == pytest.approx(50.1)  # from grant 0, not from the last grant
-    assert slow.next_grant(51.0) == (0.2, {})  # late: goes out at once
+    assert slow.next_grant(50.12) == (0.2, {})  # a little late (less than a round): at once ...
     slow.on_done("a", 0.2)
-    assert slow.wall_due() == pytest.approx(50.15)
-    assert slow.next_grant(51.0) == (0.3, {})  # catching up
+    assert slow.wall_due() == pytest.approx(50.15)  # ... and the pace is kept
+    assert slow.next_grant(51.0) == (0.3, {})  # held for most of a second: at once ...
+    slow.on_done("a", 0.3)
+    assert slow.wall_due() == pytest.approx(51.05)  # ... and the pace goes on from there, no burst
+    assert slow.next_grant(51.04) is None
     stats = slow.stats()
     assert stats.grants == 4 and stats.granted_s == 0.3 and stats.wall_s == pytest.approx(1.0)
     assert stats.grants_per_wall_s == pytest.approx(3.0)
