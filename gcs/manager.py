@@ -60,6 +60,10 @@ class ManagerConfig:
     path_change_m: float = 0.1
     uav_lead_m: float = 2.0
     uav_target_period_s: float = 0.5
+    #: the UGV's mission holds the path's next ``upload_waypoints`` waypoints (0: all of
+    #: them), so that an upload, a round trip of the mission protocol per item, is short; the
+    #: next ones go up as it reaches the first
+    upload_waypoints: int = 2
     #: the UGV is stalled when it moved less than ``stall_distance_m`` in ``stall_window_s``
     stall_window_s: float = 30.0
     stall_distance_m: float = 0.2
@@ -327,7 +331,7 @@ class MissionManager:
         if snapshot.version != self._map_version and \
                 t_s - self._last_replan_s >= self.config.replan_period_s:
             return True
-        if self._finished_short(t_s):
+        if self._finished_short(t_s) or self._horizon_passed():
             return True
         path = self.path
         off = math.dist(path.point_at(path.project(ugv_xy)), ugv_xy)
@@ -379,7 +383,7 @@ class MissionManager:
         if plan is self._settled:
             self._keep_auto(t_s)
             return
-        waypoints = plan.path_m[1:]
+        waypoints = self._horizon(plan)
         if self._path_changed(waypoints):
             # uploaded, restarted from its first waypoint (ArduPilot keeps the item it had
             # before an upload), and flown in AUTO
@@ -435,6 +439,21 @@ class MissionManager:
             elif exchange.error is not None:
                 self._event(t_s, "vehicle", f"{role}: {exchange.error}")
         self._watched = still
+
+    def _horizon(self, plan: Plan) -> np.ndarray:
+        """The waypoints of ``plan`` that go up: its next ``upload_waypoints`` (or all)."""
+        k = self.config.upload_waypoints
+        return plan.path_m[1:1 + k] if k > 0 else plan.path_m[1:]
+
+    def _horizon_passed(self) -> bool:
+        """Whether the UGV has reached the first waypoint of a mission that holds only part of
+        its path (MISSION_CURRENT past item 1): the next waypoints are to go up."""
+        k = self.config.upload_waypoints
+        plan = self._settled
+        if k <= 0 or plan is None or self._upload is not None or self._uploaded is None or \
+                len(plan.path_m) - 1 <= k:
+            return False
+        return getattr(self.ugv.state, "mission_seq", 0) >= 2
 
     def _path_changed(self, waypoints: np.ndarray) -> bool:
         old = self._uploaded

@@ -233,3 +233,20 @@ def test_a_mission_complete_short_of_the_goal_is_replanned_once_a_period():
     manager.tick(1.4, _map(0))
     manager.tick(2.4, _map(0))
     assert len(planner.requests) == 2
+
+
+def test_the_mission_holds_the_next_waypoints_and_the_next_go_up_as_the_first_is_reached():
+    path = [(1.0, 1.0), (2.0, 1.0), (3.0, 1.0), (4.0, 1.0), (5.0, 1.0), (9.0, 9.0)]
+    on = [(2.0, 1.0), (3.0, 1.0), (4.0, 1.0), (5.0, 1.0), (9.0, 9.0)]  # from the first corner
+    planner = ListPlanner(path, on)
+    manager, ugv = _manager(planner, upload_waypoints=3)
+    manager.tick(0.0, _map(0))
+    assert len(ugv.missions[0]) == 3  # (2, 1), (3, 1), (4, 1) of the path's five
+    manager.tick(0.2, _map(0))
+    assert len(planner.requests) == 1  # nothing reached yet: no replan
+    ugv.state.mission_seq = 2  # item 1 reached
+    ugv.pos_enu_m = (2.0, 1.0, 0.0)
+    manager.tick(0.4, _map(0))
+    assert len(planner.requests) == 2 and len(ugv.missions) == 2
+    first, second = ugv.missions
+    assert len(second) == 3 and second[0] == first[1] and second[1] == first[2]  # (3, 1) on
