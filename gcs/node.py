@@ -42,8 +42,7 @@ from gcs.mavclient import VehicleClient, VehicleError
 from gcs.messages import (event_to_json, mavlink_key, mavlink_to_json, plan_to_json,
                           roadmap_to_json)
 from gcs.planner import PlannerKind
-from gcs.station import (GcsError, LinkWatch, MapInbox, Station, StationConfig,  # noqa: F401
-                         vehicle_names)
+from gcs.station import GcsError, Station, StationConfig, vehicle_names
 
 log = logging.getLogger(__name__)
 

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import enum
 import logging
-import math
 import threading
 import time
 from dataclasses import dataclass, field

@@ -16,7 +16,8 @@ from fusion.schemas import map_to_json, validate
 from gcs.manager import MissionEvent
 from gcs.messages import (event_to_json, mavlink_key, mavlink_to_json, plan_to_json,
                           roadmap_to_json)
-from gcs.node import GcsError, LinkWatch, MapInbox, MirroredLink, Publisher, vehicle_names
+from gcs.node import MirroredLink, Publisher
+from gcs.station import GcsError, LinkWatch, MapInbox, vehicle_names
 from gcs.planner import Plan
 from gcs.roadmap import Roadmap
 from vehicles.mavlink import mavlink
