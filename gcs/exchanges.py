@@ -250,14 +250,10 @@ class Request(_Retrying):
             self.succeed(t_s, msg)
 
 
-#: a step of a :class:`Chain`: an exchange, or a function of the client that makes one when
-#: the step's turn comes (its arguments may depend on what the earlier steps learnt)
-Step = "Exchange | Callable[[VehicleClient], Exchange | None]"
-
-
 class Chain(Exchange):
-    """Exchanges one after another; fails with the first that fails. A step may be a function
-    of the client that returns the exchange to run (or None to skip the step); the result is
+    """Exchanges one after another; fails with the first that fails. A step is an exchange,
+    or a function of the client that makes the exchange when the step's turn comes (its
+    arguments may depend on what the earlier steps learnt; None skips the step); the result is
     the last step's."""
 
     def __init__(self, what: str, steps: Sequence[Any],

@@ -237,8 +237,6 @@ class VehicleClient:
             raise VehicleError("no vehicle yet: wait for its heartbeat first")
         return self.sysid
 
-    _sysid = target_sysid
-
     def last_warning(self) -> str:
         """The latest STATUSTEXT of warning severity or worse ("" if none)."""
         for sev, text in reversed(self._texts):
