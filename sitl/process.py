@@ -1,10 +1,11 @@
 """``coopnav sitl quadrotor|rover``: one simulated vehicle as an OS process on a MAVLink link.
 
 A thin shell around :class:`~sitl.vehicle.SimVehicle`. Each round of its clock is a recipe:
-take the messages the ground station sent (on the lockstep clock of ``coopnav run``, exactly
-those sent in earlier rounds), step the vehicle to the round's end, put its scans and true pose
-on the bus, and say the round is done. On the wall clock (``--clock wall``, the default) a
-round ends at the next physics step or when a message arrives. SIGINT and SIGTERM end it
+take the messages the ground station sent at the round's start (on the lockstep clock of
+``coopnav run``, exactly those sent in earlier rounds), step the vehicle to the round's end,
+put its scans and true pose on the bus, and say the round is done. On the wall clock
+(``--clock wall``, the default) a round is now: the vehicle steps to the present, then takes
+what has arrived; the next round comes at the next physics step or when a message arrives. SIGINT and SIGTERM end it
 cleanly.
 """
 
@@ -14,6 +15,7 @@ import contextlib
 import logging
 from dataclasses import dataclass
 
+from vehicles.clock import round_start_s
 from vehicles.mavlink import AUTOPILOT_COMPONENT, MavlinkEndpoint
 from vehicles.scenario import VehicleKind, load_scenario
 from vehicles.signals import StopFlag, freeze_heap, process_age_s
@@ -84,8 +86,15 @@ def run_sitl(opts: SitlOptions) -> int:
         next_truth_s = 0.0
         down, up = mavlink_stream(name, "down"), mavlink_stream(name, "up")
         while not stop.requested:
+            before = clock.now_s
             t_s = clock.advance(lambda: stop.requested)
-            if t_s is None or not receive_commands(link, vehicle, clock, down, stop):
+            if t_s is None:
+                break
+            # the messages are taken at the round's start: on the lockstep clock the last
+            # grant, where the vehicle is; on the wall clock now (a vehicle that was slow to
+            # start has to catch up with the world first)
+            step_to(link, vehicle, round_start_s(opts.lockstep, before, t_s) or 0.0)
+            if not receive_commands(link, vehicle, clock, down, stop):
                 break
             step_to(link, vehicle, t_s)
             publish_scans(bus, vehicle)

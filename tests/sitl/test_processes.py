@@ -253,3 +253,22 @@ def test_bad_arguments_are_refused_in_one_line():
                             capture_output=True, text=True, timeout=30)
     assert result.returncode == 2
     assert "--sysid: expected an integer 1..254, got '0'" in result.stderr
+
+
+def test_a_vehicle_late_to_its_epoch_catches_up_before_it_hears_the_ground_station(processes):
+    """A vehicle whose process starts well after the run's epoch takes the GCS heartbeats that
+    reached it during its start-up at the present, not at t = 0 (which its failsafe would then
+    find 5 simulated seconds old)."""
+    port = free_port()
+    epoch = time.time() - 4.8 / SPEEDUP  # the world is 4.8 s old when the process starts
+    clock = SimClock(SPEEDUP, epoch)
+    with EndpointLink(f"udpout:127.0.0.1:{port}", clock) as link:
+        # a heartbeat every 10 ms of wall time, so that some reach the vehicle's socket while
+        # it is still starting (those before it listens are lost, as on UDP)
+        client = VehicleClient(link, sysid=2, heartbeat_period_s=0.1)
+        rover = processes.start("rover", sitl_argv(VehicleKind.ROVER, "paper", 2,
+                                                   f"udpin:127.0.0.1:{port}", SPEEDUP, epoch))
+        client.wait_heartbeat(60.0)  # heartbeats go on every simulated second meanwhile
+        client.poll(2.0)  # 2 simulated seconds with the ground station there
+        assert "GCS Failsafe" not in rover.log_path.read_text()
+        assert client.state.mode == "MANUAL"
