@@ -505,12 +505,17 @@ class LockstepClock:
                 log.debug("clock %s: repeating ready failed: %s", self.name, exc)
                 return
 
-    def advance(self, stop: Callable[[], bool] | None = None, poll_wall_s: float = 0.05
-                ) -> float | None:
+    def advance(self, stop: Callable[[], bool] | None = None, poll_wall_s: float = 0.05,
+                done_first: bool = False) -> float | None:
         """Block until a grant beyond :attr:`now_s` has arrived (the first call returns 0.0,
         grant 0) and every subscribed stream has delivered the grant's total; then set
         :attr:`now_s` to the grant, call the handlers for the messages within the totals (sorted
         by key, FIFO within a key; handlers see the new :attr:`now_s`) and return it (simulated s).
+
+        With ``done_first``, the done for the new grant is published before the handlers run:
+        for a participant whose work feeds nobody in the run (the recorder), so that its work
+        is off the world's critical path; it still holds the world when it is stopped or falls
+        a round behind.
 
         Returns None when ``stop()`` becomes true (checked every ``poll_wall_s`` wall s) or the
         clock is closed. A handler's exception is logged and counted in :attr:`handler_errors`;
@@ -539,6 +544,8 @@ class LockstepClock:
         self._left_wall_s = time.perf_counter()
         self.wait_wall_s += self._left_wall_s - wall0
         self.rounds += 1
+        if done_first:
+            self.done(now)
         for sub, key, (obj, data) in batch:
             try:
                 _call(sub.handler, sub.with_bytes, key, obj, data)

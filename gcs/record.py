@@ -200,11 +200,12 @@ def run_recorder(opts: RecordOptions) -> int:
         while not stop.requested:
             before = clock.now_s
             taker.t_s = max(before or 0.0, 0.0)
-            t_s = clock.advance(lambda: stop.requested)  # the round's messages recorded
+            # the round's messages recorded, after its done (the log feeds nobody in the run)
+            t_s = clock.advance(lambda: stop.requested, done_first=True) \
+                if isinstance(clock, LockstepClock) else clock.advance(lambda: stop.requested)
             if t_s is None:
                 break
             flush(max(round_start_s(isinstance(clock, LockstepClock), before, t_s) or 0.0, 0.0))
-            clock.done(t_s)
         taker.t_s = max(clock.now_s or 0.0, 0.0)
         clock.drain()  # the last words of the others (a ground station's end, say)
         bad = sum(bus.malformed.values())

@@ -309,6 +309,21 @@ def test_a_subscription_with_bytes_gets_the_payload_too(fake, clock):
     assert got == [("coopnav/uav/obstacles", {"i": 0}, b'{"i": 0}')]
 
 
+def test_done_first_says_done_before_the_handlers_run(fake, clock):
+    dones_seen: list[int] = []
+    clock.subscribe("coopnav/**", lambda key, obj: dones_seen.append(
+        len(fake.on("coopnav/clock/done/fusion"))))
+    clock.ready()
+    grant(fake, 0.0)
+    assert clock.advance(done_first=True) == 0.0
+    fake.deliver("coopnav/uav/obstacles", {"i": 0})
+    grant(fake, 0.1, {"coopnav/uav/obstacles": 1})
+    assert clock.advance(done_first=True) == 0.1
+    # the handler of the round's one message ran after the round's done went out
+    assert dones_seen == [2] and [d["t_s"] for d in fake.on("coopnav/clock/done/fusion")] == \
+        [0.0, 0.1]
+
+
 def test_a_malformed_grant_is_dropped_and_counted(fake, clock, caplog):
     clock.ready()
     fake.deliver(GRANT_KEY, {"t_s": "zero"})
