@@ -24,18 +24,14 @@ from fusion.clocks import (GRANT_KEY, READY_REPEAT_WALL_S, ClockError, Done, Gra
                            LockstepClock, MalformedClockMessage, ParticipantClock, Ready,
                            WallClock, check_name, done_key, is_clock_key, parse_done,
                            parse_grant, parse_ready, ready_key)
-from sitl.launcher import free_port
+from sitl.launcher import free_port, wait_for
 
 pytestmark = pytest.mark.timeout(60)
 
 
 def wait_until(predicate: Callable[[], bool], timeout_s: float = 20.0) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.005)
-    return True
+    """``predicate()`` polled every 5 ms until it holds, at most ``timeout_s`` wall seconds."""
+    return wait_for(predicate, timeout_s, period_s=0.005)
 
 
 class FakeBus:

@@ -22,7 +22,7 @@ import zenoh
 from fusion.bus import Bus, BusConfig
 from fusion.clocks import GRANT_KEY, LockstepClock
 from sitl.clockmaster import Barrier, ClockError, ClockMaster
-from sitl.launcher import free_port
+from sitl.launcher import free_port, wait_for
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -35,12 +35,8 @@ def t_(n: int) -> float:
 
 
 def wait_until(predicate: Callable[[], bool], timeout_s: float = 30.0) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.005)
-    return True
+    """``predicate()`` polled every 5 ms until it holds, at most ``timeout_s`` wall seconds."""
+    return wait_for(predicate, timeout_s, period_s=0.005)
 
 
 # --------------------------------------------------------------------------- Barrier
