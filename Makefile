@@ -13,8 +13,8 @@ $(BIN)/python:
 
 # the compiled kernels (fused map, C-space checks, roadmap search) are built once here, not by
 # the first process that needs them
-WARM_UP := $(BIN)/python -c "import fusion.kernels, gcs.planner; \
-	fusion.kernels.warm_up(); gcs.planner.warm_up()"
+WARM_UP := $(BIN)/python -c "import fusion.kernels, gcs.planner.planners; \
+	fusion.kernels.warm_up(); gcs.planner.planners.warm_up()"
 
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e .
@@ -29,8 +29,10 @@ $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 run: $(VENV)/.installed
 	$(BIN)/coopnav run --scenario paper --planner adp --speedup $(SPEEDUP) --out $(OUT)
 
-# pytest exits 5 when it collected no test: that is a failure too.
+# The rooms' one-way imports (pyproject's [tool.importlinter]) first, then the suite; pytest exits
+# 5 when it collected no test: that is a failure too.
 test: $(VENV)/.installed-test
+	$(BIN)/lint-imports --no-logo --no-cache
 	$(BIN)/python -m pytest $(PYTEST_ARGS); rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; exit $$rc
 

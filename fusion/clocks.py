@@ -10,7 +10,7 @@ Both implement :class:`ParticipantClock`, so a process's main loop is written on
 
 The lockstep protocol
 ---------------------
-A run has one *master* (:class:`sitl.clockmaster.ClockMaster`, inside ``coopnav run``) and named
+A run has one *master* (:class:`sitl.system.clockmaster.ClockMaster`, inside ``coopnav run``) and named
 *participants* ("uav", "ugv", "fusion", "gcs", "record", ...). They speak three zenoh keys, with
 JSON payloads:
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from vehicles.scenario import load_scenario
-from sitl.launcher import ProcessGroup
+from sitl.system.launcher import ProcessGroup
 
 
 @pytest.fixture(scope="session")

@@ -24,7 +24,7 @@ import pytest
 import zenoh
 
 from fusion.bus import Bus, BusConfig, BusError, PayloadError, decode_payload, encode_payload
-from sitl.launcher import free_port
+from sitl.system.launcher import free_port
 
 pytestmark = pytest.mark.timeout(30)
 

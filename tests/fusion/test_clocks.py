@@ -24,7 +24,7 @@ from fusion.clocks import (GRANT_KEY, READY_REPEAT_WALL_S, ClockError, Done, Gra
                            LockstepClock, MalformedClockMessage, ParticipantClock, Ready,
                            WallClock, check_name, done_key, is_clock_key, parse_done,
                            parse_grant, parse_ready, ready_key)
-from sitl.launcher import free_port, wait_for
+from sitl.system.launcher import free_port, wait_for
 
 pytestmark = pytest.mark.timeout(60)
 

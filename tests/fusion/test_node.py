@@ -17,9 +17,9 @@ from vehicles.geometry import ObstacleField
 from vehicles.scenario import VehicleKind
 from fusion.bus import Bus, BusConfig
 from fusion.schemas import SchemaError, validate
-from gcs.link import EndpointLink
-from gcs.mavclient import ClientGroup, VehicleClient, waypoints_from_enu
-from sitl.launcher import coopnav_argv, free_port, sitl_argv
+from gcs.station.link import EndpointLink
+from gcs.station.mavclient import ClientGroup, VehicleClient, waypoints_from_enu
+from sitl.system.launcher import coopnav_argv, free_port, sitl_argv
 
 pytestmark = pytest.mark.integration
 

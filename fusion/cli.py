@@ -1,0 +1,65 @@
+"""The ``coopnav fusion`` subcommand, and the zenoh options every process on the bus shares.
+
+    coopnav fusion [--policy kalman|last] [--rate 1] --zenoh-listen|--zenoh-connect ENDPOINT ...
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from vehicles.cliargs import UsageError, clock_arguments, positive
+from fusion.bus import BusConfig
+
+
+def zenoh_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT",
+                   help="zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    p.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT",
+                   help="zenoh endpoint to listen on (repeatable)")
+    p.add_argument("--zenoh-mode", choices=["peer", "client"], default="peer")
+
+
+def has_endpoint(args: argparse.Namespace) -> bool:
+    """Whether ``--zenoh-connect`` or ``--zenoh-listen`` was given."""
+    return bool(args.zenoh_connect or args.zenoh_listen)
+
+
+def bus_config(args: argparse.Namespace) -> BusConfig:
+    return BusConfig(mode=args.zenoh_mode, connect=tuple(args.zenoh_connect),
+                     listen=tuple(args.zenoh_listen))
+
+
+def lockstep(args: argparse.Namespace) -> bool:
+    """``--clock lockstep``, which needs a zenoh endpoint."""
+    if args.clock != "lockstep":
+        if math.isinf(args.speedup):
+            raise UsageError("--speedup max: only with --clock lockstep (the wall clock needs "
+                             "a number)")
+        return False
+    if not has_endpoint(args):
+        raise UsageError("--clock lockstep: give --zenoh-connect or --zenoh-listen (the clock "
+                         "is on zenoh)")
+    return True
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("fusion", help="run the fusion node (zenoh)")
+    p.add_argument("--policy", choices=["kalman", "last"], default="kalman",
+                   help="kalman: filterpy fusion of every scan (default); last: the paper's "
+                        "last-measurement-only rule")
+    p.add_argument("--rate", type=positive, default=1.0,
+                   help="map publications per simulated second at the most, when the map has "
+                        "changed (1)")
+    clock_arguments(p)
+    zenoh_arguments(p)
+    p.set_defaults(handler=_run_fusion, process=True)
+
+
+def _run_fusion(args: argparse.Namespace) -> int:
+    from fusion.node import FusionOptions, run_fusion
+    from fusion.obstacle_map import Policy
+
+    return run_fusion(FusionOptions(policy=Policy(args.policy), rate_hz=args.rate,
+                                    bus=bus_config(args), speedup=args.speedup,
+                                    epoch_wall_s=args.epoch, lockstep=lockstep(args)))

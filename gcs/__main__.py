@@ -1,3 +1,0 @@
-from gcs.cli import main
-
-raise SystemExit(main())

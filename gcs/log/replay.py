@@ -1,0 +1,553 @@
+"""``coopnav replay LOG.mcap``: what a recorded run was, from its log alone.
+
+- :func:`measures` computes the mission's measures of DESIGN section 7 from the truth channels
+  (``coopnav/truth/<vehicle>/pose``), the true obstacles of the attached scenario and the last
+  fused map; the ground station's own verdict (its ``end`` event) is reported beside them for
+  comparison, never used for them. :func:`format_measures` is the short human table.
+- :func:`plot_at` draws the paper's Fig. 2/3 view at a simulated time (:func:`scene_at` gives
+  what it draws: scan points, tracks, poses and the plan at that time).
+- :func:`write_csv` writes one CSV table per channel.
+- :func:`publish_log` plays the bus messages back onto zenoh in (scaled) simulated time.
+- :func:`run_replay` does what the command line asks for (the only function that prints).
+
+Frames: local ENU metres (x east, y north, origin at the arena's bottom-left corner), yaw in
+radians counter-clockwise from east. Times are simulated seconds since the run's start: the
+measures use the payloads' own ``stamp_s``; the figure and the playback use the log time (the
+simulated time the recorder received a message), the log's own time axis.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from fusion.schemas import EVENTS_KEY, MAP_KEY, PLAN_KEY, kind_of_key  # noqa: E402
+from vehicles.geometry import FieldOfView, ObstacleField, disk_entry_time  # noqa: E402
+from vehicles.scenario import Scenario, ScenarioError, VehicleKind, VehicleSpec  # noqa: E402
+
+from gcs.log.mcaplog import LogError, LogMessage, RunLog, read_log  # noqa: E402
+from gcs.log.plots import VEHICLE_COLOURS, draw_arena, finish_axes  # noqa: E402
+
+if TYPE_CHECKING:
+    from fusion.bus import BusConfig
+
+log = logging.getLogger(__name__)
+
+TRUTH_PATTERN = "coopnav/truth/*/pose"
+BUS_PREFIX = "coopnav/"
+
+#: colours by vehicle kind, for vehicles not named as in the paper scenario
+_KIND_COLOURS = {VehicleKind.QUADROTOR: VEHICLE_COLOURS["uav"],
+                 VehicleKind.ROVER: VEHICLE_COLOURS["ugv"]}
+
+
+# ============================================================================ measures
+
+
+@dataclass(frozen=True)
+class RunMeasures:
+    """The measures of one run (DESIGN section 7), from the truth channels of its log.
+
+    Times named ``*_s`` without "mission" are simulated stamps since the run's start;
+    ``goal_times_s`` and ``completion_time_s`` are mission times (stamp - ``start_s``).
+    Measures the log holds no data for are None."""
+
+    #: stamp of the first "start" event (else of the first UGV truth pose; 0 with neither)
+    start_s: float
+    #: mission time of each goal reached, in the order they were reached (goal order when the
+    #: scenario's goals are ordered)
+    goal_times_s: tuple[float, ...]
+    goals: int
+    goals_reached: int
+    #: mission time of the last goal when all were reached, else None
+    completion_time_s: float | None
+    #: the UGV's collision count (largest of its truth poses)
+    collisions: int
+    #: the UAV's collision count (None without a UAV or its truth poses)
+    uav_collisions: int | None
+    #: least distance of the UGV's centre to a true obstacle less its radius (negative:
+    #: overlap), from the start to the end; None without UGV truth poses in that span
+    min_clearance_m: float | None
+    path_length_m: float
+    #: every goal reached within the time limit, without a UGV collision
+    success: bool
+    #: RMS distance of the last map's features to the nearest true obstacle boundary
+    map_rms_m: float | None
+    #: the last map's feature count (None without a map)
+    map_features: int | None
+    #: the ground station's verdict: its "end" event (all None without one)
+    gcs_status: str | None
+    gcs_reason: str | None
+    gcs_goals_reached: int | None
+    gcs_completion_time_s: float | None
+    #: stamp up to which the path is measured: the "end" event's, else the last UGV pose's
+    end_s: float
+    #: the log was finished by its writer (else ``problem`` says where it ends)
+    complete: bool
+    problem: str
+
+
+def _ugv(scenario: Scenario) -> VehicleSpec:
+    try:
+        return scenario.vehicle_of_kind(VehicleKind.ROVER)
+    except ScenarioError:
+        raise LogError(f"{scenario.source}: the scenario has no rover (UGV) to measure") \
+            from None
+
+
+def _uav(scenario: Scenario) -> VehicleSpec | None:
+    try:
+        return scenario.vehicle_of_kind(VehicleKind.QUADROTOR)
+    except ScenarioError:
+        return None
+
+
+def _truth_poses(run_log: RunLog, vehicle: str) -> list[dict[str, Any]]:
+    """The vehicle's truth poses, in stamp order (payloads missing a field skipped)."""
+    poses = []
+    for m in run_log.on(f"coopnav/truth/{vehicle}/pose"):
+        d = m.data
+        try:
+            float(d["stamp_s"]), float(d["x_m"]), float(d["y_m"])
+        except (KeyError, TypeError, ValueError):
+            log.warning("%s at t = %.1f s: a truth pose without stamp_s, x_m, y_m (skipped)",
+                        m.topic, m.log_time_s)
+            continue
+        poses.append(d)
+    poses.sort(key=lambda d: float(d["stamp_s"]))
+    return poses
+
+
+def _events(run_log: RunLog, kind: str) -> list[dict[str, Any]]:
+    return [m.data for m in run_log.on(EVENTS_KEY) if m.data.get("kind") == kind]
+
+
+def _max_collisions(poses: list[dict[str, Any]]) -> int:
+    """The largest collision count of the poses (a pose whose count is not an integer is
+    skipped)."""
+    counts = [d.get("collisions") for d in poses]
+    return max((c for c in counts if isinstance(c, int) and not isinstance(c, bool)), default=0)
+
+
+def path_length_m(xy_m: np.ndarray) -> float:
+    """The length of a track (N, 2) of positions in time order: sum |p_k+1 - p_k|."""
+    xy = np.asarray(xy_m, dtype=float).reshape(-1, 2)
+    return float(np.hypot(*np.diff(xy, axis=0).T).sum()) if len(xy) > 1 else 0.0
+
+
+def _goal_times(poses: list[dict[str, Any]], scenario: Scenario, start_s: float
+                ) -> tuple[float, ...]:
+    """Mission time of each goal reached: when the track, straight between the two poses
+    about it, crossed into the goal's tolerance (the ground station times its goals alike,
+    between its position samples)."""
+    goals = [tuple(float(v) for v in g.position_m) for g in scenario.goals]
+    tol = scenario.mission.goal_tolerance_m
+    ordered = scenario.mission.ordered_goals
+    pending = list(range(len(goals)))
+    times: list[float] = []
+    last: tuple[tuple[float, float], float] | None = None
+    for d in poses:
+        if not pending:
+            break
+        t = float(d["stamp_s"])
+        if t < start_s:
+            continue
+        xy = (float(d["x_m"]), float(d["y_m"]))
+        candidates = pending[:1] if ordered else list(pending)
+        for k in candidates:
+            if math.hypot(xy[0] - goals[k][0], xy[1] - goals[k][1]) <= tol:
+                crossed = t if last is None else disk_entry_time(last[0], last[1], xy, t,
+                                                                 goals[k], tol)
+                pending.remove(k)
+                times.append(max(crossed, start_s) - start_s)
+                if ordered:
+                    break  # the next goal counts from the next pose on
+        last = (xy, t)
+    return tuple(times)
+
+
+def _map_error(run_log: RunLog, field_: ObstacleField) -> tuple[float | None, int | None]:
+    maps = run_log.on(MAP_KEY)
+    if not maps:
+        return None, None
+    features = maps[-1].data.get("features") or []
+    pts = []
+    for f in features:
+        try:
+            pts.append((float(f["x_m"]), float(f["y_m"])))
+        except (KeyError, TypeError, ValueError):
+            log.warning("%s: a feature without x_m, y_m (skipped)", MAP_KEY)
+    if not pts or not field_.obstacles:
+        return None, len(features)
+    d = field_.boundary_distances_m(np.array(pts))
+    return float(np.sqrt(np.mean(d ** 2))), len(features)
+
+
+def _optional_float(value: Any) -> float | None:
+    try:
+        return None if value is None else float(value)
+    except (TypeError, ValueError):
+        return None
+
+
+def measures(run_log: RunLog) -> RunMeasures:
+    """The measures of the run in ``run_log`` (see :class:`RunMeasures`); raises LogError when
+    the log holds no readable scenario."""
+    scenario = run_log.scenario()
+    ugv = _ugv(scenario)
+    uav = _uav(scenario)
+    poses = _truth_poses(run_log, ugv.name)
+
+    starts = _events(run_log, "start")
+    if starts and _optional_float(starts[0].get("stamp_s")) is not None:
+        start_s = float(starts[0]["stamp_s"])
+    elif poses:
+        start_s = float(poses[0]["stamp_s"])
+    else:
+        start_s = 0.0
+    ends = _events(run_log, "end")
+    end = ends[0] if ends else None
+    end_stamp = _optional_float(end.get("stamp_s")) if end is not None else None
+    if end_stamp is not None:
+        end_s = end_stamp
+    elif poses:
+        end_s = float(poses[-1]["stamp_s"])
+    else:
+        end_s = run_log.end_s
+
+    span = [d for d in poses if start_s <= float(d["stamp_s"]) <= end_s]
+    goal_times = _goal_times(span, scenario, start_s)
+    n_goals = len(scenario.goals)
+    completion = goal_times[-1] if n_goals and len(goal_times) == n_goals else None
+
+    obstacles = ObstacleField(scenario.obstacles)
+    if span:
+        xy = np.array([(float(d["x_m"]), float(d["y_m"])) for d in span])
+        path_length = path_length_m(xy)
+        clearance = min(obstacles.clearance_m(x, y) for x, y in xy) if obstacles.obstacles \
+            else math.inf
+        min_clearance: float | None = clearance - ugv.radius_m
+    else:
+        path_length, min_clearance = 0.0, None
+
+    collisions = _max_collisions(poses)
+    uav_poses = _truth_poses(run_log, uav.name) if uav is not None else []
+    uav_collisions = _max_collisions(uav_poses) if uav_poses else None
+    success = (completion is not None and completion <= scenario.mission.time_limit_s
+               and collisions == 0)
+    map_rms, map_features = _map_error(run_log, obstacles)
+
+    data = end.get("data") if end is not None else None
+    data = data if isinstance(data, dict) else {}
+    reached = data.get("goals_reached")
+    return RunMeasures(
+        start_s=start_s, goal_times_s=goal_times, goals=n_goals, goals_reached=len(goal_times),
+        completion_time_s=completion, collisions=collisions, uav_collisions=uav_collisions,
+        min_clearance_m=min_clearance, path_length_m=path_length, success=success,
+        map_rms_m=map_rms, map_features=map_features,
+        gcs_status=None if end is None else data.get("status"),
+        gcs_reason=None if end is None else end.get("text"),
+        gcs_goals_reached=reached if isinstance(reached, int) else None,
+        gcs_completion_time_s=_optional_float(data.get("completion_time_s")),
+        end_s=end_s, complete=run_log.complete, problem=run_log.problem)
+
+
+def _fmt(value: float | None, unit: str, digits: int = 2) -> str:
+    return "-" if value is None else f"{value:.{digits}f} {unit}"
+
+
+def format_measures(m: RunMeasures) -> str:
+    """A short table of ``m``, one measure a line; an incomplete log is said first."""
+    lines = []
+    if not m.complete:
+        what = "log damaged" if m.problem.startswith("the log is damaged") else "log cut short"
+        lines.append(f"{what}: read up to t = {m.end_s:.1f} s, the measures cover only that")
+        lines.append(f"  ({m.problem or 'its writer did not finish it'})")
+    goal_times = ", ".join(f"{t:.1f}" for t in m.goal_times_s) or "-"
+    rows = [
+        ("success", "yes" if m.success else "no"),
+        ("goals reached", f"{m.goals_reached} of {m.goals}"),
+        ("goal times", f"{goal_times} s" if m.goal_times_s else "-"),
+        ("completion time", _fmt(m.completion_time_s, "s", 1)),
+        ("collisions (ugv)", str(m.collisions)),
+        ("collisions (uav)", "-" if m.uav_collisions is None else str(m.uav_collisions)),
+        ("min clearance", _fmt(m.min_clearance_m, "m", 3)),
+        ("path length", _fmt(m.path_length_m, "m", 2)),
+        ("map error (rms)", _fmt(m.map_rms_m, "m", 3)),
+        ("map features", "-" if m.map_features is None else str(m.map_features)),
+        ("mission span", f"{m.start_s:.1f} s to {m.end_s:.1f} s"),
+    ]
+    if m.gcs_status is None:
+        rows.append(("ground station", "no end event"))
+    else:
+        done = "" if m.gcs_completion_time_s is None else f", {m.gcs_completion_time_s:.1f} s"
+        goals = "?" if m.gcs_goals_reached is None else str(m.gcs_goals_reached)
+        rows.append(("ground station", f"{m.gcs_status} ({goals} goals{done}): "
+                                       f"{m.gcs_reason or ''}".rstrip(": ")))
+    width = max(len(name) for name, _ in rows)
+    lines.extend(f"{name:<{width}}  {value}" for name, value in rows)
+    return "\n".join(lines)
+
+
+# ============================================================================ the figure
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    """What the figure shows at log time ``t_s``: every scan point received up to then per
+    vehicle ((N, 2) arrays), each vehicle's truth track up to then ((N, 2)) and its last pose
+    (x_m, y_m, yaw_rad), and the latest plan's path ((N, 2), None without a plan)."""
+
+    t_s: float
+    scan_points: Mapping[str, np.ndarray]
+    tracks: Mapping[str, np.ndarray]
+    poses: Mapping[str, tuple[float, float, float]]
+    plan_path: np.ndarray | None = None
+    plan_stamp_s: float | None = None
+    planner: str = ""
+
+
+def _points(value: Any) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1, 2)
+    except (TypeError, ValueError):
+        return np.empty((0, 2))
+    return arr[np.isfinite(arr).all(axis=1)]
+
+
+def scene_at(run_log: RunLog, t_s: float | None = None) -> Scene:
+    """The :class:`Scene` at log time ``t_s`` (default: the end of the log)."""
+    t = run_log.end_s if t_s is None else float(t_s)
+    scans: dict[str, list[np.ndarray]] = {}
+    tracks: dict[str, list[tuple[float, float]]] = {}
+    poses: dict[str, tuple[float, float, float]] = {}
+    plan: LogMessage | None = None
+    for m in run_log.messages:
+        if m.log_time_s > t:
+            break
+        kind = kind_of_key(m.topic)
+        if kind == "scan":
+            vehicle = str(m.data.get("vehicle") or m.topic.split("/")[1])
+            scans.setdefault(vehicle, []).append(_points(m.data.get("points", [])))
+        elif kind == "pose":
+            vehicle = m.topic.split("/")[2]
+            try:
+                x, y = float(m.data["x_m"]), float(m.data["y_m"])
+                yaw = float(m.data.get("yaw_rad", 0.0))
+            except (KeyError, TypeError, ValueError):
+                continue
+            tracks.setdefault(vehicle, []).append((x, y))
+            poses[vehicle] = (x, y, yaw)
+        elif m.topic == PLAN_KEY:
+            plan = m
+    return Scene(
+        t_s=t,
+        scan_points={v: np.vstack(p) if p else np.empty((0, 2)) for v, p in scans.items()},
+        tracks={v: np.asarray(p, dtype=float).reshape(-1, 2) for v, p in tracks.items()},
+        poses=poses,
+        plan_path=None if plan is None else _points(plan.data.get("path", [])),
+        plan_stamp_s=None if plan is None else _optional_float(plan.data.get("stamp_s")),
+        planner="" if plan is None else str(plan.data.get("planner", "")))
+
+
+def _colour(scenario: Scenario, vehicle: str) -> str:
+    if vehicle in VEHICLE_COLOURS:
+        return VEHICLE_COLOURS[vehicle]
+    spec = scenario.vehicles.get(vehicle)
+    return _KIND_COLOURS.get(spec.kind, "grey") if spec is not None else "grey"
+
+
+def plot_at(run_log: RunLog, path: Path, at_s: float | None = None,
+            scene_out: list[Scene] | None = None) -> Path:
+    """Write a PNG of the paper's Fig. 2/3 view at log time ``at_s`` (default: the end of the
+    mission, else of the log) and return its path. ``scene_out``, when given, receives the :class:`Scene` drawn."""
+    scenario = run_log.scenario()
+    if at_s is None:  # the mission's end, where there is one (the UAV lands after it)
+        ends = [m.log_time_s for m in run_log.on(EVENTS_KEY) if m.data.get("kind") == "end"]
+        at_s = ends[0] if ends else None
+    scene = scene_at(run_log, at_s)
+    if scene_out is not None:
+        scene_out.append(scene)
+    fig, ax = plt.subplots(figsize=(6, 6), dpi=110)
+    try:
+        draw_arena(ax, scenario)
+        for vehicle, pts in scene.scan_points.items():
+            if len(pts):
+                # the coarse UAV cloud beneath the obstacles, the fine UGV points above them
+                spec = scenario.vehicles.get(vehicle)
+                coarse = spec is not None and spec.kind is VehicleKind.QUADROTOR
+                ax.scatter(pts[:, 0], pts[:, 1], s=1 if coarse else 4,
+                           color=_colour(scenario, vehicle), alpha=0.25 if coarse else 0.8,
+                           linewidths=0, zorder=2 if coarse else 4, label=f"{vehicle} scans")
+        for vehicle, track in scene.tracks.items():
+            if len(track):
+                ax.plot(track[:, 0], track[:, 1], ":", color=_colour(scenario, vehicle),
+                        linewidth=2, zorder=4, label=f"{vehicle} path")
+        for vehicle, (x, y, yaw) in scene.poses.items():
+            spec = scenario.vehicles.get(vehicle)
+            if spec is None:
+                continue
+            colour = _colour(scenario, vehicle)
+            if spec.kind is VehicleKind.ROVER:
+                wedge = FieldOfView.from_sensor(spec.sensor).polygon(x, y, yaw)
+                ax.fill(*wedge.exterior.xy, color=colour, alpha=0.25, linewidth=0, zorder=3)
+            else:
+                ax.add_patch(plt.Circle((x, y), spec.sensor.range_m, color=colour, alpha=0.12,
+                                        linewidth=0, zorder=3))
+            ax.plot(x, y, "o", color=colour, markersize=5, zorder=5)
+        if scene.plan_path is not None and len(scene.plan_path) > 1:
+            p = scene.plan_path
+            ax.plot(p[:, 0], p[:, 1], "--", color="tab:green", linewidth=0.8, zorder=4,
+                    label="plan")
+        planner = run_log.run.get("planner") or scene.planner or "?"
+        finish_axes(ax, scenario, f"{scenario.name}, planner {planner}, t = {scene.t_s:.1f} s")
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path)
+    finally:
+        plt.close(fig)
+    return path
+
+
+# ============================================================================ CSV
+
+
+def _flatten(obj: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested dicts as dotted names; lists (and empty dicts) as JSON text."""
+    out: dict[str, Any] = {}
+    for key, value in obj.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict) and value:
+            out.update(_flatten(value, f"{name}."))
+        elif isinstance(value, (list, dict)):
+            out[name] = json.dumps(value, separators=(",", ":"))
+        elif value is None:
+            out[name] = ""
+        elif isinstance(value, bool):
+            out[name] = "true" if value else "false"
+        else:
+            out[name] = value
+    return out
+
+
+def csv_name(topic: str) -> str:
+    """The CSV file name of a topic: "/" as "__", plus ".csv"."""
+    return topic.replace("/", "__") + ".csv"
+
+
+def write_csv(run_log: RunLog, out_dir: Path) -> list[Path]:
+    """One CSV file per topic in ``out_dir`` (see :func:`csv_name`): columns ``log_time_s``
+    and the payloads' fields flattened (the union over the topic's messages, in the order
+    first seen), one row per message in log-time order. Returns the files written."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    by_topic: dict[str, list[LogMessage]] = {}
+    for m in run_log.messages:
+        by_topic.setdefault(m.topic, []).append(m)
+    written = []
+    for topic, msgs in sorted(by_topic.items()):
+        rows = [_flatten(m.data) for m in msgs]
+        columns: dict[str, None] = {"log_time_s": None}
+        for row in rows:
+            columns.update(dict.fromkeys(row))
+        path = out_dir / csv_name(topic)
+        with path.open("w", newline="", encoding="utf-8") as f:
+            writer = csv.DictWriter(f, fieldnames=list(columns), restval="",
+                                    extrasaction="ignore")
+            writer.writeheader()
+            for m, row in zip(msgs, rows):
+                writer.writerow({"log_time_s": repr(m.log_time_s), **row})
+        written.append(path)
+    return written
+
+
+# ============================================================================ playback
+
+
+class Publisher(Protocol):
+    def publish(self, key: str, payload: dict[str, Any]) -> None: ...
+
+
+def publish_log(run_log: RunLog, bus: Publisher, speedup: float = 1.0,
+                clock: Callable[[], float] = time.monotonic,
+                sleep: Callable[[float], None] = time.sleep) -> int:
+    """Publish every bus message of the log (topics "coopnav/...") on ``bus``, each
+    (log time - the first one's) / ``speedup`` wall seconds after playback starts; returns
+    how many were published."""
+    if not speedup > 0 or not math.isfinite(speedup):
+        raise ValueError(f"speedup must be a finite number > 0, not {speedup!r}")
+    msgs = [m for m in run_log.messages if m.topic.startswith(BUS_PREFIX)]
+    if not msgs:
+        return 0
+    t0 = msgs[0].log_time_s
+    wall0 = clock()
+    for m in msgs:
+        delay = wall0 + (m.log_time_s - t0) / speedup - clock()
+        if delay > 0:
+            sleep(delay)
+        bus.publish(m.topic, m.data)
+    return len(msgs)
+
+
+# ============================================================================ entry point
+
+#: wall seconds between opening the bus and the first message played back, so the sessions it
+#: connects to have declared their subscriptions to it (zenoh drops what nobody subscribes to)
+PUBLISH_SETTLE_WALL_S = 1.0
+
+
+@dataclass(frozen=True)
+class ReplayOptions:
+    log: Path
+    plot: Path | None = None
+    at_s: float | None = None
+    csv_dir: Path | None = None
+    publish: bool = False
+    speedup: float = 1.0
+    bus: "BusConfig | None" = None
+
+
+def run_replay(opts: ReplayOptions, out: Callable[[str], Any] = print) -> int:
+    """``coopnav replay``: read the log (LogError propagates), print its measures, then draw,
+    write CSV and publish as asked, printing where each went. Returns 0, also for a log cut
+    short (which the measures report)."""
+    run_log = read_log(opts.log)
+    try:
+        out(format_measures(measures(run_log)))
+    except LogError as exc:  # a log recorded without its scenario: tables and playback only
+        if not run_log.complete:
+            out(f"log incomplete: {run_log.problem}")
+        out(f"no measures: {exc}")
+        if opts.plot is not None:
+            raise
+    if opts.plot is not None:
+        at = f" at t = {opts.at_s:.1f} s" if opts.at_s is not None else ""
+        out(f"figure{at}: {plot_at(run_log, opts.plot, opts.at_s)}")
+    if opts.csv_dir is not None:
+        files = write_csv(run_log, opts.csv_dir)
+        out(f"csv: {len(files)} tables in {opts.csv_dir}")
+    if opts.publish:
+        from fusion.bus import Bus, BusConfig
+
+        with Bus(opts.bus or BusConfig()) as bus:
+            time.sleep(PUBLISH_SETTLE_WALL_S)  # the peers' subscriptions reach this session
+            n = publish_log(run_log, bus, opts.speedup)
+        out(f"published {n} messages at speedup {opts.speedup:g}")
+    return 0
+
+
+__all__ = ["LogError", "ReplayOptions", "RunMeasures", "Scene", "csv_name", "format_measures",
+           "measures", "plot_at", "publish_log", "run_replay", "scene_at", "write_csv"]

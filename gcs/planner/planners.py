@@ -1,0 +1,432 @@
+"""The UGV's mission planners, behind one interface: ``plan(request) -> Plan``.
+
+- ``adp``: the paper's Section IV. C-obstacles from the fused (Kalman) map, the roadmap repaired
+  as they change, the potential (13)-(14) as shaped reward, Q-learning (15) per goal leg
+  warm-started from the last solution, and the greedy policy (16) through every remaining goal.
+- ``potential``: the paper's simplified potential-field UGV on the "last measurement only" map
+  (Section V): a velocity down the gradient of (13), every measured point repelling on its own.
+  It is kept as the paper ran it, local minima and all (Fig. 3).
+- ``oracle``: the true obstacles and the shortest collision-free path through the goals in
+  order (networkx Dijkstra on a fine roadmap, corners cut): the limit the others are measured
+  against.
+
+Each planner is built from a :class:`PlannerSetup` (what the ground station knows before the
+run; only the oracle is also handed the truth) and keeps what it learned between calls (the
+roadmap, the Q tables), so a call after a small map change costs little.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import Protocol, Sequence
+
+import networkx as nx
+import numpy as np
+
+from fusion.policy import Policy
+from gcs.planner.adp import PESSIMISTIC, Adjacency, QConfig, greedy_path, q_learning, warm_start
+from gcs.planner.cspace import CObstacles, CSpaceConfig, DiskCTarget
+from gcs.planner.adp import warm_up as _warm_up_adp
+from gcs.planner.cspace import warm_up as _warm_up_cspace
+from gcs.planner.potential import PotentialParams, attractive, point_field_gradient, repulsive
+from gcs.planner.roadmap import (Roadmap, RoadmapChange, RoadmapConfig, polyline_length_m,
+                         project_onto, shortcut)
+from gcs.planner.roadmap import warm_up as _warm_up_roadmap
+from vehicles.scenario import Obstacle, Scenario, VehicleKind
+
+
+class PlannerKind(enum.Enum):
+    ADP = "adp"
+    POTENTIAL = "potential"
+    ORACLE = "oracle"
+
+
+class PlanError(ValueError):
+    """A planner that cannot be built for this setup (an unknown kind, no path at all)."""
+
+
+@dataclass(frozen=True)
+class PlannerSetup:
+    """What a planner knows before the run: the arena, the UGV's radius and speed, the goals
+    in order with their tolerance, and the obstacles known beforehand."""
+
+    size_m: tuple[float, float]
+    radius_m: float
+    max_speed_mps: float
+    goals_m: tuple[tuple[float, float], ...]
+    goal_tolerance_m: float
+    known_obstacles: tuple[Obstacle, ...] = ()
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario, vehicle: str = "ugv") -> "PlannerSetup":
+        spec = scenario.vehicles[vehicle]
+        known = tuple(scenario.obstacles[i] for i in scenario.mission.known_obstacles)
+        return cls(scenario.world.size_m, spec.radius_m, spec.max_speed_mps,
+                   tuple(g.position_m for g in scenario.goals),
+                   scenario.mission.goal_tolerance_m, known)
+
+    def targets(self) -> tuple[DiskCTarget, ...]:
+        return tuple(DiskCTarget(g, self.goal_tolerance_m) for g in self.goals_m)
+
+
+@dataclass(frozen=True, eq=False)
+class PlanRequest:
+    """The UGV's position, the index of its next goal, and the fused map: feature positions
+    (N, 2) and covariances (N, 2, 2), from the policy the planner asks for."""
+
+    ugv_xy_m: tuple[float, float]
+    next_goal: int
+    map_points_m: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
+    map_covariances_m2: np.ndarray = field(default_factory=lambda: np.empty((0, 2, 2)))
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """A planner's answer.
+
+    ``path_m`` (K, 2) starts at the UGV and runs through every remaining goal;
+    ``goal_vertices`` gives the index in it of each of those goals. A planner that steers by
+    velocity (``potential``) also gives ``velocity_enu_mps``. ``reachable`` is False when the
+    next goal cannot be reached on the current map (the path then ends where it stops).
+    """
+
+    path_m: np.ndarray
+    goal_vertices: tuple[int, ...]
+    reachable: bool
+    velocity_enu_mps: tuple[float, float] | None = None
+    roadmap_nodes: int = 0
+    roadmap_edges: int = 0
+    sweeps: int = 0
+
+    @property
+    def length_m(self) -> float:
+        return polyline_length_m(self.path_m)
+
+
+class Planner(Protocol):
+    kind: PlannerKind
+    #: the fused map this planner plans on (None: it needs none)
+    map_policy: Policy | None
+
+    def plan(self, request: PlanRequest) -> Plan:
+        ...
+
+
+def warm_up() -> None:
+    """Load (or compile, the first time on a machine) the planners' compiled collision checks,
+    roadmap searches and sweeps, once per process, so that the first plan does not pay for
+    them."""
+    _warm_up_cspace()
+    _warm_up_roadmap()
+    _warm_up_adp()
+
+
+def straight_route(ugv_xy_m: Sequence[float], goals_m: Sequence[Sequence[float]]
+                   ) -> tuple[np.ndarray, tuple[int, ...]]:
+    """The polyline from the UGV through the goals, and each goal's vertex index."""
+    path = np.vstack([np.asarray(ugv_xy_m, dtype=float).reshape(1, 2),
+                      np.asarray(goals_m, dtype=float).reshape(-1, 2)])
+    return path, tuple(range(1, len(path)))
+
+
+# ------------------------------------------------------------------------------------------
+# adp
+
+
+@dataclass(frozen=True)
+class AdpConfig:
+    roadmap: RoadmapConfig = RoadmapConfig()
+    cspace: CSpaceConfig = CSpaceConfig()
+    potential: PotentialParams = PotentialParams()
+    q: QConfig = QConfig()
+    #: goal legs solved on every call: the current one, and the next ones while the path so
+    #: far is shorter than ``lookahead_m`` (the UAV pre-flies that far ahead of the UGV), at
+    #: most ``legs_ahead``; later legs join the plan as straight lines until they come up
+    legs_ahead: int = 2
+    lookahead_m: float = 3.0
+    #: start each leg's sweeps from its last solution (True, see _warm_start) or afresh from
+    #: below every value (False)
+    warm_start: bool = True
+
+
+class AdpPlanner:
+    """Roadmap + potentials + Q-learning (paper Section IV)."""
+
+    kind = PlannerKind.ADP
+    map_policy = Policy.KALMAN
+
+    def __init__(self, setup: PlannerSetup, config: AdpConfig | None = None) -> None:
+        self.setup = setup
+        self.config = config or AdpConfig()
+        self.targets = setup.targets()
+        self.roadmap = Roadmap(setup.size_m, setup.radius_m, setup.goals_m, self.config.roadmap)
+        self._known = CObstacles.build(setup.size_m, setup.radius_m, known=setup.known_obstacles,
+                                       config=self.config.cspace)
+        rm = self.roadmap
+        self._terminal = []
+        #: per leg: U_att (14) of its target at every node (the targets do not move)
+        self._u_att = []
+        for target in self.targets:
+            term = np.zeros(rm.n_nodes, dtype=bool)
+            term[rm.tagged(target)] = True
+            self._terminal.append(term)
+            self._u_att.append(attractive(target.distance_m(rm.pos_m), target.info_value,
+                                          self.config.potential))
+        self._time_cost = rm.length_m / setup.max_speed_mps  # t(s, s') of every edge
+        #: every node's clearance from the C-obstacles as far as the repulsion reaches (d0;
+        #: inf beyond), repaired with the roadmap
+        self._clearance = np.full(rm.n_nodes, np.inf)
+        #: per leg: the last Q and the Phi it was solved with
+        self._q: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._adjacency = Adjacency(rm.src, rm.dst, rm.n_nodes)
+
+    def cobstacles(self, request: PlanRequest) -> CObstacles:
+        """The known obstacles (inflated once) with the disks of the request's map."""
+        return self._known.with_features(request.map_points_m, request.map_covariances_m2,
+                                         self.config.cspace)
+
+    def plan(self, request: PlanRequest) -> Plan:
+        rm = self.roadmap
+        cob = self.cobstacles(request)
+        self._repair_clearance(cob, rm.update(cob))
+        gamma = self.config.q.gamma
+        # the repulsive part of (13) at every node, shared by all legs
+        u_rep = repulsive(self._clearance, self.config.potential)
+        path = [np.asarray(request.ugv_xy_m, dtype=float)]
+        goal_vertices: list[int] = []
+        sweeps = 0
+        reachable = True
+        start: int | None = None
+        for leg in range(request.next_goal, len(self.targets)):
+            target = self.targets[leg]
+            if leg >= request.next_goal + self.config.legs_ahead or (
+                    leg > request.next_goal and
+                    polyline_length_m(np.array(path)) > self.config.lookahead_m):
+                path.append(np.asarray(target.centre_m, dtype=float))
+                goal_vertices.append(len(path) - 1)
+                continue
+            # Phi = -U, U = U_att (14) of this leg's target + U_rep; R = -t + gamma Phi' - Phi
+            phi = -(self._u_att[leg] + u_rep)
+            reward = -self._time_cost + gamma * phi[rm.dst] - phi[rm.src]
+            terminal = self._terminal[leg]
+            q0, first = self._warm_start(leg, phi, terminal)
+            # the warm start gives no estimate to a node that reaches no terminal: no pruning
+            result = q_learning(rm.src, rm.dst, reward, rm.edge_free, terminal, rm.n_nodes,
+                                q0, self.config.q, self._adjacency, prune=False, first=first)
+            self._q[leg] = (result.q, phi)
+            sweeps += result.sweeps
+            if start is None:
+                start = self._entry(request.ugv_xy_m, result.v, gamma)
+            nodes = [] if start is None else greedy_path(result.q, self._adjacency.offsets,
+                                                         rm.dst, start, terminal)
+            if not nodes:
+                reachable = False
+                break
+            # the first leg starts at the UGV, the others at the goal the last one ended on
+            leg_path = np.vstack([path[-1][None], rm.pos_m[nodes if leg == request.next_goal
+                                                            else nodes[1:]]])
+            goal_xy = np.asarray(target.centre_m, dtype=float)
+            if nodes[-1] != rm.goal_nodes[leg] and \
+                    cob.segments_free(leg_path[-1][None], goal_xy[None])[0]:
+                leg_path = np.vstack([leg_path, goal_xy[None]])  # on to the goal point itself
+            leg_path = shortcut(leg_path, cob)
+            path += list(leg_path[1:])
+            goal_vertices.append(len(path) - 1)
+            start = nodes[-1]
+        return Plan(np.array(path).reshape(-1, 2), tuple(goal_vertices), reachable,
+                    roadmap_nodes=rm.n_nodes, roadmap_edges=rm.n_free_edges, sweeps=sweeps)
+
+    def _repair_clearance(self, cob: CObstacles, change: RoadmapChange) -> None:
+        """Bring the nodes' clearance in line with ``cob``: all of it after a full update of
+        the roadmap, else only where a disk that appeared or went away is within r + d0 (a
+        node further from every changed disk has the same clearance below d0 as before)."""
+        d0 = self.config.potential.d0_m
+        rm = self.roadmap
+        if change.full:
+            self._clearance = cob.clearance_m(rm.pos_m, within_m=d0)
+        elif len(change.disks_m):
+            nodes = rm.nodes_near(change.disks_m[:, :2], float(change.disks_m[:, 2].max()) + d0)
+            self._clearance[nodes] = cob.clearance_m(rm.pos_m[nodes], within_m=d0)
+
+    def _warm_start(self, leg: int, phi: np.ndarray, terminal: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Where the sweeps of a leg start, and the edges the first sweep covers (None: all):
+        from below every value the first time (or without ``warm_start``), else its last
+        solution moved to the new Phi and edges, exact where the paths behind it are intact
+        and reset where they broke (:func:`~gcs.planner.adp.warm_start`), so the sweeps only raise
+        values and only where the map changed."""
+        rm = self.roadmap
+        if leg not in self._q or not self.config.warm_start:
+            return np.full(len(rm.src), PESSIMISTIC), None
+        q_old, phi_old = self._q[leg]
+        return warm_start(q_old, phi - phi_old, self.config.q.gamma, rm.edge_free, terminal,
+                          self._adjacency, self.config.q.tol)
+
+    def _entry(self, xy: Sequence[float], v: np.ndarray, gamma: float) -> int | None:
+        """The node the UGV joins the roadmap at: argmax over the nodes it reaches in a straight
+        line of -t + gamma V (the greedy step (16) from off the roadmap)."""
+        nodes, lengths, _ = self.roadmap.connect(xy)
+        if not len(nodes):
+            return None
+        score = -lengths / self.setup.max_speed_mps + gamma * v[nodes]
+        best = int(np.argmax(score))
+        return int(nodes[best]) if np.isfinite(score[best]) else None
+
+
+# ------------------------------------------------------------------------------------------
+# potential
+
+
+@dataclass(frozen=True)
+class PotentialFieldConfig:
+    potential: PotentialParams = PotentialParams()
+    #: the gradient magnitude at and above which the UGV drives at full speed
+    full_speed_gradient: float = 0.2
+    #: the least speed, as a share of the top speed, while the gradient is not zero (so the
+    #: UGV enters the C-target rather than creeping toward its edge, where rho -> 0)
+    min_speed_share: float = 0.2
+
+
+class PotentialFieldPlanner:
+    """The paper's simplified potential-field UGV: a velocity down the gradient of U on the
+    "last measurement only" map."""
+
+    kind = PlannerKind.POTENTIAL
+    map_policy = Policy.LAST
+
+    def __init__(self, setup: PlannerSetup, config: PotentialFieldConfig | None = None) -> None:
+        self.setup = setup
+        self.config = config or PotentialFieldConfig()
+        self.targets = setup.targets()
+
+    def plan(self, request: PlanRequest) -> Plan:
+        path, goal_vertices = straight_route(request.ugv_xy_m,
+                                             self.setup.goals_m[request.next_goal:])
+        if request.next_goal >= len(self.targets):
+            return Plan(path, goal_vertices, True, (0.0, 0.0))
+        grad = point_field_gradient(request.ugv_xy_m, self.targets[request.next_goal],
+                                    request.map_points_m, self.setup.radius_m,
+                                    self.config.potential)
+        g = float(np.hypot(*grad))
+        if g < 1e-12:
+            return Plan(path, goal_vertices, True, (0.0, 0.0))
+        # v = v_max clip(|grad U| / g_sat, v_min share, 1) (-grad U / |grad U|)
+        share = min(1.0, max(g / self.config.full_speed_gradient, self.config.min_speed_share))
+        speed = self.setup.max_speed_mps * share
+        v = -grad / g * speed
+        return Plan(path, goal_vertices, True, (float(v[0]), float(v[1])))
+
+
+# ------------------------------------------------------------------------------------------
+# oracle
+
+
+@dataclass(frozen=True)
+class OracleConfig:
+    roadmap: RoadmapConfig = RoadmapConfig(resolution_m=0.1)
+    #: clearance kept from the true obstacles beyond the vehicle radius
+    margin_m: float = 0.05
+
+
+class OraclePlanner:
+    """Full knowledge of the true obstacles: the shortest collision-free path from the start
+    through the goals in order, computed once; each call returns what is left of it."""
+
+    kind = PlannerKind.ORACLE
+    map_policy = None  # it knows the truth
+
+    def __init__(self, setup: PlannerSetup, true_obstacles: Sequence[Obstacle],
+                 start_xy_m: Sequence[float], config: OracleConfig | None = None) -> None:
+        self.setup = setup
+        self.config = config or OracleConfig()
+        self.cobstacles = CObstacles.build(setup.size_m, setup.radius_m, known=true_obstacles,
+                                           config=CSpaceConfig(0.0, self.config.margin_m))
+        rm = Roadmap(setup.size_m, setup.radius_m, setup.goals_m, self.config.roadmap)
+        rm.update(self.cobstacles)
+        self.roadmap = rm
+        self.path_m, self.goal_vertices = self._shortest(start_xy_m)
+
+    @classmethod
+    def for_scenario(cls, scenario: Scenario) -> "OraclePlanner":
+        """The oracle of ``scenario``'s rover, from its start; raises PlanError if no path."""
+        ugv = scenario.vehicle_of_kind(VehicleKind.ROVER)
+        return cls(PlannerSetup.from_scenario(scenario, ugv.name), scenario.obstacles,
+                   ugv.start_m)
+
+    def _shortest(self, start_xy_m: Sequence[float]) -> tuple[np.ndarray, tuple[int, ...]]:
+        rm = self.roadmap
+        start = np.asarray(start_xy_m, dtype=float)
+        nodes, lengths, _ = rm.connect(start)
+        if not len(nodes):
+            raise PlanError(f"oracle: the start {tuple(start)} joins no roadmap node")
+        graph = rm.graph.copy()
+        source = -1  # the start joins the graph as a node of its own
+        graph.add_node(source)
+        graph.add_edges_from((source, int(n), {"length": float(d)}) for n, d in zip(nodes, lengths))
+        path = [start]
+        goal_vertices = []
+        here = source
+        for goal in rm.goal_nodes:
+            try:
+                legs = nx.shortest_path(graph, here, int(goal), weight="length")
+            except nx.NetworkXNoPath:
+                raise PlanError(f"oracle: no collision-free path to goal at "
+                                f"{tuple(rm.pos_m[goal])}") from None
+            leg = np.vstack([path[-1][None], rm.pos_m[legs[1:]]])
+            leg = shortcut(leg, self.cobstacles)
+            path += list(leg[1:])
+            goal_vertices.append(len(path) - 1)
+            here = int(goal)
+        return np.array(path), tuple(goal_vertices)
+
+    @property
+    def length_m(self) -> float:
+        return polyline_length_m(self.path_m)
+
+    @property
+    def time_s(self) -> float:
+        """The oracle's time: its path length at the UGV's top speed (DESIGN section 7)."""
+        return self.length_m / self.setup.max_speed_mps
+
+    def plan(self, request: PlanRequest) -> Plan:
+        # the rest of the path from the goal the UGV heads for, joined at its nearest point
+        first = self.goal_vertices[request.next_goal - 1] if request.next_goal > 0 else 0
+        if request.next_goal >= len(self.goal_vertices):
+            return Plan(np.asarray(request.ugv_xy_m, dtype=float).reshape(1, 2), (), True)
+        last = self.goal_vertices[request.next_goal]
+        piece = self.path_m[first:last + 1]
+        s = project_onto(piece, request.ugv_xy_m)
+        seg = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(piece, axis=0).T))])
+        ahead = int(np.searchsorted(seg, s + 1e-6))
+        rest = np.vstack([np.asarray(request.ugv_xy_m, dtype=float)[None], piece[ahead:],
+                          self.path_m[last + 1:]])
+        # rest = [ugv, piece[ahead:], the later legs]: the next goal, piece[-1], is at
+        # len(piece) - ahead, and every later vertex v of path_m moves by the same amount
+        offset = len(piece) - ahead
+        goal_vertices = tuple(v - last + offset for v in self.goal_vertices[request.next_goal:])
+        return Plan(rest, goal_vertices, True, roadmap_nodes=self.roadmap.n_nodes,
+                    roadmap_edges=self.roadmap.n_free_edges)
+
+
+def map_policy_of(kind: PlannerKind | str) -> Policy | None:
+    """The fused map a planner of ``kind`` plans on (None: none, it knows the truth)."""
+    return {PlannerKind.ADP: AdpPlanner, PlannerKind.POTENTIAL: PotentialFieldPlanner,
+            PlannerKind.ORACLE: OraclePlanner}[PlannerKind(kind)].map_policy
+
+
+def make_planner(kind: PlannerKind | str, setup: PlannerSetup,
+                 true_obstacles: Sequence[Obstacle] = (),
+                 start_xy_m: Sequence[float] = (0.0, 0.0)) -> Planner:
+    """The planner of ``kind``; the oracle also needs the truth and the UGV's start."""
+    try:
+        kind = PlannerKind(kind)
+    except ValueError:
+        raise PlanError(f"planner {kind!r}: expected one of "
+                        f"{', '.join(k.value for k in PlannerKind)}") from None
+    if kind is PlannerKind.ADP:
+        return AdpPlanner(setup)
+    if kind is PlannerKind.POTENTIAL:
+        return PotentialFieldPlanner(setup)
+    return OraclePlanner(setup, true_obstacles, start_xy_m)
+

@@ -1,0 +1,5 @@
+"""The ground station: the MAVLink link (:mod:`~gcs.station.link`), requests to a vehicle as
+non-blocking exchanges (:mod:`~gcs.station.exchanges`), the per-vehicle client
+(:mod:`~gcs.station.mavclient`), the mission manager (:mod:`~gcs.station.manager`), the station's
+pure core (:mod:`~gcs.station.core`), the bus records it publishes
+(:mod:`~gcs.station.messages`) and the ``coopnav gcs`` process (:mod:`~gcs.station.node`)."""

@@ -1,0 +1,62 @@
+"""The ``coopnav gcs`` subcommand: the ground-control mission planner process.
+
+    coopnav gcs --scenario FILE|NAME --vehicle ugv=CONN [--vehicle uav=CONN] [--planner adp] ...
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+
+from vehicles.cliargs import UsageError, clock_arguments, hex_key, positive
+from vehicles.scenario import load_scenario
+from fusion.cli import bus_config, has_endpoint, lockstep, zenoh_arguments
+
+log = logging.getLogger("coopnav")
+
+
+def vehicle_connection(text: str) -> tuple[str, str]:
+    name, sep, connection = text.partition("=")
+    if not sep or not name or not connection:
+        raise argparse.ArgumentTypeError(f"expected NAME=CONNECTION (e.g. "
+                                         f"ugv=udpin:0.0.0.0:14550), got {text!r}")
+    return name, connection
+
+
+def planner_argument(p: argparse.ArgumentParser, default: str = "adp") -> None:
+    p.add_argument("--planner", choices=["adp", "potential", "oracle"], default=default,
+                   help=f"the UGV's planner ({default})")
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("gcs", help="the ground-control mission planner (MAVLink + zenoh)")
+    p.add_argument("--scenario", required=True,
+                   help="scenario file or built-in name: the arena, goals and known obstacles")
+    p.add_argument("--vehicle", type=vehicle_connection, action="append", required=True,
+                   metavar="NAME=CONNECTION",
+                   help="a vehicle of the scenario and its pymavlink connection string, e.g. "
+                        "ugv=udpin:0.0.0.0:14551 (repeatable; the rover is required)")
+    planner_argument(p)
+    clock_arguments(p)
+    p.add_argument("--connect-timeout", type=positive, default=60.0,
+                   help="simulated seconds to wait for each vehicle's heartbeat (60)")
+    p.add_argument("--signing-key", type=hex_key, default=None,
+                   help="MAVLink 2 signing key (64 hex digits)")
+    zenoh_arguments(p)
+    p.set_defaults(handler=_run_gcs, process=True)
+
+
+def _run_gcs(args: argparse.Namespace) -> int:
+    from gcs.station.node import GcsOptions, run_gcs
+    from gcs.planner.planners import PlannerKind
+
+    load_scenario(args.scenario)
+    vehicles = dict(args.vehicle)
+    if len(vehicles) != len(args.vehicle):
+        raise UsageError("--vehicle: each vehicle once")
+    if not has_endpoint(args):
+        log.warning("gcs: no zenoh endpoint given: the fused map reaches it only from peers "
+                    "that find it")
+    return run_gcs(GcsOptions(args.scenario, vehicles, PlannerKind(args.planner),
+                              bus_config(args), args.speedup, args.epoch, args.connect_timeout,
+                              signing_key=args.signing_key, lockstep=lockstep(args)))

@@ -1,0 +1,273 @@
+"""The ground station's core: clients of the vehicles, the planner and the mission manager,
+stepped on whatever clock is in use.
+
+:class:`Station` is what ``coopnav gcs`` runs between its sockets and the bus, and what the
+deterministic harness runs between its in-memory links: one :meth:`Station.step` takes the
+messages each vehicle sent since the last step, services the clients (heartbeats, the
+exchanges' retries) and, once a control period, ticks the mission. It never waits, so the same
+step serves the lockstep clock of ``coopnav run`` and the wall clock of real vehicles. Its
+phases: connecting (each vehicle's first heartbeat), running (the mission's start, then its
+periods), ending (the UGV's HOLD and the UAV's RTL under way), landing (the UAV back on the
+ground and disarmed), done.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from vehicles.mavlink import MAVLinkMessage
+from vehicles.scenario import Scenario, VehicleKind
+from fusion.schemas import SchemaError, map_from_json
+
+from gcs.station.exchanges import Exchange, StateWait
+from gcs.station.link import Link
+from gcs.station.manager import ManagerConfig, MapSnapshot, MissionManager
+from gcs.station.mavclient import ClientGroup, VehicleClient
+from gcs.planner.planners import (OraclePlanner, PlannerKind, PlannerSetup, PlanRequest, make_planner,
+                         warm_up as warm_up_planner)
+
+log = logging.getLogger(__name__)
+
+#: simulated seconds between the mission manager's control periods
+CONTROL_PERIOD_S = 0.2
+#: simulated seconds without a vehicle heartbeat after which its link counts as lost
+LINK_LOSS_S = 3.0
+#: the telemetry the ground station asks each vehicle for (Hz), as QGroundControl does: the
+#: local position for the mission, the rest for the record and a map display
+STREAM_RATES_HZ = {"LOCAL_POSITION_NED": 4.0, "GLOBAL_POSITION_INT": 2.0, "ATTITUDE": 1.0,
+                   "VFR_HUD": 1.0, "GPS_RAW_INT": 1.0, "SYS_STATUS": 1.0}
+
+
+class GcsError(Exception):
+    """The mission cannot be flown with what was given (one line)."""
+
+
+class Phase(enum.Enum):
+    CONNECTING = "connecting"
+    RUNNING = "running"
+    ENDING = "ending"
+    LANDING = "landing"
+    DONE = "done"
+
+
+@dataclass(frozen=True)
+class StationConfig:
+    #: simulated seconds to wait for each vehicle's first heartbeat
+    connect_timeout_s: float = 60.0
+    #: simulated seconds to wait for the UAV to land and disarm after the mission
+    land_timeout_s: float = 60.0
+    control_period_s: float = CONTROL_PERIOD_S
+    stream_rates_hz: Mapping[str, float] = field(default_factory=lambda: dict(STREAM_RATES_HZ))
+    manager: ManagerConfig | None = None
+
+
+class MapInbox:
+    """The latest fused map from the bus, as a :class:`MapSnapshot` whose version counts the
+    different maps received (a map the same as the last, put out again for late subscribers,
+    keeps it); a malformed one is dropped, counted and logged, the last good one kept."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._snapshot = MapSnapshot.empty()
+        self.malformed = 0
+
+    def on_map(self, key: str, obj: dict[str, Any]) -> None:
+        try:
+            _, points, covariances = map_from_json(obj)
+        except SchemaError as exc:
+            with self._lock:
+                self.malformed += 1
+            log.warning("dropped a map on %s: %s", key, exc)
+            return
+        with self._lock:
+            last = self._snapshot
+            if np.array_equal(points, last.points_m) and \
+                    np.array_equal(covariances, last.covariances_m2) and last.version:
+                return
+            self._snapshot = MapSnapshot(points, covariances, last.version + 1)
+
+    def snapshot(self) -> MapSnapshot:
+        with self._lock:
+            return self._snapshot
+
+
+class LinkWatch:
+    """Each vehicle's link, up or lost (no heartbeat for LINK_LOSS_S), with the changes as
+    events."""
+
+    def __init__(self, clients: Mapping[str, VehicleClient]) -> None:
+        self.clients = clients
+        self.lost: set[str] = set()
+
+    def update(self, t_s: float) -> list[tuple[str, bool]]:
+        """The (vehicle, now lost) changes since the last call."""
+        changes = []
+        for name, client in self.clients.items():
+            last = client.state.last_heartbeat_s
+            lost = last is None or t_s - last > LINK_LOSS_S
+            if lost != (name in self.lost):
+                (self.lost.add if lost else self.lost.discard)(name)
+                changes.append((name, lost))
+        return changes
+
+
+def vehicle_names(scenario: Scenario, vehicles: Sequence[str]) -> tuple[str, str | None]:
+    """The names of the UGV (required) and the UAV (None when not given) among ``vehicles``,
+    checked against the scenario."""
+    for name in vehicles:
+        if name not in scenario.vehicles:
+            raise GcsError(f"--vehicle {name}: the scenario has no vehicle {name!r} (it has "
+                           f"{', '.join(scenario.vehicles)})")
+    ugv = scenario.vehicle_of_kind(VehicleKind.ROVER).name
+    uav = scenario.vehicle_of_kind(VehicleKind.QUADROTOR).name
+    if ugv not in vehicles:
+        raise GcsError(f"--vehicle {ugv}=CONNECTION is required (the rover)")
+    return ugv, uav if uav in vehicles else None
+
+
+def build_planner(kind: PlannerKind, scenario: Scenario, ugv: str):
+    setup = PlannerSetup.from_scenario(scenario, ugv)
+    if kind is PlannerKind.ORACLE:
+        return setup, OraclePlanner.for_scenario(scenario)  # the truth, by definition
+    return setup, make_planner(kind, setup)
+
+
+class Station:
+    """The ground station of one mission over ``links`` (vehicle name -> link to send on)."""
+
+    def __init__(self, scenario: Scenario, planner: PlannerKind, links: Mapping[str, Link],
+                 config: StationConfig | None = None) -> None:
+        self.scenario = scenario
+        self.planner_kind = planner
+        self.config = config or StationConfig()
+        self.ugv_name, self.uav_name = vehicle_names(scenario, list(links))
+        self.setup, self.planner = build_planner(planner, scenario, self.ugv_name)
+        self.maps = MapInbox()
+        self.group = ClientGroup()
+        #: the clients in a fixed order (the UGV first): their messages are taken in it
+        self.clients: dict[str, VehicleClient] = {}
+        for name in [self.ugv_name] + ([self.uav_name] if self.uav_name else []):
+            self.clients[name] = VehicleClient(links[name], group=self.group)
+        uav_spec = scenario.vehicles[self.uav_name] if self.uav_name else None
+        self.manager = MissionManager(
+            self.setup, self.planner, scenario.world.origin, self.group,
+            self.clients[self.ugv_name], self.clients.get(self.uav_name),
+            (uav_spec.altitude_m or 2.0) if uav_spec else 2.0, scenario.mission.time_limit_s,
+            self.config.manager)
+        self.watch = LinkWatch(self.clients)
+        self.phase = Phase.CONNECTING
+        self.t_s = 0.0
+        self._next_tick_s = 0.0
+        self._streams: list[tuple[str, Exchange]] = []
+        self._landing: Exchange | None = None
+
+    # -- before the clock starts ---------------------------------------------------------------
+    def prepare(self) -> float:
+        """Everything slow before the mission: the compiled kernels and the first plan on the
+        prior map (which builds the roadmap), so that no plan during the mission takes long.
+        Returns the wall seconds it took."""
+        t0 = time.perf_counter()
+        warm_up_planner()
+        self.planner.plan(PlanRequest(self.scenario.vehicles[self.ugv_name].start_m, 0))
+        return time.perf_counter() - t0
+
+    # -- one step ------------------------------------------------------------------------------
+    @property
+    def done(self) -> bool:
+        return self.phase is Phase.DONE
+
+    def step(self, t_s: float, inbound: Mapping[str, Sequence[MAVLinkMessage]]) -> None:
+        """Everything due at ``t_s``: ``inbound`` (vehicle name -> the messages it sent since
+        the last step, in order) taken in, the clients serviced, the phase's work done.
+
+        Raises GcsError (no heartbeat in time) and MissionError (the mission cannot start).
+        """
+        self.t_s = t_s
+        for name, client in self.clients.items():
+            for msg in inbound.get(name, ()):
+                client.accept(msg, t_s)
+        for client in self.clients.values():
+            client.service(t_s)
+        if self.phase is Phase.CONNECTING:
+            self._connect(t_s)
+        if self.phase is Phase.RUNNING and t_s >= self._next_tick_s - 1e-9:
+            self._next_tick_s += self.config.control_period_s
+            self._period(t_s)
+        if self.phase is Phase.ENDING and self.manager.end_settled(t_s):
+            self._land(t_s)
+        if self.phase is Phase.LANDING and self._landing is not None and \
+                self._landing.finished:
+            uav = self.uav_name
+            if self._landing.ok:
+                self.manager.note(t_s, "landed", f"{uav}: landed and disarmed", vehicle=uav)
+            else:
+                self.manager.note(t_s, "vehicle", f"{uav}: {self._landing.error}")
+            self.phase = Phase.DONE
+
+    def _connect(self, t_s: float) -> None:
+        for name, client in self.clients.items():
+            if client.state.last_heartbeat_s is None:
+                if t_s >= self.config.connect_timeout_s:
+                    raise GcsError(f"{name}: no heartbeat within "
+                                   f"{self.config.connect_timeout_s:g} s")
+                return
+        for name, client in self.clients.items():
+            log.info("%s: sysid %d, %s", name, client.sysid, client.state.mode)
+            for message, rate_hz in self.config.stream_rates_hz.items():
+                self._streams.append((name, client.begin_message_interval(message,
+                                                                          1.0 / rate_hz)))
+        self.manager.start()
+        self.phase = Phase.RUNNING
+        self._next_tick_s = t_s
+
+    def _period(self, t_s: float) -> None:
+        self._warn_streams()
+        self.follow_links(t_s)
+        if self.ugv_name in self.watch.lost:
+            self.manager.expire_if_late(t_s)  # the mission waits for it, up to its limit
+        else:
+            self.manager.tick(t_s, self.maps.snapshot())
+        if not self.manager.running:
+            self.phase = Phase.ENDING
+
+    def _warn_streams(self) -> None:
+        """An older autopilot that refuses a stream rate keeps its own; said once, in a line."""
+        for name, exchange in [s for s in self._streams if s[1].finished]:
+            if exchange.error is not None:
+                log.warning("%s: %s not set: %s", name, exchange.what, exchange.error)
+        self._streams = [s for s in self._streams if not s[1].finished]
+
+    def follow_links(self, t_s: float) -> None:
+        for name, lost in self.watch.update(t_s):
+            if lost:
+                self.manager.note(t_s, "link_lost", f"{name}: no heartbeat for "
+                                  f"{LINK_LOSS_S:g} s; its failsafe acts", vehicle=name)
+            else:
+                self.manager.note(t_s, "link_regained", f"{name}: heartbeat back", vehicle=name)
+                if name == self.ugv_name and self.manager.running:
+                    self.manager.resume(t_s, f"{name} link back")
+        self.manager.uav_available = self.uav_name not in self.watch.lost
+
+    def _land(self, t_s: float) -> None:
+        """Wait for the UAV (if it can be reached) to land and disarm after its RTL."""
+        uav = self.clients.get(self.uav_name) if self.uav_name else None
+        if uav is None or self.uav_name in self.watch.lost:
+            self.phase = Phase.DONE
+            return
+        self._landing = uav.submit(StateWait(lambda s: not s.armed, self.config.land_timeout_s,
+                                             "landing"))
+        self.phase = Phase.LANDING
+
+    # -- ending early --------------------------------------------------------------------------
+    def abandon(self, reason: str) -> None:
+        """End the mission now (UGV HOLD, UAV RTL: their first requests go out at once),
+        without waiting for the vehicles."""
+        self.manager.abort(self.t_s, reason)
+        self.phase = Phase.DONE

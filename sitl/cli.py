@@ -1,0 +1,83 @@
+"""The ``coopnav`` command line's root: it assembles the subcommands each package's shell
+defines.
+
+    coopnav sitl ...       one simulated MAVLink vehicle          (sitl.vehicle.cli)
+    coopnav fusion ...     the fusion node                        (fusion.cli)
+    coopnav gcs ...        the ground-control mission planner     (gcs.station.cli)
+    coopnav record ...     the MCAP recorder                      (gcs.log.cli)
+    coopnav replay ...     measures, figure, tables, playback     (gcs.log.cli)
+    coopnav run | demo | bench | scenarios ...                   (sitl.system.cli)
+
+A user error (bad argument, bad scenario, a connection that cannot open, a vehicle that refuses)
+is one line on stderr and exit status 2; a mission that fails exits 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from typing import Sequence
+
+from vehicles.cliargs import UsageError
+from vehicles.mavlink import MavlinkConnectionError
+from vehicles.scenario import ScenarioError
+from fusion import cli as fusion_cli
+from fusion.bus import BusError
+from gcs.log import cli as log_cli
+from gcs.station import cli as station_cli
+from sitl.system import cli as system_cli
+from sitl.vehicle import cli as vehicle_cli
+
+#: Each package's shell, in the order its subcommands are listed.
+SHELLS = (vehicle_cli, fusion_cli, station_cli, log_cli, system_cli)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="coopnav", description="Cooperative UAV-UGV navigation in software-in-the-loop.")
+    parser.add_argument("-v", "--verbose", action="count", default=0,
+                        help="more log output (-vv for debug)")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for shell in SHELLS:
+        shell.add_commands(sub)
+    return parser
+
+
+def _configure_logging(verbosity: int, process: bool) -> None:
+    # the processes say what they are; the commands a user runs by hand say only what matters
+    quiet = logging.INFO if process else logging.WARNING
+    level = quiet if verbosity == 0 else logging.INFO if verbosity == 1 else logging.DEBUG
+    logging.basicConfig(level=level, format="%(asctime)s %(name)s %(levelname)s: %(message)s")
+
+
+def _command_errors() -> tuple[type[Exception], ...]:
+    """The one-line errors of the commands' own modules."""
+    from gcs.log.mcaplog import LogError
+    from gcs.planner.planners import PlanError
+    from gcs.station.core import GcsError
+    from gcs.station.mavclient import VehicleError
+    from sitl.system.run import RunError
+
+    return (LogError, GcsError, PlanError, RunError, VehicleError)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    _configure_logging(args.verbose, args.process)
+    try:
+        return args.handler(args)
+    except (ScenarioError, MavlinkConnectionError, UsageError, BusError,
+            *_command_errors()) as exc:
+        print(f"coopnav: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a file or folder that cannot be written or read
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"coopnav: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

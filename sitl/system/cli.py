@@ -1,0 +1,163 @@
+"""The system-level subcommands: ``run``, ``demo``, ``bench`` and ``scenarios``.
+
+    coopnav run [--scenario paper] [--planner adp|potential|oracle] [--speedup 10|max]
+                [--hold-timeout 60] [--out runs] [--no-uav]
+    coopnav demo [--scenario paper] [--speedup 10] [--out runs]
+    coopnav bench sitl [--speedups 1,5,10,...] [--json FILE]
+    coopnav bench fusion [--json FILE]
+    coopnav bench planners [--planner adp,potential,oracle] [--scenarios paper,random:50]
+                           [--seed S] [--jobs 2] [--json FILE]
+    coopnav bench system [--speedup 1,10,50,max] [--planner adp] [--json FILE]
+    coopnav scenarios list | check FILE... | generate --count N [--seed S] --out DIR
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from vehicles.cliargs import UsageError, count, positive, speedup, speedups
+from vehicles.scenario import ScenarioError, builtin_scenarios, load_scenario
+from gcs.station.cli import planner_argument
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    _add_run(sub)
+    p = sub.add_parser("demo", help="fly the obstacle-free demonstration mission with both vehicles")
+    p.add_argument("--scenario", default="paper")
+    p.add_argument("--speedup", type=positive, default=10.0)
+    p.add_argument("--out", type=Path, default=Path("runs"), help="folder for the log and plot")
+    p.set_defaults(handler=_run_demo, process=False)
+    _add_bench(sub)
+    _add_scenarios(sub)
+
+
+def _add_run(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="fly a mission with every part as its own process, record it "
+                                   "and sum it up")
+    p.add_argument("--scenario", default="paper", help="scenario file or built-in name (paper)")
+    planner_argument(p)
+    p.add_argument("--speedup", type=speedup, default=10.0,
+                   help="simulated seconds per wall second at the most, or max: as fast as "
+                        "every process can go (10); the run flies the same at any speedup")
+    p.add_argument("--hold-timeout", type=positive, default=60.0,
+                   help="wall seconds a process may hold the world (stopped, stuck) before "
+                        "the run fails naming it (60)")
+    p.add_argument("--out", type=Path, default=Path("runs"), help="folder for the run (runs)")
+    p.add_argument("--no-uav", action="store_true", help="the rover alone")
+    p.set_defaults(handler=_run_run, process=False)
+
+
+def _add_bench(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="benchmarks")
+    p.set_defaults(handler=_run_bench, process=False)
+    bench = p.add_subparsers(dest="bench", required=True, metavar="BENCH")
+    b = bench.add_parser("sitl", help="highest speedup at which each SITL vehicle still flies "
+                                      "the 4-waypoint mission the same, and its CPU share")
+    b.add_argument("--speedups", type=speedups, default=(1, 5, 10, 20, 50, 100, 200))
+    b.add_argument("--scenario", default="paper")
+    b.add_argument("--json", type=Path, default=None, help="also write the results as JSON")
+    b = bench.add_parser("fusion", help="map error of kalman and last fusion against the "
+                                        "Cramer-Rao figure, and fusion throughput")
+    b.add_argument("--json", type=Path, default=None, help="also write the results as JSON")
+    b = bench.add_parser("system", help="the multi-process mission on a scenario at each "
+                                        "speedup (and max): success, goal times, real-time "
+                                        "factor, the clock's cost")
+    b.add_argument("--speedup", type=speedups, default=(1, 10, 50, math.inf),
+                   help="speedups separated by commas, max for as fast as the processes go "
+                        "(1,10,50,max)")
+    b.add_argument("--scenario", default="paper")
+    planner_argument(b)
+    b.add_argument("--out", type=Path, default=Path("runs/bench-system"))
+    b.add_argument("--json", type=Path, default=None, help="also write the results as JSON")
+    b = bench.add_parser("planners", help="success, time against the oracle, collisions and "
+                                          "replan latency of each planner on each scenario")
+    b.add_argument("--planner", default="adp,potential,oracle",
+                   help="planners separated by commas (default adp,potential,oracle)")
+    b.add_argument("--scenarios", default="paper,random:50",
+                   help="built-in names, scenario files, directories of them and random:N "
+                        "(N generated scenarios), separated by commas (default paper,random:50)")
+    b.add_argument("--seed", type=int, default=0, help="seed of the random:N scenarios (0)")
+    b.add_argument("--jobs", type=count, default=1, help="worker processes (1)")
+    b.add_argument("--json", type=Path, default=None, help="also write the results as JSON")
+
+
+def _add_scenarios(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("scenarios", help="list or check scenario files")
+    p.set_defaults(handler=_run_scenarios, process=False)
+    sc = p.add_subparsers(dest="scenarios", required=True, metavar="ACTION")
+    sc.add_parser("list", help="the built-in scenarios")
+    c = sc.add_parser("check", help="check scenario files; one line per file")
+    c.add_argument("files", nargs="+")
+    g = sc.add_parser("generate", help="write random scenarios, each checked feasible with the "
+                                       "oracle planner")
+    g.add_argument("--count", type=count, required=True, help="how many scenarios")
+    g.add_argument("--seed", type=int, default=0, help="random seed (0); the same seed gives "
+                                                       "the same scenarios")
+    g.add_argument("--out", type=Path, required=True, help="folder to write them to")
+
+
+def _run_run(args: argparse.Namespace) -> int:
+    from gcs.planner.planners import PlannerKind
+    from sitl.system.run import RunOptions, run_main
+
+    load_scenario(args.scenario)  # refuse a bad file before any process starts
+    return run_main(RunOptions(args.scenario, PlannerKind(args.planner), args.speedup, args.out,
+                               with_uav=not args.no_uav, hold_timeout_s=args.hold_timeout))
+
+
+def _run_demo(args: argparse.Namespace) -> int:
+    from sitl.system.demo import run_demo
+
+    return run_demo(args.scenario, args.speedup, args.out)
+
+
+def _run_bench(args: argparse.Namespace) -> int:
+    from sitl.system.bench import bench_fusion, bench_sitl
+
+    if args.bench == "planners":
+        from sitl.system.bench_planners import BenchError, bench_planners
+
+        try:
+            return bench_planners(args.planner, args.scenarios, args.seed, args.jobs, args.json)
+        except BenchError as exc:
+            raise UsageError(str(exc)) from None
+    if args.bench == "fusion":
+        return bench_fusion(args.json)
+    if args.bench == "system":
+        from gcs.planner.planners import PlannerKind
+        from sitl.system.bench_system import bench_system
+
+        load_scenario(args.scenario)
+        return bench_system(args.scenario, PlannerKind(args.planner), args.speedup, args.out,
+                            args.json)
+    return bench_sitl(args.scenario, args.speedups, args.json)
+
+
+def _run_scenarios(args: argparse.Namespace) -> int:
+    if args.scenarios == "list":
+        for name in builtin_scenarios():
+            s = load_scenario(name)
+            print(f"{name}: {s.description}")
+        return 0
+    if args.scenarios == "generate":
+        from sitl.system.scenariogen import GenerationError, write_scenarios
+
+        try:
+            paths = write_scenarios(args.count, args.seed, args.out)
+        except (GenerationError, OSError) as exc:
+            raise UsageError(f"scenarios generate: {exc}") from None
+        for path in paths:
+            print(path)
+        return 0
+    status = 0
+    for f in args.files:
+        try:
+            s = load_scenario(f)
+            print(f"{f}: ok ({len(s.obstacles)} obstacles, {len(s.goals)} goals, "
+                  f"{len(s.vehicles)} vehicles)")
+        except ScenarioError as exc:
+            print(str(exc))
+            status = 2
+    return status

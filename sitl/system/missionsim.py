@@ -1,0 +1,152 @@
+"""A whole mission in the deterministic harness: both vehicles with their sensors, the fused map,
+the planner and the mission manager stepping together in one process on one fixed clock.
+
+The parts are the ones the multi-process system runs: the SITL vehicles (:mod:`sitl.vehicle.simvehicle`)
+behind the real MAVLink codec, the ground station's clients and :class:`~gcs.station.manager.
+MissionManager`, and :class:`~fusion.obstacle_map.ObstacleMap` fed every scan, its map handed to
+the planner as often as the manager replans on it. Truth (collisions, clearance, the path
+driven) is read from the simulated vehicles, never by the planner.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+from vehicles.clock import round_time_s
+from vehicles.scenario import Scenario, VehicleKind
+from fusion.fuser import Fuser
+from fusion.kernels import warm_up as warm_up_map
+from fusion.schemas import MAP_KEY
+from gcs.station.manager import ManagerConfig, MissionStatus
+from gcs.planner.planners import OraclePlanner, PlannerKind
+from gcs.planner.planners import warm_up as warm_up_planner
+from gcs.station.core import Station, StationConfig
+from sitl.system.harness import Harness
+
+
+@dataclass
+class MissionResult:
+    """One mission's measures (DESIGN section 7)."""
+
+    scenario: str
+    planner: str
+    success: bool
+    reason: str
+    goals: int
+    goals_reached: int
+    completion_time_s: float | None
+    oracle_time_s: float
+    collisions: int
+    min_clearance_m: float
+    path_length_m: float
+    sim_s: float
+    wall_s: float
+    replan_ms: list[float] = field(default_factory=list)
+    roadmap_nodes: int = 0
+    roadmap_edges: int = 0
+    stalled_at_m: tuple[float, float] | None = None
+    goal_times_s: list[float] = field(default_factory=list)
+    #: how far the UAV was ahead of the UGV along the UGV's current path, each control period
+    uav_lead_m: list[float] = field(default_factory=list)
+
+    @property
+    def realtime_factor(self) -> float:
+        return self.sim_s / self.wall_s if self.wall_s > 0 else math.inf
+
+    @property
+    def time_ratio(self) -> float | None:
+        if self.completion_time_s is None or self.oracle_time_s <= 0:
+            return None
+        return self.completion_time_s / self.oracle_time_s
+
+
+def run_mission(scenario: Scenario, planner_kind: PlannerKind | str, seed: int | None = None,
+                with_uav: bool = True, oracle: OraclePlanner | None = None,
+                config: ManagerConfig | None = None) -> MissionResult:
+    """Fly one mission of ``scenario`` with the planner of ``planner_kind``.
+
+    The rounds are those of ``coopnav run``'s lockstep clock: in each, the vehicles take what
+    the ground station sent in earlier rounds and step a quantum, the fusion node takes the
+    scans of earlier rounds, and the ground station takes the telemetry and maps of earlier
+    rounds; what any of them sends is handled in the next round.
+    """
+    # the compiled kernels' one-time load in this process is not part of the mission
+    warm_up_map()
+    warm_up_planner()
+    wall0 = time.perf_counter()
+    kind = PlannerKind(planner_kind)
+    oracle = oracle or OraclePlanner.for_scenario(scenario)
+    uav_name = scenario.vehicle_of_kind(VehicleKind.QUADROTOR).name
+    ugv_spec = scenario.vehicle_of_kind(VehicleKind.ROVER)
+    harness = Harness(scenario, seed)
+    names = [ugv_spec.name] + ([uav_name] if with_uav else [])
+    if not with_uav:
+        harness.vehicles[uav_name].sensing = False
+    station = Station(scenario, kind, {n: harness.link(n) for n in names},
+                      StationConfig(manager=config))
+    if kind is PlannerKind.ORACLE:
+        station.manager.planner = station.planner = oracle
+    policy = station.planner.map_policy
+    fuser = Fuser(policy) if policy is not None else None
+    station.prepare()
+    manager = station.manager
+    ugv = harness.vehicles[ugv_spec.name]
+    truth = ugv.obstacles  # the true obstacles the simulated rover collides with
+    uav = harness.vehicles[uav_name] if with_uav else None
+    scans: list = []  # sensed in the last round, fused in this one
+    maps: list[dict] = []  # put out in the last round, read by the ground station in this one
+    leads: list[float] = []
+    # the least clearance of the UGV's centre; the least of the UGV's own is that less its
+    # radius (subtraction rounds monotonically, so that is the least of the differences)
+    min_centre_clearance = math.inf
+    path_length = 0.0
+    last_xy = ugv.nav().pos_enu_m[:2]
+    index = 0
+    while manager.running:
+        t0 = round_time_s(index)
+        index += 1
+        inbound = {n: harness.link(n).take() for n in names}
+        # the vehicles: a quantum from t0, with what the ground station sent before
+        harness.run_to(round_time_s(index))
+        sensed = [scan for name in sorted(harness.vehicles)
+                  for scan in harness.vehicles[name].take_scans()]
+        # the fusion node: the scans of the last round, by vehicle (as by key on the bus)
+        if fuser is not None:
+            for scan in sorted(scans, key=lambda s: s.vehicle):
+                fuser.apply(scan)
+            new_maps = [fuser.take_map(t0)] if fuser.due(t0) else []
+        else:
+            new_maps = []
+        scans = sensed
+        # the ground station: the telemetry and the maps of the last round
+        for obj in maps:
+            station.maps.on_map(MAP_KEY, obj)
+        maps = new_maps
+        station.step(t0, inbound)
+        # truth, for the measures only
+        xy = ugv.nav().pos_enu_m[:2]
+        path_length += math.dist(xy, last_xy)
+        last_xy = xy
+        # measured exactly only where it can lower the minimum
+        min_centre_clearance = min(min_centre_clearance,
+                                   truth.clearance_m(*xy, within_m=min_centre_clearance))
+        if uav is not None and manager.plan is not None and manager.running:
+            path = manager.path  # set out once per plan, not once per period
+            leads.append(path.project(uav.nav().pos_enu_m[:2]) - path.project(xy))
+    record = manager.record
+    wall = time.perf_counter() - wall0
+    return MissionResult(
+        scenario=scenario.name, planner=kind.value,
+        success=record.status is MissionStatus.SUCCEEDED and not ugv.collisions,
+        reason=record.reason if not ugv.collisions else
+        f"{record.reason}; {len(ugv.collisions)} collision(s)",
+        goals=len(scenario.goals), goals_reached=len(record.goals_reached),
+        completion_time_s=record.completion_time_s, oracle_time_s=oracle.time_s,
+        collisions=len(ugv.collisions),
+        min_clearance_m=min_centre_clearance - ugv_spec.radius_m,
+        path_length_m=path_length, sim_s=harness.t_s, wall_s=wall,
+        replan_ms=list(record.replan_ms), roadmap_nodes=record.roadmap_nodes,
+        roadmap_edges=record.roadmap_edges, stalled_at_m=record.stalled_at_m,
+        goal_times_s=[t for _, t in record.goals_reached], uav_lead_m=leads)

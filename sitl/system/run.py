@@ -1,0 +1,438 @@
+"""``coopnav run``: one mission with every part as its own OS process, on one lockstep clock.
+
+Starts the recorder (which listens for zenoh on a free loopback port; everyone else connects to
+it), the fusion node, both SITL vehicles (MAVLink 2 over UDP on free ports) and the ground
+station, each a participant of the lockstep clock whose master this process is
+(:class:`~sitl.system.clockmaster.ClockMaster`, DESIGN section 2): simulated t = 0 when all are ready,
+then a quantum at a time, paced to the wall clock at ``--speedup K`` or as fast as they go at
+``--speedup max``. So the run flies the same whatever the speedup and however busy the machine:
+a process that is slow, starved or stopped holds the world. Shows progress (simulated time,
+goals reached, the UGV's position); when the ground station ends the mission, stops the others,
+closes the log, draws the paper's figure from it and prints a summary. Exits 0 when the mission
+succeeded, 1 when it failed (a crashed child, which is dropped from the clock at once, or a
+world held longer than ``--hold-timeout`` wall seconds, both named), and on Ctrl-C stops all
+the others and still closes the log.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import socket
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from vehicles.scenario import Scenario, VehicleKind, load_scenario, resolve_scenario
+from vehicles.signals import StopFlag
+from fusion.bus import Bus, BusConfig
+from fusion.schemas import EVENTS_KEY
+from vehicles.clock import QUANTUM_S
+
+from gcs.log.mcaplog import LogError, read_log
+from gcs.log.record import speedup_text
+from gcs.planner.planners import PlannerKind, map_policy_of
+from gcs.log.replay import path_length_m, plot_at
+from sitl.system.clockmaster import ClockMaster
+from sitl.system.launcher import ProcessGroup, coopnav_argv, free_port, sitl_argv, wait_for
+
+log = logging.getLogger(__name__)
+
+#: wall seconds the children may take to be ready (loaded, connected, subscribed)
+STARTUP_TIMEOUT_WALL_S = 120.0
+#: wall seconds between progress lines
+PROGRESS_WALL_S = 2.0
+UAV_SYSID, UGV_SYSID = 1, 2
+
+
+class RunError(Exception):
+    """A run that could not be carried out (one line)."""
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    scenario: str = "paper"
+    planner: PlannerKind = PlannerKind.ADP
+    #: simulated seconds per wall second at the most (math.inf: as fast as the processes go)
+    speedup: float = 10.0
+    out: Path = Path("runs")
+    with_uav: bool = True
+    #: printed progress (None: quiet)
+    progress: Callable[[str], None] | None = print
+    #: wall seconds the world may be held by a participant before the run fails
+    hold_timeout_s: float = 60.0
+
+
+@dataclass
+class RunSummary:
+    scenario: str
+    planner: str
+    success: bool
+    status: str
+    reason: str
+    goals: int
+    goals_reached: int
+    completion_time_s: float | None
+    collisions: int
+    path_length_m: float
+    #: simulated seconds from the mission's start to its end
+    mission_s: float
+    #: wall seconds of the whole run, start-up and shut-down included
+    wall_s: float
+    #: simulated seconds per wall second, as the rover's true poses arrived
+    realtime_factor: float
+    log_path: Path
+    plot_path: Path | None
+    crashed: list[str] = field(default_factory=list)
+    interrupted: bool = False
+    #: CPU seconds of each child over the run (to its last sample)
+    cpu_s: dict[str, float] = field(default_factory=dict)
+    #: wall seconds from the start of the children until every one was ready (t = 0)
+    startup_wall_s: float | None = None
+    #: the participants that held the world past the hold timeout (the run failed)
+    held_by: list[str] = field(default_factory=list)
+    #: the clock's grants and the wall seconds they took (grant 0 to the last)
+    grants: int = 0
+    clock_wall_s: float = 0.0
+    #: CPU seconds of this process (the clock master and the progress) over the run
+    master_cpu_s: float = 0.0
+    #: mission time of each goal reached (simulated s from the mission's start), in order
+    goal_times_s: list[float] = field(default_factory=list)
+    def lines(self) -> list[str]:
+        done = f"{self.completion_time_s:.1f} s" if self.completion_time_s is not None else "-"
+        verdict = "SUCCEEDED" if self.success else "FAILED"
+        out = [f"mission {verdict}: {self.reason}",
+               f"  goals reached    {self.goals_reached}/{self.goals}",
+               f"  completion time  {done}",
+               f"  collisions       {self.collisions}",
+               f"  path length      {self.path_length_m:.2f} m",
+               f"  mission          {self.mission_s:.1f} s simulated, real-time factor "
+               f"{self.realtime_factor:.1f}x ({self.wall_s:.1f} s wall in all)"]
+        if self.startup_wall_s is not None:
+            out.append(f"  start-up         {self.startup_wall_s:.1f} s wall, before t = 0")
+        if self.grants > 1 and self.clock_wall_s > 0:
+            out.append(f"  clock            {self.grants} grants, "
+                       f"{(self.grants - 1) / self.clock_wall_s:.0f} per wall second")
+        if self.cpu_s:
+            out.append("  CPU seconds      " + ", ".join(f"{n} {c:.1f}"
+                                                         for n, c in self.cpu_s.items()))
+        if self.crashed:
+            out.append(f"  crashed          {', '.join(self.crashed)}")
+        if self.held_by:
+            out.append(f"  held by          {', '.join(self.held_by)}")
+        out.append(f"log:  {self.log_path}")
+        out.append(f"plot: {self.plot_path if self.plot_path else '-'}")
+        return out
+
+
+class Follower:
+    """What the run shows and sums up, from the bus: the ground station's events and the UGV's
+    true poses (path length, collisions), taken on zenoh's threads."""
+
+    def __init__(self, ugv: str) -> None:
+        self.ugv = ugv
+        self.lock = threading.Lock()
+        self.malformed = 0
+        self.events: list[dict[str, Any]] = []
+        self.pose: dict[str, Any] | None = None
+        self.collisions = 0
+        #: the rover's true positions as they came: (t, x, y)
+        self.track: list[tuple[float, float, float]] = []
+        self.started_s: float | None = None
+        self.ended_s: float | None = None
+        self.first_stamp_s: float | None = None
+        self.first_wall_s: float | None = None
+        self.last_stamp_s: float | None = None
+        self.last_wall_s: float | None = None
+
+    def on_event(self, key: str, obj: dict[str, Any]) -> None:
+        with self.lock:
+            self.events.append(obj)
+            if obj.get("kind") == "start" and self.started_s is None:
+                self.started_s = float(obj.get("stamp_s", 0.0))
+            if obj.get("kind") == "end" and self.ended_s is None:
+                self.ended_s = float(obj.get("stamp_s", 0.0))
+
+    def on_pose(self, key: str, obj: dict[str, Any]) -> None:
+        try:
+            x, y, t = float(obj["x_m"]), float(obj["y_m"]), float(obj["stamp_s"])
+            collisions = int(obj["collisions"])
+        except (KeyError, TypeError, ValueError, OverflowError):
+            self.malformed += 1  # counted; the run's progress goes on without it
+            return
+        wall = time.monotonic()
+        with self.lock:
+            # the clock counts from the first pose after simulated t = 0 (before the common
+            # epoch the vehicles wait at t = 0)
+            if self.first_stamp_s is None and t > 0.0:
+                self.first_stamp_s, self.first_wall_s = t, wall
+            self.last_stamp_s, self.last_wall_s = t, wall
+            self.track.append((t, x, y))
+            self.pose = {"x_m": x, "y_m": y, "stamp_s": t}
+            self.collisions = max(self.collisions, collisions)
+
+    def path_length_m(self) -> float:
+        """The rover's path from the mission's start to its end (as replay measures it)."""
+        with self.lock:
+            start = self.started_s if self.started_s is not None else math.inf
+            end = self.ended_s if self.ended_s is not None else math.inf
+            track = sorted(p for p in self.track if start <= p[0] <= end)
+        return path_length_m([(x, y) for _, x, y in track])
+
+    def goal_times_s(self) -> list[float]:
+        """The mission time of each goal reached, from the ground station's goal events."""
+        with self.lock:
+            return [float(e["data"]["mission_time_s"]) for e in self.events
+                    if e.get("kind") == "goal" and isinstance(e.get("data"), dict)
+                    and isinstance(e["data"].get("mission_time_s"), (int, float))]
+
+    def end_event(self) -> dict[str, Any] | None:
+        with self.lock:
+            return next((e for e in self.events if e.get("kind") == "end"), None)
+
+    def progress(self, goals: int) -> str:
+        with self.lock:
+            reached = sum(1 for e in self.events if e.get("kind") == "goal")
+            pose = self.pose
+        if pose is None:
+            return "waiting for the vehicles"
+        return (f"t={pose['stamp_s']:6.1f} s  goals {reached}/{goals}  "
+                f"ugv ({pose['x_m']:.2f}, {pose['y_m']:.2f})")
+
+    def achieved_realtime_factor(self) -> float:
+        """Simulated seconds per wall second of the rover's true poses as they arrived."""
+        with self.lock:
+            if self.first_stamp_s is None or self.last_wall_s == self.first_wall_s:
+                return math.nan
+            return (self.last_stamp_s - self.first_stamp_s) / (self.last_wall_s -
+                                                               self.first_wall_s)
+
+
+def _tcp_port_open(port: int) -> bool:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.settimeout(0.2)
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+class MissionRun:
+    """The children of one run and what the run knows of them."""
+
+    def __init__(self, opts: RunOptions, scenario: Scenario, run_dir: Path) -> None:
+        self.opts = opts
+        self.scenario = scenario
+        self.run_dir = run_dir
+        self.log_path = run_dir / "run.mcap"
+        self.procs = ProcessGroup(log_dir=run_dir)
+        self.zenoh_port = free_port(socket.SOCK_STREAM)
+        self.endpoint = f"tcp/127.0.0.1:{self.zenoh_port}"
+        self.uav = scenario.vehicle_of_kind(VehicleKind.QUADROTOR).name
+        self.ugv = scenario.vehicle_of_kind(VehicleKind.ROVER).name
+        self.source = str(resolve_scenario(opts.scenario))
+        self.cpu_s: dict[str, float] = {}
+
+    def participants(self) -> list[str]:
+        """The names of the children on the lockstep clock (every child is one)."""
+        names = ["record"]
+        if map_policy_of(self.opts.planner) is not None:
+            names.append("fusion")
+        if self.opts.with_uav:
+            names.append(self.uav)
+        return names + [self.ugv, "gcs"]
+
+    def start(self) -> None:
+        o = self.opts
+        common = ("--clock", "lockstep")
+        connect = ("--zenoh-connect", self.endpoint)
+        self.procs.start("record", coopnav_argv(
+            "record", "--out", str(self.log_path), "--scenario", self.source, "--planner",
+            o.planner.value, "--zenoh-listen", self.endpoint, *common,
+            "--speedup", speedup_text(o.speedup)))
+        if not wait_for(lambda: _tcp_port_open(self.zenoh_port) or
+                        not self.procs.processes[0].alive(), 30.0):
+            raise RunError("the recorder did not open its zenoh port within 30 s")
+        if not self.procs.processes[0].alive():
+            raise RunError(f"the recorder ended at start; see {self.run_dir / 'record.log'}")
+        policy = map_policy_of(o.planner)
+        if policy is not None:
+            self.procs.start("fusion", coopnav_argv("fusion", "--policy", policy.value,
+                                                    *connect, *common))
+        ports = {self.ugv: free_port()}
+        if o.with_uav:
+            ports[self.uav] = free_port()
+        for name, port in ports.items():
+            kind = VehicleKind.QUADROTOR if name == self.uav else VehicleKind.ROVER
+            sysid = UAV_SYSID if name == self.uav else UGV_SYSID
+            self.procs.start(name, sitl_argv(kind, self.source, sysid,
+                                             f"udpout:127.0.0.1:{port}",
+                                             extra=(*connect, *common)))
+        vehicles = []
+        for name, port in ports.items():
+            vehicles += ["--vehicle", f"{name}=udpin:127.0.0.1:{port}"]
+        self.procs.start("gcs", coopnav_argv("gcs", "--scenario", self.source, "--planner",
+                                             o.planner.value, *vehicles, *connect, *common))
+        self.write_pids()
+
+    def write_pids(self) -> None:
+        """``processes.txt`` in the run's folder: each child's name and pid, a line each."""
+        (self.run_dir / "processes.txt").write_text(
+            "".join(f"{p.name} {p.pid}\n" for p in self.procs.processes))
+
+    def child(self, name: str):
+        return next(p for p in self.procs.processes if p.name == name)
+
+    def sample_cpu(self) -> None:
+        """Each live child's CPU seconds so far into ``cpu_s`` (a child that has ended keeps
+        its last sample)."""
+        for proc in self.procs.processes:
+            if proc.alive():
+                cpu = proc.cpu_seconds()
+                if math.isfinite(cpu):
+                    self.cpu_s[proc.name] = cpu
+
+    def stop(self) -> None:
+        """Everyone but the recorder first (so it records their last words), then the
+        recorder, which closes the log."""
+        self.sample_cpu()
+        for proc in reversed(self.procs.processes):
+            if proc.name != "record":
+                proc.stop()
+        self.child("record").stop(timeout_s=15.0)
+
+
+@dataclass
+class Outcome:
+    """How the wait for the ground station ended, besides its end of mission."""
+
+    crashed: list[str] = field(default_factory=list)
+    interrupted: bool = False
+    held_by: list[str] = field(default_factory=list)
+    startup_wall_s: float | None = None
+
+
+def run(opts: RunOptions) -> RunSummary:
+    """Fly one mission with real processes; returns its summary (see :class:`RunSummary`)."""
+    scenario = load_scenario(opts.scenario)
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    run_dir = opts.out / f"{scenario.name}-{opts.planner.value}-{stamp}"
+    suffix = 1
+    while run_dir.exists():
+        suffix += 1
+        run_dir = opts.out / f"{scenario.name}-{opts.planner.value}-{stamp}-{suffix}"
+    say = opts.progress or (lambda line: None)
+    mission = MissionRun(opts, scenario, run_dir)
+    follower = Follower(mission.ugv)
+    wall0 = time.monotonic()
+    cpu0 = time.process_time()
+    outcome = Outcome()
+    stats = None
+    with StopFlag() as stop:
+        try:
+            with Bus(BusConfig(connect=(mission.endpoint,))) as bus:
+                bus.subscribe(EVENTS_KEY, follower.on_event)
+                bus.subscribe(f"coopnav/truth/{mission.ugv}/pose", follower.on_pose)
+                with ClockMaster(bus, mission.participants(), opts.speedup, QUANTUM_S) as master:
+                    mission.start()
+                    say(f"run: {scenario.name}, planner {opts.planner.value}, speedup "
+                        f"{speedup_text(opts.speedup)}, processes in {run_dir}, zenoh on "
+                        f"{mission.endpoint}")
+                    outcome = _wait(mission, master, follower, stop, say, len(scenario.goals))
+                    stats = master.stats()
+        finally:
+            mission.stop()
+    wall_s = time.monotonic() - wall0
+    gcs_status = mission.child("gcs").popen.returncode if mission.procs.processes else None
+    end = follower.end_event()
+    data = (end or {}).get("data", {})
+    reached = int(data.get("goals_reached", 0) or 0)
+    status = str(data.get("status", "failed"))
+    crashed, interrupted = outcome.crashed, outcome.interrupted
+    reason = (end or {}).get("text") or (
+        "interrupted" if interrupted else
+        f"{', '.join(crashed)} ended unexpectedly" if crashed else
+        f"held by {', '.join(outcome.held_by)} for {opts.hold_timeout_s:g} s"
+        if outcome.held_by else "no end of mission from the ground station")
+    success = status == "succeeded" and follower.collisions == 0 and not crashed and \
+        not interrupted and not outcome.held_by and gcs_status == 0
+    plot_path = _plot(mission.log_path, run_dir / "run.png")
+    mission_s = 0.0
+    if follower.started_s is not None and follower.ended_s is not None:
+        mission_s = follower.ended_s - follower.started_s
+    completion = data.get("completion_time_s")
+    return RunSummary(scenario.name, opts.planner.value, success, status, reason,
+                      len(scenario.goals), reached,
+                      float(completion) if completion is not None else None,
+                      follower.collisions, follower.path_length_m(), mission_s, wall_s,
+                      follower.achieved_realtime_factor(), mission.log_path, plot_path,
+                      crashed, interrupted, dict(mission.cpu_s), outcome.startup_wall_s,
+                      outcome.held_by, stats.grants if stats else 0,
+                      stats.wall_s if stats else 0.0, time.process_time() - cpu0,
+                      follower.goal_times_s())
+
+
+def _wait(mission: MissionRun, master: ClockMaster, follower: Follower, stop: StopFlag,
+          say: Callable[[str], None], goals: int) -> Outcome:
+    """Until the ground station ends (or a child crashes, or the world is held too long, or
+    Ctrl-C); drops the children that end from the clock, shows progress."""
+    outcome = Outcome()
+    started = time.monotonic()
+    next_line = started + PROGRESS_WALL_S
+    last = ""
+    hold_timeout_s = mission.opts.hold_timeout_s
+    while True:
+        if stop.requested:
+            say("run: interrupted; stopping every process")
+            outcome.interrupted = True
+            return outcome
+        if outcome.startup_wall_s is None and master.started:
+            outcome.startup_wall_s = time.monotonic() - started
+            say(f"run: every process ready in {outcome.startup_wall_s:.1f} s; t = 0")
+        dead = [p.name for p in mission.procs.processes if not p.alive()]
+        for name in dead:
+            master.drop(name)  # the world goes on without it
+        if "gcs" in dead:
+            return outcome
+        if dead:
+            say(f"run: {', '.join(dead)} ended unexpectedly; stopping every process "
+                f"(see {mission.run_dir})")
+            outcome.crashed = dead
+            return outcome
+        if not master.started and time.monotonic() - started > STARTUP_TIMEOUT_WALL_S:
+            outcome.held_by = master.held_by()
+            say(f"run: {', '.join(outcome.held_by)} not ready within "
+                f"{STARTUP_TIMEOUT_WALL_S:g} s wall; stopping every process")
+            return outcome
+        if master.started and master.held_wall_s() > hold_timeout_s:
+            outcome.held_by = master.held_by()
+            say(f"run: the world held for {hold_timeout_s:g} s wall by "
+                f"{', '.join(outcome.held_by) or 'nobody'} (at t={master.granted_s:.1f} s); "
+                f"stopping every process")
+            return outcome
+        if time.monotonic() >= next_line:
+            mission.sample_cpu()
+            line = follower.progress(goals)
+            if line != last:
+                say(line)
+                last = line
+            next_line += PROGRESS_WALL_S
+        time.sleep(0.05)
+
+
+def _plot(log_path: Path, png: Path) -> Path | None:
+    """The paper's figure drawn from the log (None, with a warning, when it cannot be)."""
+    try:
+        return plot_at(read_log(log_path), png)
+    except (LogError, OSError, ValueError) as exc:
+        log.warning("no plot: %s", exc)
+        return None
+
+
+def run_main(opts: RunOptions) -> int:
+    summary = run(opts)
+    for line in summary.lines():
+        print(line, flush=True)
+    if summary.interrupted:
+        return 130
+    return 0 if summary.success else 1
+

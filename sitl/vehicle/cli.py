@@ -1,0 +1,44 @@
+"""The ``coopnav sitl`` subcommand: one simulated MAVLink vehicle.
+
+    coopnav sitl quadrotor|rover --scenario FILE|NAME --sysid N --mavlink CONN [--speedup K] ...
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from vehicles.cliargs import clock_arguments, hex_key, positive, sysid
+from vehicles.scenario import VehicleKind, load_scenario
+from fusion.cli import bus_config, has_endpoint, lockstep, zenoh_arguments
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("sitl", help="run one simulated MAVLink vehicle")
+    p.add_argument("vehicle", choices=[k.value for k in VehicleKind])
+    p.add_argument("--scenario", required=True, help="scenario file or built-in name (paper)")
+    p.add_argument("--sysid", type=sysid, required=True, help="MAVLink system id")
+    p.add_argument("--mavlink", required=True,
+                   help="pymavlink connection string, e.g. udpout:127.0.0.1:14550")
+    clock_arguments(p)
+    p.add_argument("--gcs-timeout", type=positive, default=5.0,
+                   help="simulated seconds without a GCS heartbeat before the failsafe (5)")
+    p.add_argument("--gcs-failsafe", choices=["hold", "rtl"], default="hold",
+                   help="quadrotor failsafe action: hold (LOITER, default) or rtl")
+    p.add_argument("--signing-key", type=hex_key, default=None,
+                   help="MAVLink 2 signing key (64 hex digits): refuse unsigned input")
+    p.add_argument("--seed", type=int, default=None, help="random seed (default: scenario's)")
+    zenoh_arguments(p)
+    p.set_defaults(handler=_run_sitl, process=True)
+
+
+def _run_sitl(args: argparse.Namespace) -> int:
+    from sitl.vehicle.process import SitlOptions, run_sitl
+
+    load_scenario(args.scenario)  # refuse a bad file before any socket opens
+    return run_sitl(SitlOptions(
+        kind=VehicleKind(args.vehicle), scenario=args.scenario, sysid=args.sysid,
+        mavlink=args.mavlink, speedup=args.speedup, gcs_timeout_s=args.gcs_timeout,
+        gcs_failsafe_rtl=args.gcs_failsafe == "rtl", epoch_wall_s=args.epoch,
+        signing_key=args.signing_key, seed=args.seed,
+        bus=bus_config(args) if has_endpoint(args) else None,
+        lockstep=lockstep(args)))

@@ -1,0 +1,445 @@
+"""gcs.log.replay: measures, figure, CSV and playback of hand-made logs of the paper scenario."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from shapely.geometry import Point
+
+from fusion.bus import encode_payload
+from fusion.obstacle_map import Feature
+from fusion.schemas import map_to_json, pose_to_json, scan_to_json
+from vehicles.scenario import load_scenario, resolve_scenario
+from vehicles.sensors import Scan
+
+from gcs.log.mcaplog import LogWriter, bus_schema, read_log
+from gcs.log.replay import (ReplayOptions, Scene, csv_name, format_measures, measures, plot_at,
+                        publish_log, run_replay, scene_at, write_csv)
+
+SPEED = 0.25        # m/s, the UGV's
+RATE = 10.0         # truth poses per simulated second
+START_S = 1.0       # the mission's start
+#: a collision-free route through the four goals of the paper scenario
+ROUTE = [(0.5, 0.5), (0.5, 4.5), (2.2, 4.5), (2.2, 2.4), (7.0, 2.4), (8.0, 4.5), (9.2, 6.5),
+         (8.6, 9.0), (1.6, 8.8)]
+#: the same but scraping the C-shaped obstacle's bottom edge (y = 3.0) on the way to goal 2
+SCRAPING = [*ROUTE[:4], (4.0, 2.4), (5.0, 2.9), (6.0, 2.4), *ROUTE[4:]]
+
+
+def _sample(route: list[tuple[float, float]]) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (N, 2) and arc lengths along ``route`` at SPEED, RATE poses a second."""
+    pts = np.asarray(route, dtype=float)
+    seg = np.hypot(*np.diff(pts, axis=0).T)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    s = np.arange(0.0, cum[-1] + 1e-9, SPEED / RATE)
+    s = np.append(s, cum[-1]) if s[-1] < cum[-1] - 1e-9 else s
+    xy = np.column_stack([np.interp(s, cum, pts[:, 0]), np.interp(s, cum, pts[:, 1])])
+    return xy, s
+
+
+def _write(w: LogWriter, topic: str, t_s: float, payload: dict) -> None:
+    w.write(topic, t_s, encode_payload(payload), bus_schema(topic), payload.get("stamp_s"))
+
+
+def _event(stamp_s: float, kind: str, text: str, **data) -> dict:
+    return {"stamp_s": stamp_s, "kind": kind, "level": "info", "text": text, "data": data}
+
+
+def _feature(i: int, xy: tuple[float, float]) -> Feature:
+    return Feature(i, np.asarray(xy, dtype=float), np.eye(2) * 0.01, 3, ("uav",))
+
+
+def _boundary_points(offset_m: float) -> list[tuple[float, float]]:
+    """Points on the first obstacle's boundary (x 2.1..3.1, y 0.9..1.5) moved ``offset_m``
+    outward (along the edge normals, away from corners)."""
+    return ([(x, 0.9 - offset_m) for x in (2.3, 2.6, 2.9)]
+            + [(x, 1.5 + offset_m) for x in (2.3, 2.6, 2.9)]
+            + [(2.1 - offset_m, 1.2), (3.1 + offset_m, 1.2)])
+
+
+def make_log(path: Path, route=ROUTE, map_offset_m: float = 0.0, end: bool = True,
+             close: bool = True, flush_at_s: float | None = None) -> dict:
+    """A hand-made mission log; returns facts to check against (the route's arc lengths)."""
+    scenario = load_scenario("paper")
+    tol = scenario.mission.goal_tolerance_m
+    xy, arc = _sample(route)
+    t = START_S + arc / SPEED
+    poly = [ob.polygon() for ob in scenario.obstacles]
+    radius = scenario.vehicles["ugv"].radius_m
+    w = LogWriter(path, {"scenario": "paper", "planner": "adp", "speedup": "1", "seed": "1"},
+                  resolve_scenario("paper").read_text())
+    _write(w, "coopnav/gcs/events", START_S, _event(START_S, "start", "mission started"))
+    collisions, touching, seq = 0, False, 0
+    for k, ((x, y), tk) in enumerate(zip(xy, t)):
+        now = min(p.distance(Point(x, y)) for p in poly) < radius
+        collisions += now and not touching
+        touching = now
+        yaw = math.atan2(*(xy[min(k + 1, len(xy) - 1)] - xy[max(k - 1, 0)])[::-1])
+        _write(w, "coopnav/truth/ugv/pose", tk,
+               pose_to_json("ugv", tk, (x, y, 0.0, yaw), collisions))
+        _write(w, "coopnav/truth/uav/pose", tk,
+               pose_to_json("uav", tk, (x + 0.3, y, 2.0, yaw), 0))
+        if k % 2 == 0:  # scans at 5 Hz, one point each
+            for vehicle, px in (("uav", x + 1.0), ("ugv", x + 0.5)):
+                scan = Scan(vehicle, "lidar", seq, tk, (x, y, 0.0, yaw), 0.05,
+                            np.array([[px, y]]))
+                _write(w, f"coopnav/{vehicle}/obstacles", tk, scan_to_json(scan))
+            seq += 1
+        if k == 50:
+            _write(w, "coopnav/gcs/plan", tk,
+                   {"stamp_s": tk, "planner": "adp", "next_goal": 0, "reachable": True,
+                    "path": [list(p) for p in route], "goal_vertices": [2, 5, 7, 8],
+                    "velocity": None, "roadmap_nodes": 40, "roadmap_edges": 120,
+                    "replan_ms": 12.5, "map_version": 1})
+        if flush_at_s is not None and tk >= flush_at_s and flush_at_s >= 0:
+            w.flush()
+            facts_flush = len(path.read_bytes())
+            flush_at_s = -1.0
+    end_t = float(t[-1]) + 0.1
+    features = [_feature(i, p) for i, p in enumerate(_boundary_points(map_offset_m))]
+    _write(w, "coopnav/map/obstacles", end_t, map_to_json(end_t, "kalman", 10, 40, 0, features))
+    if end:
+        _write(w, "coopnav/gcs/events", end_t,
+               _event(end_t, "end", "all goals reached", status="succeeded", goals_reached=4,
+                      goals=4, completion_time_s=end_t - START_S, stalled_at_m=None))
+    if close:
+        w.close()
+    else:
+        w.flush()
+    # the time of the first pose within the tolerance of each goal, in order
+    goal_arcs, k = [], 0
+    for g in scenario.goals:
+        d = np.hypot(*(xy - np.asarray(g.position_m)).T)
+        k = k + int(np.argmax(d[k:] <= tol))
+        goal_arcs.append(arc[k])
+    facts = {"goal_times": [a / SPEED for a in goal_arcs], "length": float(arc[-1]),
+             "end_t": end_t, "poses": len(xy), "collisions": collisions,
+             "scans": 2 * seq, "writer": w}
+    if flush_at_s == -1.0:
+        facts["flushed_bytes"] = facts_flush
+    return facts
+
+
+@pytest.fixture
+def mission(tmp_path):
+    path = tmp_path / "run.mcap"
+    facts = make_log(path)
+    return read_log(path), facts
+
+
+# ------------------------------------------------------------------------------ measures
+
+
+def test_measures_of_a_clean_mission(mission):
+    run_log, facts = mission
+    m = measures(run_log)
+    assert m.complete and m.problem == ""
+    assert m.start_s == pytest.approx(START_S)
+    assert m.goals == 4 and m.goals_reached == 4
+    assert len(m.goal_times_s) == 4
+    for got, want in zip(m.goal_times_s, facts["goal_times"]):
+        # the crossing lies between the first pose inside and the one before it (0.1 s)
+        assert want - 0.1 - 1e-9 <= got <= want + 1e-9
+    # reached before arriving, by the tolerance: about 0.8 s before at 0.25 m/s
+    assert m.goal_times_s[-1] < facts["length"] / SPEED
+    assert m.completion_time_s == pytest.approx(facts["goal_times"][-1], abs=0.1)
+    assert m.path_length_m == pytest.approx(facts["length"], abs=0.05)
+    assert m.collisions == 0 and m.uav_collisions == 0
+    assert m.min_clearance_m is not None and m.min_clearance_m > 0
+    assert m.success
+    assert m.gcs_status == "succeeded" and m.gcs_reason == "all goals reached"
+    assert m.gcs_goals_reached == 4
+    assert m.gcs_completion_time_s == pytest.approx(facts["end_t"] - START_S)
+    assert m.end_s == pytest.approx(facts["end_t"])
+    assert m.map_features == 8 and m.map_rms_m == pytest.approx(0.0, abs=1e-9)
+    text = format_measures(m)
+    assert "cut short" not in text
+    assert "goals reached     4 of 4" in text or "4 of 4" in text
+    assert len(text.splitlines()) >= 10
+
+
+def test_a_collision_is_counted_and_the_mission_fails(tmp_path):
+    facts = make_log(tmp_path / "hit.mcap", route=SCRAPING)
+    assert facts["collisions"] == 1
+    m = measures(read_log(tmp_path / "hit.mcap"))
+    assert m.collisions == 1
+    assert m.min_clearance_m is not None and m.min_clearance_m < 0
+    assert m.min_clearance_m == pytest.approx(-0.05, abs=0.01)
+    assert m.goals_reached == 4 and m.completion_time_s is not None
+    assert not m.success
+    # the ground station's own verdict is reported, not used
+    assert m.gcs_status == "succeeded"
+
+
+def test_map_error_is_the_rms_distance_to_the_true_boundaries(tmp_path):
+    make_log(tmp_path / "off.mcap", map_offset_m=0.1)
+    m = measures(read_log(tmp_path / "off.mcap"))
+    assert m.map_rms_m == pytest.approx(0.1, abs=1e-6)
+    assert m.map_features == 8
+
+
+def test_without_an_end_event_the_path_runs_to_the_last_pose(tmp_path):
+    facts = make_log(tmp_path / "noend.mcap", end=False)
+    m = measures(read_log(tmp_path / "noend.mcap"))
+    assert m.gcs_status is None and m.gcs_reason is None and m.gcs_completion_time_s is None
+    assert m.end_s == pytest.approx(START_S + facts["length"] / SPEED)
+    assert m.path_length_m == pytest.approx(facts["length"], abs=0.05)
+    assert "no end event" in format_measures(m)
+
+
+def test_a_log_cut_short_is_measured_up_to_where_it_ends(tmp_path):
+    full = tmp_path / "full.mcap"
+    facts = make_log(full, close=False, flush_at_s=START_S + 30.0)
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(full.read_bytes()[:facts["flushed_bytes"]])
+    facts["writer"].close()
+    run_log = read_log(cut)
+    assert not run_log.complete
+    m = measures(run_log)
+    assert not m.complete and m.problem
+    assert 0 < m.goals_reached < 4 and not m.success
+    assert m.gcs_status is None
+    assert m.end_s == pytest.approx(START_S + 30.0, abs=0.2)
+    first = format_measures(m).splitlines()[0]
+    assert first.startswith("log cut short")
+    assert f"t = {m.end_s:.1f} s" in format_measures(m)
+
+
+# ------------------------------------------------------------------------------ the figure
+
+
+def test_scene_at_an_earlier_time_holds_less(mission):
+    run_log, facts = mission
+    early, late = scene_at(run_log, START_S + 10.0), scene_at(run_log)
+    assert isinstance(early, Scene)
+    assert late.t_s == pytest.approx(run_log.end_s)
+    for v in ("uav", "ugv"):
+        assert 0 < len(early.scan_points[v]) < len(late.scan_points[v])
+        assert len(late.scan_points[v]) == facts["scans"] // 2
+        assert len(early.tracks[v]) < len(late.tracks[v]) == facts["poses"]
+    assert early.poses["ugv"][:2] == pytest.approx((0.5, 3.0))  # 2.5 m up the first leg
+    # the plan was published with pose 50, at t = START_S + 5 s
+    assert early.plan_path is not None and early.plan_stamp_s == pytest.approx(START_S + 5.0)
+    assert scene_at(run_log, START_S + 1.0).plan_path is None
+
+
+def test_plot_writes_a_png_and_draws_fewer_points_earlier(mission, tmp_path):
+    run_log, _ = mission
+    scenes: list[Scene] = []
+    end_png = plot_at(run_log, tmp_path / "fig" / "end.png", scene_out=scenes)
+    early_png = plot_at(run_log, tmp_path / "fig" / "early.png", at_s=START_S + 10.0,
+                        scene_out=scenes)
+    for png in (end_png, early_png):
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    end, early = scenes
+    assert sum(map(len, early.scan_points.values())) < sum(map(len, end.scan_points.values()))
+    assert end.plan_path is not None and len(end.plan_path) == len(ROUTE)
+    assert end.planner == "adp"
+
+
+# ------------------------------------------------------------------------------ CSV
+
+
+def test_csv_has_one_table_per_topic(mission, tmp_path):
+    run_log, facts = mission
+    files = write_csv(run_log, tmp_path / "csv")
+    names = {p.name for p in files}
+    assert names == {csv_name(t) for t in run_log.topics()}
+    assert "coopnav__ugv__obstacles.csv" in names
+    for topic, count in run_log.topics().items():
+        with (tmp_path / "csv" / csv_name(topic)).open(newline="") as f:
+            rows = list(csv.DictReader(f))
+        assert len(rows) == count
+        times = [float(r["log_time_s"]) for r in rows]
+        assert times == sorted(times)
+    with (tmp_path / "csv" / "coopnav__uav__obstacles.csv").open(newline="") as f:
+        reader = csv.DictReader(f)
+        rows = list(reader)
+    assert reader.fieldnames[0] == "log_time_s"
+    assert {"pose.x_m", "pose.yaw_rad", "points", "seq"} <= set(reader.fieldnames)
+    assert float(rows[0]["pose.x_m"]) == pytest.approx(0.5)
+    assert json.loads(rows[0]["points"]) == [[1.5, 0.5]]
+    with (tmp_path / "csv" / "coopnav__gcs__events.csv").open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    # the union of keys: the end event's data fields, empty on the start event's row
+    assert rows[0]["kind"] == "start" and rows[0]["data.status"] == ""
+    assert rows[1]["data.status"] == "succeeded" and rows[1]["data.goals_reached"] == "4"
+
+
+# ------------------------------------------------------------------------------ playback
+
+
+class FakeBus:
+    def __init__(self, clock: "FakeClock") -> None:
+        self.clock = clock
+        self.published: list[tuple[float, str, dict]] = []
+
+    def publish(self, key: str, payload: dict) -> None:
+        self.published.append((self.clock.now, key, payload))
+
+
+class FakeClock:
+    def __init__(self) -> None:
+        self.now = 100.0
+        self.slept = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+    def sleep(self, dt: float) -> None:
+        assert dt > 0
+        self.now += dt
+        self.slept += dt
+
+
+def test_publish_log_plays_in_order_and_scaled_time(mission):
+    run_log, _ = mission
+    clock = FakeClock()
+    bus = FakeBus(clock)
+    n = publish_log(run_log, bus, speedup=10.0, clock=clock, sleep=clock.sleep)
+    played = [m for m in run_log.messages if m.topic.startswith("coopnav/")]
+    assert n == len(played) == len(bus.published)
+    assert [k for _, k, _ in bus.published] == [m.topic for m in played]
+    assert bus.published[-1][2] == played[-1].data
+    span = played[-1].log_time_s - played[0].log_time_s
+    assert clock.slept == pytest.approx(span / 10.0)
+    for (wall, _, _), m in zip(bus.published, played):
+        assert wall - 100.0 == pytest.approx((m.log_time_s - played[0].log_time_s) / 10.0)
+
+
+def test_publish_log_rejects_a_bad_speedup(mission):
+    with pytest.raises(ValueError):
+        publish_log(mission[0], FakeBus(FakeClock()), speedup=0.0)
+
+
+# ------------------------------------------------------------------------------ entry point
+
+
+def test_run_replay_reports_and_writes_what_was_asked(mission, tmp_path):
+    run_log, _ = mission
+    lines: list[str] = []
+    code = run_replay(ReplayOptions(log=run_log.path, plot=tmp_path / "f.png", at_s=12.0,
+                                    csv_dir=tmp_path / "tables"), out=lines.append)
+    assert code == 0
+    text = "\n".join(lines)
+    assert "4 of 4" in text and str(tmp_path / "f.png") in text and "tables" in text
+    assert (tmp_path / "f.png").is_file()
+    assert (tmp_path / "tables" / "coopnav__gcs__plan.csv").is_file()
+
+
+def test_run_replay_propagates_a_log_error(tmp_path):
+    from gcs.log.mcaplog import LogError
+
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(b"not a log")
+    with pytest.raises(LogError):
+        run_replay(ReplayOptions(log=bad), out=lambda s: None)
+
+
+def test_run_replay_publishes_on_the_configured_bus(mission, monkeypatch):
+    import fusion.bus
+
+    run_log, _ = mission
+    opened: list = []
+
+    class RecordingBus(FakeBus):
+        def __init__(self, config) -> None:
+            super().__init__(FakeClock())
+            self.config = config
+            opened.append(self)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc) -> None:
+            self.closed = True
+
+    monkeypatch.setattr(fusion.bus, "Bus", RecordingBus)
+    config = fusion.bus.BusConfig(connect=("tcp/127.0.0.1:9",))
+    lines: list[str] = []
+    assert run_replay(ReplayOptions(log=run_log.path, publish=True, speedup=1e6, bus=config),
+                      out=lines.append) == 0
+    (bus,) = opened
+    assert bus.config is config and bus.closed
+    n = sum(1 for m in run_log.messages if m.topic.startswith("coopnav/"))
+    assert len(bus.published) == n
+    assert f"published {n} messages" in lines[-1]
+
+
+def test_publish_log_over_zenoh(tmp_path):
+    """Playback on a real zenoh session, received by another on a free loopback port."""
+    import socket
+    import threading
+    import time
+
+    from fusion.bus import Bus, BusConfig
+    from sitl.system.launcher import free_port
+
+    path = tmp_path / "short.mcap"
+    with LogWriter(path, {"scenario": "paper", "planner": "adp"},
+                   resolve_scenario("paper").read_text()) as w:
+        for k in range(20):
+            _write(w, "coopnav/truth/ugv/pose", k * 0.1,
+                   pose_to_json("ugv", k * 0.1, (0.5, 0.5 + 0.01 * k, 0.0, 0.0), 0))
+        _write(w, "coopnav/gcs/events", 2.0, _event(2.0, "start", "mission started"))
+        w.write("/foxglove/log", 2.0, b'{"message":"not replayed"}', {"title": "foxglove.Log"})
+    run_log = read_log(path)
+    endpoint = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
+    got: list[tuple[str, dict]] = []
+    cond = threading.Condition()
+
+    def on_message(key, obj):
+        with cond:
+            got.append((key, obj))
+            cond.notify_all()
+
+    with Bus(BusConfig(listen=(endpoint,))) as sub, \
+            Bus(BusConfig(connect=(endpoint,), listen=("tcp/127.0.0.1:0",))) as pub:
+        sub.subscribe("coopnav/**", on_message)
+        publisher = pub.session.declare_publisher("coopnav/gcs/events")
+        try:
+            deadline = time.monotonic() + 5.0
+            while not publisher.matching_status.matching and time.monotonic() < deadline:
+                time.sleep(0.02)
+            assert publisher.matching_status.matching, "the sessions did not connect"
+        finally:
+            publisher.undeclare()
+        t0 = time.monotonic()
+        n = publish_log(run_log, pub, speedup=10.0)
+        assert 0.19 <= time.monotonic() - t0 < 5.0  # 1.9 simulated seconds at speedup 10
+        with cond:
+            assert cond.wait_for(lambda: len(got) >= n, 5.0), f"got {len(got)} of {n}"
+    assert n == 21
+    assert [k for k, _ in got] == [m.topic for m in run_log.messages if m.topic != "/foxglove/log"]
+    assert got[-1][1]["kind"] == "start"
+
+
+def test_a_log_without_its_scenario_still_gives_its_tables(tmp_path):
+    from gcs.log.mcaplog import ANY_JSON_SCHEMA, LogError
+
+    path = tmp_path / "bare.mcap"
+    with LogWriter(path, {}) as w:
+        w.write("coopnav/ugv/targets", 1.0, encode_payload({"a": 1}), ANY_JSON_SCHEMA)
+    lines: list[str] = []
+    assert run_replay(ReplayOptions(log=path, csv_dir=tmp_path / "csv"), out=lines.append) == 0
+    assert lines[0].startswith("no measures: ") and "no scenario.toml" in lines[0]
+    assert (tmp_path / "csv" / "coopnav__ugv__targets.csv").is_file()
+    with pytest.raises(LogError, match="no scenario.toml"):
+        run_replay(ReplayOptions(log=path, plot=tmp_path / "f.png"), out=lines.append)
+
+
+def test_an_unwritable_figure_is_one_line(tmp_path):
+    import subprocess
+    import sys
+
+    path = tmp_path / "run.mcap"
+    make_log(path)
+    done = subprocess.run([sys.executable, "-m", "sitl", "replay", str(path), "--plot",
+                           "/proc/no/such/dir/f.png"], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert done.stderr.strip().startswith("coopnav: error: /proc/no")

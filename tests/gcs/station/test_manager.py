@@ -1,0 +1,252 @@
+"""The mission manager's per-period steps against stand-in vehicles and planner: when it uploads
+the path, when it finds the UGV stalled, and where it leads the UAV."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from vehicles.mavlink import mavlink
+from gcs.station.manager import ManagerConfig, MapSnapshot, MissionManager, MissionStatus
+from gcs.station.exchanges import Exchange
+from gcs.station.mavclient import VehicleError
+from gcs.planner.planners import Plan, PlannerSetup, PlanRequest
+from gcs.planner.roadmap import point_along, project_onto
+from vehicles.scenario import GeoOrigin
+
+SETUP = PlannerSetup((10.0, 10.0), 0.15, 0.5, ((9.0, 9.0),), 0.2)
+ORIGIN = GeoOrigin(47.0, 8.0, 400.0)
+
+
+def _ended(error: VehicleError | None = None) -> Exchange:
+    """An exchange that has already ended (a stand-in vehicle answers at once)."""
+    exchange = Exchange()
+    if error is None:
+        exchange.succeed(0.0)
+    else:
+        exchange.fail(0.0, error)
+    return exchange
+
+
+class FakeVehicle:
+    """What the manager reads and calls of a VehicleClient; every exchange ends at once."""
+
+    def __init__(self) -> None:
+        self.pos_enu_m: tuple[float, float, float] | None = (1.0, 1.0, 0.0)
+        self.pos_time_s: float | None = None  # when pos_enu_m arrived (None: now)
+        self.state = SimpleNamespace(mode="HOLD")
+        self.missions: list[list] = []
+        self.targets: list[tuple[float, float, float]] = []
+        self.failures = 0
+
+    def begin_fly_mission(self, items) -> Exchange:
+        if self.failures:
+            self.failures -= 1
+            return _ended(VehicleError("mission upload got no answer"))
+        self.missions.append(list(items))
+        self.current = 1
+        self.state.mission_state = mavlink.MISSION_STATE_ACTIVE
+        self.state.mode = "AUTO"
+        return _ended()
+
+    def begin_mode(self, name: str) -> Exchange:
+        self.state.mode = name
+        return _ended()
+
+    def pending(self, kind=None, what=None) -> bool:
+        return False
+
+    def cancel(self, reason: str) -> None:
+        pass
+
+    def set_position_target_enu(self, x_m: float, y_m: float, z_m: float) -> None:
+        self.targets.append((x_m, y_m, z_m))
+
+
+class ListPlanner:
+    """Answers each request with the next of ``paths``, the last one for ever after."""
+
+    def __init__(self, *paths: list[tuple[float, float]]) -> None:
+        self.paths = [np.array(p, dtype=float) for p in paths]
+        self.requests: list[PlanRequest] = []
+
+    def plan(self, request: PlanRequest) -> Plan:
+        self.requests.append(request)
+        path = self.paths[min(len(self.requests), len(self.paths)) - 1]
+        return Plan(path, (len(path) - 1,), True)
+
+
+def _manager(planner, uav: FakeVehicle | None = None, **config) -> tuple[MissionManager,
+                                                                         FakeVehicle]:
+    ugv = FakeVehicle()
+    manager = MissionManager(SETUP, planner, ORIGIN, None, ugv, uav,
+                             config=ManagerConfig(**config))
+    return manager, ugv
+
+
+def _map(version: int) -> MapSnapshot:
+    return MapSnapshot(np.empty((0, 2)), np.empty((0, 2, 2)), version)
+
+
+def test_a_path_is_uploaded_when_it_changes_and_again_after_a_failed_upload():
+    path = [(1.0, 1.0), (5.0, 1.0), (9.0, 9.0)]
+    nudged = [(1.0, 1.0), (5.0, 1.05), (9.0, 9.0)]  # within path_change_m of the uploaded one
+    other = [(1.0, 1.0), (1.0, 5.0), (9.0, 9.0)]
+    planner = ListPlanner(path, nudged, other)
+    manager, ugv = _manager(planner)
+    manager.tick(0.0, _map(0))
+    assert len(ugv.missions) == 1 and ugv.state.mode == "AUTO"
+    manager.tick(0.2, _map(0))  # the same plan
+    manager.tick(1.2, _map(1))  # a new map: the nudged path, not worth an upload
+    manager.tick(1.4, _map(1))
+    assert len(planner.requests) == 2 and len(ugv.missions) == 1
+    ugv.failures = 1
+    manager.tick(2.4, _map(2))  # the other path: its upload fails ...
+    assert len(planner.requests) == 3 and len(ugv.missions) == 1
+    manager.tick(2.6, _map(2))  # ... is told the next period and tried again
+    assert [e.text for e in manager.record.events] == ["ugv: mission upload got no answer"]
+    assert len(planner.requests) == 3 and len(ugv.missions) == 2
+    manager.tick(2.8, _map(2))
+    assert len(ugv.missions) == 2
+    assert manager.record.uploads == 2  # counted once the vehicle has taken it
+
+
+def test_an_unreachable_goal_holds_the_ugv_and_the_next_path_is_uploaded_again():
+    path = [(1.0, 1.0), (9.0, 9.0)]
+
+    class Stuck(ListPlanner):
+        def plan(self, request: PlanRequest) -> Plan:
+            plan = super().plan(request)
+            return plan if len(self.requests) != 2 else Plan(plan.path_m[:1], (), False)
+
+    planner = Stuck(path)
+    manager, ugv = _manager(planner)
+    manager.tick(0.0, _map(0))
+    manager.tick(1.0, _map(1))  # unreachable: HOLD
+    assert ugv.state.mode == "HOLD" and len(ugv.missions) == 1
+    manager.tick(2.0, _map(2))  # the same path as before, uploaded again
+    assert ugv.state.mode == "AUTO" and len(ugv.missions) == 2
+
+
+@pytest.mark.parametrize("offsets, stalled", [
+    ([(0.0, 0.0)], True),  # still
+    ([(0.0, 0.0), (0.15, 0.0)], True),  # rocking within 0.2 m
+    ([(0.0, 0.0), (0.15, 0.15)], False),  # 0.21 m apart, less than 0.2 m along x and y
+    ([(0.0, 0.0), (0.0, 0.25)], False),
+])
+def test_stall_is_moving_less_than_the_stall_distance_in_the_window(offsets, stalled):
+    manager, ugv = _manager(ListPlanner([(1.0, 1.0), (9.0, 9.0)]), stall_window_s=10.0)
+    t = 0.0
+    while manager.running and t < 20.0:
+        dx, dy = offsets[round(t / 0.2) % len(offsets)]
+        ugv.pos_enu_m = (1.0 + dx, 1.0 + dy, 0.0)
+        manager.tick(t, _map(0))
+        t += 0.2
+    assert (manager.record.status is MissionStatus.FAILED) is stalled
+    if stalled:
+        assert "stalled" in manager.record.reason and 10.0 <= manager.record.end_s < 10.5
+
+
+def test_the_uav_is_led_along_the_ugv_path_and_a_ugv_off_it_replans():
+    path = [(1.0, 1.0), (5.0, 1.0), (5.0, 5.0), (9.0, 9.0)]
+    planner = ListPlanner(path)
+    uav = FakeVehicle()
+    manager, ugv = _manager(planner, uav, uav_lead_m=2.5)
+    for k, xy in enumerate([(1.0, 1.0), (3.0, 1.1), (4.9, 1.2), (5.1, 3.0)]):
+        ugv.pos_enu_m = (*xy, 0.0)
+        manager.tick(0.5 * k, _map(0))
+        p = np.array(path)
+        x, y = point_along(p, project_onto(p, xy) + 2.5)
+        assert uav.targets[-1] == (x, y, 2.0)
+    assert manager.path.path_m.tolist() == [list(v) for v in path]
+    assert len(planner.requests) == 1
+    ugv.pos_enu_m = (3.0, 1.5, 0.0)  # 0.5 m off the path
+    manager.tick(2.5, _map(0))
+    assert len(planner.requests) == 2 and planner.requests[-1].ugv_xy_m == (3.0, 1.5)
+
+
+def test_nothing_happens_before_the_first_position():
+    manager, ugv = _manager(ListPlanner([(1.0, 1.0), (9.0, 9.0)]))
+    ugv.pos_enu_m = None
+    manager.tick(0.0, _map(0))
+    assert manager.plan is None and manager.path is None
+
+
+def test_a_goal_is_timed_where_the_track_crosses_into_its_tolerance():
+    goal = SETUP.goals_m[0]
+    tol = SETUP.goal_tolerance_m
+    manager, ugv = _manager(ListPlanner([(1.0, 1.0), goal]))
+    # samples 1 s apart along x towards the goal: 0.5 m outside, then 0.1 m inside its edge
+    ugv.pos_enu_m, ugv.pos_time_s = (goal[0] - tol - 0.5, goal[1], 0.0), 10.0
+    manager.tick(10.1, _map(0))
+    ugv.pos_enu_m, ugv.pos_time_s = (goal[0] - tol + 0.1, goal[1], 0.0), 11.0
+    manager.tick(11.1, _map(0))
+    (index, t_s), = manager.record.goals_reached
+    assert index == 0 and t_s == pytest.approx(10.0 + 0.5 / 0.6)
+    event = next(e for e in manager.record.events if e.kind == "goal")
+    assert event.data["goal"] == 1
+    assert event.data["mission_time_s"] == pytest.approx(t_s)
+
+
+def test_a_ugv_taken_out_of_auto_is_put_back_and_an_absent_uav_is_not_led():
+    uav = FakeVehicle()
+    manager, ugv = _manager(ListPlanner([(1.0, 1.0), (9.0, 9.0)]), uav)
+    manager.tick(0.0, _map(0))
+    assert ugv.state.mode == "AUTO" and len(uav.targets) == 1
+    ugv.state.mode = "HOLD"  # its GCS failsafe, say
+    manager.uav_available = False
+    manager.tick(1.0, _map(0))
+    assert ugv.state.mode == "AUTO" and len(ugv.missions) == 1
+    assert manager.record.events[-1].text == "ugv: in HOLD, back to AUTO"
+    assert len(uav.targets) == 1
+
+
+def test_a_resumed_mission_uploads_again_and_a_late_one_expires_untouched():
+    manager, ugv = _manager(ListPlanner([(1.0, 1.0), (9.0, 9.0)]))
+    manager.time_limit_s = 30.0
+    manager.tick(0.0, _map(0))
+    manager.resume(5.0, "ugv link back")
+    manager.tick(5.2, _map(0))
+    assert len(ugv.missions) == 2 and manager.record.events[-1].kind != "end"
+    manager.expire_if_late(20.0)
+    assert manager.running
+    manager.expire_if_late(31.0)
+    assert not manager.running and "time limit 30 s passed" in manager.record.reason
+    assert manager.record.events[-1].data["status"] == "failed"
+
+
+def test_a_mission_complete_short_of_the_goal_is_replanned_once_a_period():
+    planner = ListPlanner([(1.0, 1.0), (5.0, 5.0)])
+    manager, ugv = _manager(planner)
+    manager.tick(0.0, _map(0))
+    ugv.state.mission_state = mavlink.MISSION_STATE_COMPLETE  # it stopped at (5, 5)
+    ugv.pos_enu_m = (5.0, 5.0, 0.0)
+    manager.tick(0.5, _map(0))  # within the replan period of the first plan
+    assert len(planner.requests) == 1
+    manager.tick(1.2, _map(0))
+    assert len(planner.requests) == 2 and len(ugv.missions) == 2  # uploaded again, restarted
+    assert any(e.text == "ugv: mission complete short of goal 1; replanning"
+               for e in manager.record.events)
+    assert ugv.current == 1 and ugv.state.mission_state == mavlink.MISSION_STATE_ACTIVE
+    manager.tick(1.4, _map(0))
+    manager.tick(2.4, _map(0))
+    assert len(planner.requests) == 2
+
+
+def test_the_mission_holds_the_next_waypoints_and_the_next_go_up_as_the_first_is_reached():
+    path = [(1.0, 1.0), (2.0, 1.0), (3.0, 1.0), (4.0, 1.0), (5.0, 1.0), (9.0, 9.0)]
+    on = [(2.0, 1.0), (3.0, 1.0), (4.0, 1.0), (5.0, 1.0), (9.0, 9.0)]  # from the first corner
+    planner = ListPlanner(path, on)
+    manager, ugv = _manager(planner, upload_waypoints=3)
+    manager.tick(0.0, _map(0))
+    assert len(ugv.missions[0]) == 3  # (2, 1), (3, 1), (4, 1) of the path's five
+    manager.tick(0.2, _map(0))
+    assert len(planner.requests) == 1  # nothing reached yet: no replan
+    ugv.state.mission_seq = 2  # item 1 reached
+    ugv.pos_enu_m = (2.0, 1.0, 0.0)
+    manager.tick(0.4, _map(0))
+    assert len(planner.requests) == 2 and len(ugv.missions) == 2
+    first, second = ugv.missions
+    assert len(second) == 3 and second[0] == first[1] and second[1] == first[2]  # (3, 1) on

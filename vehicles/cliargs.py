@@ -1,0 +1,88 @@
+"""Argument types and options shared by every package's command-line shell.
+
+Each package defines its own ``coopnav`` subcommands (``fusion.cli``, ``gcs.station.cli``,
+``gcs.log.cli``, ``sitl.vehicle.cli``, ``sitl.system.cli``); the root in :mod:`sitl.cli`
+assembles them. The values here are what they share: a bad value is an
+:class:`argparse.ArgumentTypeError` naming what was expected, which argparse turns into one line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+
+class UsageError(Exception):
+    """A command-line value that is not what was expected."""
+
+
+def positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
+    return value
+
+
+def sysid(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer 1..254, got {text!r}") from None
+    if not 1 <= value <= 254:
+        raise argparse.ArgumentTypeError(f"expected an integer 1..254, got {text!r}")
+    return value
+
+
+def hex_key(text: str) -> bytes:
+    try:
+        key = bytes.fromhex(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError("expected 64 hex digits (a 32-byte key)") from None
+    if len(key) != 32:
+        raise argparse.ArgumentTypeError(f"expected 64 hex digits (a 32-byte key), got {len(text)}")
+    return key
+
+
+def count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
+
+
+def speedups(text: str) -> tuple[float, ...]:
+    """Speedups separated by commas; "max" is as fast as the processes go."""
+    try:
+        values = tuple(math.inf if v.strip().lower() == "max" else float(v)
+                       for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected numbers (or max) separated by commas, got "
+                                         f"{text!r}") from None
+    if not values or any(v <= 0 for v in values):
+        raise argparse.ArgumentTypeError(f"expected positive numbers, got {text!r}")
+    return values
+
+
+def speedup(text: str) -> float:
+    """A speedup > 0, or "max" (as fast as every process of the run can go)."""
+    return math.inf if text.strip().lower() == "max" else positive(text)
+
+
+def clock_arguments(p: argparse.ArgumentParser) -> None:
+    """``--clock``, ``--speedup`` and ``--epoch`` of a process that keeps simulated time."""
+    p.add_argument("--clock", choices=["wall", "lockstep"], default="wall",
+                   help="wall: simulated time is the wall clock times --speedup from --epoch "
+                        "(default, for real vehicles and stock tools); lockstep: a participant "
+                        "of coopnav run's lockstep clock on zenoh (coopnav/clock/**)")
+    p.add_argument("--speedup", type=speedup, default=1.0,
+                   help="on the wall clock, simulated seconds per wall second (default 1); on "
+                        "the lockstep clock the run's (K or max), for the record")
+    p.add_argument("--epoch", type=float, default=None,
+                   help="on the wall clock, the wall time (Unix s) of simulated t=0; "
+                        "default: now")
