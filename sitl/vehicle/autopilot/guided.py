@@ -1,0 +1,166 @@
+"""GUIDED targets of the autopilot: SET_POSITION_TARGET_LOCAL_NED (local, offset and body frames),
+SET_POSITION_TARGET_GLOBAL_INT, MAV_CMD_DO_REPOSITION and ArduPilot's "fly to here" MISSION_ITEM
+with current = 2, each a position target inside the arena or a velocity target that expires after
+``velocity_target_timeout_s`` (3 s by default), and the setpoint they make in GUIDED.
+
+:class:`GuidedTargets` owns the target in force (a :class:`_Guided`). Every time is simulated
+seconds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from vehicles.frames import geodetic_to_enu, ned_to_enu, yaw_enu_to_heading
+from vehicles.mavlink import IGNORE_POSITION, IGNORE_VELOCITY, MAVLinkMessage, mavlink
+from sitl.vehicle.mission import ARENA_TOLERANCE_M
+from sitl.vehicle.autopilot.records import IDLE, NavState, Setpoint, SetpointKind, statustext
+
+if TYPE_CHECKING:
+    from sitl.vehicle.autopilot.core import Autopilot
+
+
+@dataclass
+class _Guided:
+    target_enu_m: tuple[float, float, float] | None = None
+    vel_enu_mps: tuple[float, float, float] | None = None
+    vel_expiry_s: float = 0.0
+
+
+class GuidedTargets:
+    """The GUIDED target of one autopilot: what sets it, and what it makes the vehicle track."""
+
+    def __init__(self, autopilot: Autopilot) -> None:
+        self.ap = autopilot
+        self.is_copter = autopilot.is_copter
+        self.current = _Guided()
+
+    def clear(self) -> None:
+        self.current = _Guided()
+
+    def allowed(self, nav: NavState) -> bool:
+        ap = self.ap
+        if ap.mode_name != "GUIDED" or not ap.armed:
+            return False
+        return not (self.is_copter and nav.on_ground and ap.taking_off_to_m is None)
+
+    def _global_target(self, lat: float, lon: float, alt: float, frame: int,
+                       nav: NavState) -> tuple[float, float, float] | None:
+        origin = self.ap.origin
+        e, n, _ = geodetic_to_enu(origin, lat, lon)
+        if frame in (mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT):
+            up = alt - origin.alt_m
+        else:
+            up = alt
+        if not self.is_copter or (alt == 0 and frame != mavlink.MAV_FRAME_GLOBAL_INT):
+            up = nav.pos_enu_m[2] if self.is_copter else 0.0
+        if not self.ap.world.contains(e, n, margin_m=-ARENA_TOLERANCE_M):
+            return None
+        return e, n, up
+
+    def _accept_position(self, target: tuple[float, float, float]) -> list[MAVLinkMessage]:
+        if not self.ap.world.contains(target[0], target[1], margin_m=-ARENA_TOLERANCE_M):
+            return statustext(mavlink.MAV_SEVERITY_WARNING, "Guided target outside arena")
+        self.current = _Guided(target_enu_m=target)
+        return []
+
+    def _accept_velocity(self, vel: tuple[float, float, float], t_s: float) -> None:
+        if not self.is_copter:
+            vel = (vel[0], vel[1], 0.0)
+        self.current = _Guided(vel_enu_mps=vel,
+                               vel_expiry_s=t_s + self.ap.config.velocity_target_timeout_s)
+
+    # -- the messages and the command that set a target ---------------------------------------
+    def on_position_target_local(self, msg: MAVLinkMessage, t_s: float,
+                                 nav: NavState) -> list[MAVLinkMessage]:
+        if not self.allowed(nav):
+            return []
+        mask, frame = int(msg.type_mask), int(msg.coordinate_frame)
+        heading = yaw_enu_to_heading(nav.yaw_rad)
+        body = frame in (mavlink.MAV_FRAME_BODY_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED)
+        offset = frame in (mavlink.MAV_FRAME_LOCAL_OFFSET_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED,
+                           mavlink.MAV_FRAME_BODY_NED)
+        if frame not in (mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_OFFSET_NED,
+                         mavlink.MAV_FRAME_BODY_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED):
+            return statustext(mavlink.MAV_SEVERITY_WARNING, f"Guided frame {frame} unsupported")
+
+        def to_enu(n: float, e: float, d: float) -> tuple[float, float, float]:
+            if body:  # body x forward, y right: rotate by the heading
+                c, s = math.cos(heading), math.sin(heading)
+                n, e = c * n - s * e, s * n + c * e
+            return ned_to_enu(n, e, d)
+
+        if mask & IGNORE_POSITION != IGNORE_POSITION:
+            dx, dy, dz = to_enu(msg.x, msg.y, msg.z)
+            if offset:
+                x, y, z = nav.pos_enu_m
+                target = (x + dx, y + dy, z + dz)
+            else:
+                target = (dx, dy, dz)
+            if not self.is_copter:
+                target = (target[0], target[1], 0.0)
+            return self._accept_position(target)
+        if mask & IGNORE_VELOCITY != IGNORE_VELOCITY:
+            self._accept_velocity(to_enu(msg.vx, msg.vy, msg.vz), t_s)
+        return []
+
+    def on_position_target_global(self, msg: MAVLinkMessage, t_s: float,
+                                  nav: NavState) -> list[MAVLinkMessage]:
+        if not self.allowed(nav):
+            return []
+        mask, frame = int(msg.type_mask), int(msg.coordinate_frame)
+        if mask & IGNORE_POSITION != IGNORE_POSITION:
+            origin = self.ap.origin
+            e, n, _ = geodetic_to_enu(origin, msg.lat_int * 1e-7, msg.lon_int * 1e-7)
+            up = msg.alt - origin.alt_m if frame in (mavlink.MAV_FRAME_GLOBAL,
+                                                     mavlink.MAV_FRAME_GLOBAL_INT) else msg.alt
+            return self._accept_position((e, n, up if self.is_copter else 0.0))
+        if mask & IGNORE_VELOCITY != IGNORE_VELOCITY:
+            self._accept_velocity(ned_to_enu(msg.vx, msg.vy, msg.vz), t_s)
+        return []
+
+    def on_mission_item(self, msg: MAVLinkMessage, t_s: float,
+                        nav: NavState) -> list[MAVLinkMessage]:
+        """ArduPilot's "fly to here": a MISSION_ITEM(_INT) with current = 2 in GUIDED."""
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        scale = 1e-7 if msg.get_type() == "MISSION_ITEM_INT" else 1.0
+        target = None
+        if self.allowed(nav):
+            target = self._global_target(msg.x * scale, msg.y * scale, msg.z, int(msg.frame), nav)
+        if target is None:
+            return [mavlink.MAVLink_mission_ack_message(src[0], src[1], mavlink.MAV_MISSION_ERROR)]
+        self.current = _Guided(target_enu_m=target)
+        return [mavlink.MAVLink_mission_ack_message(src[0], src[1], mavlink.MAV_MISSION_ACCEPTED)]
+
+    def reposition(self, pos: tuple[float, float, float, int],
+                   nav: NavState) -> tuple[int, list[MAVLinkMessage]]:
+        """MAV_CMD_DO_REPOSITION to (lat, lon, alt, frame): the MAV_RESULT and any STATUSTEXT."""
+        ap = self.ap
+        if ap.mode_name != "GUIDED" or not ap.armed:
+            return mavlink.MAV_RESULT_DENIED, []
+        target = self._global_target(pos[0], pos[1], pos[2], pos[3], nav)
+        if target is None:
+            return mavlink.MAV_RESULT_DENIED, statustext(mavlink.MAV_SEVERITY_WARNING,
+                                                         "Reposition outside arena")
+        self.current = _Guided(target_enu_m=target)
+        return mavlink.MAV_RESULT_ACCEPTED, []
+
+    # -- per step ---------------------------------------------------------------------------
+    def setpoint(self, t_s: float, nav: NavState) -> Setpoint:
+        """The setpoint in GUIDED: the velocity target until it expires (then hold where the
+        vehicle is), the position target, or the hold."""
+        g = self.current
+        ap = self.ap
+        if self.is_copter and nav.on_ground and ap.taking_off_to_m is None:
+            return IDLE
+        if g.vel_enu_mps is not None:
+            if t_s <= g.vel_expiry_s:
+                return ap.setpoint_of(SetpointKind.VELOCITY, vel_enu_mps=g.vel_enu_mps)
+            self.current = _Guided()
+            ap.hold_enu_m = nav.pos_enu_m
+        if g.target_enu_m is not None:
+            return ap.setpoint_of(SetpointKind.POSITION, g.target_enu_m,
+                                  speed_mps=ap.speed_override_mps)
+        return ap.hold_setpoint(nav)
