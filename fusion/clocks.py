@@ -10,44 +10,11 @@ Both implement :class:`ParticipantClock`, so a process's main loop is written on
 
 The lockstep protocol
 ---------------------
-A run has one *master* (:class:`sitl.system.clockmaster.ClockMaster`, inside ``coopnav run``) and named
-*participants* ("uav", "ugv", "fusion", "gcs", "record", ...). They speak three zenoh keys, with
-JSON payloads:
-
-``coopnav/clock/ready/<name>`` ``{"name": str, "subscribes": [key_expr, ...]}``
-    A participant is loaded, connected and subscribed (it declares every subscription before
-    it says ready). zenoh may drop a put made before the master's subscription has reached the
-    participant's session, so the participant repeats it every :data:`READY_REPEAT_WALL_S` wall
-    seconds until it has seen its first grant.
-
-``coopnav/clock/done/<name>`` ``{"name": str, "t_s": float, "sent": {stream: count}}``
-    The participant has done all its work up to simulated ``t_s``. ``sent`` holds the
-    *cumulative* number of messages it has sent on each *stream*, only for the streams whose
-    count changed since its previous done. A stream is a zenoh key it published on (every
-    coopnav key has exactly one publisher; the ``coopnav/clock/**`` keys are not streams) or a
-    named MAVLink stream such as ``mavlink/ugv/up`` that the caller counts itself.
-
-``coopnav/clock/grant`` ``{"t_s": float, "totals": {stream: count}}``
-    From the master: every participant may advance up to ``t_s``. ``totals`` are the cumulative
-    counts of all dones received so far, only for the streams that changed since the previous
-    grant; a receiver keeps the cumulative dictionary (merging is a per-stream maximum, so a
-    repeated grant changes nothing).
-
-Grant 0 (``t_s`` = 0.0) goes out when every expected participant is ready; start-up takes no
-simulated time. Grant n+1 = grant n + quantum (0.1 s by default) goes out when every live
-participant's done ``t_s`` has reached grant n and, at a finite speedup K, not before the wall
-time ``wall(grant 0) + t_s / K``; at ``--speedup max`` at once. A participant whose process exits
-is dropped and the world goes on without it.
-
-Determinism: a message sent while a participant works up to grant n is counted in its done for
-grant n, hence in the totals of grant n+1. :meth:`LockstepClock.advance` to grant n+1 waits until
-every subscribed stream has delivered its total and then calls the handlers for exactly those
-messages, sorted by key, first-in first-out within a key (with two subscriptions matching one
-key, each message goes to both in the order they were subscribed). So a receiver handles the
-messages of quantum n from quantum n+1, never from the same one, in an order that does not depend
-on thread scheduling, load or speedup. Messages beyond the totals stay queued for a later
-advance. MAVLink streams are read by the caller: it reads its link until it has
-:meth:`LockstepClock.expected` messages.
+A run has one *master* (:class:`sitl.system.clockmaster.ClockMaster`, inside ``coopnav run``)
+and named *participants*, a :class:`LockstepClock` each; they speak three zenoh keys (ready, done,
+grant). The keys, their records and parsers, the rules of the grants and why a run is
+deterministic are in :mod:`fusion.clockproto`, whose names are all re-exported here; a clock's
+receiving side (its subscriptions and queued messages) is :class:`fusion.clockinbox.Inbox`.
 
 The wall clock
 --------------
@@ -73,181 +40,23 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
 from types import TracebackType
 from typing import Any, Protocol, Self
 
-import zenoh
-
+from fusion import clockproto
 from fusion.bus import Bus, BusError
+from fusion.clockinbox import Due, Handler, Inbox
+from fusion.clockproto import (CLOCK_PREFIX, DONE_KEYS, GRANT_KEY, READY_KEYS,
+                               READY_REPEAT_WALL_S, T_EPS_S, ClockError, Done, Grant,
+                               MalformedClockMessage, Ready, check_counts, check_name, check_time,
+                               done_key, is_clock_key, parse_done, parse_grant, parse_ready,
+                               ready_key)
 from vehicles.clock import SimClock
 
-__all__ = [
-    "CLOCK_PREFIX",
-    "DONE_KEYS",
-    "GRANT_KEY",
-    "READY_KEYS",
-    "READY_REPEAT_WALL_S",
-    "T_EPS_S",
-    "ClockError",
-    "Done",
-    "Grant",
-    "Handler",
-    "LockstepClock",
-    "MalformedClockMessage",
-    "ParticipantClock",
-    "Ready",
-    "WallClock",
-    "check_name",
-    "done_key",
-    "is_clock_key",
-    "parse_done",
-    "parse_grant",
-    "parse_ready",
-    "ready_key",
-]
+__all__ = ["Handler", "LockstepClock", "ParticipantClock", "WallClock"]
+__all__ += clockproto.__all__  # the wire protocol's names, re-exported (imported above)
 
 log = logging.getLogger(__name__)
-
-CLOCK_PREFIX = "coopnav/clock/"
-GRANT_KEY = "coopnav/clock/grant"
-READY_KEYS = "coopnav/clock/ready/*"
-DONE_KEYS = "coopnav/clock/done/*"
-#: wall seconds between repeats of a participant's ready, until it sees its first grant
-READY_REPEAT_WALL_S = 0.5
-#: simulated seconds of tolerance when comparing a done or a grant with another grant
-T_EPS_S = 1e-9
-
-Handler = Callable[..., None]
-"""``handler(key, obj)``: a message received on ``key``, called on the ``advance`` thread (for a
-subscription ``with_bytes``, ``handler(key, obj, data)`` with the payload's bytes as well)."""
-
-
-class ClockError(Exception):
-    """Misuse of a clock (done before the first grant, a subscription after ready, a bad name
-    or value), or nonsense given to the master's barrier."""
-
-
-class MalformedClockMessage(ClockError):
-    """A ready, done or grant payload that does not follow the protocol."""
-
-
-# --------------------------------------------------------------------------- protocol messages
-
-_BAD_NAME_CHARS = frozenset("/*$?#")
-
-
-def check_name(name: object) -> str:
-    """``name`` if it can be a participant name: a non-empty string that is one key chunk (no
-    ``/`` and no zenoh wildcard or special character). Raises :class:`ClockError` otherwise."""
-    if not isinstance(name, str) or not name or _BAD_NAME_CHARS.intersection(name):
-        raise ClockError(f"a participant name must be a non-empty key chunk without "
-                         f"'/', '*', '$', '?' or '#', not {name!r}")
-    return name
-
-
-def ready_key(name: str) -> str:
-    """``coopnav/clock/ready/<name>``."""
-    return f"{CLOCK_PREFIX}ready/{check_name(name)}"
-
-
-def done_key(name: str) -> str:
-    """``coopnav/clock/done/<name>``."""
-    return f"{CLOCK_PREFIX}done/{check_name(name)}"
-
-
-def is_clock_key(key: str) -> bool:
-    """Whether ``key`` is one of the clock's own keys (``coopnav/clock/**``: not a stream)."""
-    return key.startswith(CLOCK_PREFIX)
-
-
-@dataclass(frozen=True)
-class Ready:
-    """A participant's ready: its name and the key expressions it subscribes to."""
-
-    name: str
-    subscribes: tuple[str, ...] = ()
-
-
-@dataclass(frozen=True)
-class Done:
-    """A participant's done: all its work up to simulated ``t_s`` is done; ``sent`` holds
-    cumulative per-stream message counts (only changed streams)."""
-
-    name: str
-    t_s: float
-    sent: dict[str, int] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class Grant:
-    """A grant: participants may advance up to simulated ``t_s``; ``totals`` holds cumulative
-    per-stream message counts over all dones so far (only streams changed since the previous
-    grant)."""
-
-    t_s: float
-    totals: dict[str, int] = field(default_factory=dict)
-
-
-def _time(value: object, what: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
-            or value < 0:
-        raise MalformedClockMessage(f"{what} must be a finite number >= 0, not {value!r}")
-    return float(value)
-
-
-def _counts(value: object, what: str) -> dict[str, int]:
-    if not isinstance(value, dict):
-        raise MalformedClockMessage(f"{what} must be an object, not {type(value).__name__}")
-    for stream, count in value.items():
-        if isinstance(count, bool) or not isinstance(count, int) or count < 0:
-            raise MalformedClockMessage(f"{what}[{stream!r}] must be an integer >= 0, "
-                                        f"not {count!r}")
-    return value
-
-
-def _payload_name(key: str, obj: Mapping[str, Any]) -> str:
-    name = obj.get("name")
-    try:
-        check_name(name)
-    except ClockError as exc:
-        raise MalformedClockMessage(str(exc)) from None
-    if key.rsplit("/", 1)[-1] != name:
-        raise MalformedClockMessage(f"name {name!r} does not match the key {key}")
-    return name  # type: ignore[return-value]
-
-
-def parse_ready(key: str, obj: Mapping[str, Any]) -> Ready:
-    """The :class:`Ready` in a payload received on ``key``.
-
-    Raises:
-        MalformedClockMessage: a missing or wrong field, or a name other than the key's.
-    """
-    name = _payload_name(key, obj)
-    subscribes = obj.get("subscribes", [])
-    if not isinstance(subscribes, list) or not all(isinstance(s, str) for s in subscribes):
-        raise MalformedClockMessage(f"subscribes must be a list of strings, not {subscribes!r}")
-    return Ready(name, tuple(subscribes))
-
-
-def parse_done(key: str, obj: Mapping[str, Any]) -> Done:
-    """The :class:`Done` in a payload received on ``key``.
-
-    Raises:
-        MalformedClockMessage: a missing or wrong field, or a name other than the key's.
-    """
-    name = _payload_name(key, obj)
-    return Done(name, _time(obj.get("t_s"), "t_s"), _counts(obj.get("sent", {}), "sent"))
-
-
-def parse_grant(obj: Mapping[str, Any]) -> Grant:
-    """The :class:`Grant` in a payload.
-
-    Raises:
-        MalformedClockMessage: a missing or wrong field.
-    """
-    return Grant(_time(obj.get("t_s"), "t_s"), _counts(obj.get("totals", {}), "totals"))
-
 
 # --------------------------------------------------------------------------- the interface
 
@@ -299,15 +108,6 @@ class ParticipantClock(Protocol):
                  tb: TracebackType | None) -> None: ...
 
 
-@dataclass
-class _Subscription:
-    index: int
-    key_expr: str
-    handler: Handler
-    zkey: zenoh.KeyExpr
-    with_bytes: bool = False
-
-
 def _call(handler: Handler, with_bytes: bool, key: str, obj: dict[str, Any],
           data: bytes | None) -> None:
     if with_bytes:
@@ -334,15 +134,8 @@ class LockstepClock:
         self.name = check_name(name)
         self._bus = bus
         self._cond = threading.Condition()
-        self._subs: list[_Subscription] = []
-        # per (subscription index, key): messages received not yet dispatched, received count,
-        # dispatched count
-        self._queues: dict[tuple[int, str], deque[tuple[dict[str, Any], bytes | None]]] = {}
-        self._received: dict[tuple[int, str], int] = {}
-        self._dispatched: dict[tuple[int, str], int] = {}
-        self._matches: dict[str, tuple[int, ...]] = {}  # key -> subscriptions intersecting it
-        self._totals: dict[str, int] = {}  # cumulative, from the grants
-        self._pending: set[str] = set()  # subscribed keys whose total is beyond the dispatched
+        # the receiving side: subscriptions, queued messages and the totals that say what is due
+        self._inbox = Inbox(bus, self.name, self._cond)
         self._granted_s: float | None = None
         #: rounds advanced, and the wall seconds spent waiting in :meth:`advance` (for grants
         #: and inputs) and working between two calls of it: where a participant's time goes
@@ -375,49 +168,7 @@ class LockstepClock:
                 invalid key expression.
             BusError: the bus cannot subscribe.
         """
-        try:
-            zkey = zenoh.KeyExpr(key_expr)
-        except zenoh.ZError as exc:
-            raise ClockError(f"invalid key expression {key_expr!r}: {exc}") from exc
-        with self._cond:
-            if self._ready:
-                raise ClockError(f"{self.name}: subscribe {key_expr!r} after ready()")
-            sub = _Subscription(len(self._subs), key_expr, handler, zkey, with_bytes)
-            self._subs.append(sub)
-            self._matches.clear()
-        self._bus.subscribe(key_expr, self._receiver(sub.index), with_bytes=with_bytes)
-
-    def _receiver(self, index: int) -> Callable[..., None]:
-        def on_message(key: str, obj: dict[str, Any], data: bytes | None = None
-                       ) -> None:  # a zenoh thread
-            if is_clock_key(key):
-                return
-            slot = (index, key)
-            with self._cond:
-                if self._closed:
-                    return
-                queue = self._queues.get(slot)
-                if queue is None:
-                    queue = self._queues[slot] = deque()
-                queue.append((obj, data))
-                self._received[slot] = self._received.get(slot, 0) + 1
-                if key in self._pending:
-                    self._cond.notify_all()
-
-        return on_message
-
-    def _matching(self, key: str) -> tuple[int, ...]:
-        """Indexes of the subscriptions whose key expression intersects ``key`` (cached)."""
-        found = self._matches.get(key)
-        if found is None:
-            try:
-                zkey = zenoh.KeyExpr(key)
-            except zenoh.ZError:
-                found = ()  # a stream name that is no key expression: never subscribed
-            else:
-                found = tuple(s.index for s in self._subs if s.zkey.intersects(zkey))
-            self._matches[key] = found
-        return found
+        self._inbox.subscribe(key_expr, handler, with_bytes)
 
     # ---------------------------------------------------------------- grants
 
@@ -434,46 +185,15 @@ class LockstepClock:
                 return
             if self._granted_s is None or grant.t_s > self._granted_s:
                 self._granted_s = grant.t_s
-            for stream, total in grant.totals.items():
-                if total > self._totals.get(stream, 0):
-                    self._totals[stream] = total
-                    if self._matching(stream):
-                        self._pending.add(stream)
+            self._inbox.add_totals(grant.totals)
             self._cond.notify_all()
         if not self._first_grant.is_set():
             self._first_grant.set()
             self._stop_ready.set()
 
-    def _all_received(self) -> bool:
-        for stream in self._pending:
-            total = self._totals[stream]
-            for index in self._matching(stream):
-                if self._received.get((index, stream), 0) < total:
-                    return False
-        return True
-
     def _granted_beyond_now(self) -> bool:
         return self._granted_s is not None and (
             self._now_s is None or self._granted_s > self._now_s + T_EPS_S)
-
-    def _take_due(self) -> list[tuple[_Subscription, str, tuple[dict[str, Any], bytes | None]]]:
-        """Pop the messages within the totals, in dispatch order (lock held)."""
-        batch: list[tuple[_Subscription, str, tuple[dict[str, Any], bytes | None]]] = []
-        for stream in sorted(self._pending):
-            total = self._totals[stream]
-            lanes = []
-            for index in self._matching(stream):
-                slot = (index, stream)
-                count = total - self._dispatched.get(slot, 0)
-                if count > 0:
-                    lanes.append((self._subs[index], self._queues[slot], count))
-                    self._dispatched[slot] = total
-            for i in range(max((c for _, _, c in lanes), default=0)):
-                for sub, queue, count in lanes:
-                    if i < count:
-                        batch.append((sub, stream, queue.popleft()))
-        self._pending.clear()
-        return batch
 
     # ---------------------------------------------------------------- the loop
 
@@ -489,7 +209,7 @@ class LockstepClock:
             if self._ready or self._closed:
                 return
             self._ready = True
-            payload = {"name": self.name, "subscribes": [s.key_expr for s in self._subs]}
+            payload = {"name": self.name, "subscribes": self._inbox.freeze()}
         key = ready_key(self.name)
         self._bus.publish(key, payload)
         thread = threading.Thread(target=self._repeat_ready, args=(key, payload),
@@ -532,13 +252,13 @@ class LockstepClock:
         with self._cond:
             if not self._ready:
                 raise ClockError(f"{self.name}: advance() before ready()")
-            while not (self._granted_beyond_now() and self._all_received()):
+            while not (self._granted_beyond_now() and self._inbox.all_received()):
                 if self._closed or (stop is not None and stop()):
                     return None
                 self._cond.wait(poll_wall_s if stop is not None else None)
             if self._closed:
                 return None
-            batch = self._take_due()
+            batch = self._inbox.take_due()
             assert self._granted_s is not None
             self._now_s = now = self._granted_s
         self._left_wall_s = time.perf_counter()
@@ -546,13 +266,7 @@ class LockstepClock:
         self.rounds += 1
         if done_first:
             self.done(now)
-        for sub, key, (obj, data) in batch:
-            try:
-                _call(sub.handler, sub.with_bytes, key, obj, data)
-            except Exception:
-                self.handler_errors += 1
-                log.exception("clock %s: handler %s raised on %s", self.name,
-                              _handler_name(sub.handler), key)
+        self._dispatch(batch)
         return now
 
     def drain(self) -> int:
@@ -560,11 +274,13 @@ class LockstepClock:
         by key, FIFO within a key): for a participant that is stopping, so that what its peers
         sent last (a ground station's last events, say) is not lost. Returns how many."""
         with self._cond:
-            batch = []
-            for (index, key), queue in sorted(self._queues.items(), key=lambda kv: kv[0][1]):
-                while queue:
-                    batch.append((self._subs[index], key, queue.popleft()))
-                self._dispatched[(index, key)] = self._received.get((index, key), 0)
+            batch = self._inbox.take_all()
+        self._dispatch(batch)
+        return len(batch)
+
+    def _dispatch(self, batch: list[Due]) -> None:
+        """Call the handlers for ``batch`` in its order; an exception is logged and counted in
+        :attr:`handler_errors`, and the others are still called."""
         for sub, key, (obj, data) in batch:
             try:
                 _call(sub.handler, sub.with_bytes, key, obj, data)
@@ -572,13 +288,12 @@ class LockstepClock:
                 self.handler_errors += 1
                 log.exception("clock %s: handler %s raised on %s", self.name,
                               _handler_name(sub.handler), key)
-        return len(batch)
 
     def expected(self, stream: str) -> int:
         """The cumulative total of ``stream`` in the grants received so far (0 if none): how
         many messages the caller must have read from a stream it reads itself (MAVLink)."""
         with self._cond:
-            return self._totals.get(stream, 0)
+            return self._inbox.totals.get(stream, 0)
 
     def done(self, t_s: float, sent: Mapping[str, int] | None = None) -> None:
         """Publish done for simulated ``t_s`` with this bus's per-key sent counts (without the
@@ -595,7 +310,7 @@ class LockstepClock:
             if self._now_s is None or granted is None:
                 raise ClockError(f"{self.name}: done() before the first advance()")
         try:
-            t = _time(t_s, "t_s")
+            t = check_time(t_s, "t_s")
         except MalformedClockMessage as exc:
             raise ClockError(f"{self.name}: {exc}") from None
         if t > granted + T_EPS_S:
@@ -603,7 +318,7 @@ class LockstepClock:
         counts = {k: n for k, n in self._bus.sent_counts().items() if not is_clock_key(k)}
         if sent:
             try:
-                counts.update(_counts(dict(sent), "sent"))
+                counts.update(check_counts(dict(sent), "sent"))
             except MalformedClockMessage as exc:
                 raise ClockError(f"{self.name}: {exc}") from None
         reported = self._reported
@@ -627,22 +342,12 @@ class LockstepClock:
         """Subscribed streams still short of the latest totals: key -> (received, total), the
         smallest receive count over the matching subscriptions (for diagnosing a held world)."""
         with self._cond:
-            short: dict[str, tuple[int, int]] = {}
-            for stream in sorted(self._pending):
-                total = self._totals[stream]
-                got = min(self._received.get((i, stream), 0) for i in self._matching(stream))
-                if got < total:
-                    short[stream] = (got, total)
-            return short
+            return self._inbox.waiting_for()
 
     def queued(self) -> dict[str, int]:
         """Key -> messages received and not yet dispatched (all subscriptions)."""
         with self._cond:
-            out: dict[str, int] = {}
-            for (_, key), queue in self._queues.items():
-                if queue:
-                    out[key] = out.get(key, 0) + len(queue)
-            return out
+            return self._inbox.queued()
 
     def close(self) -> None:
         """Stop repeating ready and wake a waiting :meth:`advance` (it returns None). Later
@@ -652,6 +357,7 @@ class LockstepClock:
                 log.info("clock %s: %d rounds, %.2f s wall waiting, %.2f s working", self.name,
                          self.rounds, self.wait_wall_s, self.work_wall_s)
             self._closed = True
+            self._inbox.closed = True
             self._cond.notify_all()
         self._stop_ready.set()
         thread = self._ready_thread
