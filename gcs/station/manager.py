@@ -16,6 +16,14 @@ it done. One ``tick`` is a recipe of named steps:
 5. lead the UAV: a GUIDED position target ``uav_lead_m`` ahead of the UGV along its path, which
    the copter's position controller (the paper's proportional controller) flies at its own
    speed, so its coarse measurements arrive first.
+
+This module owns the manager's value types (config, map snapshot, status, record, events),
+the :class:`MissionRecorder` through which its parts write the record and tell their events,
+and the manager itself: the start, the period's recipe, replanning, leading the UAV, and the
+end. Its parts are kept beside it: the goals and the end's verdict in :mod:`gcs.station.goals`
+(:class:`~gcs.station.goals.GoalTracker`), the UGV's mission horizon and modes in
+:mod:`gcs.station.ugvdriver` (:class:`~gcs.station.ugvdriver.UgvDriver`), and the requests
+whose failures become events in :mod:`gcs.station.watchedrequests`.
 """
 
 from __future__ import annotations
@@ -24,17 +32,18 @@ import enum
 import logging
 import math
 import time
-from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from gcs.station.exchanges import Exchange
-from gcs.station.mavclient import ClientGroup, VehicleClient, VehicleError, waypoints_from_enu
+from gcs.station.goals import GoalTracker
+from gcs.station.mavclient import ClientGroup, VehicleClient
+from gcs.station.ugvdriver import UgvDriver
+from gcs.station.watchedrequests import WatchedRequests
 from gcs.planner.planners import Plan, Planner, PlannerSetup, PlanRequest
 from gcs.planner.roadmap import Polyline
 from vehicles.mavlink import mavlink
-from vehicles.geometry import disk_entry_time
 from vehicles.scenario import GeoOrigin
 
 log = logging.getLogger(__name__)
@@ -119,6 +128,18 @@ class MissionRecord:
         return self.goals_reached[-1][1]
 
 
+class MissionRecorder:
+    """The record of one mission as it is written: each event appended, and logged, as it
+    happens; the manager's parts write to the record and tell their events through it."""
+
+    def __init__(self, record: MissionRecord) -> None:
+        self.record = record
+
+    def event(self, t_s: float, kind: str, text: str, **data: object) -> None:
+        self.record.events.append(MissionEvent(t_s, kind, text, data))
+        log.info("%7.1f s  %s", t_s, text)
+
+
 class MissionManager:
     """Runs one mission of ``setup`` with ``planner`` on the UGV (and the UAV, if given)."""
 
@@ -136,33 +157,33 @@ class MissionManager:
         self.time_limit_s = time_limit_s
         self.config = config or ManagerConfig()
         self.record = MissionRecord()
+        #: how the manager and its parts write the record: events appended and logged
+        self.recorder = MissionRecorder(self.record)
         self.plan: Plan | None = None
         #: the plan whose path ``_path`` is
         self._path_of: Plan | None = None
         self._path: Polyline | None = None
-        self.next_goal = 0
-        self._uploaded: np.ndarray | None = None
-        #: the plan whose waypoints were last found the same as ``_uploaded`` (or uploaded):
-        #: neither changes until the next replan, and neither would the comparison
-        self._settled: Plan | None = None
         self._map_version = -1
         self._last_replan_s = -math.inf
         self._replan_now = True
         self._last_uav_s = -math.inf
-        self._trail: deque[tuple[float, float, float]] = deque()
-        self._start_s = 0.0
         #: False while the UAV cannot be reached (its link lost): it is not led meanwhile
         self.uav_available = True
-        #: the UGV's position sample of the last period and when it arrived
-        self._last_sample: tuple[tuple[float, float], float] | None = None
         #: the start's exchanges until the mission has started (None after)
         self._starting: list[Exchange] | None = None
-        #: the path upload in flight: its exchange, waypoints and plan
-        self._upload: tuple[Exchange, np.ndarray, Plan] | None = None
-        #: exchanges whose failure is to be told as an event: (role, exchange)
-        self._watched: list[tuple[str, Exchange]] = []
         #: the end's mode changes (UGV HOLD, UAV RTL), once the mission has ended
         self.end_exchanges: list[tuple[str, Exchange]] = []
+        #: the exchanges whose failures are told as events, and the guided targets
+        self.requests = WatchedRequests(self.recorder)
+        #: the goals reached, the mission's start time, and the end's verdict
+        self.goals = GoalTracker(setup, self.config, self.recorder)
+        #: the UGV's mission (the plan's next waypoints) and modes
+        self.driver = UgvDriver(ugv, origin, self.config, self.requests, self.recorder)
+
+    @property
+    def next_goal(self) -> int:
+        """The goal the UGV makes for (an index of ``setup.goals_m``)."""
+        return self.goals.next_goal
 
     # -- start ---------------------------------------------------------------------------------
     def start(self) -> None:
@@ -190,8 +211,8 @@ class MissionManager:
         if not all(e.ok for e in self._starting):
             return False
         self._starting = None
-        self._start_s = t_s
-        self._event(t_s, "start", "mission started")
+        self.goals.start_s = t_s
+        self.recorder.event(t_s, "start", "mission started")
         return True
 
     @staticmethod
@@ -205,7 +226,7 @@ class MissionManager:
 
     def note(self, t_s: float, kind: str, text: str, **data: object) -> None:
         """Add an event of the ground station's own (a link lost or back, a landing)."""
-        self._event(t_s, kind, text, **data)
+        self.recorder.event(t_s, kind, text, **data)
 
     def abort(self, t_s: float, reason: str) -> None:
         """End the mission now as failed (UGV HOLD, UAV RTL)."""
@@ -215,20 +236,19 @@ class MissionManager:
     def expire_if_late(self, t_s: float) -> None:
         """End the mission as failed once the time limit has passed, even while it is not
         ticked (the UGV out of reach)."""
-        if self.running and t_s - self._start_s > self.time_limit_s:
-            self._finish(t_s, MissionStatus.FAILED, f"time limit {self.time_limit_s:g} s passed "
-                                                     f"before goal {self.next_goal + 1}")
+        if self.running:
+            late = self.goals.time_limit_passed(t_s, self.time_limit_s)
+            if late is not None:
+                self._finish(t_s, MissionStatus.FAILED, late)
 
     def resume(self, t_s: float, reason: str) -> None:
         """Take the mission up again after the UGV was out of reach (its link lost, its own
         failsafe holding it): replan, upload the path again and put it back in AUTO; the
         stall watch starts afresh."""
-        self._uploaded = self._settled = None
-        self._upload = None
+        self.driver.forget()
         self._replan_now = True
-        self._trail.clear()
-        self._last_sample = None
-        self._event(t_s, "resume", f"mission resumed: {reason}")
+        self.goals.forget_track()
+        self.recorder.event(t_s, "resume", f"mission resumed: {reason}")
 
     # -- the loop ------------------------------------------------------------------------------
     @property
@@ -251,77 +271,27 @@ class MissionManager:
         """One control period of the mission (see the module docstring)."""
         if not self._started(t_s):
             return
-        self._report_failures(t_s)
+        self.requests.report_failures(t_s)
         ugv_xy = self._ugv_xy()
         if ugv_xy is None:
             return
-        self._mark_goals(t_s, ugv_xy)
-        if self._check_end(t_s, ugv_xy):
+        if self.goals.mark(t_s, ugv_xy, self.ugv.pos_time_s):
+            self._replan_now = True  # the next leg starts now
+        reason = self.goals.end_reason(t_s, ugv_xy, self.time_limit_s)
+        if reason is not None:
+            self._finish(t_s, MissionStatus.SUCCEEDED if self.goals.all_reached
+                         else MissionStatus.FAILED, reason)
             return
         if self._needs_replan(t_s, ugv_xy, snapshot):
             self._replan(t_s, ugv_xy, snapshot)
-        self._drive_ugv(t_s)
+        self.driver.drive(t_s, self.plan)
         self._lead_uav(t_s, ugv_xy)
 
     def _ugv_xy(self) -> tuple[float, float] | None:
         p = self.ugv.pos_enu_m
         return None if p is None else (p[0], p[1])
 
-    def _mark_goals(self, t_s: float, ugv_xy: tuple[float, float]) -> None:
-        """Mark the goals the UGV has reached: each at the time its track, straight between
-        the last two position samples, crossed into the goal's tolerance."""
-        sample_t = self.ugv.pos_time_s
-        sample_t = t_s if sample_t is None else sample_t
-        last, self._last_sample = self._last_sample, (ugv_xy, sample_t)
-        reached_t = -math.inf
-        while self.next_goal < len(self.setup.goals_m):
-            gx, gy = self.setup.goals_m[self.next_goal]
-            if math.hypot(ugv_xy[0] - gx, ugv_xy[1] - gy) > self.setup.goal_tolerance_m:
-                return
-            crossed = sample_t if last is None else disk_entry_time(
-                last[0], last[1], ugv_xy, sample_t, (gx, gy), self.setup.goal_tolerance_m)
-            reached_t = max(crossed, reached_t)
-            self.record.goals_reached.append((self.next_goal, reached_t - self._start_s))
-            self._event(t_s, "goal", f"goal {self.next_goal + 1} reached at "
-                                     f"({ugv_xy[0]:.2f}, {ugv_xy[1]:.2f})",
-                        goal=self.next_goal + 1, mission_time_s=reached_t - self._start_s,
-                        x_m=ugv_xy[0], y_m=ugv_xy[1])
-            self.next_goal += 1
-            self._replan_now = True  # the next leg starts now
-
-    def _check_end(self, t_s: float, ugv_xy: tuple[float, float]) -> bool:
-        if self.next_goal >= len(self.setup.goals_m):
-            self._finish(t_s, MissionStatus.SUCCEEDED, "all goals reached")
-            return True
-        if t_s - self._start_s > self.time_limit_s:
-            self._finish(t_s, MissionStatus.FAILED, f"time limit {self.time_limit_s:g} s passed "
-                                                     f"before goal {self.next_goal + 1}")
-            return True
-        self._trail.append((t_s, *ugv_xy))
-        window = self.config.stall_window_s
-        while self._trail and self._trail[0][0] < t_s - window:
-            self._trail.popleft()
-        if t_s - self._start_s >= window and len(self._trail) > 1:
-            if self._trail_within(self.config.stall_distance_m):
-                self.record.stalled_at_m = ugv_xy
-                between = (f"between goal {self.next_goal} and goal {self.next_goal + 1}"
-                           if self.next_goal else "before goal 1")
-                self._finish(t_s, MissionStatus.FAILED,
-                             f"stalled {between} at ({ugv_xy[0]:.2f}, {ugv_xy[1]:.2f})")
-                return True
-        return False
-
-    def _trail_within(self, distance_m: float) -> bool:
-        """Whether every point of the trail is less than ``distance_m`` from its last one."""
-        _, x, y = self._trail[-1]
-        # a moving UGV has points further than that along x or y alone (the oldest, mostly),
-        # and the distance is never less than either: no need to measure the whole trail
-        for _, px, py in self._trail:
-            if abs(px - x) >= distance_m or abs(py - y) >= distance_m:
-                return False
-        xy = np.array([p[1:] for p in self._trail])
-        return float(np.max(np.hypot(*(xy - xy[-1]).T))) < distance_m
-
+    # -- replanning ----------------------------------------------------------------------------
     def _needs_replan(self, t_s: float, ugv_xy: tuple[float, float],
                       snapshot: MapSnapshot) -> bool:
         if self.plan is None or self._replan_now:
@@ -331,23 +301,12 @@ class MissionManager:
         if snapshot.version != self._map_version and \
                 t_s - self._last_replan_s >= self.config.replan_period_s:
             return True
-        if self._finished_short(t_s) or self._horizon_passed():
+        if self.driver.finished_short(t_s, self._last_replan_s, self.next_goal) or \
+                self.driver.horizon_passed():
             return True
         path = self.path
         off = math.dist(path.point_at(path.project(ugv_xy)), ugv_xy)
         return off > self.config.deviation_m
-
-    def _finished_short(self, t_s: float) -> bool:
-        """Whether the UGV reports its uploaded mission complete (MISSION_CURRENT) while goals
-        remain: its path ended short of the goal, so it is replanned (once a replan period)."""
-        if self._uploaded is None or t_s - self._last_replan_s < self.config.replan_period_s:
-            return False
-        if getattr(self.ugv.state, "mission_state", 0) != mavlink.MISSION_STATE_COMPLETE:
-            return False
-        self._event(t_s, "mission", f"ugv: mission complete short of goal {self.next_goal + 1}; "
-                                    f"replanning")
-        self._uploaded = self._settled = None  # the new path goes up even if it looks the same
-        return True
 
     def _replan(self, t_s: float, ugv_xy: tuple[float, float], snapshot: MapSnapshot) -> None:
         request = PlanRequest(ugv_xy, self.next_goal, snapshot.points_m,
@@ -362,128 +321,39 @@ class MissionManager:
         self.record.roadmap_nodes = max(self.record.roadmap_nodes, plan.roadmap_nodes)
         self.record.roadmap_edges = max(self.record.roadmap_edges, plan.roadmap_edges)
         if not plan.reachable and (self.plan is None or self.plan.reachable):
-            self._event(t_s, "unreachable", f"goal {self.next_goal + 1} unreachable on the map")
+            self.recorder.event(t_s, "unreachable",
+                                f"goal {self.next_goal + 1} unreachable on the map")
         self.plan = plan
         self._map_version = snapshot.version
         self._last_replan_s = t_s
         self._replan_now = False
 
-    def _drive_ugv(self, t_s: float) -> None:
-        plan = self.plan
-        if plan is None or not self._upload_settled():
-            return  # one upload at a time; the plan is compared again once it has ended
-        if plan.velocity_enu_mps is not None:
-            self._ensure_mode("ugv", self.ugv, "GUIDED")
-            self._send("ugv", t_s, lambda: self.ugv.set_velocity_target_enu(*plan.velocity_enu_mps))
-            return
-        if not plan.reachable and len(plan.path_m) < 2:
-            self._ensure_mode("ugv", self.ugv, "HOLD")
-            self._uploaded = self._settled = None
-            return
-        if plan is self._settled:
-            self._keep_auto(t_s)
-            return
-        waypoints = self._horizon(plan)
-        if self._path_changed(waypoints):
-            # uploaded, restarted from its first waypoint (ArduPilot keeps the item it had
-            # before an upload), and flown in AUTO
-            exchange = self.ugv.begin_fly_mission(waypoints_from_enu(self.origin, waypoints, 0.0))
-            self._upload = (exchange, waypoints, plan)
-            self._watched.append(("ugv", exchange))
-        else:
-            self._settled = plan
-
-    def _upload_settled(self) -> bool:
-        """Whether no path upload is under way; one that has just succeeded is now the
-        uploaded path."""
-        if self._upload is None:
-            return True
-        exchange, waypoints, uploaded_plan = self._upload
-        if not exchange.finished:
-            return False
-        self._upload = None
-        if exchange.ok:
-            self._uploaded, self._settled = waypoints, uploaded_plan
-            self.record.uploads += 1
-        return True
-
-    def _keep_auto(self, t_s: float) -> None:
-        """Put the UGV back in AUTO if something else (its GCS failsafe, a pilot) took it out
-        while it has a path to fly, as a ground station does when it is back in charge."""
-        mode = self.ugv.state.mode
-        if self._uploaded is not None and mode != "AUTO" and \
-                not self.ugv.pending(what="mode AUTO"):
-            self._event(t_s, "vehicle", f"ugv: in {mode or 'an unknown mode'}, back to AUTO")
-            self._ensure_mode("ugv", self.ugv, "AUTO")
-
-    def _ensure_mode(self, role: str, client: VehicleClient, name: str) -> None:
-        """Ask for mode ``name`` unless the vehicle is in it or a change to it is under way."""
-        if client.state.mode != name and not client.pending(what=f"mode {name}"):
-            self._watched.append((role, client.begin_mode(name)))
-
-    def _send(self, role: str, t_s: float, send) -> None:
-        """A message that has no answer (a guided target); a failure to send is an event."""
-        try:
-            send()
-        except VehicleError as e:
-            self._event(t_s, "vehicle", f"{role}: {e}")
-
-    def _report_failures(self, t_s: float) -> None:
-        """Each watched exchange that failed since the last period, as a "vehicle" event."""
-        if not self._watched:
-            return
-        still = []
-        for role, exchange in self._watched:
-            if not exchange.finished:
-                still.append((role, exchange))
-            elif exchange.error is not None:
-                self._event(t_s, "vehicle", f"{role}: {exchange.error}")
-        self._watched = still
-
-    def _horizon(self, plan: Plan) -> np.ndarray:
-        """The waypoints of ``plan`` that go up: its next ``upload_waypoints`` (or all)."""
-        k = self.config.upload_waypoints
-        return plan.path_m[1:1 + k] if k > 0 else plan.path_m[1:]
-
-    def _horizon_passed(self) -> bool:
-        """Whether the UGV has reached the first waypoint of a mission that holds only part of
-        its path (MISSION_CURRENT past item 1): the next waypoints are to go up."""
-        k = self.config.upload_waypoints
-        plan = self._settled
-        if k <= 0 or plan is None or self._upload is not None or self._uploaded is None or \
-                len(plan.path_m) - 1 <= k:
-            return False
-        return getattr(self.ugv.state, "mission_seq", 0) >= 2
-
-    def _path_changed(self, waypoints: np.ndarray) -> bool:
-        old = self._uploaded
-        if old is None or len(old) != len(waypoints):
-            return True
-        return bool(np.max(np.hypot(*(old - waypoints).T)) > self.config.path_change_m)
-
+    # -- leading the UAV ----------------------------------------------------------------------
     def _lead_uav(self, t_s: float, ugv_xy: tuple[float, float]) -> None:
         if self.uav is None or self.plan is None or not self.uav_available or \
                 t_s - self._last_uav_s < self.config.uav_target_period_s:
             return
         path = self.path
         x, y = path.point_at(path.project(ugv_xy) + self.config.uav_lead_m)
-        self._ensure_mode("uav", self.uav, "GUIDED")
-        self._send("uav", t_s, lambda: self.uav.set_position_target_enu(x, y, self.uav_altitude_m))
+        self.requests.ensure_mode("uav", self.uav, "GUIDED")
+        self.requests.send("uav", t_s,
+                           lambda: self.uav.set_position_target_enu(x, y, self.uav_altitude_m))
         self._last_uav_s = t_s
 
     # -- the end -------------------------------------------------------------------------------
     def _finish(self, t_s: float, status: MissionStatus, reason: str) -> None:
-        self.record.status = status
-        self.record.reason = reason
-        self.record.end_s = t_s - self._start_s
         record = self.record
-        self._event(t_s, "end", reason, status=status.value,
-                    goals_reached=len(record.goals_reached), goals=len(self.setup.goals_m),
-                    completion_time_s=record.completion_time_s,
-                    stalled_at_m=list(record.stalled_at_m) if record.stalled_at_m else None)
+        record.status = status
+        record.reason = reason
+        record.end_s = t_s - self.goals.start_s
+        self.recorder.event(t_s, "end", reason, status=status.value,
+                            goals_reached=len(record.goals_reached), goals=len(self.setup.goals_m),
+                            completion_time_s=record.completion_time_s,
+                            stalled_at_m=list(record.stalled_at_m) if record.stalled_at_m
+                            else None)
         # each vehicle on its own: a rover out of reach must not keep the copter in the air;
         # what was still to be sent to them is dropped for it
-        self._report_failures(t_s)
+        self.requests.report_failures(t_s)
         for role, client, mode in (("ugv", self.ugv, "HOLD"), ("uav", self.uav, "RTL")):
             if client is None:
                 continue
@@ -496,10 +366,6 @@ class MissionManager:
             return False
         for role, exchange in self.end_exchanges:
             if exchange.error is not None:
-                self._event(t_s, "vehicle", f"{role}: {exchange.error}")
+                self.recorder.event(t_s, "vehicle", f"{role}: {exchange.error}")
         self.end_exchanges = []
         return True
-
-    def _event(self, t_s: float, kind: str, text: str, **data: object) -> None:
-        self.record.events.append(MissionEvent(t_s, kind, text, data))
-        log.info("%7.1f s  %s", t_s, text)

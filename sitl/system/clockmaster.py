@@ -1,4 +1,5 @@
-"""The lockstep clock master of a run (DESIGN section 2; the protocol is in :mod:`fusion.clocks`).
+"""The lockstep clock master of a run (DESIGN section 2; the protocol is in
+:mod:`fusion.clockproto`).
 
 :class:`Barrier` is the pure core: it holds the expected participants, who is ready, each one's
 latest done, the cumulative per-stream totals and the last grant, and says when the next grant may

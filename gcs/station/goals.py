@@ -1,0 +1,118 @@
+"""The mission's goal and end bookkeeping.
+
+Owns :class:`GoalTracker`, the part of the :class:`~gcs.station.manager.MissionManager` that
+follows the UGV's positions to mark the goals it reaches (each timed where its track crossed
+into the goal's tolerance) and says when the mission is over: every goal reached, the time
+limit passed, or the UGV stalled (moved less than the stall distance in the stall window). It
+writes the goals and the stall into the mission's record and tells each goal as an event; the
+manager ends the mission on its verdict.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from gcs.planner.planners import PlannerSetup
+from vehicles.geometry import disk_entry_time
+
+if TYPE_CHECKING:
+    from gcs.station.manager import ManagerConfig, MissionRecorder
+
+__all__ = ["GoalTracker"]
+
+
+class GoalTracker:
+    """Which goals the UGV has reached, and whether the mission has to end (see the module
+    docstring); it writes them down with the mission's ``recorder``."""
+
+    def __init__(self, setup: PlannerSetup, config: "ManagerConfig",
+                 recorder: "MissionRecorder") -> None:
+        self.setup = setup
+        self.config = config
+        self.recorder = recorder
+        #: the goal the UGV makes for (an index of ``setup.goals_m``)
+        self.next_goal = 0
+        #: when the mission started (simulated seconds): the mission's times count from it
+        self.start_s = 0.0
+        #: the UGV's (time, x, y) of the stall window's periods
+        self._trail: deque[tuple[float, float, float]] = deque()
+        #: the UGV's position sample of the last period and when it arrived
+        self._last_sample: tuple[tuple[float, float], float] | None = None
+
+    def forget_track(self) -> None:
+        """Start the stall watch and the goals' crossing afresh (the UGV was out of reach)."""
+        self._trail.clear()
+        self._last_sample = None
+
+    def mark(self, t_s: float, ugv_xy: tuple[float, float], sample_t: float | None) -> bool:
+        """Mark the goals the UGV has reached: each at the time its track, straight between
+        the last two position samples, crossed into the goal's tolerance. ``sample_t`` is when
+        ``ugv_xy`` arrived (None: now). Whether a goal was reached (the next leg starts now)."""
+        sample_t = t_s if sample_t is None else sample_t
+        last, self._last_sample = self._last_sample, (ugv_xy, sample_t)
+        reached_t = -math.inf
+        reached = False
+        while self.next_goal < len(self.setup.goals_m):
+            gx, gy = self.setup.goals_m[self.next_goal]
+            if math.hypot(ugv_xy[0] - gx, ugv_xy[1] - gy) > self.setup.goal_tolerance_m:
+                return reached
+            crossed = sample_t if last is None else disk_entry_time(
+                last[0], last[1], ugv_xy, sample_t, (gx, gy), self.setup.goal_tolerance_m)
+            reached_t = max(crossed, reached_t)
+            self.recorder.record.goals_reached.append((self.next_goal,
+                                                       reached_t - self.start_s))
+            self.recorder.event(t_s, "goal", f"goal {self.next_goal + 1} reached at "
+                                             f"({ugv_xy[0]:.2f}, {ugv_xy[1]:.2f})",
+                                goal=self.next_goal + 1, mission_time_s=reached_t - self.start_s,
+                                x_m=ugv_xy[0], y_m=ugv_xy[1])
+            self.next_goal += 1
+            reached = True
+        return reached
+
+    def time_limit_passed(self, t_s: float, time_limit_s: float) -> str | None:
+        """Why the mission ends at ``t_s`` if it is past ``time_limit_s``, else None."""
+        if t_s - self.start_s > time_limit_s:
+            return f"time limit {time_limit_s:g} s passed before goal {self.next_goal + 1}"
+        return None
+
+    @property
+    def all_reached(self) -> bool:
+        """Whether the UGV has reached every goal (the mission has succeeded)."""
+        return self.next_goal >= len(self.setup.goals_m)
+
+    def end_reason(self, t_s: float, ugv_xy: tuple[float, float],
+                   time_limit_s: float) -> str | None:
+        """Why the mission ends at ``t_s`` (every goal reached, which :attr:`all_reached` tells,
+        or it fails: the time limit passed, the UGV stalled, its place then written into the
+        record), or None while it goes on; the UGV's position joins the stall window."""
+        if self.all_reached:
+            return "all goals reached"
+        late = self.time_limit_passed(t_s, time_limit_s)
+        if late is not None:
+            return late
+        self._trail.append((t_s, *ugv_xy))
+        window = self.config.stall_window_s
+        while self._trail and self._trail[0][0] < t_s - window:
+            self._trail.popleft()
+        if t_s - self.start_s >= window and len(self._trail) > 1:
+            if self._trail_within(self.config.stall_distance_m):
+                self.recorder.record.stalled_at_m = ugv_xy
+                between = (f"between goal {self.next_goal} and goal {self.next_goal + 1}"
+                           if self.next_goal else "before goal 1")
+                return f"stalled {between} at ({ugv_xy[0]:.2f}, {ugv_xy[1]:.2f})"
+        return None
+
+    def _trail_within(self, distance_m: float) -> bool:
+        """Whether every point of the trail is less than ``distance_m`` from its last one."""
+        _, x, y = self._trail[-1]
+        # a moving UGV has points further than that along x or y alone (the oldest, mostly),
+        # and the distance is never less than either: no need to measure the whole trail
+        for _, px, py in self._trail:
+            if abs(px - x) >= distance_m or abs(py - y) >= distance_m:
+                return False
+        xy = np.array([p[1:] for p in self._trail])
+        return float(np.max(np.hypot(*(xy - xy[-1]).T))) < distance_m
