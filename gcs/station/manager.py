@@ -42,6 +42,7 @@ from gcs.station.mavclient import ClientGroup, VehicleClient
 from gcs.station.ugvdriver import UgvDriver
 from gcs.station.watchedrequests import WatchedRequests
 from gcs.planner.planners import Plan, Planner, PlannerSetup, PlanRequest
+from gcs.planner.reach import goal_reachable
 from gcs.planner.roadmap import Polyline
 from vehicles.mavlink import mavlink
 from vehicles.scenario import GeoOrigin
@@ -283,7 +284,10 @@ class MissionManager:
                          else MissionStatus.FAILED, reason)
             return
         if self._needs_replan(t_s, ugv_xy, snapshot):
-            self._replan(t_s, ugv_xy, snapshot)
+            unreachable = self._replan(t_s, ugv_xy, snapshot)
+            if unreachable is not None:
+                self._finish(t_s, MissionStatus.FAILED, unreachable)
+                return
         self.driver.drive(t_s, self.plan)
         self._lead_uav(t_s, ugv_xy)
 
@@ -308,7 +312,10 @@ class MissionManager:
         off = math.dist(path.point_at(path.project(ugv_xy)), ugv_xy)
         return off > self.config.deviation_m
 
-    def _replan(self, t_s: float, ugv_xy: tuple[float, float], snapshot: MapSnapshot) -> None:
+    def _replan(self, t_s: float, ugv_xy: tuple[float, float], snapshot: MapSnapshot
+                ) -> str | None:
+        """Plan again on ``snapshot``; returns why the mission has to end when the next goal
+        is out of reach on even the optimistic map (:mod:`gcs.planner.reach`), else None."""
         request = PlanRequest(ugv_xy, self.next_goal, snapshot.points_m,
                               snapshot.covariances_m2)
         t0 = time.perf_counter()
@@ -327,6 +334,10 @@ class MissionManager:
         self._map_version = snapshot.version
         self._last_replan_s = t_s
         self._replan_now = False
+        if plan.reachable or goal_reachable(self.setup, request):
+            return None
+        return (f"goal {self.next_goal + 1} unreachable: the map closes every way to it, even "
+                f"with each obstacle inflated by the rover's radius alone")
 
     # -- leading the UAV ----------------------------------------------------------------------
     def _lead_uav(self, t_s: float, ugv_xy: tuple[float, float]) -> None:

@@ -250,3 +250,32 @@ def test_the_mission_holds_the_next_waypoints_and_the_next_go_up_as_the_first_is
     assert len(planner.requests) == 2 and len(ugv.missions) == 2
     first, second = ugv.missions
     assert len(second) == 3 and second[0] == first[1] and second[1] == first[2]  # (3, 1) on
+
+
+def _wall_map(version: int, opening_m: float = 0.0) -> MapSnapshot:
+    """Features every 0.05 m along x = 5 across the arena, but for an opening about y = 5."""
+    y = np.linspace(0.0, 10.0, 201)
+    y = y[np.abs(y - 5.0) >= opening_m / 2] if opening_m else y
+    pts = np.column_stack([np.full(len(y), 5.0), y])
+    return MapSnapshot(pts, np.tile(np.eye(2) * 0.05 ** 2, (len(pts), 1, 1)), version)
+
+
+@pytest.mark.parametrize("opening_m, ends", [(0.0, True), (0.6, False)])
+def test_a_goal_no_way_reaches_ends_the_mission_in_the_replan_that_sees_it(opening_m, ends):
+    path = [(1.0, 1.0), (9.0, 9.0)]
+
+    class Blocked(ListPlanner):  # no path once the wall is on the map
+        def plan(self, request: PlanRequest) -> Plan:
+            plan = super().plan(request)
+            return plan if not len(request.map_points_m) else Plan(plan.path_m[:1], (), False)
+
+    manager, ugv = _manager(Blocked(path))
+    manager.tick(0.0, _map(0))
+    assert manager.record.status is MissionStatus.RUNNING
+    manager.tick(1.0, _wall_map(1, opening_m))  # the replan on the map with the wall
+    if ends:
+        assert manager.record.status is MissionStatus.FAILED and ugv.state.mode == "HOLD"
+        assert manager.record.reason.startswith("goal 1 unreachable")
+        assert [e.kind for e in manager.record.events][-1] == "end"
+    else:  # an opening the rover fits through: it waits (and looks) on the blocked plan
+        assert manager.record.status is MissionStatus.RUNNING and ugv.state.mode == "HOLD"
