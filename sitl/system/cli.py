@@ -8,7 +8,8 @@
     coopnav bench planners [--planner adp,potential,oracle] [--scenarios paper,random:50]
                            [--seed S] [--jobs 2] [--json FILE]
     coopnav bench system [--speedup 1,10,50,max] [--planner adp] [--json FILE]
-    coopnav scenarios list | check FILE... | generate --count N [--seed S] --out DIR
+    coopnav scenarios list | check FILE...
+    coopnav scenarios generate --count N [--seed S] [--family mixed|passage] --out DIR
 """
 
 from __future__ import annotations
@@ -76,9 +77,13 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--planner", default="adp,potential,oracle",
                    help="planners separated by commas (default adp,potential,oracle)")
     b.add_argument("--scenarios", default="paper,random:50",
-                   help="built-in names, scenario files, directories of them and random:N "
-                        "(N generated scenarios), separated by commas (default paper,random:50)")
-    b.add_argument("--seed", type=int, default=0, help="seed of the random:N scenarios (0)")
+                   help="built-in names, scenario files, directories of them, random:N (N "
+                        "generated scenarios of the mixed family) and passage:N (N with a wall "
+                        "across the arena and one opening), separated by commas (default "
+                        "paper,random:50); a scenario the oracle finds no path through is "
+                        "skipped, one line after the table")
+    b.add_argument("--seed", type=int, default=0,
+                   help="seed of the random:N and passage:N scenarios (0)")
     b.add_argument("--jobs", type=count, default=1, help="worker processes (1)")
     b.add_argument("--json", type=Path, default=None, help="also write the results as JSON")
 
@@ -95,6 +100,10 @@ def _add_scenarios(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--count", type=count, required=True, help="how many scenarios")
     g.add_argument("--seed", type=int, default=0, help="random seed (0); the same seed gives "
                                                        "the same scenarios")
+    g.add_argument("--family", choices=["mixed", "passage"], default="mixed",  # scenariogen.Family
+                   help="mixed: rectangles, circles, traps and short walls with a gap; passage: "
+                        "a wall across the arena with one opening and goals on both sides "
+                        "(mixed)")
     g.add_argument("--out", type=Path, required=True, help="folder to write them to")
 
 
@@ -145,7 +154,7 @@ def _run_scenarios(args: argparse.Namespace) -> int:
         from sitl.system.scenariogen import GenerationError, write_scenarios
 
         try:
-            paths = write_scenarios(args.count, args.seed, args.out)
+            paths = write_scenarios(args.count, args.seed, args.out, family=args.family)
         except (GenerationError, OSError) as exc:
             raise UsageError(f"scenarios generate: {exc}") from None
         for path in paths:

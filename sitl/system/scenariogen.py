@@ -6,17 +6,24 @@ the route, like the paper's C-shape) and narrow passages (a wall with a gap a li
 the UGV needs), kept apart from each other and from the start; goals with clearance from every
 obstacle and from each other. A draw is kept only when it parses as a scenario file and the
 oracle finds a collision-free path through its goals in order.
+
+Two families of draws (:class:`Family`): ``mixed``, the draws above, and ``passage``, a straight
+wall across the whole arena with exactly one opening a little wider than the UGV needs, the
+rover's start on one side and goals on both, so that every mission passes the opening.
 """
 
 from __future__ import annotations
 
+import enum
 import math
-from dataclasses import replace
+from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 
 import numpy as np
-from shapely.geometry import Point
+from shapely.geometry import Point, Polygon
+from shapely.geometry.base import BaseGeometry
 from shapely.ops import unary_union
 
 from gcs.planner.planners import OraclePlanner, PlanError
@@ -32,10 +39,40 @@ GOAL_CLEARANCE_M = 0.5
 #: a narrow passage's gap, beyond the UGV's diameter
 PASSAGE_SLACK_M = (0.3, 0.5)
 MAX_DRAWS = 200
+#: the passage family's wall: its thickness, and where it crosses the arena (fractions of the
+#: arena's extent across the wall)
+WALL_THICKNESS_M = (0.2, 0.4)
+WALL_BAND = (0.35, 0.65)
+#: the centre of its one opening, as fractions of the wall's length (away from the wall's ends)
+OPENING_BAND = (0.2, 0.8)
+#: the other obstacles keep this far from the opening (and SEPARATION_M from the wall)
+OPENING_CLEARANCE_M = 1.2
 
 
 class GenerationError(RuntimeError):
     """No feasible scenario within the allowed number of draws."""
+
+
+class Family(enum.Enum):
+    """What a generated scenario's obstacles are."""
+
+    MIXED = "mixed"  #: rectangles, circles, traps and short passages (``random-<seed>-<i>``)
+    PASSAGE = "passage"  #: a wall across the arena with one opening (``passage-<seed>-<i>``)
+
+
+class FamilyError(ValueError):
+    """A scenario family that is not one of :class:`Family`."""
+
+
+def family_of(value: Family | str) -> Family:
+    """``value`` as a :class:`Family`; raises FamilyError naming the choices."""
+    if isinstance(value, Family):
+        return value
+    try:
+        return Family(value)
+    except ValueError:
+        raise FamilyError(f"scenario family {value!r}: expected one of "
+                          f"{', '.join(f.value for f in Family)}") from None
 
 
 def _mm(x: float) -> float:
@@ -91,8 +128,54 @@ def _passage(rng: np.random.Generator, w: float, h: float, ugv_radius_m: float
     return out
 
 
+def _make(kind: str, rng: np.random.Generator, w: float, h: float, ugv_radius_m: float
+          ) -> list[Obstacle]:
+    if kind == "rectangle":
+        return [_rectangle(rng, w, h)]
+    if kind == "circle":
+        return [_circle(rng, w, h)]
+    if kind == "trap":
+        return [_trap(rng, w, h)]
+    return list(_passage(rng, w, h, ugv_radius_m))
+
+
+def _place(make: Callable[[], list[Obstacle]], w: float, h: float, start: Point,
+           taken: BaseGeometry | None) -> tuple[list[Obstacle], BaseGeometry | None]:
+    """Up to 30 draws of ``make`` until one keeps 0.3 m inside the arena, clear of the start
+    and SEPARATION_M from what is ``taken``; that one (or none) and what is taken now."""
+    for _ in range(30):
+        new = make()
+        shapes = unary_union([o.polygon() for o in new])
+        minx, miny, maxx, maxy = shapes.bounds
+        if minx < 0.3 or miny < 0.3 or maxx > w - 0.3 or maxy > h - 0.3:
+            continue
+        if shapes.distance(start) < 1.0 + SEPARATION_M:
+            continue
+        if taken is not None and shapes.distance(taken) < SEPARATION_M:
+            continue
+        return new, shapes if taken is None else unary_union([taken, shapes])
+    return [], taken
+
+
+def _goal_fits(p: Point, taken: BaseGeometry | None, start: Point, goals: list[Goal]) -> bool:
+    """A goal's clearance from the obstacles, the start and the other goals."""
+    if taken is not None and taken.distance(p) < GOAL_CLEARANCE_M:
+        return False
+    return not (p.distance(start) < 2 * GOAL_CLEARANCE_M or any(
+        p.distance(Point(g.position_m)) < 4 * GOAL_CLEARANCE_M for g in goals))
+
+
+def _with_draw(base: Scenario, rng: np.random.Generator, name: str, description: str,
+               obstacles: list[Obstacle], goals: list[Goal]) -> Scenario:
+    """``base`` with the drawn obstacles and goals and a mission seed drawn last."""
+    seed = int(rng.integers(0, 2 ** 31 - 1))
+    mission = replace(base.mission, seed=seed, known_obstacles=())
+    return replace(base, name=name, description=description, obstacles=tuple(obstacles),
+                   goals=tuple(goals), mission=mission)
+
+
 def draw(rng: np.random.Generator, base: Scenario, name: str) -> Scenario:
-    """One candidate scenario (not yet checked feasible)."""
+    """One candidate scenario of the ``mixed`` family (not yet checked feasible)."""
     w, h = base.world.size_m
     ugv = base.vehicle_of_kind(VehicleKind.ROVER)
     start = Point(ugv.start_m)
@@ -105,41 +188,108 @@ def draw(rng: np.random.Generator, base: Scenario, name: str) -> Scenario:
     obstacles: list[Obstacle] = []
     taken = None
     for kind in kinds:
-        for _ in range(30):
-            if kind == "rectangle":
-                new: list[Obstacle] = [_rectangle(rng, w, h)]
-            elif kind == "circle":
-                new = [_circle(rng, w, h)]
-            elif kind == "trap":
-                new = [_trap(rng, w, h)]
-            else:
-                new = list(_passage(rng, w, h, ugv.radius_m))
-            shapes = unary_union([o.polygon() for o in new])
-            minx, miny, maxx, maxy = shapes.bounds
-            if minx < 0.3 or miny < 0.3 or maxx > w - 0.3 or maxy > h - 0.3:
-                continue
-            if shapes.distance(start) < 1.0 + SEPARATION_M:
-                continue
-            if taken is not None and shapes.distance(taken) < SEPARATION_M:
-                continue
-            obstacles += new
-            taken = shapes if taken is None else unary_union([taken, shapes])
-            break
+        new, taken = _place(partial(_make, kind, rng, w, h, ugv.radius_m), w, h, start, taken)
+        obstacles += new
     goals: list[Goal] = []
     for _ in range(200):
         if len(goals) >= int(rng.integers(3, 5)) and len(goals) >= 3:
             break
         p = Point(float(rng.uniform(0.6, w - 0.6)), float(rng.uniform(0.6, h - 0.6)))
-        if taken is not None and taken.distance(p) < GOAL_CLEARANCE_M:
-            continue
-        if p.distance(start) < 2 * GOAL_CLEARANCE_M or any(
-                p.distance(Point(g.position_m)) < 4 * GOAL_CLEARANCE_M for g in goals):
-            continue
-        goals.append(Goal((_mm(p.x), _mm(p.y))))
-    seed = int(rng.integers(0, 2 ** 31 - 1))
-    mission = replace(base.mission, seed=seed, known_obstacles=())
-    return replace(base, name=name, description=f"generated: {', '.join(kinds)}",
-                   obstacles=tuple(obstacles), goals=tuple(goals), mission=mission)
+        if _goal_fits(p, taken, start, goals):
+            goals.append(Goal((_mm(p.x), _mm(p.y))))
+    return _with_draw(base, rng, name, f"generated: {', '.join(kinds)}", obstacles, goals)
+
+
+@dataclass(frozen=True)
+class Wall:
+    """A straight wall across the whole arena, axis-aligned: along y at x = ``at_m`` when
+    ``vertical`` (from y = 0 to the arena's height), else along x at y = ``at_m``; its one
+    opening runs from ``opening_m[0]`` to ``opening_m[1]`` along the wall."""
+
+    vertical: bool
+    at_m: float
+    thickness_m: float
+    opening_m: tuple[float, float]
+    length_m: float
+
+    def _xy(self, u: float, v: float) -> tuple[float, float]:
+        """A point ``u`` along the wall and ``v`` across it, in the arena's frame."""
+        return (v, u) if self.vertical else (u, v)
+
+    def _band(self, u0: float, u1: float) -> tuple[tuple[float, float], ...]:
+        half = self.thickness_m / 2
+        lo, hi = round(self.at_m - half, 4), round(self.at_m + half, 4)
+        return tuple(self._xy(u, v) for u, v in ((u0, lo), (u1, lo), (u1, hi), (u0, hi)))
+
+    def pieces(self) -> tuple[PolygonObstacle, PolygonObstacle]:
+        """The wall as two obstacles, from each end of the wall to the opening."""
+        return (PolygonObstacle(self._band(0.0, self.opening_m[0])),
+                PolygonObstacle(self._band(self.opening_m[1], self.length_m)))
+
+    def strip(self) -> Polygon:
+        """The whole wall, its opening included."""
+        return Polygon(self._band(0.0, self.length_m))
+
+    def opening(self) -> Polygon:
+        return Polygon(self._band(*self.opening_m))
+
+    def beyond(self, xy: tuple[float, float], start: tuple[float, float]) -> bool:
+        """True when ``xy`` lies on the other side of the wall from ``start``."""
+        v, v0 = (xy[0], start[0]) if self.vertical else (xy[1], start[1])
+        return (v > self.at_m) != (v0 > self.at_m)
+
+
+def _wall(rng: np.random.Generator, w: float, h: float, ugv_radius_m: float) -> Wall:
+    vertical = bool(rng.integers(0, 2))
+    length, across = (h, w) if vertical else (w, h)
+    width = _mm(2 * ugv_radius_m + rng.uniform(*PASSAGE_SLACK_M))
+    centre = rng.uniform(*OPENING_BAND) * length
+    lo = _mm(centre - width / 2)
+    return Wall(vertical, _mm(rng.uniform(*WALL_BAND) * across),
+                _mm(rng.uniform(*WALL_THICKNESS_M)), (lo, _mm(lo + width)), length)
+
+
+def draw_passage(rng: np.random.Generator, base: Scenario, name: str) -> Scenario | None:
+    """One candidate scenario of the ``passage`` family (not yet checked feasible): the wall,
+    two to four rectangles and circles clear of it, of its opening and of the start, and three
+    or four goals on both sides of the wall, at least one beyond it; None when no wall clears
+    the start or a goal finds no room on its side."""
+    w, h = base.world.size_m
+    ugv = base.vehicle_of_kind(VehicleKind.ROVER)
+    start = Point(ugv.start_m)
+    for _ in range(30):
+        wall = _wall(rng, w, h, ugv.radius_m)
+        if wall.strip().distance(start) >= 1.0 + SEPARATION_M:
+            break
+    else:
+        return None
+    keep_out = wall.opening().buffer(OPENING_CLEARANCE_M - SEPARATION_M)
+    taken: BaseGeometry | None = unary_union([wall.strip(), keep_out])
+    obstacles: list[Obstacle] = list(wall.pieces())
+    kinds = []
+    for kind in rng.choice(("rectangle", "circle"), size=int(rng.integers(2, 5))):
+        new, taken = _place(partial(_make, kind, rng, w, h, ugv.radius_m), w, h, start, taken)
+        obstacles += new
+        kinds += [str(kind)] if new else []
+    n = int(rng.integers(3, 5))
+    beyond = [bool(b) for b in rng.integers(0, 2, size=n)]
+    if all(beyond) or not any(beyond):  # goals on both sides of the wall
+        beyond[int(rng.integers(0, n))] = not beyond[0]
+    goals: list[Goal] = []
+    for side in beyond:
+        for _ in range(200):
+            p = Point(_mm(rng.uniform(0.6, w - 0.6)), _mm(rng.uniform(0.6, h - 0.6)))
+            if wall.beyond((p.x, p.y), ugv.start_m) == side and _goal_fits(p, taken, start,
+                                                                          goals):
+                goals.append(Goal((p.x, p.y)))
+                break
+        else:
+            return None
+    width = wall.opening_m[1] - wall.opening_m[0]
+    where = f"x = {wall.at_m:g}" if wall.vertical else f"y = {wall.at_m:g}"
+    description = (f"generated passage: wall at {where} m, opening {width:.3f} m wide; "
+                   f"{', '.join(kinds) or 'no other obstacle'}")
+    return _with_draw(base, rng, name, description, obstacles, goals)
 
 
 def feasible(scenario: Scenario) -> OraclePlanner | None:
@@ -152,26 +302,45 @@ def feasible(scenario: Scenario) -> OraclePlanner | None:
         return None
 
 
-def generate(count: int, seed: int, base: Scenario | None = None) -> Iterator[Scenario]:
-    """``count`` feasible scenarios, the same ones for the same seed."""
-    base = base or load_scenario("paper")
+#: a family's draw of one candidate scenario (None: draw again)
+Draw = Callable[[np.random.Generator, Scenario, str], "Scenario | None"]
+#: each family's draw and the prefix of its scenarios' names
+_FAMILIES: dict[Family, tuple[Draw, str]] = {Family.MIXED: (draw, "random"),
+                                             Family.PASSAGE: (draw_passage, "passage")}
+
+
+def generate(count: int, seed: int, base: Scenario | None = None,
+             family: Family | str = Family.MIXED) -> Iterator[Scenario]:
+    """``count`` feasible scenarios of ``family``, the same ones for the same seed; an unknown
+    family raises FamilyError at once."""
+    draw_one, prefix = _FAMILIES[family_of(family)]
+    return _generate(count, seed, base or load_scenario("paper"), draw_one, prefix)
+
+
+def _generate(count: int, seed: int, base: Scenario, draw_one: Draw, prefix: str
+              ) -> Iterator[Scenario]:
     rng = np.random.default_rng(seed)
     for i in range(count):
         for _ in range(MAX_DRAWS):
-            candidate = draw(rng, base, f"random-{seed}-{i:03d}")
+            candidate = draw_one(rng, base, f"{prefix}-{seed}-{i:03d}")
+            if candidate is None:
+                continue
             text = scenario_toml(candidate)
             checked = parse_scenario(text, source=candidate.name)  # what a file of it reads as
             if feasible(checked) is not None:
                 yield checked
                 break
         else:
-            raise GenerationError(f"scenario {i}: no feasible draw in {MAX_DRAWS} tries")
+            raise GenerationError(f"{prefix} scenario {i}: no feasible draw in {MAX_DRAWS} "
+                                  "tries")
 
 
-def write_scenarios(count: int, seed: int, out_dir: Path) -> list[Path]:
+def write_scenarios(count: int, seed: int, out_dir: Path,
+                    family: Family | str = Family.MIXED) -> list[Path]:
+    scenarios = generate(count, seed, family=family)  # an unknown family before any folder
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
-    for scenario in generate(count, seed):
+    for scenario in scenarios:
         path = out_dir / f"{scenario.name}.toml"
         path.write_text(scenario_toml(scenario), encoding="utf-8")
         paths.append(path)

@@ -1,16 +1,24 @@
-"""Generated scenarios: valid files, feasible, the same for the same seed."""
+"""Generated scenarios: valid files, feasible, the same for the same seed; the ``mixed`` draws
+as they always were, and the ``passage`` family's wall with its one opening."""
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import subprocess
 
+import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from shapely.geometry import box
+from shapely.ops import unary_union
 
-from sitl.system.scenariogen import draw, feasible, generate, scenario_toml
+from sitl.system.scenariogen import (Family, FamilyError, draw, draw_passage, feasible,
+                                     generate, scenario_toml, write_scenarios)
 from sitl.system.launcher import coopnav_argv
-from vehicles.scenario import PolygonObstacle, load_scenario, parse_scenario
+from vehicles.scenario import (PolygonObstacle, Scenario, VehicleKind, load_scenario,
+                               parse_scenario)
 
 
 def _without_source(s):
@@ -63,3 +71,114 @@ def test_cli_generate_writes_files_that_check(tmp_path):
     r = subprocess.run(coopnav_argv("scenarios", "generate", "--count", "0", "--out",
                                     str(out)), capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "--count" in r.stderr and "Traceback" not in r.stderr
+
+
+# ------------------------------------------------------------------------------------------
+# families
+
+
+def test_mixed_draws_are_the_ones_published_figures_were_measured_on():
+    # recorded before the families existed: `bench planners --scenarios random:50` depends on them
+    a = list(generate(2, seed=0))
+    assert [(s.name, len(s.obstacles), len(s.goals), s.mission.seed) for s in a] == [
+        ("random-0-000", 8, 3, 1274239748), ("random-0-001", 9, 4, 1093393903)]
+    text = "".join(scenario_toml(s) for s in a)
+    assert hashlib.sha256(text.encode()).hexdigest() == (
+        "e0d95810f32a823e6151fe8d2952cbcb80fb455f4dc10c57b7b3c8c3e77fb0fc")
+    assert [scenario_toml(s) for s in generate(2, 0, family="mixed")] == [
+        scenario_toml(s) for s in a]
+
+
+def test_an_unknown_family_is_refused_naming_the_choices(tmp_path):
+    with pytest.raises(FamilyError, match=r"scenario family 'maze': expected one of mixed, "
+                                          r"passage$"):
+        generate(1, 0, family="maze")
+    with pytest.raises(FamilyError):
+        write_scenarios(1, 0, tmp_path / "out", family="maze")
+    assert not (tmp_path / "out").exists()
+
+
+def _passage_geometry(s: Scenario):
+    """Measured from the obstacles alone: the wall (the obstacles that touch the arena's edge),
+    whether it runs along y, the free gaps through it, and the side of it each point is on."""
+    w, h = s.world.size_m
+    edge = box(0.0, 0.0, w, h).exterior
+    shapes = [o.polygon() for o in s.obstacles]
+    wall = [g for g in shapes if g.distance(edge) < 1e-9]
+    others = [g for g in shapes if g.distance(edge) >= 1e-9]
+    minx, miny, maxx, maxy = unary_union(wall).bounds
+    vertical = (miny, maxy) == (0.0, h)
+    assert vertical or (minx, maxx) == (0.0, w), "the wall spans the arena"
+    strip = box(minx, 0.0, maxx, h) if vertical else box(0.0, miny, w, maxy)
+    free = strip.difference(unary_union(shapes))
+    gaps = [g for g in getattr(free, "geoms", [free]) if g.area > 1e-9]
+    lo, hi = (minx, maxx) if vertical else (miny, maxy)
+
+    def side(xy) -> int:
+        v = xy[0] if vertical else xy[1]
+        assert not lo <= v <= hi
+        return int(v > hi)
+    return wall, others, strip, vertical, (hi - lo), gaps, side
+
+
+def _check_passage(s: Scenario) -> None:
+    w, h = s.world.size_m
+    ugv = s.vehicle_of_kind(VehicleKind.ROVER)
+    wall, others, strip, vertical, thickness, gaps, side = _passage_geometry(s)
+    assert len(wall) == 2 and 0.2 <= thickness <= 0.4
+    gap, = gaps  # exactly one opening
+    gminx, gminy, gmaxx, gmaxy = gap.bounds
+    (along, across, length) = ((gmaxy - gminy, gmaxx - gminx, h) if vertical
+                               else (gmaxx - gminx, gmaxy - gminy, w))
+    assert across == pytest.approx(thickness)  # it goes right through the wall
+    r = ugv.radius_m
+    assert 2 * r + 0.3 - 1e-9 <= along <= 2 * r + 0.5 + 1e-9
+    ends = (gminy, h - gmaxy) if vertical else (gminx, w - gmaxx)
+    assert min(ends) > 0.1 * length  # a real opening, not a notch at an end
+    assert f"opening {along:.3f} m wide" in s.description and "passage" in s.description
+    sides = [side(g.position_m) for g in s.goals]
+    assert 3 <= len(sides) <= 4 and len(set(sides)) == 2  # goals on both sides of the wall,
+    assert 1 - side(ugv.start_m) in sides  # so at least one beyond it from the start
+    assert all(o.distance(strip) > 0.5 for o in others)  # clear of the wall and its opening
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2 ** 32 - 1))
+def test_any_passage_draw_has_one_opening_in_a_wall_across_and_reads_back(paper, seed):
+    s = draw_passage(np.random.default_rng(seed), paper, "p")
+    if s is None:  # no room for a goal on its side: generation draws again
+        return
+    text = scenario_toml(s)
+    again = parse_scenario(text, source="p")
+    assert again.obstacles == s.obstacles and again.goals == s.goals
+    assert scenario_toml(again) == text
+    _check_passage(again)
+
+
+def test_passage_scenarios_are_feasible_repeatable_and_read_back_as_drawn():
+    a = list(generate(2, seed=5, family=Family.PASSAGE))
+    assert [scenario_toml(s) for s in a] == [scenario_toml(s) for s in
+                                            generate(2, 5, family="passage")]
+    assert [s.name for s in a] == ["passage-5-000", "passage-5-001"]
+    for s in a:
+        _check_passage(s)
+        assert feasible(s) is not None
+        assert _without_source(parse_scenario(scenario_toml(s))) == _without_source(s)
+    assert scenario_toml(a[0]) != scenario_toml(next(generate(1, 6, family="passage")))
+
+
+def test_cli_generates_passages_that_check(tmp_path):
+    out = tmp_path / "gen"
+    r = subprocess.run(coopnav_argv("scenarios", "generate", "--family", "passage", "--count",
+                                    "2", "--out", str(out)), capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    files = sorted(out.glob("*.toml"))
+    assert [f.name for f in files] == ["passage-0-000.toml", "passage-0-001.toml"]
+    r = subprocess.run(coopnav_argv("scenarios", "check", *map(str, files)),
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert [line.split(": ")[1].split(" ")[0] for line in r.stdout.splitlines()] == ["ok", "ok"]
+    r = subprocess.run(coopnav_argv("scenarios", "generate", "--family", "maze", "--count", "1",
+                                    "--out", str(out)), capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "--family" in r.stderr and "passage" in r.stderr
