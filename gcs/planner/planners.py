@@ -359,7 +359,8 @@ class OraclePlanner:
         start = np.asarray(start_xy_m, dtype=float)
         nodes, lengths, _ = rm.connect(start)
         if not len(nodes):
-            raise PlanError(f"oracle: the start {tuple(start)} joins no roadmap node")
+            raise PlanError(f"oracle: the start ({start[0]:g}, {start[1]:g}) joins no roadmap "
+                            "node")
         graph = rm.graph.copy()
         source = -1  # the start joins the graph as a node of its own
         graph.add_node(source)
@@ -367,12 +368,13 @@ class OraclePlanner:
         path = [start]
         goal_vertices = []
         here = source
-        for goal in rm.goal_nodes:
+        for number, goal in enumerate(rm.goal_nodes, start=1):
             try:
                 legs = nx.shortest_path(graph, here, int(goal), weight="length")
             except nx.NetworkXNoPath:
-                raise PlanError(f"oracle: no collision-free path to goal at "
-                                f"{tuple(rm.pos_m[goal])}") from None
+                x, y = rm.pos_m[goal]
+                raise PlanError(f"the oracle finds no collision-free path to goal {number} at "
+                                f"({x:g}, {y:g})") from None
             leg = np.vstack([path[-1][None], rm.pos_m[legs[1:]]])
             leg = shortcut(leg, self.cobstacles)
             path += list(leg[1:])

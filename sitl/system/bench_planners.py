@@ -6,6 +6,8 @@ scenario (its shortest collision-free path at the UGV's top speed) is the yardst
 planner: success rate, median and worst completion time as a ratio to the oracle's time,
 collisions, minimum clearance, replan latency (median and p95), roadmap size and the in-process
 real-time factor. Scenarios run in ``--jobs`` worker processes, one scenario (all planners) a job.
+A scenario the oracle finds no path through is skipped: one line after the table says which and
+why, and the rows count the scenarios flown.
 """
 
 from __future__ import annotations
@@ -20,8 +22,8 @@ from typing import Sequence, TextIO
 
 import numpy as np
 
-from gcs.planner.planners import OraclePlanner, PlannerKind
-from sitl.system.scenariogen import generate, scenario_toml
+from gcs.planner.planners import OraclePlanner, PlanError, PlannerKind
+from sitl.system.scenariogen import Family, generate, scenario_toml
 from sitl.system.missionsim import MissionResult, run_mission
 from vehicles.scenario import ScenarioError, load_scenario, parse_scenario, resolve_scenario
 
@@ -32,11 +34,22 @@ class BenchError(ValueError):
 
 @dataclass(frozen=True)
 class ScenarioSource:
-    """One scenario to fly: its name and its TOML text (text crosses process boundaries)."""
+    """One scenario to fly: its name and its TOML text (text crosses process boundaries), where
+    it came from, and how a report names it (its file's name, or a generated one's name)."""
 
     name: str
     text: str
     source: str
+    label: str
+
+
+@dataclass(frozen=True)
+class Skipped:
+    """A scenario not flown: the oracle finds no path through its goals."""
+
+    scenario: str
+    source: str
+    reason: str
 
 
 def parse_planners(text: str) -> tuple[PlannerKind, ...]:
@@ -52,20 +65,26 @@ def parse_planners(text: str) -> tuple[PlannerKind, ...]:
     return tuple(dict.fromkeys(out))
 
 
+#: ``<prefix>:N`` in ``--scenarios``: N generated scenarios of the family
+GENERATED = {"random": Family.MIXED, "passage": Family.PASSAGE}
+
+
 def resolve_scenarios(text: str, seed: int) -> list[ScenarioSource]:
-    """``paper,random:50,dir/,file.toml``: built-in names, N generated scenarios (from
-    ``seed``), directories (every ``*.toml`` in them) and files."""
+    """``paper,random:50,passage:20,dir/,file.toml``: built-in names, N generated scenarios
+    (from ``seed``; ``random`` the mixed family, ``passage`` the wall with one opening),
+    directories (every ``*.toml`` in them) and files."""
     out: list[ScenarioSource] = []
     for item in filter(None, (t.strip() for t in text.split(","))):
-        if item.startswith("random:"):
+        prefix, colon, number = item.partition(":")
+        if colon and prefix in GENERATED:
             try:
-                count = int(item.split(":", 1)[1])
+                count = int(number)
             except ValueError:
                 count = -1
             if count < 1:
-                raise BenchError(f"--scenarios: {item!r}: expected random:N with N >= 1")
-            out += [ScenarioSource(s.name, scenario_toml(s), f"random seed {seed}")
-                    for s in generate(count, seed)]
+                raise BenchError(f"--scenarios: {item!r}: expected {prefix}:N with N >= 1")
+            out += [ScenarioSource(s.name, scenario_toml(s), f"{prefix} seed {seed}", s.name)
+                    for s in generate(count, seed, family=GENERATED[prefix])]
             continue
         path = Path(item)
         files = sorted(path.glob("*.toml")) if path.is_dir() else None
@@ -78,16 +97,21 @@ def resolve_scenarios(text: str, seed: int) -> list[ScenarioSource]:
             except ScenarioError as e:
                 raise BenchError(f"--scenarios: {e}") from None
             out.append(ScenarioSource(scenario.name, resolved.read_text(encoding="utf-8"),
-                                      str(resolved)))
+                                      str(resolved), resolved.name))
     if not out:
-        raise BenchError("--scenarios: expected scenario names, files, directories or random:N")
+        raise BenchError("--scenarios: expected scenario names, files, directories, random:N "
+                         "or passage:N")
     return out
 
 
-def fly_scenario(source: ScenarioSource, planners: Sequence[PlannerKind]) -> list[MissionResult]:
-    """Every planner on one scenario (the oracle built once for all of them)."""
+def fly_scenario(source: ScenarioSource, planners: Sequence[PlannerKind]
+                 ) -> list[MissionResult] | Skipped:
+    """Every planner on one scenario (the oracle built once for all of them), or why not."""
     scenario = parse_scenario(source.text, source=source.source)
-    oracle = OraclePlanner.for_scenario(scenario)
+    try:
+        oracle = OraclePlanner.for_scenario(scenario)
+    except PlanError as exc:
+        return Skipped(source.label, source.source, str(exc))
     return [run_mission(scenario, kind, oracle=oracle) for kind in planners]
 
 
@@ -156,32 +180,36 @@ def bench_planners(planners_text: str, scenarios_text: str, seed: int, jobs: int
     planners = parse_planners(planners_text)
     sources = resolve_scenarios(scenarios_text, seed)
     progress = Progress(len(sources))
-    by_scenario: dict[str, list[MissionResult]] = {}
+    outcome: list[list[MissionResult] | Skipped | None] = [None] * len(sources)
     if jobs > 1 and len(sources) > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = {pool.submit(fly_scenario, s, planners): s.name for s in sources}
+            futures = {pool.submit(fly_scenario, s, planners): i for i, s in enumerate(sources)}
             for future in as_completed(futures):
-                name = futures[future]
-                by_scenario[name] = future.result()
-                progress.step(name)
+                i = futures[future]
+                outcome[i] = future.result()
+                progress.step(sources[i].name)
     else:
-        for s in sources:
-            by_scenario[s.name] = fly_scenario(s, planners)
+        for i, s in enumerate(sources):
+            outcome[i] = fly_scenario(s, planners)
             progress.step(s.name)
-    rows = []
-    for i, kind in enumerate(planners):
-        rows.append(summarise(kind, [by_scenario[s.name][i] for s in sources]))
-    _print_table(rows, len(sources), out)
-    for s in sources:
-        for r in by_scenario[s.name]:
+    skipped = [o for o in outcome if isinstance(o, Skipped)]
+    flown = {s.name: o for s, o in zip(sources, outcome) if isinstance(o, list)}
+    rows = [summarise(kind, [results[i] for results in flown.values()])
+            for i, kind in enumerate(planners)]
+    _print_table(rows, len(flown), len(skipped), out)
+    for skip in skipped:
+        print(f"  skipped {skip.scenario}: {skip.reason}", file=out)
+    for results in flown.values():
+        for r in results:
             if not r.success:
                 print(f"  {r.planner:9s} {r.scenario}: {r.reason}", file=out)
     if json_path is not None:
-        doc = {"seed": seed, "scenarios": [s.name for s in sources], "planners": {}}
+        doc = {"seed": seed, "scenarios": list(flown), "planners": {},
+               "skipped": [asdict(skip) for skip in skipped]}
         for i, (kind, row) in enumerate(zip(planners, rows)):
             entry = asdict(row)
-            entry["scenarios"] = {s.name: _scenario_entry(by_scenario[s.name][i])
-                                  for s in sources}
+            entry["scenarios"] = {name: _scenario_entry(results[i])
+                                  for name, results in flown.items()}
             doc["planners"][kind.value] = entry
         json_path.write_text(json.dumps(doc, indent=2, default=_json_default))
     return 0
@@ -202,8 +230,10 @@ def _json_default(value):
     raise TypeError(f"not JSON: {type(value).__name__}")
 
 
-def _print_table(rows: Sequence[PlannerRow], n_scenarios: int, out: TextIO) -> None:
-    print(f"planners on {n_scenarios} scenario(s); times as a ratio to the oracle's "
+def _print_table(rows: Sequence[PlannerRow], n_scenarios: int, n_skipped: int,
+                 out: TextIO) -> None:
+    skipped = f" ({n_skipped} skipped: no oracle path)" if n_skipped else ""
+    print(f"planners on {n_scenarios} scenario(s){skipped}; times as a ratio to the oracle's "
           "(its path at the UGV's top speed)", file=out)
     head = (f"{'planner':10s}{'success':>8s}{'time x':>8s}{'worst x':>9s}{'collis.':>8s}"
             f"{'min clr':>9s}{'replan ms':>11s}{'p95 ms':>8s}{'roadmap':>14s}{'RT factor':>11s}")
