@@ -24,6 +24,7 @@ from gcs.station.link import EndpointLink
 from vehicles.geometry import ObstacleField
 from fusion.kernels import warm_up
 from fusion.obstacle_map import MapConfig, ObstacleMap, Policy
+from gcs.planner.cspace import CSpaceConfig
 from gcs.station.mavclient import ClientGroup, VehicleClient, VehicleError, waypoints_from_enu
 from sitl.system.harness import Harness
 from sitl.system.launcher import ProcessGroup, free_port, sitl_argv
@@ -162,6 +163,49 @@ class FusionBench:
     crlb_truth_association_m: float
     points_per_s: float
     collisions: int
+    bias: "FeatureBias"
+    #: the same, for the features of each set of vehicles ("uav", "ugv", "uav+ugv")
+    bias_by_source: "dict[str, FeatureBias]"
+
+
+@dataclass(frozen=True)
+class FeatureBias:
+    """How far the fused features sit inside the true obstacles, against what their covariance
+    says: what the C-space margin has to cover."""
+
+    features: int
+    #: the deepest a feature sits inside a true obstacle (m); 0 when none is inside
+    max_inside_m: float
+    #: features farther from the true boundary than ``k_sigma`` sigma_f (either side)
+    beyond_k_sigma: int
+    k_sigma: float
+    #: the margin beyond r + k sigma_f that every feature inside an obstacle needs for its
+    #: C-obstacle to reach r beyond the true boundary: max(depth inside - k sigma_f, 0)
+    margin_needed_m: float
+    #: the C-space's margin in force, for comparison
+    margin_m: float
+
+
+def feature_bias(points_m: np.ndarray, cov_m2: np.ndarray, truth: ObstacleField,
+                 config: CSpaceConfig | None = None) -> FeatureBias:
+    """The bias figures of a map's features, ``points_m`` (N, 2) with covariances ``cov_m2``
+    (N, 2, 2), against the true obstacles.
+
+    A feature at depth d inside an obstacle is inflated by r + margin + k sigma_f, so its
+    C-obstacle ends r + (margin + k sigma_f - d) beyond the true boundary: the rover can graze
+    unless margin >= d - k sigma_f.
+    """
+    config = config or CSpaceConfig()
+    pts = np.asarray(points_m, dtype=float).reshape(-1, 2)
+    # sigma_f = sqrt(trace(P) / 2), the feature's standard deviation per axis (as the C-space)
+    sigma = np.sqrt(np.trace(np.asarray(cov_m2).reshape(-1, 2, 2), axis1=1, axis2=2) / 2.0)
+    d = truth.boundary_distances_m(pts)
+    inside = np.array([truth.clearance_m(x, y) == 0.0 for x, y in pts], dtype=bool)
+    depth = np.where(inside, d, 0.0)
+    needed = np.maximum(depth - config.k_sigma * sigma, 0.0)
+    return FeatureBias(len(pts), float(depth.max(initial=0.0)),
+                       int(np.count_nonzero(d > config.k_sigma * sigma)), config.k_sigma,
+                       float(needed.max(initial=0.0)), config.margin_m)
 
 
 def fusion_passes(scenario_name: str = "paper"):
@@ -222,7 +266,7 @@ def truth_association(scans, truth: ObstacleField, config: MapConfig) -> tuple[f
 def bench_fusion(json_path: Path | None) -> int:
     scenario, scans, collisions = fusion_passes()
     truth = ObstacleField(scenario.obstacles)
-    rmse, crlb, rate, n_features = {}, 0.0, 0.0, 0
+    rmse, crlb, rate, n_features, bias, bias_by_source = {}, 0.0, 0.0, 0, None, {}
     warm_up()  # the throughput is of the fusion, not of loading its kernels
     for policy in (Policy.KALMAN, Policy.LAST):
         fmap = ObstacleMap(policy)
@@ -238,10 +282,14 @@ def bench_fusion(json_path: Path | None) -> int:
             crlb = float(np.sqrt(np.mean(np.trace(cov, axis1=1, axis2=2) / 2)))
             rate = fmap.points_applied / elapsed
             n_features = len(pts)
+            sources = np.array(["+".join(f.sources) for f in fmap.features()])
+            bias = feature_bias(pts, cov, truth)
+            bias_by_source = {name: feature_bias(pts[sources == name], cov[sources == name],
+                                                 truth) for name in sorted(set(sources))}
     rmse_truth, crlb_truth = truth_association(scans, truth, MapConfig())
     result = FusionBench(len(scans), sum(len(s.points_m) for s in scans), n_features,
                          rmse[Policy.KALMAN], rmse[Policy.LAST], crlb, rmse_truth, crlb_truth,
-                         rate, collisions)
+                         rate, collisions, bias, bias_by_source)
     print(f"fusion on {scenario.name}: a UAV pass then a UGV pass, {result.scans} scans, "
           f"{result.points} points, {result.features} features")
     print(f"{'':24s}{'kalman':>10s}{'last':>10s}{'CRLB':>10s}{'truth-assoc':>13s}"
@@ -255,6 +303,16 @@ def bench_fusion(json_path: Path | None) -> int:
           f"{result.rmse_truth_association_m / result.crlb_truth_association_m:5.2f}  "
           f"(the best association by position, with the true boundaries known)")
     print(f"throughput     {result.points_per_s:,.0f} points/s on one core (goal >= 50,000)")
+    b = result.bias
+    print(f"bias           deepest feature {b.max_inside_m:.3f} m inside an obstacle; "
+          f"{b.beyond_k_sigma} of {b.features} features farther than {b.k_sigma:g} sigma_f "
+          f"from the true boundary")
+    print(f"margin         {b.margin_needed_m:.3f} m needed beyond r + {b.k_sigma:g} sigma_f "
+          f"(the C-space's: {b.margin_m:.2f} m)")
+    for name, one in result.bias_by_source.items():
+        print(f"  {name + ' features':22s}{one.features:4d}: deepest {one.max_inside_m:.3f} m "
+              f"inside, {one.beyond_k_sigma:3d} beyond {one.k_sigma:g} sigma_f, margin "
+              f"needed {one.margin_needed_m:.3f} m")
     if json_path is not None:
         json_path.write_text(json.dumps(asdict(result), indent=2))
     return 0

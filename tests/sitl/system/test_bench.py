@@ -3,6 +3,8 @@ and report."""
 
 from __future__ import annotations
 
+import dataclasses
+import io
 import json
 import subprocess
 from pathlib import Path
@@ -12,7 +14,9 @@ import pytest
 
 from fusion.obstacle_map import MapConfig
 from sitl.system.bench import truth_association
+from sitl.system.bench_planners import bench_planners, resolve_scenarios
 from sitl.system.launcher import coopnav_argv
+from sitl.system.scenariogen import scenario_toml
 from vehicles.geometry import ObstacleField
 from vehicles.scenario import RectangleObstacle
 from vehicles.sensors import Scan
@@ -53,6 +57,11 @@ def test_bench_fusion_prints_and_writes_its_figures(tmp_path):
     assert data["rmse_kalman_m"] > data["crlb_m"]
     assert data["rmse_truth_association_m"] > data["crlb_truth_association_m"]
     assert "kalman / CRLB" in result.stdout and "truth-association" in result.stdout
+    # the UGV's measurements take the bias out: its features need less margin than the UAV's
+    by = data["bias_by_source"]
+    assert set(by) >= {"uav", "uav+ugv"} and data["bias"]["features"] == data["features"]
+    assert by["uav+ugv"]["margin_needed_m"] < by["uav"]["margin_needed_m"]
+    assert "margin needed" in result.stdout
 
 
 def test_truth_association_on_an_isolated_face_reaches_the_cramer_rao_figure():
@@ -96,6 +105,7 @@ def test_bench_planners_prints_a_row_per_planner_and_writes_json(tmp_path):
 @pytest.mark.parametrize("args, message", [
     (("--planner", "astar"), "--planner: 'astar' is not one of adp, potential, oracle"),
     (("--scenarios", "random:x"), "expected random:N"),
+    (("--scenarios", "passage:0"), "expected passage:N with N >= 1"),
     (("--scenarios", "nosuch.toml"), "nosuch.toml"),
 ])
 def test_bench_planners_refuses_bad_arguments_in_one_line(args, message):
@@ -116,6 +126,37 @@ def test_bench_planners_names_the_bad_file_in_a_directory(tmp_path, paper):
     assert "bad.toml" in line and "obstacles[3].radius" in line and "\n" not in line
 
 
+def test_passage_specs_name_generated_passage_scenarios():
+    sources = resolve_scenarios("passage:2", seed=3)
+    assert [s.name for s in sources] == ["passage-3-000", "passage-3-001"]
+    assert all("passage" in s.text and s.source == "passage seed 3" for s in sources)
+
+
+def test_bench_planners_skips_a_scenario_the_oracle_cannot_solve_and_flies_the_rest(
+        tmp_path, paper):
+    # paper with a wall from the arena's bottom edge to its top one, no opening: goal 2 is
+    # beyond it
+    wall = RectangleObstacle((7.0, 5.0), (0.3, 10.0), 0.0)
+    walled = dataclasses.replace(paper, name="walls", obstacles=(*paper.obstacles, wall))
+    (tmp_path / "walls.toml").write_text(scenario_toml(walled))
+    out, json_path = io.StringIO(), tmp_path / "bench.json"
+    status = bench_planners("oracle", f"paper,{tmp_path / 'walls.toml'}", 0, 1, json_path,
+                            out=out)
+    assert status == 0
+    lines = out.getvalue().splitlines()
+    assert lines[0].startswith("planners on 1 scenario(s) (1 skipped: no oracle path);")
+    row, = (line.split() for line in lines if line.startswith("oracle"))
+    assert row[1] == "100%"
+    assert ("  skipped walls.toml: the oracle finds no collision-free path to goal 2 at "
+            "(8, 4.5)") in lines
+    data = json.loads(json_path.read_text())
+    assert data["scenarios"] == ["paper"]
+    assert list(data["planners"]["oracle"]["scenarios"]) == ["paper"]
+    assert data["planners"]["oracle"]["missions"] == 1
+    skipped, = data["skipped"]
+    assert skipped["scenario"] == "walls.toml" and "goal 2 at (8, 4.5)" in skipped["reason"]
+
+
 @pytest.mark.integration
 def test_bench_system_runs_the_multi_process_mission_at_each_speedup(tmp_path):
     out = tmp_path / "system.json"
@@ -128,3 +169,23 @@ def test_bench_system_runs_the_multi_process_mission_at_each_speedup(tmp_path):
     assert run["realtime_factor"] > 1.0 and Path(run["log"]).is_file()
     assert set(run["cpu_share"]) == {"record", "fusion", "uav", "ugv", "gcs"}
     assert "achieved" in result.stdout and " 20x" in result.stdout
+
+
+def test_feature_bias_measures_depth_inside_against_k_sigma():
+    from gcs.planner.cspace import CSpaceConfig
+    from sitl.system.bench import feature_bias
+    from vehicles.geometry import ObstacleField
+    from vehicles.scenario import RectangleObstacle
+
+    truth = ObstacleField((RectangleObstacle((5.0, 5.0), (2.0, 2.0), 0.0),))  # x, y in 4..6
+    pts = np.array([[4.2, 5.0],    # 0.2 m inside, sigma 0.02: needs 0.2 - 0.06 = 0.14 m
+                    [4.05, 5.0],   # 0.05 m inside, sigma 0.02: 3 sigma covers it
+                    [3.9, 5.0]])   # 0.1 m outside: no depth inside, but beyond 3 sigma
+    cov = np.tile(np.eye(2) * 0.02 ** 2, (3, 1, 1))
+    bias = feature_bias(pts, cov, truth, CSpaceConfig(k_sigma=3.0, margin_m=0.15))
+    assert bias.features == 3
+    assert bias.max_inside_m == pytest.approx(0.2)
+    assert bias.margin_needed_m == pytest.approx(0.14)
+    assert bias.beyond_k_sigma == 2 and bias.margin_m == 0.15
+    none = feature_bias(np.empty((0, 2)), np.empty((0, 2, 2)), truth)
+    assert (none.features, none.max_inside_m, none.margin_needed_m) == (0, 0.0, 0.0)
