@@ -25,24 +25,28 @@ from shapely.ops import unary_union
 
 from gcs.planner.planners import PlannerSetup, PlanRequest
 
-__all__ = ["free_space", "goal_reachable"]
+__all__ = ["free_space", "goal_reachable", "piece_of", "pieces_of"]
 
 #: disks are drawn as polygons of 4 x this many sides (a small outward error is on the side of
 #: reachability: an opening reads at most a millimetre narrower)
 QUAD_SEGS = 8
 
 
-def free_space(setup: PlannerSetup, features_m: np.ndarray) -> BaseGeometry:
-    """The optimistic free space of the UGV's centre: the arena shrunk by r, minus a disk of
-    radius r about each feature (N, 2) and every known obstacle buffered by r; a (Multi)Polygon,
+def free_space(setup: PlannerSetup, features_m: np.ndarray, radii_m: np.ndarray | None = None,
+               known_radius_m: float | None = None) -> BaseGeometry:
+    """The free space of the UGV's centre: the arena shrunk by r, minus a disk about each
+    feature (N, 2) of its radius in ``radii_m`` (N,) and every known obstacle buffered by
+    ``known_radius_m``; both r by default (the optimistic free space). A (Multi)Polygon,
     possibly empty."""
     w_m, h_m = setup.size_m
     r_m = setup.radius_m
     arena = box(r_m, r_m, w_m - r_m, h_m - r_m)
     pts = np.asarray(features_m, dtype=float).reshape(-1, 2)
-    blocked = [ob.polygon().buffer(r_m, quad_segs=QUAD_SEGS) for ob in setup.known_obstacles]
+    known_m = r_m if known_radius_m is None else known_radius_m
+    blocked = [ob.polygon().buffer(known_m, quad_segs=QUAD_SEGS) for ob in setup.known_obstacles]
     if len(pts):
-        blocked += list(shapely.buffer(shapely.points(pts), r_m, quad_segs=QUAD_SEGS))
+        radii = np.full(len(pts), r_m) if radii_m is None else np.asarray(radii_m, float)
+        blocked += list(shapely.buffer(shapely.points(pts), radii, quad_segs=QUAD_SEGS))
     if not blocked:
         return arena
     return arena.difference(unary_union(blocked))
@@ -54,17 +58,22 @@ def goal_reachable(setup: PlannerSetup, request: PlanRequest) -> bool:
     goal is already behind the UGV."""
     if request.next_goal >= len(setup.goals_m):
         return True
-    pieces = _pieces(free_space(setup, request.map_points_m))
-    if not pieces:
-        return False
-    here = Point(request.ugv_xy_m)
+    mine = piece_of(free_space(setup, request.map_points_m), request.ugv_xy_m)
     goal = Point(setup.goals_m[request.next_goal])
-    # the piece the UGV is in: distance 0, or the nearest one when a disk covers its position
-    mine = min(pieces, key=lambda piece: piece.distance(here))
-    return mine.distance(goal) <= setup.goal_tolerance_m
+    return mine is not None and mine.distance(goal) <= setup.goal_tolerance_m
 
 
-def _pieces(space: BaseGeometry) -> Sequence[BaseGeometry]:
+def piece_of(space: BaseGeometry, xy_m: Sequence[float]) -> BaseGeometry | None:
+    """The connected piece of ``space`` that holds ``xy_m``, or the nearest one when none
+    does (a disk covers the point); None when ``space`` is empty."""
+    pieces = pieces_of(space)
+    if not pieces:
+        return None
+    here = Point(xy_m)
+    return min(pieces, key=lambda piece: piece.distance(here))
+
+
+def pieces_of(space: BaseGeometry) -> Sequence[BaseGeometry]:
     """The connected pieces of a (Multi)Polygon."""
     if space.is_empty:
         return []

@@ -1,0 +1,224 @@
+"""Test decisions (paper Section II): where the UGV should go to measure, when the map closes
+every way to the goal but the UGV's measurements could open one.
+
+The planners inflate each fused feature by r + margin + k sigma_f (:mod:`gcs.planner.cspace`).
+A feature the UGV measures ``n`` more times with its sensor's sigma_s would have at most
+
+    sigma_c = sigma_s / sqrt(n)                                                   (T1)
+
+so the *confirmable* C-obstacles inflate it by r + margin + k min(sigma_f, sigma_c). When the
+goal is out of reach on the map's C-obstacles but within reach on the confirmable ones, the map's
+disks close a *gate*: a connected part of the confirmable free space that the map's free space
+lacks, between the UGV's free piece and a piece that reaches the goal. The features whose disks
+close it are the gate's *blocking* features; the test is to look at them.
+
+Its value is the information it is expected to give: for a feature with covariance P measured
+n times with R = sigma_s^2 I, the Kalman posterior is P' = (P^-1 + n R^-1)^-1, and the entropy
+of the Gaussian position falls by
+
+    dH = 1/2 ln(det P / det P') = 1/2 ln det(I + (n / sigma_s^2) P)   (nats)     (T2)
+
+which shrinks to 0 as sigma_f does. A *viewpoint* is a pose (x, y, yaw) in the UGV's free piece
+whose field of view S (range, width) covers blocking features; it is chosen to cover the most
+information, and a test is worth ``info_weight_s`` seconds per nat against its travel time
+(straight-line distance at the UGV's top speed), the way the attractive potential (14) weighs a
+target's information value against the time to reach it. The narrow forward sensor of the UGV
+covers part of a gate from one pose; the features it measured lose their value (T2), so the next
+test looks at the rest.
+
+Pure: shapely geometry of the map's features, no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+from shapely.geometry import Point
+from shapely.geometry.base import BaseGeometry
+
+from gcs.planner.cspace import CSpaceConfig
+from gcs.planner.planners import PlannerSetup, PlanRequest
+from gcs.planner.reach import free_space, piece_of
+from vehicles.geometry import FieldOfView
+from vehicles.scenario import SensorSpec
+
+__all__ = ["DecisionConfig", "TestDecision", "choose_tests", "information_gain"]
+
+@dataclass(frozen=True)
+class DecisionConfig:
+    cspace: CSpaceConfig = field(default_factory=CSpaceConfig)
+    #: measurements of a feature the UGV is expected to take from a viewpoint, n of (T1), (T2)
+    measurements: int = 10
+    #: viewpoints are tried at these fractions of the sensor's range from a gate's features
+    range_fractions: tuple[float, ...] = (0.5, 0.65, 0.8)
+    #: and at this many bearings about them
+    bearings: int = 24
+    #: seconds of travel a nat of expected information is worth
+    info_weight_s: float = 30.0
+    #: the grid on which the shortest confirmable way is found (m)
+    cell_m: float = 0.05
+
+
+@dataclass(frozen=True, eq=False)
+class TestDecision:
+    """One test: drive to ``viewpoint_xy_m`` facing ``yaw_rad`` and measure.
+
+    ``blocking`` are the indices (into the request's map) of the features whose disks close the
+    gate at ``gate_xy_m``; ``covered`` those of them the viewpoint's field of view holds;
+    ``info_nats`` their expected information (T2); ``travel_s`` the straight-line time to the
+    viewpoint; ``value_s`` = info_weight_s info_nats - travel_s."""
+
+    viewpoint_xy_m: tuple[float, float]
+    yaw_rad: float
+    gate_xy_m: tuple[float, float]
+    blocking: np.ndarray
+    covered: np.ndarray
+    info_nats: float
+    travel_s: float
+    value_s: float
+
+    __test__ = False  # a record, not a test case
+
+
+def information_gain(covariances_m2: np.ndarray, sigma_m: float, n: int) -> np.ndarray:
+    """(T2) for each feature's covariance (N, 2, 2) measured ``n`` times with sigma ``sigma_m``;
+    shape (N,), nats."""
+    cov = np.asarray(covariances_m2, dtype=float).reshape(-1, 2, 2)
+    # dH = 1/2 ln det(I + (n / sigma_s^2) P)
+    return 0.5 * np.log(np.linalg.det(np.eye(2)[None] + (n / sigma_m ** 2) * cov))
+
+
+def _sigma_f(covariances_m2: np.ndarray) -> np.ndarray:
+    # sigma_f = sqrt(trace(P) / 2), the feature's standard deviation per axis (as the C-space)
+    return np.sqrt(np.trace(covariances_m2, axis1=1, axis2=2) / 2.0)
+
+
+def choose_tests(setup: PlannerSetup, request: PlanRequest, sensor: SensorSpec,
+                   config: DecisionConfig | None = None) -> list[TestDecision]:
+    """The tests worth making for the request's next goal, best first (see the module
+    docstring): none when the map already reaches the goal, or when not even the confirmable
+    C-obstacles do."""
+    config = config or DecisionConfig()
+    if request.next_goal >= len(setup.goals_m):
+        return []
+    pts = np.asarray(request.map_points_m, dtype=float).reshape(-1, 2)
+    cov = np.asarray(request.map_covariances_m2, dtype=float).reshape(-1, 2, 2)
+    cs = config.cspace
+    sigma = _sigma_f(cov)
+    # (T1) sigma_c = sigma_s / sqrt(n)
+    sigma_c = sensor.sigma_m / math.sqrt(config.measurements)
+    known_m = setup.radius_m + cs.margin_m
+    map_free = free_space(setup, pts, setup.radius_m + cs.margin_m + cs.k_sigma * sigma, known_m)
+    conf_free = free_space(setup, pts, setup.radius_m + cs.margin_m +
+                           cs.k_sigma * np.minimum(sigma, sigma_c), known_m)
+    goal = Point(setup.goals_m[request.next_goal])
+    tol = setup.goal_tolerance_m
+    mine = piece_of(map_free, request.ugv_xy_m)
+    route = piece_of(conf_free, request.ugv_xy_m)
+    if mine is None or route is None or mine.distance(goal) <= tol or route.distance(goal) > tol:
+        return []
+    gain = information_gain(cov, sensor.sigma_m, config.measurements)
+    fov = FieldOfView.from_sensor(sensor)
+    radii = setup.radius_m + cs.margin_m + cs.k_sigma * sigma
+    decisions = []
+    for closed_m in _closures(route, map_free, request.ugv_xy_m, setup.goals_m[request.next_goal],
+                              tol, config.cell_m):
+        blocking = _blocking(pts, radii, closed_m)
+        if not len(blocking):
+            continue
+        best = _viewpoint(pts[blocking], gain[blocking], mine, fov, request.ugv_xy_m, config)
+        if best is None:
+            continue
+        xy, yaw, inside = best
+        info = float(gain[blocking][inside].sum())
+        travel_s = math.dist(xy, request.ugv_xy_m) / setup.max_speed_mps
+        gate = closed_m.mean(axis=0)
+        decisions.append(TestDecision(xy, yaw, (float(gate[0]), float(gate[1])), blocking,
+                                      blocking[inside], info, travel_s,
+                                      config.info_weight_s * info - travel_s))
+    return sorted(decisions, key=lambda d: -d.value_s)
+
+
+def _closures(route: BaseGeometry, map_free: BaseGeometry, start_xy: tuple[float, float],
+              goal_xy: tuple[float, float], tol: float, cell_m: float) -> list[np.ndarray]:
+    """The stretches of the shortest way through ``route`` (on a grid of ``cell_m``, 8-way)
+    from ``start_xy`` to within ``tol`` of ``goal_xy`` that the map's free space lacks, in
+    order from the start: each (K, 2) grid points."""
+    minx, miny, maxx, maxy = route.bounds
+    xs = np.arange(minx, maxx + cell_m, cell_m)
+    ys = np.arange(miny, maxy + cell_m, cell_m)
+    gx, gy = np.meshgrid(xs, ys, indexing="ij")
+    inside = shapely.contains_xy(route, gx, gy)
+    index = -np.ones(inside.shape, dtype=np.int64)
+    index[inside] = np.arange(int(inside.sum()))
+    cells = np.column_stack([gx[inside], gy[inside]])
+    if not len(cells):
+        return []
+    rows, cols, lengths = [], [], []
+    n0, n1 = index.shape
+    for di, dj in ((1, 0), (0, 1), (1, 1), (1, -1)):
+        j0, j1 = max(0, -dj), n1 - max(0, dj)
+        a = index[0:n0 - di, j0:j1]
+        b = index[di:n0, j0 + dj:j1 + dj]
+        both = (a >= 0) & (b >= 0)
+        rows.append(a[both])
+        cols.append(b[both])
+        lengths.append(np.full(int(both.sum()), cell_m * math.hypot(di, dj)))
+    graph = csr_matrix((np.concatenate(lengths), (np.concatenate(rows), np.concatenate(cols))),
+                       shape=(len(cells), len(cells)))
+    source = int(np.argmin(np.hypot(*(cells - np.asarray(start_xy)).T)))
+    dist, pred = dijkstra(graph, directed=False, indices=source, return_predecessors=True)
+    near_goal = np.flatnonzero(np.hypot(*(cells - np.asarray(goal_xy)).T) <= tol)
+    near_goal = near_goal[np.isfinite(dist[near_goal])]
+    if not len(near_goal):
+        return []
+    node = int(near_goal[np.argmin(dist[near_goal])])
+    path = [node]
+    while node != source:
+        node = int(pred[node])
+        path.append(node)
+    way = cells[path[::-1]]
+    closed = ~shapely.contains_xy(map_free, way[:, 0], way[:, 1])
+    # contiguous stretches of closed cells along the way
+    edges = np.flatnonzero(np.diff(np.r_[0, closed.astype(np.int8), 0]))
+    return [way[lo:hi] for lo, hi in zip(edges[::2], edges[1::2])]
+
+
+def _blocking(pts: np.ndarray, radii_m: np.ndarray, closed_m: np.ndarray) -> np.ndarray:
+    """Indices of the features whose map disk covers a point of ``closed_m`` (K, 2)."""
+    if not len(pts):
+        return np.empty(0, dtype=np.int64)
+    d = np.min(np.hypot(pts[:, None, 0] - closed_m[None, :, 0],
+                        pts[:, None, 1] - closed_m[None, :, 1]), axis=1)
+    return np.flatnonzero(d < radii_m)
+
+
+def _viewpoint(pts: np.ndarray, gain: np.ndarray, mine: BaseGeometry, fov: FieldOfView,
+               ugv_xy: tuple[float, float], config: DecisionConfig
+               ) -> tuple[tuple[float, float], float, np.ndarray] | None:
+    """The pose in ``mine`` facing the features ``pts`` (M, 2) whose field of view holds the
+    most of their ``gain`` (the nearest to the UGV of equals); its (x, y), yaw and which of the
+    features it holds (bool (M,)), or None when no pose holds any."""
+    centre = pts.mean(axis=0)
+    best, best_key = None, None
+    for fraction in config.range_fractions:
+        reach_m = fraction * fov.range_m
+        for k in range(config.bearings):
+            bearing = 2.0 * math.pi * k / config.bearings
+            xy = (float(centre[0] + reach_m * math.cos(bearing)),
+                  float(centre[1] + reach_m * math.sin(bearing)))
+            if not mine.contains(Point(xy)):
+                continue
+            yaw = math.atan2(centre[1] - xy[1], centre[0] - xy[0])
+            inside = fov.contains(xy[0], xy[1], yaw, pts)
+            if not inside.any():
+                continue
+            key = (float(gain[inside].sum()), -math.dist(xy, ugv_xy))
+            if best_key is None or key > best_key:
+                best, best_key = (xy, yaw, inside), key
+    return best

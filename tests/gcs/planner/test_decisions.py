@@ -1,0 +1,84 @@
+"""gcs.planner.decisions: the information value (T2) and test decisions at a closed opening."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from shapely.geometry import Point
+
+from gcs.planner.cspace import CSpaceConfig
+from gcs.planner.decisions import DecisionConfig, TestDecision, choose_tests, information_gain
+from gcs.planner.planners import PlannerSetup, PlanRequest
+from gcs.planner.reach import free_space
+from vehicles.geometry import FieldOfView
+from vehicles.scenario import SensorSpec
+
+UGV_SENSOR = SensorSpec(range_m=0.75, fov_rad=math.radians(45.0), sigma_m=0.05, rate_hz=5.0)
+SETUP = PlannerSetup((10.0, 10.0), 0.15, 0.5, ((8.0, 5.0),), 0.2)
+CONFIG = DecisionConfig(cspace=CSpaceConfig(k_sigma=3.0, margin_m=0.05))
+
+
+def wall(opening_m: float | None) -> np.ndarray:
+    """Features 0.05 m apart along x = 5 across the arena, an opening of ``opening_m`` between
+    the two either side of y = 5 (None: no opening)."""
+    y = np.linspace(0.0, 10.0, 201)
+    if opening_m is not None:
+        y = np.r_[y[y <= 5.0 - opening_m / 2], 5.0 - opening_m / 2,
+                  5.0 + opening_m / 2, y[y >= 5.0 + opening_m / 2]]
+        y = np.unique(np.round(y, 9))
+    return np.column_stack([np.full(len(y), 5.0), y])
+
+
+def request(pts: np.ndarray, sigma_m: float = 0.05, ugv=(3.0, 5.0)) -> PlanRequest:
+    return PlanRequest(ugv, 0, pts, np.tile(np.eye(2) * sigma_m ** 2, (len(pts), 1, 1)))
+
+
+def test_the_information_value_falls_as_sigma_f_shrinks():
+    sigmas = np.array([0.15, 0.05, 0.02, 0.005, 0.0])
+    cov = np.eye(2)[None] * (sigmas ** 2)[:, None, None]
+    gain = information_gain(cov, 0.05, 10)
+    assert np.all(np.diff(gain) < 0) and gain[-1] == 0.0
+    # one axis: 1/2 ln(1 + n sigma_f^2 / sigma_s^2), twice for the two axes of an isotropic P
+    assert gain[1] == pytest.approx(math.log(1 + 10))
+
+
+def test_an_opening_closed_by_inflation_but_open_once_confirmed_gives_a_test():
+    pts = wall(0.6)  # r + margin + 3 sigma_f = 0.35 a side: closed; confirmed 0.23: open
+    decisions = choose_tests(SETUP, request(pts), UGV_SENSOR, CONFIG)
+    assert decisions and all(isinstance(d, TestDecision) for d in decisions)
+    best = decisions[0]
+    # the blocking features are those about the opening, and the viewpoint is the UGV's side,
+    # free on the map, facing features its field of view holds
+    assert len(best.blocking) and np.all(np.abs(pts[best.blocking, 1] - 5.0) < 1.0)
+    assert len(best.covered) and set(best.covered) <= set(best.blocking)
+    fov = FieldOfView.from_sensor(UGV_SENSOR)
+    x, y = best.viewpoint_xy_m
+    assert fov.contains(x, y, best.yaw_rad, pts[best.covered]).all()
+    assert x < 5.0
+    sigma = np.full(len(pts), 0.05)
+    radii = SETUP.radius_m + 0.05 + 3.0 * sigma
+    assert free_space(SETUP, pts, radii).contains(Point(x, y))
+    assert best.info_nats > 0 and best.value_s == pytest.approx(
+        CONFIG.info_weight_s * best.info_nats - best.travel_s)
+
+
+@pytest.mark.parametrize("pts, sigma_m", [
+    (wall(None), 0.05),   # no opening: nothing to confirm (the goal is unreachable)
+    (wall(0.25), 0.05),   # narrower than the rover even confirmed
+    (wall(0.9), 0.05),    # open on the map already
+    (wall(0.6), 0.005),   # already confirmed: open
+])
+def test_no_test_where_looking_cannot_open_a_way_or_none_is_closed(pts, sigma_m):
+    assert choose_tests(SETUP, request(pts, sigma_m), UGV_SENSOR, CONFIG) == []
+
+
+def test_features_already_measured_lose_their_value_so_the_next_test_looks_elsewhere():
+    pts = wall(0.5)  # closed until both of its sides are confirmed
+    first = choose_tests(SETUP, request(pts), UGV_SENSOR, CONFIG)[0]
+    cov = np.tile(np.eye(2) * 0.05 ** 2, (len(pts), 1, 1))
+    cov[first.covered] = np.eye(2) * 0.004 ** 2  # measured: no longer worth much
+    # still closed: the other side of the opening keeps its sigma
+    second = choose_tests(SETUP, PlanRequest((3.0, 5.0), 0, pts, cov), UGV_SENSOR, CONFIG)
+    assert second and not set(second[0].covered) <= set(first.covered)
