@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import signal
+import threading
 import time
 
 import pytest
@@ -32,7 +33,7 @@ def test_a_signal_ends_a_wait_that_is_interrupting_and_only_that():
         with pytest.raises(StopRequested, match="SIGINT"):
             with stop.interrupting():
                 os.kill(os.getpid(), signal.SIGINT)
-                time.sleep(5.0)  # a heartbeat wait, say: ends at once
+                threading.Event().wait(60.0)  # a wait nothing ends but the signal
         assert stop.requested
         with pytest.raises(StopRequested):  # asked already: the next wait does not start
             with stop.interrupting():
