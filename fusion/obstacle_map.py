@@ -32,7 +32,18 @@ not matter):
       neither noise band is cut off where they overlap;
    d. a feature is published once it holds ``min_count`` measurements and its sigma is down to
       ``max_sigma_m``; its estimate and covariance are filterpy's Kalman update of the
-      information of its cells, each weighted by its responsibility (K1).
+      information of its cells, each weighted by its responsibility (K1);
+   e. the published covariance adds a bias allowance to the Kalman one:
+
+          P = P_K + (b sigma_s)^2 I                                              (K3)
+
+      sigma_s the sigma of the most accurate sensor among its measurements, b
+      ``bias_fraction``. Where the noise bands of several boundaries overlap (a wall's end, a
+      thin wall, a corner) the ridge and the association settle a fraction of sigma_s off the
+      true boundary, which P_K, shrinking as sigma_s / sqrt(n), does not know: measured in the
+      fusion bench, up to 1.3 sigma_s inside for the UAV (0.19 m of its 0.15 m) and 0.02
+      sigma_s for the UGV. With b = 0.4 the C-space's k = 3 sigma_f covers 1.2 sigma_s of it,
+      so its margin need not (``bench fusion`` prints the bias against both covariances).
 """
 
 from __future__ import annotations
@@ -78,18 +89,27 @@ class MapConfig:
     #: measurements and its standard deviation is down to ``max_sigma_m``
     min_count: int = 3
     max_sigma_m: float = 0.05
+    #: b of (K3): the bias allowance per axis, as a fraction of the best sensor's sigma
+    bias_fraction: float = 0.4
 
 
 @dataclass(frozen=True, eq=False)
 class Feature:
-    """One obstacle-boundary feature: its estimate, 2x2 covariance, measurement count and the
-    vehicles whose measurements it holds."""
+    """One obstacle-boundary feature: its estimate, 2x2 covariance (K3), measurement count, the
+    vehicles whose measurements it holds, and the bias allowance (b sigma_s)^2 in the
+    covariance (the Kalman part is the rest)."""
 
     feature_id: int
     position_m: np.ndarray
     covariance_m2: np.ndarray
     count: int
     sources: tuple[str, ...]
+    bias_var_m2: float = 0.0
+
+    @property
+    def kalman_covariance_m2(self) -> np.ndarray:
+        """P_K of (K3): the covariance less its bias allowance."""
+        return self.covariance_m2 - self.bias_var_m2 * np.eye(2)
 
     @property
     def sigma_m(self) -> float:
@@ -303,6 +323,12 @@ class ObstacleMap:
             first = flat[starts[conf]]
             positions, covariances = self._filtered(first, r[starts[conf]], sizes[conf] > 1,
                                                     weighted, info, f_info[conf], f_w[conf])
+            # (K3) P = P_K + (b sigma_s)^2 I, sigma_s^2 the least per-point variance of its cells
+            best_var = np.minimum.reduceat(point_var[flat], starts)[conf]
+            bias_var = self.config.bias_fraction ** 2 * best_var
+            covariances = covariances + bias_var[:, None, None] * np.eye(2)[None]
+        else:
+            bias_var = np.zeros(len(conf))
         if self.policy is Policy.LAST:
             # per feature, among its cells (those that belong to it most, if any) the one of
             # the lexicographically greatest (-sigma, stamp, seq), the last such on a tie
@@ -321,12 +347,12 @@ class ObstacleMap:
             covariances = np.eye(2)[None] * (c.last_sigma[best] ** 2)[:, None, None]
         names = {}
         out = []
-        f_src_l, f_n_l = f_src.tolist(), f_n.tolist()
+        f_src_l, f_n_l, bias_l = f_src.tolist(), f_n.tolist(), bias_var.tolist()
         for k, g in enumerate(conf.tolist()):
             src = f_src_l[g]
             if src not in names:
                 names[src] = tuple(v for i, v in enumerate(self._vehicles) if src & (1 << i))
-            out.append(Feature(k, positions[k], covariances[k], f_n_l[g], names[src]))
+            out.append(Feature(k, positions[k], covariances[k], f_n_l[g], names[src], bias_l[k]))
         self._arrays = (positions, covariances)
         return out
 

@@ -39,7 +39,7 @@ class CSpaceConfig:
     """How obstacle estimates are inflated: r + ``margin_m`` + ``k_sigma`` sigma_f."""
 
     k_sigma: float = 3.0
-    margin_m: float = 0.15
+    margin_m: float = 0.02
 
 
 @dataclass(frozen=True, eq=False)

@@ -2,9 +2,11 @@
 every way to the goal but the UGV's measurements could open one.
 
 The planners inflate each fused feature by r + margin + k sigma_f (:mod:`gcs.planner.cspace`).
-A feature the UGV measures ``n`` more times with its sensor's sigma_s would have at most
+A feature the UGV measures ``n`` more times with its sensor's sigma_s would have at most the
+Kalman sigma_s / sqrt(n) and the fused map's bias allowance b sigma_s (:mod:`fusion.obstacle_map`,
+(K3)):
 
-    sigma_c = sigma_s / sqrt(n)                                                   (T1)
+    sigma_c = sigma_s sqrt(1 / n + b^2)                                           (T1)
 
 so the *confirmable* C-obstacles inflate it by r + margin + k min(sigma_f, sigma_c). When the
 goal is out of reach on the map's C-obstacles but within reach on the confirmable ones, the map's
@@ -36,24 +38,26 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import shapely
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
 from shapely.geometry import Point
 from shapely.geometry.base import BaseGeometry
 
+from fusion.obstacle_map import MapConfig
 from gcs.planner.cspace import CSpaceConfig
-from gcs.planner.planners import PlannerSetup, PlanRequest
-from gcs.planner.reach import free_space, piece_of
+from gcs.planner.records import PlannerSetup, PlanRequest
+from gcs.planner.reach import free_space, piece_of, shortest_way
 from vehicles.geometry import FieldOfView
 from vehicles.scenario import SensorSpec
 
-__all__ = ["DecisionConfig", "TestDecision", "choose_tests", "information_gain"]
+__all__ = ["DecisionConfig", "TestDecision", "choose_tests", "information_gain",
+           "opening_width_m"]
 
 @dataclass(frozen=True)
 class DecisionConfig:
     cspace: CSpaceConfig = field(default_factory=CSpaceConfig)
     #: measurements of a feature the UGV is expected to take from a viewpoint, n of (T1), (T2)
     measurements: int = 10
+    #: b of (T1): the fused map's bias allowance, as a fraction of the sensor's sigma
+    bias_fraction: float = MapConfig().bias_fraction
     #: viewpoints are tried at these fractions of the sensor's range from a gate's features
     range_fractions: tuple[float, ...] = (0.5, 0.65, 0.8)
     #: and at this many bearings about them
@@ -69,9 +73,11 @@ class TestDecision:
     """One test: drive to ``viewpoint_xy_m`` facing ``yaw_rad`` and measure.
 
     ``blocking`` are the indices (into the request's map) of the features whose disks close the
-    gate at ``gate_xy_m``; ``covered`` those of them the viewpoint's field of view holds;
-    ``info_nats`` their expected information (T2); ``travel_s`` the straight-line time to the
-    viewpoint; ``value_s`` = info_weight_s info_nats - travel_s."""
+    gate at ``gate_xy_m``, the stretch ``closed_m`` (K, 2) of the shortest confirmable way;
+    ``covered`` those of them the viewpoint's field of view holds; ``info_nats`` their expected
+    information (T2); ``travel_s`` the straight-line time to the viewpoint; ``value_s`` =
+    info_weight_s info_nats - travel_s; ``width_m`` the opening as the map measures it
+    (:func:`opening_width_m`) and ``needed_m`` the width the map's inflation asks of it."""
 
     viewpoint_xy_m: tuple[float, float]
     yaw_rad: float
@@ -81,6 +87,9 @@ class TestDecision:
     info_nats: float
     travel_s: float
     value_s: float
+    closed_m: np.ndarray
+    width_m: float
+    needed_m: float
 
     __test__ = False  # a record, not a test case
 
@@ -110,8 +119,8 @@ def choose_tests(setup: PlannerSetup, request: PlanRequest, sensor: SensorSpec,
     cov = np.asarray(request.map_covariances_m2, dtype=float).reshape(-1, 2, 2)
     cs = config.cspace
     sigma = _sigma_f(cov)
-    # (T1) sigma_c = sigma_s / sqrt(n)
-    sigma_c = sensor.sigma_m / math.sqrt(config.measurements)
+    # (T1) sigma_c = sigma_s sqrt(1 / n + b^2)
+    sigma_c = sensor.sigma_m * math.sqrt(1.0 / config.measurements + config.bias_fraction ** 2)
     known_m = setup.radius_m + cs.margin_m
     map_free = free_space(setup, pts, setup.radius_m + cs.margin_m + cs.k_sigma * sigma, known_m)
     conf_free = free_space(setup, pts, setup.radius_m + cs.margin_m +
@@ -138,51 +147,57 @@ def choose_tests(setup: PlannerSetup, request: PlanRequest, sensor: SensorSpec,
         info = float(gain[blocking][inside].sum())
         travel_s = math.dist(xy, request.ugv_xy_m) / setup.max_speed_mps
         gate = closed_m.mean(axis=0)
+        width = opening_width_m(pts, closed_m, setup.size_m)
+        # the width the map asks for: a disk of r + margin + k sigma_f on each side
+        needed = 2.0 * float(np.median(radii[blocking]))
         decisions.append(TestDecision(xy, yaw, (float(gate[0]), float(gate[1])), blocking,
                                       blocking[inside], info, travel_s,
-                                      config.info_weight_s * info - travel_s))
+                                      config.info_weight_s * info - travel_s, closed_m,
+                                      width, needed))
     return sorted(decisions, key=lambda d: -d.value_s)
+
+
+def opening_width_m(points_m: np.ndarray, closed_m: np.ndarray,
+                    size_m: tuple[float, float]) -> float:
+    """The width of the opening a gate's stretch ``closed_m`` (K, 2) runs through, as the map's
+    features ``points_m`` (N, 2) measure it: the features within reach of the stretch are split
+    by the side of it they lie on (the normal of its chord), and the width is the least distance
+    between a feature on one side and one on the other (or the arena's edge, for a side with
+    none)."""
+    pts = np.asarray(points_m, dtype=float).reshape(-1, 2)
+    closed = np.asarray(closed_m, dtype=float).reshape(-1, 2)
+    centre = closed.mean(axis=0)
+    chord = closed[-1] - closed[0]
+    if np.hypot(*chord) < 1e-9:
+        chord = np.array([1.0, 0.0])
+    normal = np.array([-chord[1], chord[0]]) / np.hypot(*chord)
+    # the features within a few metres of the gate: the two sides of this opening
+    near = pts[np.hypot(*(pts - centre).T) < 2.0] if len(pts) else pts
+    side = (near - centre) @ normal
+    left, right = near[side > 0], near[side <= 0]
+    w, h = size_m
+
+    def to_edge(group: np.ndarray) -> float:
+        # the least distance from the group to the arena's edge, along the normal's way out
+        return float(np.min(np.minimum.reduce([group[:, 0], w - group[:, 0], group[:, 1],
+                                                h - group[:, 1]])))
+
+    if len(left) and len(right):
+        d = np.hypot(left[:, None, 0] - right[None, :, 0], left[:, None, 1] - right[None, :, 1])
+        return float(d.min())
+    if len(left) or len(right):
+        return to_edge(left if len(left) else right)
+    return math.inf
 
 
 def _closures(route: BaseGeometry, map_free: BaseGeometry, start_xy: tuple[float, float],
               goal_xy: tuple[float, float], tol: float, cell_m: float) -> list[np.ndarray]:
-    """The stretches of the shortest way through ``route`` (on a grid of ``cell_m``, 8-way)
-    from ``start_xy`` to within ``tol`` of ``goal_xy`` that the map's free space lacks, in
-    order from the start: each (K, 2) grid points."""
-    minx, miny, maxx, maxy = route.bounds
-    xs = np.arange(minx, maxx + cell_m, cell_m)
-    ys = np.arange(miny, maxy + cell_m, cell_m)
-    gx, gy = np.meshgrid(xs, ys, indexing="ij")
-    inside = shapely.contains_xy(route, gx, gy)
-    index = -np.ones(inside.shape, dtype=np.int64)
-    index[inside] = np.arange(int(inside.sum()))
-    cells = np.column_stack([gx[inside], gy[inside]])
-    if not len(cells):
+    """The stretches of the shortest way through ``route`` (:func:`~gcs.planner.reach.
+    shortest_way`) from ``start_xy`` to within ``tol`` of ``goal_xy`` that the map's free space
+    lacks, in order from the start: each (K, 2) grid points."""
+    way = shortest_way(route, start_xy, goal_xy, tol, cell_m)
+    if way is None:
         return []
-    rows, cols, lengths = [], [], []
-    n0, n1 = index.shape
-    for di, dj in ((1, 0), (0, 1), (1, 1), (1, -1)):
-        j0, j1 = max(0, -dj), n1 - max(0, dj)
-        a = index[0:n0 - di, j0:j1]
-        b = index[di:n0, j0 + dj:j1 + dj]
-        both = (a >= 0) & (b >= 0)
-        rows.append(a[both])
-        cols.append(b[both])
-        lengths.append(np.full(int(both.sum()), cell_m * math.hypot(di, dj)))
-    graph = csr_matrix((np.concatenate(lengths), (np.concatenate(rows), np.concatenate(cols))),
-                       shape=(len(cells), len(cells)))
-    source = int(np.argmin(np.hypot(*(cells - np.asarray(start_xy)).T)))
-    dist, pred = dijkstra(graph, directed=False, indices=source, return_predecessors=True)
-    near_goal = np.flatnonzero(np.hypot(*(cells - np.asarray(goal_xy)).T) <= tol)
-    near_goal = near_goal[np.isfinite(dist[near_goal])]
-    if not len(near_goal):
-        return []
-    node = int(near_goal[np.argmin(dist[near_goal])])
-    path = [node]
-    while node != source:
-        node = int(pred[node])
-        path.append(node)
-    way = cells[path[::-1]]
     closed = ~shapely.contains_xy(map_free, way[:, 0], way[:, 1])
     # contiguous stretches of closed cells along the way
     edges = np.flatnonzero(np.diff(np.r_[0, closed.astype(np.int8), 0]))

@@ -17,8 +17,8 @@ roadmap, the Q tables), so a call after a small map change costs little.
 
 from __future__ import annotations
 
-import enum
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, replace
 from typing import Protocol, Sequence
 
 import networkx as nx
@@ -27,81 +27,16 @@ import numpy as np
 from fusion.policy import Policy
 from gcs.planner.adp import PESSIMISTIC, Adjacency, QConfig, greedy_path, q_learning, warm_start
 from gcs.planner.cspace import CObstacles, CSpaceConfig, DiskCTarget
+from gcs.planner.decisions import DecisionConfig, TestDecision, choose_tests
+from gcs.planner.reach import free_space, piece_of, shortest_way
 from gcs.planner.adp import warm_up as _warm_up_adp
 from gcs.planner.cspace import warm_up as _warm_up_cspace
 from gcs.planner.potential import PotentialParams, attractive, point_field_gradient, repulsive
 from gcs.planner.roadmap import (Roadmap, RoadmapChange, RoadmapConfig, polyline_length_m,
                          project_onto, shortcut)
 from gcs.planner.roadmap import warm_up as _warm_up_roadmap
+from gcs.planner.records import Plan, PlanError, PlannerKind, PlannerSetup, PlanRequest
 from vehicles.scenario import Obstacle, Scenario, VehicleKind
-
-
-class PlannerKind(enum.Enum):
-    ADP = "adp"
-    POTENTIAL = "potential"
-    ORACLE = "oracle"
-
-
-class PlanError(ValueError):
-    """A planner that cannot be built for this setup (an unknown kind, no path at all)."""
-
-
-@dataclass(frozen=True)
-class PlannerSetup:
-    """What a planner knows before the run: the arena, the UGV's radius and speed, the goals
-    in order with their tolerance, and the obstacles known beforehand."""
-
-    size_m: tuple[float, float]
-    radius_m: float
-    max_speed_mps: float
-    goals_m: tuple[tuple[float, float], ...]
-    goal_tolerance_m: float
-    known_obstacles: tuple[Obstacle, ...] = ()
-
-    @classmethod
-    def from_scenario(cls, scenario: Scenario, vehicle: str = "ugv") -> "PlannerSetup":
-        spec = scenario.vehicles[vehicle]
-        known = tuple(scenario.obstacles[i] for i in scenario.mission.known_obstacles)
-        return cls(scenario.world.size_m, spec.radius_m, spec.max_speed_mps,
-                   tuple(g.position_m for g in scenario.goals),
-                   scenario.mission.goal_tolerance_m, known)
-
-    def targets(self) -> tuple[DiskCTarget, ...]:
-        return tuple(DiskCTarget(g, self.goal_tolerance_m) for g in self.goals_m)
-
-
-@dataclass(frozen=True, eq=False)
-class PlanRequest:
-    """The UGV's position, the index of its next goal, and the fused map: feature positions
-    (N, 2) and covariances (N, 2, 2), from the policy the planner asks for."""
-
-    ugv_xy_m: tuple[float, float]
-    next_goal: int
-    map_points_m: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
-    map_covariances_m2: np.ndarray = field(default_factory=lambda: np.empty((0, 2, 2)))
-
-
-@dataclass(frozen=True, eq=False)
-class Plan:
-    """A planner's answer.
-
-    ``path_m`` (K, 2) starts at the UGV and runs through every remaining goal;
-    ``goal_vertices`` gives the index in it of each of those goals. A planner that steers by
-    velocity (``potential``) also gives ``velocity_enu_mps``. ``reachable`` is False when the
-    next goal cannot be reached on the current map (the path then ends where it stops).
-    """
-
-    path_m: np.ndarray
-    goal_vertices: tuple[int, ...]
-    reachable: bool
-    velocity_enu_mps: tuple[float, float] | None = None
-    roadmap_nodes: int = 0
-    roadmap_edges: int = 0
-    sweeps: int = 0
-
-    @property
-    def length_m(self) -> float:
-        return polyline_length_m(self.path_m)
 
 
 class Planner(Protocol):
@@ -148,6 +83,18 @@ class AdpConfig:
     #: start each leg's sweeps from its last solution (True, see _warm_start) or afresh from
     #: below every value (False)
     warm_start: bool = True
+    #: test decisions (:mod:`gcs.planner.decisions`) when the map closes every way to the goal
+    #: (None: none; the setup must also name the UGV's sensor); their ``cspace`` is this one's
+    tests: DecisionConfig | None = DecisionConfig()
+    #: a test's C-target: the roadmap nodes within this of its viewpoint
+    test_reach_m: float = 0.2
+    #: the grid on which a way through an opening narrower than the roadmap's cells is found
+    thread_cell_m: float = 0.05
+    #: the way is looked for this much inside the free space first, then closer to its edge
+    thread_keep_m: tuple[float, ...] = (0.06, 0.03, 0.0)
+    #: the path of a test ends with a leg this long from the viewpoint toward what it looks at,
+    #: so that the rover, which turns to each waypoint, faces it there
+    test_look_m: float = 0.2
 
 
 class AdpPlanner:
@@ -180,6 +127,8 @@ class AdpPlanner:
         #: per leg: the last Q and the Phi it was solved with
         self._q: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._adjacency = Adjacency(rm.src, rm.dst, rm.n_nodes)
+        #: the test under way: the goal it is for and its decision (None: none)
+        self._held_test: tuple[int, TestDecision] | None = None
 
     def cobstacles(self, request: PlanRequest) -> CObstacles:
         """The known obstacles (inflated once) with the disks of the request's map."""
@@ -216,16 +165,23 @@ class AdpPlanner:
                                 q0, self.config.q, self._adjacency, prune=False, first=first)
             self._q[leg] = (result.q, phi)
             sweeps += result.sweeps
+            prefix = path[-1][None]  # where the leg's roadmap path is joined from
             if start is None:
                 start = self._entry(request.ugv_xy_m, result.v, gamma)
             nodes = [] if start is None else greedy_path(result.q, self._adjacency.offsets,
                                                          rm.dst, start, terminal)
+            if not nodes and leg == request.next_goal:
+                threaded = self._thread(request, result.v, gamma)
+                if threaded is not None:
+                    prefix, start = threaded
+                    nodes = greedy_path(result.q, self._adjacency.offsets, rm.dst, start,
+                                        terminal)
             if not nodes:
                 reachable = False
                 break
             # the first leg starts at the UGV, the others at the goal the last one ended on
-            leg_path = np.vstack([path[-1][None], rm.pos_m[nodes if leg == request.next_goal
-                                                            else nodes[1:]]])
+            leg_path = np.vstack([prefix, rm.pos_m[nodes if leg == request.next_goal
+                                                    else nodes[1:]]])
             goal_xy = np.asarray(target.centre_m, dtype=float)
             if nodes[-1] != rm.goal_nodes[leg] and \
                     cob.segments_free(leg_path[-1][None], goal_xy[None])[0]:
@@ -234,8 +190,104 @@ class AdpPlanner:
             path += list(leg_path[1:])
             goal_vertices.append(len(path) - 1)
             start = nodes[-1]
+        test = None
+        if not goal_vertices:  # the map closes the way to the next goal: a test decision?
+            found = self._test(request, cob, u_rep)
+            if found is not None:
+                path, test, test_sweeps = found
+                sweeps += test_sweeps
         return Plan(np.array(path).reshape(-1, 2), tuple(goal_vertices), reachable,
-                    roadmap_nodes=rm.n_nodes, roadmap_edges=rm.n_free_edges, sweeps=sweeps)
+                    roadmap_nodes=rm.n_nodes, roadmap_edges=rm.n_free_edges, sweeps=sweeps,
+                    test=test)
+
+    def _thread(self, request: PlanRequest, v: np.ndarray, gamma: float
+                ) -> tuple[np.ndarray, int] | None:
+        """A way through an opening the map leaves open but narrower than the roadmap's cells
+        (whose nodes and edges then miss it): the shortest way on a fine grid through the
+        map's free space (:func:`~gcs.planner.reach.shortest_way`, the C-obstacles as shapely
+        disks) from the UGV, followed until a point of it joins, in a straight line, a node
+        that reaches the goal; its points from the UGV (K, 2) and that node, or None."""
+        setup, cs = self.setup, self.config.cspace
+        pts = np.asarray(request.map_points_m, dtype=float).reshape(-1, 2)
+        cov = np.asarray(request.map_covariances_m2, dtype=float).reshape(-1, 2, 2)
+        # the map's inflation r + margin + k sigma_f, sigma_f = sqrt(trace(P) / 2)
+        radii = setup.radius_m + cs.margin_m + cs.k_sigma * np.sqrt(
+            np.trace(cov, axis1=1, axis2=2) / 2.0)
+        free = free_space(setup, pts, radii, setup.radius_m + cs.margin_m)
+        mine = piece_of(free, request.ugv_xy_m)
+        goal = setup.goals_m[request.next_goal]
+        if mine is None:
+            return None
+        # the way through the middle where the opening leaves room, hugging its sides if not
+        for keep_m in self.config.thread_keep_m:
+            way = shortest_way(mine.buffer(-keep_m) if keep_m else mine, request.ugv_xy_m,
+                               goal, setup.goal_tolerance_m, self.config.thread_cell_m)
+            if way is not None:
+                break
+        else:
+            return None
+        for k in range(1, len(way)):
+            nodes, lengths, free_line = self.roadmap.connect(way[k])
+            if not free_line or not len(nodes):
+                continue
+            # the greedy step (16) from the way's point, as from the UGV in _entry
+            score = -lengths / setup.max_speed_mps + gamma * v[nodes]
+            best = int(np.argmax(score))
+            if np.isfinite(score[best]) and score[best] > PESSIMISTIC / 2:
+                start = np.asarray(request.ugv_xy_m, dtype=float)[None]
+                return np.vstack([start, way[1:k + 1]]), int(nodes[best])
+        return None
+
+    def _test(self, request: PlanRequest, cob: CObstacles, u_rep: np.ndarray
+              ) -> tuple[list[np.ndarray], TestDecision, int] | None:
+        """The path of the most valuable test decision with a positive value whose viewpoint
+        the UGV can reach on the map, its decision and the sweeps it took; None when there is
+        none. Its leg is solved as a goal's is, with the test's C-target (the nodes about its
+        viewpoint) attracting by (14) with its expected information as the value H."""
+        config, sensor = self.config.tests, self.setup.sensor
+        if config is None or sensor is None:
+            return None
+        config = replace(config, cspace=self.config.cspace)
+        rm, gamma = self.roadmap, self.config.q.gamma
+        candidates = [t for t in choose_tests(self.setup, request, sensor, config)
+                      if t.value_s > 0.0 and t.width_m >= 2.0 * self.setup.radius_m]
+        held = self._held_test
+        # a test under way is kept until the UGV is there, while the goal stays closed and
+        # some test is worth making (the features it measures lose their value as it goes)
+        if held is not None and held[0] == request.next_goal and candidates and \
+                math.dist(request.ugv_xy_m, self._look_xy(held[1])) > self.config.test_look_m:
+            candidates.insert(0, held[1])
+        self._held_test = None
+        for test in candidates:
+            target = DiskCTarget(test.viewpoint_xy_m, self.config.test_reach_m, test.info_nats)
+            terminal = np.zeros(rm.n_nodes, dtype=bool)
+            terminal[rm.tagged(target)] = True
+            # Phi = -U, U = U_att (14) of the test's C-target, H = its information, + U_rep
+            phi = -(attractive(target.distance_m(rm.pos_m), target.info_value,
+                               self.config.potential) + u_rep)
+            reward = -self._time_cost + gamma * phi[rm.dst] - phi[rm.src]
+            result = q_learning(rm.src, rm.dst, reward, rm.edge_free, terminal, rm.n_nodes,
+                                np.full(len(rm.src), PESSIMISTIC), self.config.q,
+                                self._adjacency, prune=False)
+            start = self._entry(request.ugv_xy_m, result.v, gamma)
+            nodes = [] if start is None else greedy_path(result.q, self._adjacency.offsets,
+                                                         rm.dst, start, terminal)
+            if not nodes:
+                continue
+            view = np.asarray(test.viewpoint_xy_m, dtype=float)
+            leg = np.vstack([np.asarray(request.ugv_xy_m, dtype=float)[None], rm.pos_m[nodes]])
+            if cob.segments_free(leg[-1][None], view[None])[0]:
+                leg = np.vstack([leg, view[None]])
+            leg = shortcut(leg, cob)
+            self._held_test = (request.next_goal, test)
+            return list(np.vstack([leg, self._look_xy(test)[None]])), test, result.sweeps
+        return None
+
+    def _look_xy(self, test: TestDecision) -> np.ndarray:
+        """Where the path of ``test`` ends: ``test_look_m`` on from its viewpoint, facing what
+        it looks at."""
+        return np.asarray(test.viewpoint_xy_m) + self.config.test_look_m * np.array(
+            [math.cos(test.yaw_rad), math.sin(test.yaw_rad)])
 
     def _repair_clearance(self, cob: CObstacles, change: RoadmapChange) -> None:
         """Bring the nodes' clearance in line with ``cob``: all of it after a full update of

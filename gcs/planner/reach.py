@@ -3,9 +3,10 @@
 The planners plan on C-obstacles inflated by r + margin + k sigma_f (:mod:`gcs.planner.cspace`),
 so an opening narrower than that reads closed until the UGV's measurements shrink sigma_f. When
 no path reaches the goal there, this module asks the question that decides whether waiting (or
-looking) can help: is there a way on the *optimistic* C-space, with every map feature exactly
-where the map has it and every obstacle, known or measured, inflated by the UGV's radius r
-alone (no margin, no sigma)? If not, no measurement can open one: the goal is unreachable.
+looking) can help: is there a way on the *optimistic* C-space, with every map feature as far
+from the way as its uncertainty allows, inflated by r - k sigma_f (no margin; never less than
+``SAMPLE_REACH_M``, so that a boundary the map samples stays closed), and every known obstacle
+by r alone? If not, no measurement can open one: the goal is unreachable.
 
 The optimistic free space is the arena shrunk by r minus the union of those disks and polygons
 (shapely), in connected pieces; the goal is reachable when the piece the UGV stands in (or the
@@ -15,6 +16,7 @@ tolerance of the goal.
 
 from __future__ import annotations
 
+import math
 from typing import Sequence
 
 import numpy as np
@@ -22,14 +24,20 @@ import shapely
 from shapely.geometry import Point, box
 from shapely.geometry.base import BaseGeometry
 from shapely.ops import unary_union
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
 
-from gcs.planner.planners import PlannerSetup, PlanRequest
+from gcs.planner.records import PlannerSetup, PlanRequest
 
-__all__ = ["free_space", "goal_reachable", "piece_of", "pieces_of"]
+__all__ = ["free_space", "goal_reachable", "piece_of", "pieces_of", "shortest_way"]
 
 #: disks are drawn as polygons of 4 x this many sides (a small outward error is on the side of
 #: reachability: an opening reads at most a millimetre narrower)
 QUAD_SEGS = 8
+#: the least optimistic radius of a feature: more than half the fused map's spacing of features
+#: along a boundary (0.1 m), so that the disks of a boundary's samples overlap and a measured
+#: wall stays closed
+SAMPLE_REACH_M = 0.06
 
 
 def free_space(setup: PlannerSetup, features_m: np.ndarray, radii_m: np.ndarray | None = None,
@@ -52,13 +60,18 @@ def free_space(setup: PlannerSetup, features_m: np.ndarray, radii_m: np.ndarray 
     return arena.difference(unary_union(blocked))
 
 
-def goal_reachable(setup: PlannerSetup, request: PlanRequest) -> bool:
+def goal_reachable(setup: PlannerSetup, request: PlanRequest, k_sigma: float = 3.0) -> bool:
     """Whether the goal ``request.next_goal`` can be reached from ``request.ugv_xy_m`` on the
     optimistic free space of ``request``'s map (see the module docstring). True when every
     goal is already behind the UGV."""
     if request.next_goal >= len(setup.goals_m):
         return True
-    mine = piece_of(free_space(setup, request.map_points_m), request.ugv_xy_m)
+    cov = np.asarray(request.map_covariances_m2, dtype=float).reshape(-1, 2, 2)
+    # each feature anywhere within k sigma_f of its estimate: r - k sigma_f, sigma_f =
+    # sqrt(trace(P) / 2), but never so small that a boundary's samples part
+    sigma = np.sqrt(np.trace(cov, axis1=1, axis2=2) / 2.0)
+    radii = np.maximum(setup.radius_m - k_sigma * sigma, SAMPLE_REACH_M)
+    mine = piece_of(free_space(setup, request.map_points_m, radii), request.ugv_xy_m)
     goal = Point(setup.goals_m[request.next_goal])
     return mine is not None and mine.distance(goal) <= setup.goal_tolerance_m
 
@@ -78,3 +91,45 @@ def pieces_of(space: BaseGeometry) -> Sequence[BaseGeometry]:
     if space.is_empty:
         return []
     return list(getattr(space, "geoms", [space]))
+
+
+def shortest_way(free: BaseGeometry, start_xy: Sequence[float], goal_xy: Sequence[float],
+                 tol: float, cell_m: float) -> np.ndarray | None:
+    """The shortest way through ``free`` from ``start_xy`` to within ``tol`` of ``goal_xy`` on
+    a grid of ``cell_m`` (8-way, scipy Dijkstra over the cells inside ``free``): (K, 2) grid
+    points from the cell nearest the start, or None when no cell near the goal is reached.
+    Fine enough to thread an opening narrower than a roadmap's cells."""
+    minx, miny, maxx, maxy = free.bounds if not free.is_empty else (0.0, 0.0, 0.0, 0.0)
+    xs = np.arange(minx, maxx + cell_m, cell_m)
+    ys = np.arange(miny, maxy + cell_m, cell_m)
+    gx, gy = np.meshgrid(xs, ys, indexing="ij")
+    inside = shapely.contains_xy(free, gx, gy)
+    index = -np.ones(inside.shape, dtype=np.int64)
+    index[inside] = np.arange(int(inside.sum()))
+    cells = np.column_stack([gx[inside], gy[inside]])
+    if not len(cells):
+        return None
+    rows, cols, lengths = [], [], []
+    n0, n1 = index.shape
+    for di, dj in ((1, 0), (0, 1), (1, 1), (1, -1)):
+        j0, j1 = max(0, -dj), n1 - max(0, dj)
+        a = index[0:n0 - di, j0:j1]
+        b = index[di:n0, j0 + dj:j1 + dj]
+        both = (a >= 0) & (b >= 0)
+        rows.append(a[both])
+        cols.append(b[both])
+        lengths.append(np.full(int(both.sum()), cell_m * math.hypot(di, dj)))
+    graph = csr_matrix((np.concatenate(lengths), (np.concatenate(rows), np.concatenate(cols))),
+                       shape=(len(cells), len(cells)))
+    source = int(np.argmin(np.hypot(*(cells - np.asarray(start_xy)).T)))
+    dist, pred = dijkstra(graph, directed=False, indices=source, return_predecessors=True)
+    near_goal = np.flatnonzero(np.hypot(*(cells - np.asarray(goal_xy)).T) <= tol)
+    near_goal = near_goal[np.isfinite(dist[near_goal])]
+    if not len(near_goal):
+        return None
+    node = int(near_goal[np.argmin(dist[near_goal])])
+    path = [node]
+    while node != source:
+        node = int(pred[node])
+        path.append(node)
+    return cells[path[::-1]]

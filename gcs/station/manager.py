@@ -39,6 +39,7 @@ import numpy as np
 from gcs.station.exchanges import Exchange
 from gcs.station.goals import GoalTracker
 from gcs.station.mavclient import ClientGroup, VehicleClient
+from gcs.station.openings import OpeningTracker
 from gcs.station.ugvdriver import UgvDriver
 from gcs.station.watchedrequests import WatchedRequests
 from gcs.planner.planners import Plan, Planner, PlannerSetup, PlanRequest
@@ -180,6 +181,8 @@ class MissionManager:
         self.goals = GoalTracker(setup, self.config, self.recorder)
         #: the UGV's mission (the plan's next waypoints) and modes
         self.driver = UgvDriver(ugv, origin, self.config, self.requests, self.recorder)
+        #: the openings the planner's test decisions send the UGV to confirm
+        self.openings = OpeningTracker(setup, self.recorder)
 
     @property
     def next_goal(self) -> int:
@@ -278,6 +281,7 @@ class MissionManager:
             return
         if self.goals.mark(t_s, ugv_xy, self.ugv.pos_time_s):
             self._replan_now = True  # the next leg starts now
+            self.openings.forget()
         reason = self.goals.end_reason(t_s, ugv_xy, self.time_limit_s)
         if reason is not None:
             self._finish(t_s, MissionStatus.SUCCEEDED if self.goals.all_reached
@@ -330,6 +334,7 @@ class MissionManager:
         if not plan.reachable and (self.plan is None or self.plan.reachable):
             self.recorder.event(t_s, "unreachable",
                                 f"goal {self.next_goal + 1} unreachable on the map")
+        self.openings.follow(t_s, plan, self.next_goal, snapshot.points_m)
         self.plan = plan
         self._map_version = snapshot.version
         self._last_replan_s = t_s

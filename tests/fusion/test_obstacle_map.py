@@ -4,6 +4,7 @@ independence from duplicates and from the order of the scans."""
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 import pytest
@@ -31,12 +32,34 @@ def test_one_feature_matches_sequential_filterpy_updates():
     for x, y, s in zs[1:]:
         kf.update(np.array([x, y]), R=np.eye(2) * s ** 2)
     assert f.position_m == pytest.approx(kf.x.ravel())
-    assert f.covariance_m2 == pytest.approx(kf.P)
-    # by hand: P = (2/0.15^2 + 2/0.05^2)^-1 I, x = P sum z_i / sigma_i^2
+    assert f.kalman_covariance_m2 == pytest.approx(kf.P)
+    # by hand: P_K = (2/0.15^2 + 2/0.05^2)^-1 I, x = P_K sum z_i / sigma_i^2
     info = 2 / 0.15 ** 2 + 2 / 0.05 ** 2
     x = sum(np.array([a, b]) / s ** 2 for a, b, s in zs) / info
-    assert f.position_m == pytest.approx(x) and f.covariance_m2 == pytest.approx(np.eye(2) / info)
+    assert f.position_m == pytest.approx(x)
+    assert f.kalman_covariance_m2 == pytest.approx(np.eye(2) / info)
+    # (K3): P = P_K + (b sigma_s)^2 I, sigma_s^2 the least per-point variance of its cells:
+    # the UGV's, whose last point has a cell of its own (x < 1)
+    b = MapConfig().bias_fraction
+    assert f.covariance_m2 == pytest.approx(np.eye(2) * (1 / info + (b * 0.05) ** 2))
     assert f.count == 4 and f.sources == ("uav", "ugv")
+
+
+def test_bias_allowance_scales_with_the_best_sensor_and_not_with_the_count():
+    """(K3): the allowance (b sigma_s)^2 stays when measurements pile up (the Kalman part
+    falls as 1/n), and is the UGV's where the UGV measured, the UAV's where only it did."""
+    b = MapConfig().bias_fraction
+    for sigma, vehicle in ((0.15, "uav"), (0.05, "ugv")):
+        for n in (3, 30):
+            m = ObstacleMap(Policy.KALMAN, MapConfig(cell_m=1.0, feature_spacing_m=1.0,
+                                                     max_sigma_m=1.0))
+            m.apply(scan(vehicle, 1, [(1.0, 1.0)] * n, sigma))
+            (f,) = m.features()
+            assert f.bias_var_m2 == pytest.approx((b * sigma) ** 2)
+            assert f.kalman_covariance_m2 == pytest.approx(np.eye(2) * sigma ** 2 / n)
+    last = ObstacleMap(Policy.LAST, MapConfig(min_count=1, max_sigma_m=1.0))
+    last.apply(scan("uav", 1, [(1.0, 1.0)], 0.15))
+    assert last.features()[0].bias_var_m2 == 0.0  # the paper's rule is kept as it ran
 
 
 def test_gating_starts_a_new_feature_far_away():
@@ -108,7 +131,8 @@ def test_queries():
     m.apply(scan("ugv", 1, [(2.0, 2.0)] * 4, 0.05))
     assert m.nearest_distance_m(2.0, 3.0) == pytest.approx(1.0)
     blob = m.inflated(0.15, k_sigma=2.0)
-    sigma = 0.05 / 2
+    # sigma_f of (K3): the Kalman sigma 0.05 / sqrt(4) with the bias allowance b 0.05
+    sigma = math.hypot(0.05 / 2, MapConfig().bias_fraction * 0.05)
     assert blob.contains(__import__("shapely").geometry.Point(2.0, 2.0 + 0.15 + 2 * sigma - 0.01))
     assert not blob.contains(__import__("shapely").geometry.Point(2.0, 2.0 + 0.15 + 2 * sigma + 0.01))
     assert ObstacleMap().nearest_distance_m(0, 0) == float("inf")

@@ -45,7 +45,7 @@ def test_the_information_value_falls_as_sigma_f_shrinks():
 
 
 def test_an_opening_closed_by_inflation_but_open_once_confirmed_gives_a_test():
-    pts = wall(0.6)  # r + margin + 3 sigma_f = 0.35 a side: closed; confirmed 0.23: open
+    pts = wall(0.6)  # r + margin + 3 sigma_f = 0.35 a side: closed; confirmed 0.28: open
     decisions = choose_tests(SETUP, request(pts), UGV_SENSOR, CONFIG)
     assert decisions and all(isinstance(d, TestDecision) for d in decisions)
     best = decisions[0]
@@ -75,10 +75,12 @@ def test_no_test_where_looking_cannot_open_a_way_or_none_is_closed(pts, sigma_m)
 
 
 def test_features_already_measured_lose_their_value_so_the_next_test_looks_elsewhere():
-    pts = wall(0.5)  # closed until both of its sides are confirmed
+    pts = wall(0.6)  # closed until both of its sides are confirmed
     first = choose_tests(SETUP, request(pts), UGV_SENSOR, CONFIG)[0]
     cov = np.tile(np.eye(2) * 0.05 ** 2, (len(pts), 1, 1))
-    cov[first.covered] = np.eye(2) * 0.004 ** 2  # measured: no longer worth much
+    # measured to what the UGV confirms (T1): no longer worth as much
+    sigma_c = 0.05 * math.sqrt(1 / CONFIG.measurements + CONFIG.bias_fraction ** 2)
+    cov[first.covered] = np.eye(2) * sigma_c ** 2
     # still closed: the other side of the opening keeps its sigma
     second = choose_tests(SETUP, PlanRequest((3.0, 5.0), 0, pts, cov), UGV_SENSOR, CONFIG)
     assert second and not set(second[0].covered) <= set(first.covered)

@@ -1,0 +1,93 @@
+"""The planners' records: their kinds, what a planner is built from (:class:`PlannerSetup`),
+asked (:class:`PlanRequest`) and answers (:class:`Plan`), and the error of a planner that cannot
+be built. The planners themselves are in :mod:`gcs.planner.planners`, which re-exports these.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from gcs.planner.cspace import DiskCTarget
+from gcs.planner.roadmap import polyline_length_m
+from vehicles.scenario import Obstacle, Scenario, SensorSpec
+
+if TYPE_CHECKING:
+    from gcs.planner.decisions import TestDecision
+
+__all__ = ["Plan", "PlanError", "PlanRequest", "PlannerKind", "PlannerSetup"]
+
+
+class PlannerKind(enum.Enum):
+    ADP = "adp"
+    POTENTIAL = "potential"
+    ORACLE = "oracle"
+
+
+class PlanError(ValueError):
+    """A planner that cannot be built for this setup (an unknown kind, no path at all)."""
+
+
+@dataclass(frozen=True)
+class PlannerSetup:
+    """What a planner knows before the run: the arena, the UGV's radius and speed, the goals
+    in order with their tolerance, the obstacles known beforehand, and the UGV's sensor (the
+    one its test decisions measure with; None: no test decisions)."""
+
+    size_m: tuple[float, float]
+    radius_m: float
+    max_speed_mps: float
+    goals_m: tuple[tuple[float, float], ...]
+    goal_tolerance_m: float
+    known_obstacles: tuple[Obstacle, ...] = ()
+    sensor: SensorSpec | None = None
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario, vehicle: str = "ugv") -> "PlannerSetup":
+        spec = scenario.vehicles[vehicle]
+        known = tuple(scenario.obstacles[i] for i in scenario.mission.known_obstacles)
+        return cls(scenario.world.size_m, spec.radius_m, spec.max_speed_mps,
+                   tuple(g.position_m for g in scenario.goals),
+                   scenario.mission.goal_tolerance_m, known, spec.sensor)
+
+    def targets(self) -> tuple[DiskCTarget, ...]:
+        return tuple(DiskCTarget(g, self.goal_tolerance_m) for g in self.goals_m)
+
+
+@dataclass(frozen=True, eq=False)
+class PlanRequest:
+    """The UGV's position, the index of its next goal, and the fused map: feature positions
+    (N, 2) and covariances (N, 2, 2), from the policy the planner asks for."""
+
+    ugv_xy_m: tuple[float, float]
+    next_goal: int
+    map_points_m: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
+    map_covariances_m2: np.ndarray = field(default_factory=lambda: np.empty((0, 2, 2)))
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """A planner's answer.
+
+    ``path_m`` (K, 2) starts at the UGV and runs through every remaining goal;
+    ``goal_vertices`` gives the index in it of each of those goals. A planner that steers by
+    velocity (``potential``) also gives ``velocity_enu_mps``. ``reachable`` is False when the
+    next goal cannot be reached on the current map: the path then ends where it stops, or, when
+    the planner made a test decision (``test``), at the viewpoint the UGV measures from.
+    """
+
+    path_m: np.ndarray
+    goal_vertices: tuple[int, ...]
+    reachable: bool
+    velocity_enu_mps: tuple[float, float] | None = None
+    roadmap_nodes: int = 0
+    roadmap_edges: int = 0
+    sweeps: int = 0
+    test: "TestDecision | None" = None
+
+    @property
+    def length_m(self) -> float:
+        return polyline_length_m(self.path_m)
