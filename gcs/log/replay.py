@@ -98,6 +98,13 @@ class RunMeasures:
     #: the log was finished by its writer (else ``problem`` says where it ends)
     complete: bool
     problem: str
+    #: the planner's test decisions and the openings confirmed and abandoned, from the
+    #: events: (stamp_s, kind, text) in log order, kind one of ``OPENING_EVENTS``
+    openings: tuple[tuple[float, str, str], ...] = ()
+
+    def count(self, kind: str) -> int:
+        """How many of ``openings`` are of ``kind``."""
+        return sum(1 for _, k, _ in self.openings if k == kind)
 
 
 def _ugv(scenario: Scenario) -> VehicleSpec:
@@ -203,6 +210,21 @@ def _optional_float(value: Any) -> float | None:
         return None
 
 
+#: the events of the planner's test decisions (see :mod:`gcs.station.openings`)
+OPENING_EVENTS = ("test", "opening", "abandoned")
+
+
+def _openings(run_log: RunLog) -> tuple[tuple[float, str, str], ...]:
+    out = []
+    for m in run_log.on(EVENTS_KEY):
+        kind = m.data.get("kind")
+        if kind in OPENING_EVENTS:
+            stamp = _optional_float(m.data.get("stamp_s"))
+            out.append((m.log_time_s if stamp is None else stamp, kind,
+                        str(m.data.get("text", ""))))
+    return tuple(out)
+
+
 def measures(run_log: RunLog) -> RunMeasures:
     """The measures of the run in ``run_log`` (see :class:`RunMeasures`); raises LogError when
     the log holds no readable scenario."""
@@ -262,7 +284,8 @@ def measures(run_log: RunLog) -> RunMeasures:
         gcs_reason=None if end is None else end.get("text"),
         gcs_goals_reached=reached if isinstance(reached, int) else None,
         gcs_completion_time_s=_optional_float(data.get("completion_time_s")),
-        end_s=end_s, complete=run_log.complete, problem=run_log.problem)
+        end_s=end_s, complete=run_log.complete, problem=run_log.problem,
+        openings=_openings(run_log))
 
 
 def _fmt(value: float | None, unit: str, digits: int = 2) -> str:
@@ -297,8 +320,12 @@ def format_measures(m: RunMeasures) -> str:
         goals = "?" if m.gcs_goals_reached is None else str(m.gcs_goals_reached)
         rows.append(("ground station", f"{m.gcs_status} ({goals} goals{done}): "
                                        f"{m.gcs_reason or ''}".rstrip(": ")))
+    if m.openings:
+        rows.append(("test decisions", f"{m.count('test')}: openings confirmed "
+                                       f"{m.count('opening')}, abandoned {m.count('abandoned')}"))
     width = max(len(name) for name, _ in rows)
     lines.extend(f"{name:<{width}}  {value}" for name, value in rows)
+    lines.extend(f"  {stamp:7.1f} s  {text}" for stamp, _, text in m.openings)
     return "\n".join(lines)
 
 

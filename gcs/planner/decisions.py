@@ -58,10 +58,12 @@ class DecisionConfig:
     measurements: int = 10
     #: b of (T1): the fused map's bias allowance, as a fraction of the sensor's sigma
     bias_fraction: float = MapConfig().bias_fraction
-    #: viewpoints are tried at these fractions of the sensor's range from a gate's features
-    range_fractions: tuple[float, ...] = (0.5, 0.65, 0.8)
+    #: viewpoints are tried at these fractions of the sensor's range from a gate
+    range_fractions: tuple[float, ...] = (0.3, 0.45, 0.6, 0.75)
     #: and at this many bearings about them
     bearings: int = 24
+    #: facing the gate, and turned this far either way from it
+    yaw_offsets_rad: tuple[float, ...] = (0.0, math.radians(-20.0), math.radians(20.0))
     #: seconds of travel a nat of expected information is worth
     info_weight_s: float = 30.0
     #: the grid on which the shortest confirmable way is found (m)
@@ -140,13 +142,14 @@ def choose_tests(setup: PlannerSetup, request: PlanRequest, sensor: SensorSpec,
         blocking = _blocking(pts, radii, closed_m)
         if not len(blocking):
             continue
-        best = _viewpoint(pts[blocking], gain[blocking], mine, fov, request.ugv_xy_m, config)
+        gate = closed_m.mean(axis=0)
+        best = _viewpoint(pts[blocking], gain[blocking], gate, mine, fov, request.ugv_xy_m,
+                          config)
         if best is None:
             continue
         xy, yaw, inside = best
         info = float(gain[blocking][inside].sum())
         travel_s = math.dist(xy, request.ugv_xy_m) / setup.max_speed_mps
-        gate = closed_m.mean(axis=0)
         width = opening_width_m(pts, closed_m, setup.size_m)
         # the width the map asks for: a disk of r + margin + k sigma_f on each side
         needed = 2.0 * float(np.median(radii[blocking]))
@@ -213,27 +216,33 @@ def _blocking(pts: np.ndarray, radii_m: np.ndarray, closed_m: np.ndarray) -> np.
     return np.flatnonzero(d < radii_m)
 
 
-def _viewpoint(pts: np.ndarray, gain: np.ndarray, mine: BaseGeometry, fov: FieldOfView,
-               ugv_xy: tuple[float, float], config: DecisionConfig
+def _viewpoint(pts: np.ndarray, gain: np.ndarray, gate_xy: np.ndarray, mine: BaseGeometry,
+               fov: FieldOfView, ugv_xy: tuple[float, float], config: DecisionConfig
                ) -> tuple[tuple[float, float], float, np.ndarray] | None:
-    """The pose in ``mine`` facing the features ``pts`` (M, 2) whose field of view holds the
-    most of their ``gain`` (the nearest to the UGV of equals); its (x, y), yaw and which of the
-    features it holds (bool (M,)), or None when no pose holds any."""
-    centre = pts.mean(axis=0)
+    """The pose in ``mine`` whose field of view holds the most of the ``gain`` of a gate's
+    blocking features ``pts`` (M, 2) (the nearest to the UGV of equals); its (x, y), yaw and
+    which of the features it holds (bool (M,)), or None when no pose holds any. Poses are
+    tried about the gate at ``gate_xy`` (2,) and about the features' centroid, each facing
+    either of them or turned ``yaw_offsets_rad`` from the gate: the narrow sensor may see
+    both sides of a narrow opening at once, or one side of a wider one."""
+    aims = (np.asarray(gate_xy, dtype=float), pts.mean(axis=0))
     best, best_key = None, None
-    for fraction in config.range_fractions:
-        reach_m = fraction * fov.range_m
-        for k in range(config.bearings):
-            bearing = 2.0 * math.pi * k / config.bearings
-            xy = (float(centre[0] + reach_m * math.cos(bearing)),
-                  float(centre[1] + reach_m * math.sin(bearing)))
-            if not mine.contains(Point(xy)):
-                continue
-            yaw = math.atan2(centre[1] - xy[1], centre[0] - xy[0])
-            inside = fov.contains(xy[0], xy[1], yaw, pts)
-            if not inside.any():
-                continue
-            key = (float(gain[inside].sum()), -math.dist(xy, ugv_xy))
-            if best_key is None or key > best_key:
-                best, best_key = (xy, yaw, inside), key
+    for centre in aims:
+        for fraction in config.range_fractions:
+            reach_m = fraction * fov.range_m
+            for k in range(config.bearings):
+                bearing = 2.0 * math.pi * k / config.bearings
+                xy = (float(centre[0] + reach_m * math.cos(bearing)),
+                      float(centre[1] + reach_m * math.sin(bearing)))
+                if not mine.contains(Point(xy)):
+                    continue
+                to_gate = math.atan2(aims[0][1] - xy[1], aims[0][0] - xy[0])
+                to_mass = math.atan2(aims[1][1] - xy[1], aims[1][0] - xy[0])
+                for yaw in (to_mass, *(to_gate + d for d in config.yaw_offsets_rad)):
+                    inside = fov.contains(xy[0], xy[1], yaw, pts)
+                    if not inside.any():
+                        continue
+                    key = (float(gain[inside].sum()), -math.dist(xy, ugv_xy))
+                    if best_key is None or key > best_key:
+                        best, best_key = (xy, yaw, inside), key
     return best

@@ -163,9 +163,12 @@ class FusionBench:
     crlb_truth_association_m: float
     points_per_s: float
     collisions: int
+    #: the features' bias against their published covariance (K3, with its bias allowance)
     bias: "FeatureBias"
     #: the same, for the features of each set of vehicles ("uav", "ugv", "uav+ugv")
     bias_by_source: "dict[str, FeatureBias]"
+    #: and against the Kalman part of the covariance alone (what the C-space had before)
+    bias_kalman: "FeatureBias | None" = None
 
 
 @dataclass(frozen=True)
@@ -267,6 +270,7 @@ def bench_fusion(json_path: Path | None) -> int:
     scenario, scans, collisions = fusion_passes()
     truth = ObstacleField(scenario.obstacles)
     rmse, crlb, rate, n_features, bias, bias_by_source = {}, 0.0, 0.0, 0, None, {}
+    bias_kalman = None
     warm_up()  # the throughput is of the fusion, not of loading its kernels
     for policy in (Policy.KALMAN, Policy.LAST):
         fmap = ObstacleMap(policy)
@@ -278,18 +282,22 @@ def bench_fusion(json_path: Path | None) -> int:
         d = truth.boundary_distances_m(pts)
         rmse[policy] = float(np.sqrt(np.mean(d ** 2)))
         if policy is Policy.KALMAN:
-            # sigma / sqrt(n) of each feature is sqrt(trace(P) / 2) of its Kalman estimate
-            crlb = float(np.sqrt(np.mean(np.trace(cov, axis1=1, axis2=2) / 2)))
+            feats = fmap.features()
+            kalman = np.array([f.kalman_covariance_m2 for f in feats]).reshape(-1, 2, 2)
+            # sigma / sqrt(n) of each feature is sqrt(trace(P_K) / 2) of its Kalman estimate
+            # (the covariance less the bias allowance of (K3))
+            crlb = float(np.sqrt(np.mean(np.trace(kalman, axis1=1, axis2=2) / 2)))
+            bias_kalman = feature_bias(pts, kalman, truth, CSpaceConfig(margin_m=0.15))
             rate = fmap.points_applied / elapsed
             n_features = len(pts)
-            sources = np.array(["+".join(f.sources) for f in fmap.features()])
+            sources = np.array(["+".join(f.sources) for f in feats])
             bias = feature_bias(pts, cov, truth)
             bias_by_source = {name: feature_bias(pts[sources == name], cov[sources == name],
                                                  truth) for name in sorted(set(sources))}
     rmse_truth, crlb_truth = truth_association(scans, truth, MapConfig())
     result = FusionBench(len(scans), sum(len(s.points_m) for s in scans), n_features,
                          rmse[Policy.KALMAN], rmse[Policy.LAST], crlb, rmse_truth, crlb_truth,
-                         rate, collisions, bias, bias_by_source)
+                         rate, collisions, bias, bias_by_source, bias_kalman)
     print(f"fusion on {scenario.name}: a UAV pass then a UGV pass, {result.scans} scans, "
           f"{result.points} points, {result.features} features")
     print(f"{'':24s}{'kalman':>10s}{'last':>10s}{'CRLB':>10s}{'truth-assoc':>13s}"
@@ -303,7 +311,12 @@ def bench_fusion(json_path: Path | None) -> int:
           f"{result.rmse_truth_association_m / result.crlb_truth_association_m:5.2f}  "
           f"(the best association by position, with the true boundaries known)")
     print(f"throughput     {result.points_per_s:,.0f} points/s on one core (goal >= 50,000)")
+    k = result.bias_kalman
+    print(f"bias, Kalman covariance alone: {k.beyond_k_sigma} of {k.features} features farther "
+          f"than {k.k_sigma:g} sigma_f from the true boundary; margin {k.margin_needed_m:.3f} m "
+          f"needed (the C-space's was {k.margin_m:.2f} m)")
     b = result.bias
+    print("with the bias allowance (K3):")
     print(f"bias           deepest feature {b.max_inside_m:.3f} m inside an obstacle; "
           f"{b.beyond_k_sigma} of {b.features} features farther than {b.k_sigma:g} sigma_f "
           f"from the true boundary")

@@ -129,6 +129,10 @@ class PlannerRow:
     roadmap_nodes: int
     roadmap_edges: int
     realtime_factor: float
+    #: test decisions made, and openings confirmed and abandoned, over all missions
+    tests: int = 0
+    openings_confirmed: int = 0
+    openings_abandoned: int = 0
 
 
 def summarise(kind: PlannerKind, results: Sequence[MissionResult]) -> PlannerRow:
@@ -147,7 +151,10 @@ def summarise(kind: PlannerKind, results: Sequence[MissionResult]) -> PlannerRow
         replan_p95_ms=float(np.percentile(replans, 95)) if replans else None,
         roadmap_nodes=int(np.median([r.roadmap_nodes for r in results])) if results else 0,
         roadmap_edges=int(np.median([r.roadmap_edges for r in results])) if results else 0,
-        realtime_factor=sim / wall if wall > 0 else math.inf)
+        realtime_factor=sim / wall if wall > 0 else math.inf,
+        tests=sum(r.tests for r in results),
+        openings_confirmed=sum(r.openings_confirmed for r in results),
+        openings_abandoned=sum(r.openings_abandoned for r in results))
 
 
 class Progress:
@@ -221,7 +228,9 @@ def _scenario_entry(r: MissionResult) -> dict:
             "goals_reached": r.goals_reached, "goals": r.goals, "collisions": r.collisions,
             "min_clearance_m": r.min_clearance_m, "path_length_m": r.path_length_m,
             "reason": r.reason, "stalled_at_m": r.stalled_at_m,
-            "replans": len(r.replan_ms), "realtime_factor": r.realtime_factor}
+            "replans": len(r.replan_ms), "realtime_factor": r.realtime_factor,
+            "tests": r.tests, "openings_confirmed": r.openings_confirmed,
+            "openings_abandoned": r.openings_abandoned}
 
 
 def _json_default(value):
@@ -245,3 +254,7 @@ def _print_table(rows: Sequence[PlannerRow], n_scenarios: int, n_skipped: int,
               f"{r.min_clearance_m:7.2f} m {_fmt(r.replan_median_ms, '10.1f')} "
               f"{_fmt(r.replan_p95_ms, '7.1f')} {roadmap:>13s} {r.realtime_factor:9.1f}x",
               file=out)
+    for r in rows:
+        if r.tests:
+            print(f"{r.planner:10s}test decisions {r.tests}, openings confirmed "
+                  f"{r.openings_confirmed}, abandoned {r.openings_abandoned}", file=out)

@@ -50,6 +50,10 @@ class MissionResult:
     goal_times_s: list[float] = field(default_factory=list)
     #: how far the UAV was ahead of the UGV along the UGV's current path, each control period
     uav_lead_m: list[float] = field(default_factory=list)
+    #: the planner's test decisions, and the openings they confirmed and abandoned
+    tests: int = 0
+    openings_confirmed: int = 0
+    openings_abandoned: int = 0
 
     @property
     def realtime_factor(self) -> float:
@@ -149,4 +153,6 @@ def run_mission(scenario: Scenario, planner_kind: PlannerKind | str, seed: int |
         path_length_m=path_length, sim_s=harness.t_s, wall_s=wall,
         replan_ms=list(record.replan_ms), roadmap_nodes=record.roadmap_nodes,
         roadmap_edges=record.roadmap_edges, stalled_at_m=record.stalled_at_m,
-        goal_times_s=[t for _, t in record.goals_reached], uav_lead_m=leads)
+        goal_times_s=[t for _, t in record.goals_reached], uav_lead_m=leads,
+        tests=manager.openings.tests, openings_confirmed=manager.openings.confirmed,
+        openings_abandoned=manager.openings.abandoned)

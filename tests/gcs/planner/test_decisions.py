@@ -84,3 +84,62 @@ def test_features_already_measured_lose_their_value_so_the_next_test_looks_elsew
     # still closed: the other side of the opening keeps its sigma
     second = choose_tests(SETUP, PlanRequest((3.0, 5.0), 0, pts, cov), UGV_SENSOR, CONFIG)
     assert second and not set(second[0].covered) <= set(first.covered)
+
+
+# -- the ADP planner's use of them -----------------------------------------------------------
+
+from dataclasses import replace as _replace  # noqa: E402
+
+from gcs.planner.planners import AdpConfig, AdpPlanner  # noqa: E402
+
+
+def adp(**tests) -> AdpPlanner:
+    setup = _replace(SETUP, sensor=UGV_SENSOR)
+    return AdpPlanner(setup, AdpConfig(cspace=CONFIG.cspace, tests=_replace(CONFIG, **tests)))
+
+
+def test_the_planner_sends_the_ugv_to_the_viewpoint_facing_what_it_measures():
+    pts = wall(0.6)
+    planner = adp()
+    plan = planner.plan(request(pts))
+    assert not plan.reachable and plan.test is not None
+    test = plan.test
+    end, before = plan.path_m[-1], plan.path_m[-2]
+    # the path ends with a short leg from the viewpoint toward the features it looks at
+    assert np.allclose(before, test.viewpoint_xy_m, atol=1e-6)
+    heading = math.atan2(end[1] - before[1], end[0] - before[0])
+    assert abs(math.remainder(heading - test.yaw_rad, math.tau)) < 1e-6
+    fov = FieldOfView.from_sensor(UGV_SENSOR)
+    assert fov.contains(*test.viewpoint_xy_m, test.yaw_rad, pts[test.covered]).all()
+    # and the path to it is free on the map's C-obstacles
+    cob = planner.cobstacles(request(pts))
+    assert cob.segments_free(plan.path_m[:-2], plan.path_m[1:-1]).all()
+
+
+def test_a_test_is_held_until_the_ugv_is_there():
+    pts = wall(0.6)
+    planner = adp()
+    first = planner.plan(request(pts)).test
+    on_the_way = planner.plan(request(pts, ugv=(3.5, 5.2))).test
+    assert on_the_way is first
+
+
+def test_no_test_without_the_ugvs_sensor_or_when_tests_are_off():
+    pts = wall(0.6)
+    assert AdpPlanner(SETUP, AdpConfig(cspace=CONFIG.cspace)).plan(request(pts)).test is None
+    setup = _replace(SETUP, sensor=UGV_SENSOR)
+    off = AdpPlanner(setup, AdpConfig(cspace=CONFIG.cspace, tests=None))
+    assert off.plan(request(pts)).test is None
+
+
+def test_an_opening_narrower_than_the_roadmaps_cells_is_threaded():
+    # confirmed (sigma 0.005): r + margin + 3 sigma = 0.215 a side; 0.5 m leaves a way 0.07 m
+    # wide, which the 0.2 m roadmap's nodes and edges miss
+    pts = wall(0.5)
+    planner = adp()
+    plan = planner.plan(request(pts, 0.005))
+    assert plan.reachable and plan.test is None
+    crossing = plan.path_m[np.argmin(np.abs(plan.path_m[:, 0] - 5.0))]
+    assert abs(crossing[1] - 5.0) < 0.1
+    cob = planner.cobstacles(request(pts, 0.005))
+    assert cob.segments_free(plan.path_m[:-1], plan.path_m[1:]).all()

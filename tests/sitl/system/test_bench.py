@@ -57,11 +57,14 @@ def test_bench_fusion_prints_and_writes_its_figures(tmp_path):
     assert data["rmse_kalman_m"] > data["crlb_m"]
     assert data["rmse_truth_association_m"] > data["crlb_truth_association_m"]
     assert "kalman / CRLB" in result.stdout and "truth-association" in result.stdout
-    # the UGV's measurements take the bias out: its features need less margin than the UAV's
-    by = data["bias_by_source"]
-    assert set(by) >= {"uav", "uav+ugv"} and data["bias"]["features"] == data["features"]
-    assert by["uav+ugv"]["margin_needed_m"] < by["uav"]["margin_needed_m"]
-    assert "margin needed" in result.stdout
+    # the Kalman covariance alone does not know the bias where noise bands overlap: a margin
+    # had to cover it; with the bias allowance (K3) the C-space's small margin does
+    by, bias, kalman = data["bias_by_source"], data["bias"], data["bias_kalman"]
+    assert set(by) >= {"uav", "uav+ugv"} and bias["features"] == data["features"]
+    assert kalman["margin_needed_m"] > 0.05 and kalman["beyond_k_sigma"] > 10
+    assert bias["margin_needed_m"] <= bias["margin_m"] < kalman["margin_needed_m"]
+    assert bias["beyond_k_sigma"] < kalman["beyond_k_sigma"]
+    assert "margin needed" in result.stdout and "Kalman covariance alone" in result.stdout
 
 
 def test_truth_association_on_an_isolated_face_reaches_the_cramer_rao_figure():

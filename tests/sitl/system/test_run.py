@@ -403,3 +403,36 @@ def test_a_crashed_child_stops_the_others_and_the_run_fails_naming_it(tmp_path):
     assert "crashed          fusion" in stdout
     assert left == []
     assert read_log(run_dir / "run.mcap").complete
+
+
+def test_a_passage_mission_flies_through_the_opening_its_test_decisions_confirm(tmp_path):
+    # a generated passage scenario (coopnav scenarios generate --family passage) whose opening
+    # the UAV's features close: the planner sends the UGV to look, and the opening confirmed
+    # is the way the rover goes
+    folder = tmp_path / "passage"
+    made = subprocess.run([sys.executable, "-m", "sitl", "scenarios", "generate", "--family",
+                           "passage", "--count", "15", "--seed", "0", "--out", str(folder)],
+                          capture_output=True, text=True, timeout=DEADLINE_WALL_S)
+    assert made.returncode == 0, made.stderr
+    scenario = folder / "passage-0-014.toml"
+    run = CoopnavRun(tmp_path / "run", "--scenario", str(scenario), "--planner", "adp",
+                     "--speedup", "max")
+    try:
+        code = run.wait(DEADLINE_WALL_S)
+        stdout, run_dir = run.stdout, run.run_dir()
+    finally:
+        run.close()
+    assert code == 0, stdout
+    events = [m.data for m in read_log(run_dir / "run.mcap").on("coopnav/gcs/events")]
+    kinds = [e["kind"] for e in events]
+    assert "test" in kinds and "opening" in kinds
+    assert kinds.index("test") < kinds.index("opening") < kinds.index("end")
+    test = events[kinds.index("test")]
+    assert "test decision: ugv to" in test["text"] and test["data"]["covered"] >= 1
+    assert "confirmed: measured width" in events[kinds.index("opening")]["text"]
+    assert events[-1]["data"]["status"] == "succeeded"
+    # and replay lists them from the log
+    replay = subprocess.run([sys.executable, "-m", "sitl", "replay", str(run_dir / "run.mcap")],
+                            capture_output=True, text=True, timeout=DEADLINE_WALL_S)
+    assert replay.returncode == 0, replay.stderr
+    assert "test decisions" in replay.stdout and "confirmed: measured width" in replay.stdout
