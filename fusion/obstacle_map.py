@@ -44,6 +44,15 @@ not matter):
       fusion bench, up to 1.3 sigma_s inside for the UAV (0.19 m of its 0.15 m) and 0.02
       sigma_s for the UGV. With b = 0.4 the C-space's k = 3 sigma_f covers 1.2 sigma_s of it,
       so its margin need not (``bench fusion`` prints the bias against both covariances).
+
+Free space. A ray sensor's scan (its ``view``: the UGV's) also says where it saw nothing: the
+cells its rays crossed before their first hit (:func:`~vehicles.sensors.seen_free`). Each scan
+adds one *look* to every cell it saw free. A cell whose measurements are all of sensors coarser
+than ``clear_ratio`` times the finest that looked at it, and that such a sensor saw free in
+``free_looks`` scans, is *cleared*: its measurements are left out of the features (the UAV's
+noise, or a bias of its overlapping bands, where the UGV sees open ground). A point the finer
+sensor measures there later keeps the cell. Looks are counts, so the map stays a function of
+the set of scans. The "last" policy, the paper's rule, keeps every cell.
 """
 
 from __future__ import annotations
@@ -61,7 +70,7 @@ from shapely.ops import unary_union
 from fusion.policy import Policy
 from fusion.kernels import (absorb_seeds, accumulate_scan, assign_cells, ridge_shift,
                             ridge_shift_some, two_boundaries)
-from vehicles.sensors import Scan
+from vehicles.sensors import Scan, seen_free
 
 CHI2_2DOF_99 = 9.210340371976184
 #: mean-shift kernel width as a fraction of the sensor sigma
@@ -91,6 +100,10 @@ class MapConfig:
     max_sigma_m: float = 0.05
     #: b of (K3): the bias allowance per axis, as a fraction of the best sensor's sigma
     bias_fraction: float = 0.4
+    #: a cell is cleared once a sensor at least ``clear_ratio`` times finer than all that
+    #: measured it saw it free in ``free_looks`` scans (see the module docstring)
+    free_looks: int = 3
+    clear_ratio: float = 2.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -245,6 +258,9 @@ class ObstacleMap:
         self._ridge_memo: dict = {}  # what the last ridge shift computed, to reuse
         self._fresh_kf: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
         self.points_applied = 0
+        #: per packed cell key: the scans that saw it free, and the finest sigma among them
+        self._looks: dict[int, int] = {}
+        self._look_sigma: dict[int, float] = {}
 
     # -- input -------------------------------------------------------------------------------
     def apply(self, scan: Scan) -> bool:
@@ -255,7 +271,10 @@ class ObstacleMap:
         self._applied.add(key)
         pts = np.asarray(scan.points_m, dtype=float).reshape(-1, 2)
         pts = pts[np.all(np.isfinite(pts), axis=1)]
-        if not len(pts) or not scan.sigma_m > 0:
+        if not scan.sigma_m > 0:
+            return True
+        self._add_looks(scan)
+        if not len(pts):
             return True
         if scan.vehicle not in self._vehicles:
             self._vehicles.append(scan.vehicle)
@@ -294,12 +313,38 @@ class ObstacleMap:
             # the next extraction reuses what this one computed (and nothing older)
             self._kf_cache = self._fresh_kf
 
+    def _add_looks(self, scan: Scan) -> None:
+        """One look at each cell ``scan`` saw free (none for a sensor without a view)."""
+        free = seen_free(scan, self.config.cell_m)
+        if not len(free):
+            return
+        self._features = None
+        looks, finest, sigma = self._looks, self._look_sigma, float(scan.sigma_m)
+        for k in _packed(free).tolist():
+            looks[k] = looks.get(k, 0) + 1
+            finest[k] = min(finest.get(k, sigma), sigma)
+
+    def _cleared(self, rows: np.ndarray) -> np.ndarray:
+        """Which of the cells ``rows`` are cleared (see the module docstring), bool."""
+        c, cfg = self._cells, self.config
+        if not self._looks or self.policy is not Policy.KALMAN:
+            return np.zeros(len(rows), dtype=bool)
+        packed = _packed(c.keys[rows]).tolist()
+        looks = np.array([self._looks.get(k, 0) for k in packed])
+        finest = np.array([self._look_sigma.get(k, np.inf) for k in packed])
+        best = -c.last_key[rows, 0]  # the finest sigma that measured each cell
+        return (looks >= cfg.free_looks) & (best > cfg.clear_ratio * finest)
+
     def _extract_features(self) -> list[Feature]:
         c = self._cells
         if not len(c.keys):
             return []
         # a fixed order (grid position), so the map does not depend on the order of the scans
         rows = _grid_order(c.keys)  # row r holds the cell c.keys[r]
+        rows = rows[~self._cleared(rows)]
+        if not len(rows):
+            self._arrays = (np.empty((0, 2)), np.empty((0, 2, 2)))
+            return []
         info, weighted, count = c.info[rows], c.weighted[rows], c.count[rows]
         z = weighted / info[:, None]
         point_var = count / info  # the mean per-point variance sigma^2 of each cell

@@ -21,6 +21,7 @@ message kind, the failing field, what was expected); it never raises anything el
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import jsonschema
@@ -60,6 +61,15 @@ SCAN_SCHEMA: dict[str, Any] = {
                     "description": "standard deviation of each point, per axis [m]"},
         "points": {"type": "array", "items": _POINT,
                    "description": "measured obstacle points [[x_m, y_m], ...]"},
+        "view": {
+            "type": "object",
+            "description": "a ray sensor's sector (each ray returns its first hit): what it "
+                           "did not hit there it saw free; absent for other sensors",
+            "required": ["range_m", "fov_rad"], "additionalProperties": False,
+            "properties": {"range_m": {"type": "number", "exclusiveMinimum": 0},
+                           "fov_rad": {"type": "number", "exclusiveMinimum": 0,
+                                       "maximum": 6.283185307179586}},
+        },
     },
 }
 
@@ -249,10 +259,13 @@ def scan_to_json(scan: Scan) -> dict[str, Any]:
             "stamp_s": float(scan.stamp_s),
             "pose": {"x_m": x, "y_m": y, "z_m": z, "yaw_rad": yaw},
             "sigma_m": float(scan.sigma_m),
-            "points": np.asarray(scan.points_m, dtype=float).reshape(-1, 2).tolist()}
+            "points": np.asarray(scan.points_m, dtype=float).reshape(-1, 2).tolist(),
+            **({} if scan.view is None else
+               {"view": {"range_m": float(scan.view[0]), "fov_rad": float(scan.view[1])}})}
 
 
 _SCAN_FIELDS = frozenset(SCAN_SCHEMA["required"])
+_VIEW_FIELDS = frozenset(("range_m", "fov_rad"))
 _POSE_FIELDS = frozenset(SCAN_SCHEMA["properties"]["pose"]["required"])
 
 
@@ -264,7 +277,12 @@ def _plainly_a_scan(obj: Any) -> bool:
     """Whether ``obj`` is a scan by SCAN_SCHEMA, checked field by field: a fast path for the
     scans a fusion node reads many times a simulated second (the JSON Schema validator costs a
     millisecond a scan); anything it does not accept goes to the validator, for its reason."""
-    if not isinstance(obj, dict) or obj.keys() != _SCAN_FIELDS:
+    if not isinstance(obj, dict) or obj.keys() - {"view"} != _SCAN_FIELDS:
+        return False
+    view = obj.get("view")
+    if "view" in obj and not (isinstance(view, dict) and view.keys() == _VIEW_FIELDS and
+                                 all(_number(v) and v > 0 for v in view.values()) and
+                                 view["fov_rad"] <= 2 * math.pi):
         return False
     pose, points, seq = obj["pose"], obj["points"], obj["seq"]
     return (isinstance(obj["vehicle"], str) and obj["vehicle"] != ""
@@ -285,7 +303,9 @@ def scan_from_json(obj: Any) -> Scan:
     p = obj["pose"]
     return Scan(obj["vehicle"], obj["sensor"], obj["seq"], float(obj["stamp_s"]),
                 (float(p["x_m"]), float(p["y_m"]), float(p["z_m"]), float(p["yaw_rad"])),
-                float(obj["sigma_m"]), np.array(obj["points"], dtype=float).reshape(-1, 2))
+                float(obj["sigma_m"]), np.array(obj["points"], dtype=float).reshape(-1, 2),
+                None if "view" not in obj else (float(obj["view"]["range_m"]),
+                                                float(obj["view"]["fov_rad"])))
 
 
 def pose_to_json(vehicle: str, stamp_s: float, pose: tuple[float, float, float, float],

@@ -280,7 +280,10 @@ class Scan:
     """One sensor scan as shared on the bus (DESIGN section 5).
 
     ``pose`` is the sensor's (x_m, y_m, z_m, yaw_rad) in the local frame when it measured;
-    ``points_m`` is (N, 2); ``seq`` increases by one per scan of a vehicle.
+    ``points_m`` is (N, 2); ``seq`` increases by one per scan of a vehicle. ``view`` is the
+    (range_m, fov_rad) of a sensor that sees along rays, each returning its first hit (the
+    UGV's): what it did not hit in that sector it saw free (:func:`seen_free`); None for a
+    sensor whose points say nothing of where it did not measure.
     """
 
     vehicle: str
@@ -290,11 +293,60 @@ class Scan:
     pose: tuple[float, float, float, float]
     sigma_m: float
     points_m: np.ndarray
+    view: tuple[float, float] | None = None
 
     def same_as(self, other: "Scan") -> bool:
-        return (self.vehicle, self.sensor, self.seq, self.stamp_s, self.pose, self.sigma_m) == \
-            (other.vehicle, other.sensor, other.seq, other.stamp_s, other.pose, other.sigma_m) \
+        return (self.vehicle, self.sensor, self.seq, self.stamp_s, self.pose, self.sigma_m,
+                self.view) == (other.vehicle, other.sensor, other.seq, other.stamp_s,
+                               other.pose, other.sigma_m, other.view) \
             and np.array_equal(self.points_m, other.points_m)
+
+
+def seen_free(scan: Scan, cell_m: float, k_sigma: float = 3.0, k_side: float = 2.0
+              ) -> np.ndarray:
+    """The grid cells (i, j) of side ``cell_m`` (cell (i, j) spans [i, i + 1) x [j, j + 1)
+    cells) that a ray sensor's scan saw free, (K, 2) int64; empty for a scan without a view.
+
+    A cell is seen free when all of it lies in the sector (``view``'s width about the pose's
+    yaw), at least ``pad`` = k sigma + half the cell's diagonal short of the range, and
+    no measured point lies within ``side`` = ``k_side`` sigma + half the diagonal of the sight
+    line from the sensor to its centre, short of ``pad`` beyond it: each ray returns its first
+    hit only, so nothing was in its way before that, and a cell near a hit (or behind one) is
+    not counted."""
+    if scan.view is None:
+        return np.empty((0, 2), dtype=np.int64)
+    range_m, fov_rad = scan.view
+    x, y, _, yaw = (float(v) for v in scan.pose)
+    pad = k_sigma * float(scan.sigma_m) + cell_m * math.sqrt(0.5)
+    reach = range_m - pad
+    if reach <= pad:
+        return np.empty((0, 2), dtype=np.int64)
+    half = fov_rad / 2.0
+    rim = yaw + np.linspace(-half, half, 9)
+    xs, ys = np.r_[x, x + reach * np.cos(rim)], np.r_[y, y + reach * np.sin(rim)]
+    i = np.arange(math.floor(xs.min() / cell_m), math.floor(xs.max() / cell_m) + 1)
+    j = np.arange(math.floor(ys.min() / cell_m), math.floor(ys.max() / cell_m) + 1)
+    ii, jj = (a.ravel() for a in np.meshgrid(i, j, indexing="ij"))
+    cx, cy = (ii + 0.5) * cell_m - x, (jj + 0.5) * cell_m - y
+    d = np.hypot(cx, cy)
+    off = np.abs(np.angle(np.exp(1j * (np.arctan2(cy, cx) - yaw))))
+    # all of the cell in the sector: within reach, and its half diagonal inside the edges
+    corner = cell_m * math.sqrt(0.5)
+    inside = (d > pad) & (d < reach) & \
+        (off + np.arcsin(np.minimum(corner / np.maximum(d, corner), 1.0)) < half)
+    ii, jj, cx, cy, d = ii[inside], jj[inside], cx[inside], cy[inside], d[inside]
+    pts = np.asarray(scan.points_m, dtype=float).reshape(-1, 2) - (x, y)
+    if len(pts) and len(ii):
+        side = k_side * float(scan.sigma_m) + cell_m * math.sqrt(0.5)
+        # each point's place along each sight line (sensor -> cell centre, m from the sensor)
+        # and its distance across it, (K, P)
+        along = (cx[:, None] * pts[None, :, 0] + cy[:, None] * pts[None, :, 1]) / d[:, None]
+        across = np.abs(cx[:, None] * pts[None, :, 1] - cy[:, None] * pts[None, :, 0]) \
+            / d[:, None]
+        blocked = (across < side) & (along < d[:, None] + pad) & (along > 0.0)
+        clear = ~blocked.any(axis=1)
+        ii, jj = ii[clear], jj[clear]
+    return np.column_stack([ii, jj]).astype(np.int64)
 
 
 FORWARD_RANGE = "forward_range"

@@ -9,24 +9,28 @@ Kalman sigma_s / sqrt(n) and the fused map's bias allowance b sigma_s (:mod:`fus
     sigma_c = sigma_s sqrt(1 / n + b^2)                                           (T1)
 
 so the *confirmable* C-obstacles inflate it by r + margin + k min(sigma_f, sigma_c). When the
-goal is out of reach on the map's C-obstacles but within reach on the confirmable ones, the map's
-disks close a *gate*: a connected part of the confirmable free space that the map's free space
-lacks, between the UGV's free piece and a piece that reaches the goal. The features whose disks
-close it are the gate's *blocking* features; the test is to look at them.
+goal is out of reach on the map's C-obstacles, the *route* is the UGV's piece of the
+confirmable free space if that reaches the goal, else of the optimistic one (each feature
+anywhere within k sigma_f, :func:`~gcs.planner.reach.optimistic_radii`: the UAV's features in
+an opening may be noise, which the UGV clears by seeing free ground there, see
+:mod:`fusion.obstacle_map`). The stretches of the route's shortest way that the map's free
+space lacks are *gates*; the features whose disks close a gate are its *blocking* features;
+the test is to look at them.
 
-Its value is the information it is expected to give: for a feature with covariance P measured
-n times with R = sigma_s^2 I, the Kalman posterior is P' = (P^-1 + n R^-1)^-1, and the entropy
-of the Gaussian position falls by
+Its value is the information it is expected to give: a feature of covariance P that the UGV
+measures is left with at most P_c = sigma_c^2 I (T1), so the entropy of its Gaussian position
+falls by
 
-    dH = 1/2 ln(det P / det P') = 1/2 ln det(I + (n / sigma_s^2) P)   (nats)     (T2)
+    dH = max(0, 1/2 ln(det P / det P_c))   (nats)                                 (T2)
 
-which shrinks to 0 as sigma_f does. A *viewpoint* is a pose (x, y, yaw) in the UGV's free piece
-whose field of view S (range, width) covers blocking features; it is chosen to cover the most
-information, and a test is worth ``info_weight_s`` seconds per nat against its travel time
-(straight-line distance at the UGV's top speed), the way the attractive potential (14) weighs a
-target's information value against the time to reach it. The narrow forward sensor of the UGV
-covers part of a gate from one pose; the features it measured lose their value (T2), so the next
-test looks at the rest.
+which is 0 once sigma_f is down to what the UGV leaves: a feature measured is not worth looking
+at again, and a gate still closed with all its features measured drops out. A *viewpoint* is a
+pose (x, y, yaw) in the UGV's free piece whose field of view S (range, width) covers blocking
+features; it is chosen to cover the most information, and a test is worth ``info_weight_s``
+seconds per nat against its travel time (straight-line distance at the UGV's top speed), the
+way the attractive potential (14) weighs a target's information value against the time to
+reach it. The narrow forward sensor of the UGV covers part of a gate from one pose; the features
+it measured lose their value (T2), so the next test looks at the rest.
 
 Pure: shapely geometry of the map's features, no I/O.
 """
@@ -44,12 +48,15 @@ from shapely.geometry.base import BaseGeometry
 from fusion.obstacle_map import MapConfig
 from gcs.planner.cspace import CSpaceConfig
 from gcs.planner.records import PlannerSetup, PlanRequest
-from gcs.planner.reach import free_space, piece_of, shortest_way
+from gcs.planner.reach import free_space, optimistic_radii, piece_of, shortest_way
 from vehicles.geometry import FieldOfView
 from vehicles.scenario import SensorSpec
 
-__all__ = ["DecisionConfig", "TestDecision", "choose_tests", "information_gain",
+__all__ = ["SAME_GATE_M", "DecisionConfig", "TestDecision", "choose_tests", "information_gain",
            "opening_width_m"]
+
+#: gates this close to each other are the same opening
+SAME_GATE_M = 0.6
 
 @dataclass(frozen=True)
 class DecisionConfig:
@@ -68,6 +75,9 @@ class DecisionConfig:
     info_weight_s: float = 30.0
     #: the grid on which the shortest confirmable way is found (m)
     cell_m: float = 0.05
+    #: a metre of the way outside the confirmable free space (through features that may be
+    #: noise) costs this many more: the way crosses a closed wall only where it is thin
+    unconfirmable_penalty: float = 10.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -96,12 +106,13 @@ class TestDecision:
     __test__ = False  # a record, not a test case
 
 
-def information_gain(covariances_m2: np.ndarray, sigma_m: float, n: int) -> np.ndarray:
-    """(T2) for each feature's covariance (N, 2, 2) measured ``n`` times with sigma ``sigma_m``;
+def information_gain(covariances_m2: np.ndarray, sigma_c_m: float) -> np.ndarray:
+    """(T2) for each feature's covariance (N, 2, 2), measured down to ``sigma_c_m`` (T1);
     shape (N,), nats."""
     cov = np.asarray(covariances_m2, dtype=float).reshape(-1, 2, 2)
-    # dH = 1/2 ln det(I + (n / sigma_s^2) P)
-    return 0.5 * np.log(np.linalg.det(np.eye(2)[None] + (n / sigma_m ** 2) * cov))
+    # dH = max(0, 1/2 ln(det P / det P_c)), P_c = sigma_c^2 I (a micro-nat is rounding)
+    gain = 0.5 * np.log(np.linalg.det(cov) / sigma_c_m ** 4)
+    return np.where(gain > 1e-6, gain, 0.0)
 
 
 def _sigma_f(covariances_m2: np.ndarray) -> np.ndarray:
@@ -130,15 +141,19 @@ def choose_tests(setup: PlannerSetup, request: PlanRequest, sensor: SensorSpec,
     goal = Point(setup.goals_m[request.next_goal])
     tol = setup.goal_tolerance_m
     mine = piece_of(map_free, request.ugv_xy_m)
-    route = piece_of(conf_free, request.ugv_xy_m)
-    if mine is None or route is None or mine.distance(goal) <= tol or route.distance(goal) > tol:
+    route = piece_of(free_space(setup, pts, optimistic_radii(setup, cov, cs.k_sigma),
+                                setup.radius_m), request.ugv_xy_m)
+    if mine is None or route is None or route.distance(goal) > tol:
         return []
-    gain = information_gain(cov, sensor.sigma_m, config.measurements)
+    goal_xy = setup.goals_m[request.next_goal]
+    if shortest_way(mine, request.ugv_xy_m, goal_xy, tol, config.cell_m) is not None:
+        return []  # the map leaves a way (a sliver narrower than the grid's cells is none)
+    gain = information_gain(cov, sigma_c)
     fov = FieldOfView.from_sensor(sensor)
     radii = setup.radius_m + cs.margin_m + cs.k_sigma * sigma
     decisions = []
-    for closed_m in _closures(route, map_free, request.ugv_xy_m, setup.goals_m[request.next_goal],
-                              tol, config.cell_m):
+    for closed_m in _closures(route, conf_free, map_free, request.ugv_xy_m, goal_xy, tol,
+                              config):
         blocking = _blocking(pts, radii, closed_m)
         if not len(blocking):
             continue
@@ -149,6 +164,8 @@ def choose_tests(setup: PlannerSetup, request: PlanRequest, sensor: SensorSpec,
             continue
         xy, yaw, inside = best
         info = float(gain[blocking][inside].sum())
+        if info <= 0.0:
+            continue  # its features are measured as far as the UGV can: nothing to learn
         travel_s = math.dist(xy, request.ugv_xy_m) / setup.max_speed_mps
         width = opening_width_m(pts, closed_m, setup.size_m)
         # the width the map asks for: a disk of r + margin + k sigma_f on each side
@@ -193,12 +210,15 @@ def opening_width_m(points_m: np.ndarray, closed_m: np.ndarray,
     return math.inf
 
 
-def _closures(route: BaseGeometry, map_free: BaseGeometry, start_xy: tuple[float, float],
-              goal_xy: tuple[float, float], tol: float, cell_m: float) -> list[np.ndarray]:
+def _closures(route: BaseGeometry, conf_free: BaseGeometry, map_free: BaseGeometry,
+              start_xy: tuple[float, float], goal_xy: tuple[float, float], tol: float,
+              config: DecisionConfig) -> list[np.ndarray]:
     """The stretches of the shortest way through ``route`` (:func:`~gcs.planner.reach.
-    shortest_way`) from ``start_xy`` to within ``tol`` of ``goal_xy`` that the map's free space
-    lacks, in order from the start: each (K, 2) grid points."""
-    way = shortest_way(route, start_xy, goal_xy, tol, cell_m)
+    shortest_way`, keeping to the confirmable free space ``conf_free`` where it can) from
+    ``start_xy`` to within ``tol`` of ``goal_xy`` that the map's free space lacks, in order
+    from the start: each (K, 2) grid points."""
+    way = shortest_way(route, start_xy, goal_xy, tol, config.cell_m, conf_free,
+                       config.unconfirmable_penalty)
     if way is None:
         return []
     closed = ~shapely.contains_xy(map_free, way[:, 0], way[:, 1])

@@ -27,7 +27,7 @@ import numpy as np
 from fusion.policy import Policy
 from gcs.planner.adp import PESSIMISTIC, Adjacency, QConfig, greedy_path, q_learning, warm_start
 from gcs.planner.cspace import CObstacles, CSpaceConfig, DiskCTarget
-from gcs.planner.decisions import DecisionConfig, TestDecision, choose_tests
+from gcs.planner.decisions import SAME_GATE_M, DecisionConfig, TestDecision, choose_tests
 from gcs.planner.reach import free_space, piece_of, shortest_way
 from gcs.planner.adp import warm_up as _warm_up_adp
 from gcs.planner.cspace import warm_up as _warm_up_cspace
@@ -92,8 +92,9 @@ class AdpConfig:
     thread_cell_m: float = 0.05
     #: the way is looked for this much inside the free space first, then closer to its edge
     thread_keep_m: tuple[float, ...] = (0.06, 0.03, 0.0)
-    #: the path of a test ends with a leg this long from the viewpoint toward what it looks at,
-    #: so that the rover, which turns to each waypoint, faces it there
+    #: the path of a test ends with a leg this long along the viewpoint's heading (into it, or
+    #: out of it where C-free allows no other), so that the rover, which turns to each
+    #: waypoint, faces what it looks at
     test_look_m: float = 0.2
 
 
@@ -127,8 +128,8 @@ class AdpPlanner:
         #: per leg: the last Q and the Phi it was solved with
         self._q: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._adjacency = Adjacency(rm.src, rm.dst, rm.n_nodes)
-        #: the test under way: the goal it is for and its decision (None: none)
-        self._held_test: tuple[int, TestDecision] | None = None
+        #: the test under way: the goal it is for, its decision and where its path ends
+        self._held_test: tuple[int, TestDecision, np.ndarray] | None = None
 
     def cobstacles(self, request: PlanRequest) -> CObstacles:
         """The known obstacles (inflated once) with the disks of the request's map."""
@@ -250,13 +251,17 @@ class AdpPlanner:
         config = replace(config, cspace=self.config.cspace)
         rm, gamma = self.roadmap, self.config.q.gamma
         candidates = [t for t in choose_tests(self.setup, request, sensor, config)
-                      if t.value_s > 0.0 and t.width_m >= 2.0 * self.setup.radius_m]
+                      if t.value_s > 0.0]
         held = self._held_test
-        # a test under way is kept until the UGV is there, while the goal stays closed and
-        # some test is worth making (the features it measures lose their value as it goes)
-        if held is not None and held[0] == request.next_goal and candidates and \
-                math.dist(request.ugv_xy_m, self._look_xy(held[1])) > self.config.test_look_m:
-            candidates.insert(0, held[1])
+        if held is not None and held[0] == request.next_goal:
+            # the gate under test is looked at until its tests run out (its features measured
+            # as far as the UGV can), the test under way until the UGV is there
+            same = [t for t in candidates if math.dist(t.gate_xy_m, held[1].gate_xy_m)
+                    <= SAME_GATE_M]
+            if same:
+                if math.dist(request.ugv_xy_m, held[2]) > self.config.test_look_m:
+                    same.insert(0, held[1])
+                candidates = same + [t for t in candidates if t not in same]
         self._held_test = None
         for test in candidates:
             target = DiskCTarget(test.viewpoint_xy_m, self.config.test_reach_m, test.info_nats)
@@ -274,20 +279,30 @@ class AdpPlanner:
                                                          rm.dst, start, terminal)
             if not nodes:
                 continue
-            view = np.asarray(test.viewpoint_xy_m, dtype=float)
             leg = np.vstack([np.asarray(request.ugv_xy_m, dtype=float)[None], rm.pos_m[nodes]])
-            if cob.segments_free(leg[-1][None], view[None])[0]:
-                leg = np.vstack([leg, view[None]])
             leg = shortcut(leg, cob)
-            self._held_test = (request.next_goal, test)
-            return list(np.vstack([leg, self._look_xy(test)[None]])), test, result.sweeps
+            leg = np.vstack([leg, self._approach(test, leg[-1], cob)])
+            self._held_test = (request.next_goal, test, leg[-1])
+            return list(leg), test, result.sweeps
         return None
 
-    def _look_xy(self, test: TestDecision) -> np.ndarray:
-        """Where the path of ``test`` ends: ``test_look_m`` on from its viewpoint, facing what
-        it looks at."""
-        return np.asarray(test.viewpoint_xy_m) + self.config.test_look_m * np.array(
-            [math.cos(test.yaw_rad), math.sin(test.yaw_rad)])
+    def _approach(self, test: TestDecision, from_xy: np.ndarray, cob: CObstacles
+                  ) -> np.ndarray:
+        """The last points of the path of ``test`` from ``from_xy``, (K, 2), so that the rover,
+        which turns to each waypoint, ends facing what the test looks at: a leg of
+        ``test_look_m`` (or half of it) into the viewpoint along its heading, else one out of
+        it as long as C-free allows, else the viewpoint alone (the C-obstacles as ``cob``)."""
+        view = np.asarray(test.viewpoint_xy_m, dtype=float)
+        heading = np.array([math.cos(test.yaw_rad), math.sin(test.yaw_rad)])
+        for length in (self.config.test_look_m, self.config.test_look_m / 2):
+            before = view - length * heading
+            if cob.segments_free(np.array([from_xy, before]), np.array([before, view])).all():
+                return np.vstack([before, view])
+        for length in (self.config.test_look_m, self.config.test_look_m / 2):
+            after = view + length * heading
+            if cob.segments_free(np.array([from_xy, view]), np.array([view, after])).all():
+                return np.vstack([view, after])
+        return view[None]
 
     def _repair_clearance(self, cob: CObstacles, change: RoadmapChange) -> None:
         """Bring the nodes' clearance in line with ``cob``: all of it after a full update of

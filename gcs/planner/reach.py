@@ -29,7 +29,8 @@ from scipy.sparse.csgraph import dijkstra
 
 from gcs.planner.records import PlannerSetup, PlanRequest
 
-__all__ = ["free_space", "goal_reachable", "piece_of", "pieces_of", "shortest_way"]
+__all__ = ["free_space", "goal_reachable", "optimistic_radii", "piece_of", "pieces_of",
+           "shortest_way"]
 
 #: disks are drawn as polygons of 4 x this many sides (a small outward error is on the side of
 #: reachability: an opening reads at most a millimetre narrower)
@@ -60,17 +61,23 @@ def free_space(setup: PlannerSetup, features_m: np.ndarray, radii_m: np.ndarray 
     return arena.difference(unary_union(blocked))
 
 
+def optimistic_radii(setup: PlannerSetup, covariances_m2: np.ndarray, k_sigma: float = 3.0
+                     ) -> np.ndarray:
+    """Each feature's optimistic radius (N,) for its covariance (N, 2, 2): the feature anywhere
+    within k sigma_f of its estimate, r - k sigma_f (sigma_f = sqrt(trace(P) / 2)), but never
+    so small that a boundary's samples part (``SAMPLE_REACH_M``)."""
+    cov = np.asarray(covariances_m2, dtype=float).reshape(-1, 2, 2)
+    sigma = np.sqrt(np.trace(cov, axis1=1, axis2=2) / 2.0)
+    return np.maximum(setup.radius_m - k_sigma * sigma, SAMPLE_REACH_M)
+
+
 def goal_reachable(setup: PlannerSetup, request: PlanRequest, k_sigma: float = 3.0) -> bool:
     """Whether the goal ``request.next_goal`` can be reached from ``request.ugv_xy_m`` on the
     optimistic free space of ``request``'s map (see the module docstring). True when every
     goal is already behind the UGV."""
     if request.next_goal >= len(setup.goals_m):
         return True
-    cov = np.asarray(request.map_covariances_m2, dtype=float).reshape(-1, 2, 2)
-    # each feature anywhere within k sigma_f of its estimate: r - k sigma_f, sigma_f =
-    # sqrt(trace(P) / 2), but never so small that a boundary's samples part
-    sigma = np.sqrt(np.trace(cov, axis1=1, axis2=2) / 2.0)
-    radii = np.maximum(setup.radius_m - k_sigma * sigma, SAMPLE_REACH_M)
+    radii = optimistic_radii(setup, request.map_covariances_m2, k_sigma)
     mine = piece_of(free_space(setup, request.map_points_m, radii), request.ugv_xy_m)
     goal = Point(setup.goals_m[request.next_goal])
     return mine is not None and mine.distance(goal) <= setup.goal_tolerance_m
@@ -94,11 +101,14 @@ def pieces_of(space: BaseGeometry) -> Sequence[BaseGeometry]:
 
 
 def shortest_way(free: BaseGeometry, start_xy: Sequence[float], goal_xy: Sequence[float],
-                 tol: float, cell_m: float) -> np.ndarray | None:
+                 tol: float, cell_m: float, cheap: BaseGeometry | None = None,
+                 penalty: float = 0.0) -> np.ndarray | None:
     """The shortest way through ``free`` from ``start_xy`` to within ``tol`` of ``goal_xy`` on
     a grid of ``cell_m`` (8-way, scipy Dijkstra over the cells inside ``free``): (K, 2) grid
     points from the cell nearest the start, or None when no cell near the goal is reached.
-    Fine enough to thread an opening narrower than a roadmap's cells."""
+    Fine enough to thread an opening narrower than a roadmap's cells. With ``cheap``, a step
+    between cells outside it costs 1 + ``penalty`` times its length (half that for a step
+    with one end outside): the way keeps to ``cheap`` where it can."""
     minx, miny, maxx, maxy = free.bounds if not free.is_empty else (0.0, 0.0, 0.0, 0.0)
     xs = np.arange(minx, maxx + cell_m, cell_m)
     ys = np.arange(miny, maxy + cell_m, cell_m)
@@ -119,8 +129,13 @@ def shortest_way(free: BaseGeometry, start_xy: Sequence[float], goal_xy: Sequenc
         rows.append(a[both])
         cols.append(b[both])
         lengths.append(np.full(int(both.sum()), cell_m * math.hypot(di, dj)))
-    graph = csr_matrix((np.concatenate(lengths), (np.concatenate(rows), np.concatenate(cols))),
-                       shape=(len(cells), len(cells)))
+    rows_a, cols_a, lengths_a = (np.concatenate(v) for v in (rows, cols, lengths))
+    if cheap is not None and penalty > 0.0:
+        # cost = length (1 + penalty (outside(a) + outside(b)) / 2)
+        outside = ~shapely.contains_xy(cheap, cells[:, 0], cells[:, 1])
+        lengths_a = lengths_a * (1.0 + 0.5 * penalty * (outside[rows_a].astype(float) +
+                                                          outside[cols_a]))
+    graph = csr_matrix((lengths_a, (rows_a, cols_a)), shape=(len(cells), len(cells)))
     source = int(np.argmin(np.hypot(*(cells - np.asarray(start_xy)).T)))
     dist, pred = dijkstra(graph, directed=False, indices=source, return_predecessors=True)
     near_goal = np.flatnonzero(np.hypot(*(cells - np.asarray(goal_xy)).T) <= tol)

@@ -23,16 +23,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 from shapely.geometry import LineString, Point
 
-from gcs.planner.decisions import TestDecision, opening_width_m
+from gcs.planner.decisions import SAME_GATE_M, TestDecision, opening_width_m
 from gcs.planner.records import Plan, PlannerSetup
 
 if TYPE_CHECKING:
     from gcs.station.manager import MissionRecorder
 
 __all__ = ["OpeningTracker"]
-
-#: a test's gate this close to the last one is the same opening
-SAME_GATE_M = 0.6
 
 
 class OpeningTracker:

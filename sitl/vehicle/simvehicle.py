@@ -162,8 +162,10 @@ class SimVehicle:
         else:
             reading = self.sensor.measure(x, y, nav.yaw_rad, self.rng)
         self.scan_seq += 1
+        view = (self.spec.sensor.range_m, self.spec.sensor.fov_rad) \
+            if isinstance(self.sensor, RangeSensor) else None
         return Scan(self.spec.name, self.sensor_name, self.scan_seq, round(self.t_s, 6),
-                    (x, y, z, nav.yaw_rad), self.spec.sensor.sigma_m, reading.points_m)
+                    (x, y, z, nav.yaw_rad), self.spec.sensor.sigma_m, reading.points_m, view)
 
     def take_scans(self) -> list[Scan]:
         """The scans made since the last call, oldest first."""

@@ -155,3 +155,54 @@ def test_two_overlapping_boundaries_are_shared_without_cutting_their_noise_bands
 
 def test_two_boundaries_need_cells_on_both_sides():
     assert _two_boundaries(np.zeros(5), np.ones(5), np.ones(5), np.ones(5)) is None
+
+
+# -- free space seen by the UGV ------------------------------------------------------------
+
+def _look(seq, pose=(1.0, 2.0, 0.0, 0.0), points=()):
+    """A UGV forward scan from ``pose`` (facing +x) that measured ``points``."""
+    return Scan("ugv", "forward_range", seq, float(seq), pose, 0.05,
+                np.asarray(points, dtype=float).reshape(-1, 2), (0.75, math.radians(45.0)))
+
+
+def _uav_noise(seq, where=(1.45, 2.0)):
+    return scan("uav", seq, [where] * 3, 0.15)
+
+
+def test_uav_points_where_the_ugv_saw_free_ground_are_cleared_and_a_ugv_point_keeps_them():
+    m = ObstacleMap(Policy.KALMAN, MapConfig(min_count=1, max_sigma_m=1.0))
+    m.apply(_uav_noise(1))
+    assert len(m.features()) == 1
+    for seq in (1, 2):
+        m.apply(_look(seq))
+    assert len(m.features()) == 1  # two looks are not yet enough
+    m.apply(_look(3))
+    assert m.features() == []  # three: the UAV's point was noise
+    m.apply(_uav_noise(2))
+    assert m.features() == []  # more of it lands on ground seen free
+    m.apply(scan("ugv", 9, [(1.45, 2.0)], 0.05))  # the UGV itself measures a point there
+    assert len(m.features()) == 1
+    # the paper's rule keeps every cell
+    last = ObstacleMap(Policy.LAST, MapConfig(min_count=1, max_sigma_m=1.0))
+    for s in (_uav_noise(1), _look(1), _look(2), _look(3)):
+        last.apply(s)
+    assert len(last.features()) == 1
+
+
+def test_a_boundary_the_ugv_measures_is_not_cleared_by_its_own_looks():
+    wall = [(1.5, y) for y in np.arange(1.8, 2.21, 0.02)]
+    m = ObstacleMap(Policy.KALMAN, MapConfig(min_count=1, max_sigma_m=1.0))
+    m.apply(scan("uav", 1, wall, 0.15))
+    for seq in range(1, 6):
+        m.apply(_look(seq, points=wall))
+    xs = np.array([f.position_m[0] for f in m.features()])
+    assert len(xs) and np.all(np.abs(xs - 1.5) < 0.1)
+
+
+@pytest.mark.parametrize("order", list(itertools.permutations(range(4))))
+def test_looks_and_points_in_any_order_give_the_same_map(order):
+    scans = [_uav_noise(1), _look(1), _look(2), _look(3)]
+    m = ObstacleMap(Policy.KALMAN, MapConfig(min_count=1, max_sigma_m=1.0))
+    for i in order:
+        m.apply(scans[i])
+    assert m.features() == []

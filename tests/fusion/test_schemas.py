@@ -25,6 +25,36 @@ def test_scan_round_trip(seq, stamp, pose, sigma, pts):
     assert scan_from_json(obj).same_as(scan)
 
 
+@settings(max_examples=100)
+@given(view=st.tuples(st.floats(1e-3, 100.0), st.floats(1e-3, 6.283185307179586)),
+       pts=st.lists(st.tuples(finite, finite), max_size=10))
+def test_a_ray_sensors_view_round_trips_and_is_what_tells_it_apart(view, pts):
+    scan = Scan("ugv", "forward_range", 3, 1.5, (1, 2, 0, 0.5), 0.05,
+                np.array(pts).reshape(-1, 2), view)
+    obj = scan_to_json(scan)
+    validate("scan", obj)
+    back = scan_from_json(obj)
+    assert back.same_as(scan) and back.view == view
+    assert not back.same_as(Scan(*(getattr(scan, f) for f in
+                                   ("vehicle", "sensor", "seq", "stamp_s", "pose", "sigma_m",
+                                    "points_m"))))
+
+
+@pytest.mark.parametrize("view,field", [
+    ({"range_m": 0.75}, "view"),
+    ({"range_m": 0.0, "fov_rad": 0.8}, "view/range_m"),
+    ({"range_m": 0.75, "fov_rad": 7.0}, "view/fov_rad"),
+    ({"range_m": 0.75, "fov_rad": 0.8, "tilt": 1}, "view"),
+])
+def test_bad_views_name_the_field(view, field):
+    obj = scan_to_json(Scan("ugv", "s", 1, 0.5, (0, 0, 0, 0), 0.05, np.array([[1.0, 2.0]]),
+                            (0.75, 0.8)))
+    obj["view"] = view
+    with pytest.raises(SchemaError) as info:
+        scan_from_json(obj)
+    assert str(info.value).startswith(f"scan: {field}: ")
+
+
 @pytest.mark.parametrize("change,field", [
     (lambda o: o.pop("seq"), "(top)"),
     (lambda o: o.update(seq=-1), "seq"),
@@ -118,7 +148,8 @@ def test_each_key_carries_its_kind(key, kind):
     lambda base, drop, over: {k: v for k, v in {**base, **over}.items() if k != drop},
     st.just(scan_to_json(Scan("uav", "s", 1, 0.5, (0, 0, 2, 0), 0.15, np.array([[1.0, 2.0]])))),
     st.sampled_from(["", "seq", "pose", "points"]),
-    st.dictionaries(st.sampled_from(["vehicle", "seq", "sigma_m", "points", "pose", "extra"]),
+    st.dictionaries(st.sampled_from(["vehicle", "seq", "sigma_m", "points", "pose", "extra",
+                                     "view"]),
                     st.none() | st.booleans() | st.integers(-2, 2) | st.floats() |
                     st.text(max_size=2) | st.lists(st.lists(st.floats(), max_size=3),
                                                    max_size=2), max_size=2)))

@@ -183,3 +183,43 @@ def test_nothing_in_range_is_an_empty_scan(paper):
     assert b.near(1.9, 1.2, 0.75) == {0}
     assert len(RangeSensor(UGV).measure(1.9, 1.2, math.pi, b,
                                         np.random.default_rng(0)).points_m) == 0
+
+
+# -- what a ray sensor saw free ------------------------------------------------------------
+
+from vehicles.sensors import Scan, seen_free  # noqa: E402
+
+CELL = 0.05
+
+
+def _centres(cells):
+    return (np.asarray(cells, dtype=float) + 0.5) * CELL
+
+
+def test_an_empty_forward_scan_sees_its_sector_free_short_of_its_range():
+    scan = Scan("ugv", "forward_range", 1, 0.0, (2.0, 2.0, 0.0, 0.0), 0.05,
+                np.empty((0, 2)), (0.75, math.radians(45.0)))
+    c = _centres(seen_free(scan, CELL))
+    assert len(c) > 20
+    rel = c - (2.0, 2.0)
+    d = np.hypot(*rel.T)
+    pad = 3 * 0.05 + CELL * math.sqrt(0.5)
+    assert np.all(d < 0.75 - pad) and np.all(d > pad)
+    assert np.all(np.abs(np.arctan2(rel[:, 1], rel[:, 0])) < math.radians(22.5))
+    # a sensor that says nothing of where it did not measure sees nothing free
+    assert len(seen_free(Scan("uav", "downward_footprint", 1, 0.0, (2.0, 2.0, 2.0, 0.0), 0.15,
+                              np.empty((0, 2))), CELL)) == 0
+
+
+def test_a_hit_keeps_the_cells_behind_it_and_about_it_from_being_seen_free():
+    hit = np.array([[2.6, 2.0]])
+    scan = Scan("ugv", "forward_range", 1, 0.0, (2.0, 2.0, 0.0, 0.0), 0.05, hit,
+                (0.75, math.radians(45.0)))
+    c = _centres(seen_free(scan, CELL))
+    ahead = np.abs(c[:, 1] - 2.0) < 0.05
+    pad = 3 * 0.05 + CELL * math.sqrt(0.5)
+    # in line with the hit: free short of it, never near it or behind it
+    assert np.any(ahead & (c[:, 0] < 2.4))
+    assert not np.any(ahead & (c[:, 0] > 2.6 - pad))
+    # off to the side the rays went on, past the hit's range
+    assert np.any((np.abs(c[:, 1] - 2.0) > 0.14) & (c[:, 0] > 2.42))

@@ -18,6 +18,8 @@ from vehicles.scenario import SensorSpec
 UGV_SENSOR = SensorSpec(range_m=0.75, fov_rad=math.radians(45.0), sigma_m=0.05, rate_hz=5.0)
 SETUP = PlannerSetup((10.0, 10.0), 0.15, 0.5, ((8.0, 5.0),), 0.2)
 CONFIG = DecisionConfig(cspace=CSpaceConfig(k_sigma=3.0, margin_m=0.05))
+#: (T1): what the UGV leaves of a feature's sigma
+SIGMA_C = 0.05 * math.sqrt(1 / CONFIG.measurements + CONFIG.bias_fraction ** 2)
 
 
 def wall(opening_m: float | None) -> np.ndarray:
@@ -36,12 +38,17 @@ def request(pts: np.ndarray, sigma_m: float = 0.05, ugv=(3.0, 5.0)) -> PlanReque
 
 
 def test_the_information_value_falls_as_sigma_f_shrinks():
-    sigmas = np.array([0.15, 0.05, 0.02, 0.005, 0.0])
+    sigma_c = 0.05 * math.sqrt(1 / 10 + 0.4 ** 2)  # (T1) for the UGV's 0.05 m, n = 10
+    sigmas = np.array([0.15, 0.05, 0.03])
     cov = np.eye(2)[None] * (sigmas ** 2)[:, None, None]
-    gain = information_gain(cov, 0.05, 10)
-    assert np.all(np.diff(gain) < 0) and gain[-1] == 0.0
-    # one axis: 1/2 ln(1 + n sigma_f^2 / sigma_s^2), twice for the two axes of an isotropic P
-    assert gain[1] == pytest.approx(math.log(1 + 10))
+    gain = information_gain(cov, sigma_c)
+    assert np.all(np.diff(gain) < 0) and gain[-1] > 0.0
+    # an isotropic P: 1/2 ln(sigma_f^4 / sigma_c^4) = 2 ln(sigma_f / sigma_c)
+    assert gain[1] == pytest.approx(2 * math.log(0.05 / sigma_c))
+    # nothing left to gain once sigma_f is down to what the UGV leaves
+    done = information_gain(np.eye(2)[None] * np.array([sigma_c, 0.01])[:, None, None] ** 2,
+                            sigma_c)
+    assert np.all(done == 0.0)
 
 
 def test_an_opening_closed_by_inflation_but_open_once_confirmed_gives_a_test():
@@ -66,7 +73,7 @@ def test_an_opening_closed_by_inflation_but_open_once_confirmed_gives_a_test():
 
 @pytest.mark.parametrize("pts, sigma_m", [
     (wall(None), 0.05),   # no opening: nothing to confirm (the goal is unreachable)
-    (wall(0.25), 0.05),   # narrower than the rover even confirmed
+    (wall(0.25), SIGMA_C),  # narrower than the rover, its sides measured as well as can be
     (wall(0.9), 0.05),    # open on the map already
     (wall(0.6), 0.005),   # already confirmed: open
 ])
@@ -105,15 +112,17 @@ def test_the_planner_sends_the_ugv_to_the_viewpoint_facing_what_it_measures():
     assert not plan.reachable and plan.test is not None
     test = plan.test
     end, before = plan.path_m[-1], plan.path_m[-2]
-    # the path ends with a short leg from the viewpoint toward the features it looks at
-    assert np.allclose(before, test.viewpoint_xy_m, atol=1e-6)
+    # the path ends with a short leg into the viewpoint along its heading, toward the
+    # features it looks at
+    assert np.allclose(end, test.viewpoint_xy_m, atol=1e-6)
     heading = math.atan2(end[1] - before[1], end[0] - before[0])
     assert abs(math.remainder(heading - test.yaw_rad, math.tau)) < 1e-6
+    assert math.dist(end, before) == pytest.approx(0.2)
     fov = FieldOfView.from_sensor(UGV_SENSOR)
     assert fov.contains(*test.viewpoint_xy_m, test.yaw_rad, pts[test.covered]).all()
-    # and the path to it is free on the map's C-obstacles
+    # and all of it is free on the map's C-obstacles
     cob = planner.cobstacles(request(pts))
-    assert cob.segments_free(plan.path_m[:-2], plan.path_m[1:-1]).all()
+    assert cob.segments_free(plan.path_m[:-1], plan.path_m[1:]).all()
 
 
 def test_a_test_is_held_until_the_ugv_is_there():

@@ -430,7 +430,7 @@ def test_a_passage_mission_flies_through_the_opening_its_test_decisions_confirm(
     test = events[kinds.index("test")]
     assert "test decision: ugv to" in test["text"] and test["data"]["covered"] >= 1
     assert "confirmed: measured width" in events[kinds.index("opening")]["text"]
-    assert events[-1]["data"]["status"] == "succeeded"
+    assert events[kinds.index("end")]["data"]["status"] == "succeeded"
     # and replay lists them from the log
     replay = subprocess.run([sys.executable, "-m", "sitl", "replay", str(run_dir / "run.mcap")],
                             capture_output=True, text=True, timeout=DEADLINE_WALL_S)
