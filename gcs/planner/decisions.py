@@ -141,7 +141,7 @@ def choose_tests(setup: PlannerSetup, request: PlanRequest, sensor: SensorSpec,
     goal = Point(setup.goals_m[request.next_goal])
     tol = setup.goal_tolerance_m
     mine = piece_of(map_free, request.ugv_xy_m)
-    route = piece_of(free_space(setup, pts, optimistic_radii(setup, cov, cs.k_sigma),
+    route = piece_of(free_space(setup, pts, optimistic_radii(setup, cov, cs.k_sigma, sigma_c),
                                 setup.radius_m), request.ugv_xy_m)
     if mine is None or route is None or route.distance(goal) > tol:
         return []
@@ -149,7 +149,10 @@ def choose_tests(setup: PlannerSetup, request: PlanRequest, sensor: SensorSpec,
     if shortest_way(mine, request.ugv_xy_m, goal_xy, tol, config.cell_m) is not None:
         return []  # the map leaves a way (a sliver narrower than the grid's cells is none)
     gain = information_gain(cov, sigma_c)
-    fov = FieldOfView.from_sensor(sensor)
+    # the sector in which the UGV's scans both measure a feature and can see its ground free
+    # (:func:`~vehicles.sensors.seen_free`: k sigma_s and half a map cell short of the range)
+    clear_m = cs.k_sigma * sensor.sigma_m + MapConfig().cell_m * math.sqrt(0.5)
+    fov = FieldOfView(sensor.range_m - clear_m, sensor.fov_rad)
     radii = setup.radius_m + cs.margin_m + cs.k_sigma * sigma
     decisions = []
     for closed_m in _closures(route, conf_free, map_free, request.ugv_xy_m, goal_xy, tol,

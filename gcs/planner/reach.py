@@ -39,6 +39,8 @@ QUAD_SEGS = 8
 #: along a boundary (0.1 m), so that the disks of a boundary's samples overlap and a measured
 #: wall stays closed
 SAMPLE_REACH_M = 0.06
+#: a feature within this factor of the sigma the UGV leaves counts as measured by it
+CONFIRMED_SLACK = 1.05
 
 
 def free_space(setup: PlannerSetup, features_m: np.ndarray, radii_m: np.ndarray | None = None,
@@ -61,14 +63,17 @@ def free_space(setup: PlannerSetup, features_m: np.ndarray, radii_m: np.ndarray 
     return arena.difference(unary_union(blocked))
 
 
-def optimistic_radii(setup: PlannerSetup, covariances_m2: np.ndarray, k_sigma: float = 3.0
-                     ) -> np.ndarray:
+def optimistic_radii(setup: PlannerSetup, covariances_m2: np.ndarray, k_sigma: float = 3.0,
+                     confirmed_sigma_m: float = 0.0) -> np.ndarray:
     """Each feature's optimistic radius (N,) for its covariance (N, 2, 2): the feature anywhere
     within k sigma_f of its estimate, r - k sigma_f (sigma_f = sqrt(trace(P) / 2)), but never
-    so small that a boundary's samples part (``SAMPLE_REACH_M``)."""
+    so small that a boundary's samples part (``SAMPLE_REACH_M``); a feature measured down to
+    ``confirmed_sigma_m`` (what the UGV leaves of it, :mod:`gcs.planner.decisions` (T1)) is
+    where the map has it: r."""
     cov = np.asarray(covariances_m2, dtype=float).reshape(-1, 2, 2)
     sigma = np.sqrt(np.trace(cov, axis1=1, axis2=2) / 2.0)
-    return np.maximum(setup.radius_m - k_sigma * sigma, SAMPLE_REACH_M)
+    loose = np.maximum(setup.radius_m - k_sigma * sigma, SAMPLE_REACH_M)
+    return np.where(sigma <= CONFIRMED_SLACK * confirmed_sigma_m, setup.radius_m, loose)
 
 
 def goal_reachable(setup: PlannerSetup, request: PlanRequest, k_sigma: float = 3.0) -> bool:
