@@ -178,12 +178,14 @@ class _Cells:
     """Grid cells with their accumulated information. The arrays (views of the first ``n``
     rows of buffers that grow by doubling as cells appear): ``keys`` (n, 2) the cell (i, j),
     ``info`` sum 1/sigma^2, ``weighted`` (n, 2) sum z/sigma^2, ``count``, ``sources`` a bitmask
-    of vehicles, ``last_key`` (n, 3) (-sigma, stamp, seq), ``last_z`` (n, 2), ``last_sigma``."""
+    of vehicles, ``last_key`` (n, 3) (-sigma, stamp, seq), ``last_z`` (n, 2), ``last_sigma``,
+    ``looks`` the scans that saw the cell free and ``look_sigma`` the finest of their sigmas."""
 
     _FIELDS = (("keys", (2,), np.int64, 0), ("info", (), float, 0.0),
                ("weighted", (2,), float, 0.0), ("count", (), np.int64, 0),
                ("sources", (), np.int64, 0), ("last_key", (3,), float, -np.inf),
-               ("last_z", (2,), float, 0.0), ("last_sigma", (), float, 0.0))
+               ("last_z", (2,), float, 0.0), ("last_sigma", (), float, 0.0),
+               ("looks", (), np.int64, 0), ("look_sigma", (), float, np.inf))
 
     def __init__(self) -> None:
         #: row of each cell by its packed key (i << 32) + (j & 0xFFFFFFFF)
@@ -258,9 +260,9 @@ class ObstacleMap:
         self._ridge_memo: dict = {}  # what the last ridge shift computed, to reuse
         self._fresh_kf: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
         self.points_applied = 0
-        #: per packed cell key: the scans that saw it free, and the finest sigma among them
-        self._looks: dict[int, int] = {}
-        self._look_sigma: dict[int, float] = {}
+        #: the looks at cells seen free that hold no measurement yet, by packed key: (scans
+        #: that saw it free, the finest sigma among them); a cell's row takes them over
+        self._pending_looks: dict[int, tuple[int, float]] = {}
 
     # -- input -------------------------------------------------------------------------------
     def apply(self, scan: Scan) -> bool:
@@ -285,8 +287,11 @@ class ObstacleMap:
         inverse = inverse.reshape(-1)
         first = np.zeros(len(uniq), dtype=np.int64)
         first[inverse[::-1]] = np.arange(len(pts))[::-1]
-        rows = self._cells.rows_for(uniq, ij[first])
         c = self._cells
+        n_before = c.n
+        rows = c.rows_for(uniq, ij[first])
+        if self._pending_looks:
+            self._take_pending_looks(uniq[rows >= n_before], rows[rows >= n_before])
         w = 1.0 / scan.sigma_m ** 2
         # (K1) as sums: I_c += 1/sigma^2, w_c += z/sigma^2 (point by point, in order); and
         # "last measurement only": the most accurate sensor first, then the latest scan
@@ -314,26 +319,40 @@ class ObstacleMap:
             self._kf_cache = self._fresh_kf
 
     def _add_looks(self, scan: Scan) -> None:
-        """One look at each cell ``scan`` saw free (none for a sensor without a view)."""
+        """One look at each cell ``scan`` saw free (none for a sensor without a view): on the
+        cell's row where it has one, else kept until it has."""
         free = seen_free(scan, self.config.cell_m)
         if not len(free):
             return
         self._features = None
-        looks, finest, sigma = self._looks, self._look_sigma, float(scan.sigma_m)
-        for k in _packed(free).tolist():
-            looks[k] = looks.get(k, 0) + 1
-            finest[k] = min(finest.get(k, sigma), sigma)
+        c, sigma = self._cells, float(scan.sigma_m)
+        packed = _packed(free).tolist()
+        found = [c.index.get(k, -1) for k in packed]
+        rows = np.array([r for r in found if r >= 0], dtype=np.int64)
+        if len(rows):  # one look per scan: the cells of one scan are distinct
+            c.looks[rows] += 1
+            c.look_sigma[rows] = np.minimum(c.look_sigma[rows], sigma)
+        pending = self._pending_looks
+        for k, r in zip(packed, found):
+            if r < 0:
+                n, finest = pending.get(k, (0, sigma))
+                pending[k] = (n + 1, min(finest, sigma))
+
+    def _take_pending_looks(self, packed: np.ndarray, rows: np.ndarray) -> None:
+        """New cells' rows (``rows``, keys ``packed``) take over the looks they had pending."""
+        c, pending = self._cells, self._pending_looks
+        for k, r in zip(packed.tolist(), rows.tolist()):
+            looked = pending.pop(k, None)
+            if looked is not None:
+                c.looks[r], c.look_sigma[r] = looked
 
     def _cleared(self, rows: np.ndarray) -> np.ndarray:
         """Which of the cells ``rows`` are cleared (see the module docstring), bool."""
         c, cfg = self._cells, self.config
-        if not self._looks or self.policy is not Policy.KALMAN:
+        if self.policy is not Policy.KALMAN:
             return np.zeros(len(rows), dtype=bool)
-        packed = _packed(c.keys[rows]).tolist()
-        looks = np.array([self._looks.get(k, 0) for k in packed])
-        finest = np.array([self._look_sigma.get(k, np.inf) for k in packed])
         best = -c.last_key[rows, 0]  # the finest sigma that measured each cell
-        return (looks >= cfg.free_looks) & (best > cfg.clear_ratio * finest)
+        return (c.looks[rows] >= cfg.free_looks) & (best > cfg.clear_ratio * c.look_sigma[rows])
 
     def _extract_features(self) -> list[Feature]:
         c = self._cells
