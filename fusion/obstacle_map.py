@@ -70,6 +70,7 @@ from shapely.ops import unary_union
 from fusion.policy import Policy
 from fusion.kernels import (absorb_seeds, accumulate_scan, assign_cells, ridge_shift,
                             ridge_shift_some, two_boundaries)
+from fusion.cells import Cells, grid_order, packed_keys
 from vehicles.sensors import Scan, seen_free
 
 CHI2_2DOF_99 = 9.210340371976184
@@ -174,58 +175,6 @@ _EYE2 = np.eye(2)
 _EYE2.flags.writeable = False
 
 
-class _Cells:
-    """Grid cells with their accumulated information. The arrays (views of the first ``n``
-    rows of buffers that grow by doubling as cells appear): ``keys`` (n, 2) the cell (i, j),
-    ``info`` sum 1/sigma^2, ``weighted`` (n, 2) sum z/sigma^2, ``count``, ``sources`` a bitmask
-    of vehicles, ``last_key`` (n, 3) (-sigma, stamp, seq), ``last_z`` (n, 2), ``last_sigma``,
-    ``looks`` the scans that saw the cell free and ``look_sigma`` the finest of their sigmas."""
-
-    _FIELDS = (("keys", (2,), np.int64, 0), ("info", (), float, 0.0),
-               ("weighted", (2,), float, 0.0), ("count", (), np.int64, 0),
-               ("sources", (), np.int64, 0), ("last_key", (3,), float, -np.inf),
-               ("last_z", (2,), float, 0.0), ("last_sigma", (), float, 0.0),
-               ("looks", (), np.int64, 0), ("look_sigma", (), float, np.inf))
-
-    def __init__(self) -> None:
-        #: row of each cell by its packed key (i << 32) + (j & 0xFFFFFFFF)
-        self.index: dict[int, int] = {}
-        self.n = 0
-        self._buffers = {name: np.full((0, *shape), fill, dtype=dtype)
-                         for name, shape, dtype, fill in self._FIELDS}
-        self._views()
-
-    def _views(self) -> None:
-        for name, buf in self._buffers.items():
-            setattr(self, name, buf[:self.n])
-
-    def rows_for(self, packed: np.ndarray, keys: np.ndarray) -> np.ndarray:
-        """Row of each cell (``packed`` (K,) its packed key, ``keys`` (K, 2) its (i, j)),
-        creating rows for new cells (in the order given)."""
-        index = self.index
-        found = [index.get(k, -1) for k in packed.tolist()]
-        rows = np.array(found, dtype=np.int64)
-        new = np.flatnonzero(rows < 0)
-        if len(new):
-            rows[new] = self.n + np.arange(len(new))
-            index.update(zip(packed[new].tolist(), rows[new].tolist()))
-            self._grow(keys[new])
-        return rows
-
-    def _grow(self, keys: np.ndarray) -> None:
-        n_old, n_new = self.n, self.n + len(keys)
-        capacity = len(self._buffers["info"])
-        if n_new > capacity:
-            capacity = max(n_new, 2 * capacity, 64)
-            for name, shape, dtype, fill in self._FIELDS:
-                buf = np.full((capacity, *shape), fill, dtype=dtype)
-                buf[:n_old] = self._buffers[name][:n_old]
-                self._buffers[name] = buf
-        self._buffers["keys"][n_old:n_new] = keys
-        self.n = n_new
-        self._views()
-
-
 @dataclass(frozen=True, eq=False)
 class Ragged:
     """The member cells of each feature, end to end: ``cells`` (M,) row indices and their
@@ -251,7 +200,7 @@ class ObstacleMap:
     def __init__(self, policy: Policy = Policy.KALMAN, config: MapConfig | None = None) -> None:
         self.policy = policy
         self.config = config or MapConfig()
-        self._cells = _Cells()
+        self._cells = Cells()
         self._applied: set[tuple[str, str, int]] = set()
         self._vehicles: list[str] = []
         self._features: list[Feature] | None = None
@@ -282,7 +231,7 @@ class ObstacleMap:
             self._vehicles.append(scan.vehicle)
         bit = 1 << self._vehicles.index(scan.vehicle)
         ij = np.floor(pts / self.config.cell_m).astype(np.int64)
-        packed = _packed(ij)
+        packed = packed_keys(ij)
         uniq, inverse = np.unique(packed, return_inverse=True)
         inverse = inverse.reshape(-1)
         first = np.zeros(len(uniq), dtype=np.int64)
@@ -326,7 +275,7 @@ class ObstacleMap:
             return
         self._features = None
         c, sigma = self._cells, float(scan.sigma_m)
-        packed = _packed(free).tolist()
+        packed = packed_keys(free).tolist()
         found = [c.index.get(k, -1) for k in packed]
         rows = np.array([r for r in found if r >= 0], dtype=np.int64)
         if len(rows):  # one look per scan: the cells of one scan are distinct
@@ -359,7 +308,7 @@ class ObstacleMap:
         if not len(c.keys):
             return []
         # a fixed order (grid position), so the map does not depend on the order of the scans
-        rows = _grid_order(c.keys)  # row r holds the cell c.keys[r]
+        rows = grid_order(c.keys)  # row r holds the cell c.keys[r]
         rows = rows[~self._cleared(rows)]
         if not len(rows):
             self._arrays = (np.empty((0, 2)), np.empty((0, 2, 2)))
@@ -482,20 +431,6 @@ class ObstacleMap:
         return len(self._applied)
 
 
-def _packed(ij: np.ndarray) -> np.ndarray:
-    """One int64 per grid index (i, j) of ``ij`` (n, 2), (i << 32) + (j & 0xFFFFFFFF): equal
-    exactly where the indices are, so cells and squares are found and grouped by one number."""
-    return (ij[:, 0] << 32) + (ij[:, 1] & 0xFFFFFFFF)
-
-
-def _grid_order(keys: np.ndarray) -> np.ndarray:
-    """The order of the distinct cells ``keys`` (n, 2) by i, then j: ``np.lexsort((j, i))``,
-    computed as the sort of one int64 per cell, (i << 32) + (j + 2^31), where the keys fit."""
-    if len(keys) and keys.min() >= -(1 << 31) and keys.max() < (1 << 31):
-        return np.argsort((keys[:, 0] << 32) + (keys[:, 1] + (1 << 31)), kind="stable")
-    return np.lexsort((keys[:, 1], keys[:, 0]))
-
-
 def _ridge_modes(z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
                 config: MapConfig, iterations: int = 20, memo: dict | None = None
                 ) -> np.ndarray:
@@ -517,7 +452,7 @@ def _ridge_modes(z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
     # of its cells); every square holding enough information seeds one centre (the fringes of
     # a noise band seed nothing: their neighbours reach the same ridge)
     coarse = np.floor(z / config.feature_spacing_m).astype(np.int64)
-    packed = _packed(coarse)
+    packed = packed_keys(coarse)
     _, first, inverse = np.unique(packed, return_index=True, return_inverse=True)
     keys = coarse[first]
     inverse = inverse.reshape(-1)

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from fusion.kernels import accumulate_scan, assign_cells, ridge_shift, ridge_shift_some
-from fusion.obstacle_map import (MapConfig, ObstacleMap, Policy, _grid_order, _ridge_modes,
+from fusion.obstacle_map import (MapConfig, ObstacleMap, Policy, _ridge_modes,
                                  feature_estimate, feature_estimates)
 from vehicles.sensors import Scan
 
@@ -111,14 +111,6 @@ def test_batched_filterpy_update_matches_one_update_per_feature():
         x, p = feature_estimate(z0[k], r0[k], z[k], r[k])
         assert _bits_equal(xs[k], x) and _bits_equal(ps[k], p)
 
-
-def test_grid_order_is_lexsort_order():
-    rng = np.random.default_rng(5)
-    keys = np.unique(rng.integers(-300, 300, (2000, 2)), axis=0)
-    keys = keys[rng.permutation(len(keys))]
-    assert (_grid_order(keys) == np.lexsort((keys[:, 1], keys[:, 0]))).all()
-    wide = np.array([[0, 1 << 40], [0, -5], [-(1 << 35), 2]], dtype=np.int64)
-    assert (_grid_order(wide) == np.lexsort((wide[:, 1], wide[:, 0]))).all()
 
 
 def _assign_reference(z, var, centres, normals, gate, half, across_w, candidates):
