@@ -42,6 +42,22 @@ class CSpaceConfig:
     margin_m: float = 0.02
 
 
+def feature_sigma_m(covariances_m2: np.ndarray) -> np.ndarray:
+    """Each feature's standard deviation per axis, sigma_f, from its covariance (N, 2, 2);
+    shape (N,)."""
+    cov = np.asarray(covariances_m2, dtype=float).reshape(-1, 2, 2)
+    # sigma_f = sqrt(trace(P) / 2)
+    return np.sqrt(np.trace(cov, axis1=1, axis2=2) / 2.0)
+
+
+def disk_radii_m(radius_m: float, covariances_m2: np.ndarray, config: CSpaceConfig,
+                 sigma_cap_m: float = np.inf) -> np.ndarray:
+    """The radius of each feature's C-obstacle disk, r + margin + k sigma_f, sigma_f capped
+    at ``sigma_cap_m`` (what a further measurement would leave of it); shape (N,)."""
+    sigma = np.minimum(feature_sigma_m(covariances_m2), sigma_cap_m)
+    return radius_m + config.margin_m + config.k_sigma * sigma
+
+
 @dataclass(frozen=True, eq=False)
 class CObstacles:
     """The C-obstacles of one vehicle: disks (centres (N, 2), radii (N,)), inflated polygons,
@@ -84,10 +100,7 @@ class CObstacles:
         pts = np.empty((0, 2)) if features_m is None else np.asarray(features_m, float)
         pts = pts.reshape(-1, 2)
         if len(pts):
-            cov = np.asarray(covariances_m2, dtype=float).reshape(-1, 2, 2)
-            # sigma_f = sqrt(trace(P) / 2), the feature's standard deviation per axis
-            sigma = np.sqrt(np.trace(cov, axis1=1, axis2=2) / 2.0)
-            radii = self.radius_m + config.margin_m + config.k_sigma * sigma
+            radii = disk_radii_m(self.radius_m, covariances_m2, config)
         else:
             radii = np.empty(0)
         return CObstacles(pts, radii, self.polygons, self.size_m, self.radius_m)

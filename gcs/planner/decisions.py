@@ -46,7 +46,7 @@ from shapely.geometry import Point
 from shapely.geometry.base import BaseGeometry
 
 from fusion.obstacle_map import MapConfig
-from gcs.planner.cspace import CSpaceConfig
+from gcs.planner.cspace import CSpaceConfig, disk_radii_m
 from gcs.planner.records import PlannerSetup, PlanRequest
 from gcs.planner.reach import free_space, optimistic_radii, piece_of, shortest_way
 from vehicles.geometry import FieldOfView
@@ -115,11 +115,6 @@ def information_gain(covariances_m2: np.ndarray, sigma_c_m: float) -> np.ndarray
     return np.where(gain > 1e-6, gain, 0.0)
 
 
-def _sigma_f(covariances_m2: np.ndarray) -> np.ndarray:
-    # sigma_f = sqrt(trace(P) / 2), the feature's standard deviation per axis (as the C-space)
-    return np.sqrt(np.trace(covariances_m2, axis1=1, axis2=2) / 2.0)
-
-
 def choose_tests(setup: PlannerSetup, request: PlanRequest, sensor: SensorSpec,
                    config: DecisionConfig | None = None) -> list[TestDecision]:
     """The tests worth making for the request's next goal, best first (see the module
@@ -131,13 +126,12 @@ def choose_tests(setup: PlannerSetup, request: PlanRequest, sensor: SensorSpec,
     pts = np.asarray(request.map_points_m, dtype=float).reshape(-1, 2)
     cov = np.asarray(request.map_covariances_m2, dtype=float).reshape(-1, 2, 2)
     cs = config.cspace
-    sigma = _sigma_f(cov)
     # (T1) sigma_c = sigma_s sqrt(1 / n + b^2)
     sigma_c = sensor.sigma_m * math.sqrt(1.0 / config.measurements + config.bias_fraction ** 2)
     known_m = setup.radius_m + cs.margin_m
-    map_free = free_space(setup, pts, setup.radius_m + cs.margin_m + cs.k_sigma * sigma, known_m)
-    conf_free = free_space(setup, pts, setup.radius_m + cs.margin_m +
-                           cs.k_sigma * np.minimum(sigma, sigma_c), known_m)
+    radii = disk_radii_m(setup.radius_m, cov, cs)
+    map_free = free_space(setup, pts, radii, known_m)
+    conf_free = free_space(setup, pts, disk_radii_m(setup.radius_m, cov, cs, sigma_c), known_m)
     goal = Point(setup.goals_m[request.next_goal])
     tol = setup.goal_tolerance_m
     mine = piece_of(map_free, request.ugv_xy_m)
@@ -153,7 +147,6 @@ def choose_tests(setup: PlannerSetup, request: PlanRequest, sensor: SensorSpec,
     # (:func:`~vehicles.sensors.seen_free`: k sigma_s and half a map cell short of the range)
     clear_m = cs.k_sigma * sensor.sigma_m + MapConfig().cell_m * math.sqrt(0.5)
     fov = FieldOfView(sensor.range_m - clear_m, sensor.fov_rad)
-    radii = setup.radius_m + cs.margin_m + cs.k_sigma * sigma
     decisions = []
     for closed_m in _closures(route, conf_free, map_free, request.ugv_xy_m, goal_xy, tol,
                               config):

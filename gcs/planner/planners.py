@@ -26,7 +26,7 @@ import numpy as np
 
 from fusion.policy import Policy
 from gcs.planner.adp import PESSIMISTIC, Adjacency, QConfig, greedy_path, q_learning, warm_start
-from gcs.planner.cspace import CObstacles, CSpaceConfig, DiskCTarget
+from gcs.planner.cspace import CObstacles, CSpaceConfig, DiskCTarget, disk_radii_m
 from gcs.planner.decisions import SAME_GATE_M, DecisionConfig, TestDecision, choose_tests
 from gcs.planner.reach import free_space, piece_of, shortest_way
 from gcs.planner.adp import warm_up as _warm_up_adp
@@ -210,10 +210,8 @@ class AdpPlanner:
         that reaches the goal; its points from the UGV (K, 2) and that node, or None."""
         setup, cs = self.setup, self.config.cspace
         pts = np.asarray(request.map_points_m, dtype=float).reshape(-1, 2)
-        cov = np.asarray(request.map_covariances_m2, dtype=float).reshape(-1, 2, 2)
-        # the map's inflation r + margin + k sigma_f, sigma_f = sqrt(trace(P) / 2)
-        radii = setup.radius_m + cs.margin_m + cs.k_sigma * np.sqrt(
-            np.trace(cov, axis1=1, axis2=2) / 2.0)
+        # the map's inflation r + margin + k sigma_f
+        radii = disk_radii_m(setup.radius_m, request.map_covariances_m2, cs)
         free = free_space(setup, pts, radii, setup.radius_m + cs.margin_m)
         mine = piece_of(free, request.ugv_xy_m)
         goal = setup.goals_m[request.next_goal]

@@ -27,6 +27,7 @@ from shapely.ops import unary_union
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from gcs.planner.cspace import feature_sigma_m
 from gcs.planner.records import PlannerSetup, PlanRequest
 
 __all__ = ["free_space", "goal_reachable", "optimistic_radii", "piece_of", "pieces_of",
@@ -70,8 +71,7 @@ def optimistic_radii(setup: PlannerSetup, covariances_m2: np.ndarray, k_sigma: f
     so small that a boundary's samples part (``SAMPLE_REACH_M``); a feature measured down to
     ``confirmed_sigma_m`` (what the UGV leaves of it, :mod:`gcs.planner.decisions` (T1)) is
     where the map has it: r."""
-    cov = np.asarray(covariances_m2, dtype=float).reshape(-1, 2, 2)
-    sigma = np.sqrt(np.trace(cov, axis1=1, axis2=2) / 2.0)
+    sigma = feature_sigma_m(covariances_m2)
     loose = np.maximum(setup.radius_m - k_sigma * sigma, SAMPLE_REACH_M)
     return np.where(sigma <= CONFIRMED_SLACK * confirmed_sigma_m, setup.radius_m, loose)
 

@@ -24,7 +24,7 @@ from gcs.station.link import EndpointLink
 from vehicles.geometry import ObstacleField
 from fusion.kernels import warm_up
 from fusion.obstacle_map import MapConfig, ObstacleMap, Policy
-from gcs.planner.cspace import CSpaceConfig
+from gcs.planner.cspace import CSpaceConfig, feature_sigma_m
 from gcs.station.mavclient import ClientGroup, VehicleClient, VehicleError, waypoints_from_enu
 from sitl.system.harness import Harness
 from sitl.system.launcher import ProcessGroup, free_port, sitl_argv
@@ -200,8 +200,7 @@ def feature_bias(points_m: np.ndarray, cov_m2: np.ndarray, truth: ObstacleField,
     """
     config = config or CSpaceConfig()
     pts = np.asarray(points_m, dtype=float).reshape(-1, 2)
-    # sigma_f = sqrt(trace(P) / 2), the feature's standard deviation per axis (as the C-space)
-    sigma = np.sqrt(np.trace(np.asarray(cov_m2).reshape(-1, 2, 2), axis1=1, axis2=2) / 2.0)
+    sigma = feature_sigma_m(cov_m2)  # as the C-space has it
     d = truth.boundary_distances_m(pts)
     inside = np.array([truth.clearance_m(x, y) == 0.0 for x, y in pts], dtype=bool)
     depth = np.where(inside, d, 0.0)
