@@ -116,10 +116,12 @@ def information_gain(covariances_m2: np.ndarray, sigma_c_m: float) -> np.ndarray
 
 
 def choose_tests(setup: PlannerSetup, request: PlanRequest, sensor: SensorSpec,
-                   config: DecisionConfig | None = None) -> list[TestDecision]:
+                 config: DecisionConfig | None = None, map_free: BaseGeometry | None = None
+                 ) -> list[TestDecision]:
     """The tests worth making for the request's next goal, best first (see the module
-    docstring): none when the map already reaches the goal, or when not even the confirmable
-    C-obstacles do."""
+    docstring): none when the map already reaches the goal, or when not even the optimistic
+    map does. ``map_free``: the map's free space (its disks of r + margin + k sigma_f, as
+    :func:`~gcs.planner.reach.free_space` makes it), when the caller has it already."""
     config = config or DecisionConfig()
     if request.next_goal >= len(setup.goals_m):
         return []
@@ -130,7 +132,8 @@ def choose_tests(setup: PlannerSetup, request: PlanRequest, sensor: SensorSpec,
     sigma_c = sensor.sigma_m * math.sqrt(1.0 / config.measurements + config.bias_fraction ** 2)
     known_m = setup.radius_m + cs.margin_m
     radii = disk_radii_m(setup.radius_m, cov, cs)
-    map_free = free_space(setup, pts, radii, known_m)
+    if map_free is None:
+        map_free = free_space(setup, pts, radii, known_m)
     conf_free = free_space(setup, pts, disk_radii_m(setup.radius_m, cov, cs, sigma_c), known_m)
     goal = Point(setup.goals_m[request.next_goal])
     tol = setup.goal_tolerance_m

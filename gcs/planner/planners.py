@@ -23,6 +23,7 @@ from typing import Protocol, Sequence
 
 import networkx as nx
 import numpy as np
+from shapely.geometry.base import BaseGeometry
 
 from fusion.policy import Policy
 from gcs.planner.adp import PESSIMISTIC, Adjacency, QConfig, greedy_path, q_learning, warm_start
@@ -148,6 +149,7 @@ class AdpPlanner:
         sweeps = 0
         reachable = True
         start: int | None = None
+        map_free: BaseGeometry | None = None
         for leg in range(request.next_goal, len(self.targets)):
             target = self.targets[leg]
             if leg >= request.next_goal + self.config.legs_ahead or (
@@ -172,7 +174,8 @@ class AdpPlanner:
             nodes = [] if start is None else greedy_path(result.q, self._adjacency.offsets,
                                                          rm.dst, start, terminal)
             if not nodes and leg == request.next_goal:
-                threaded = self._thread(request, result.v, gamma)
+                map_free = self._map_free(request)  # for threading, and a test if need be
+                threaded = self._thread(request, result.v, gamma, map_free)
                 if threaded is not None:
                     prefix, start = threaded
                     nodes = greedy_path(result.q, self._adjacency.offsets, rm.dst, start,
@@ -193,7 +196,7 @@ class AdpPlanner:
             start = nodes[-1]
         test = None
         if not goal_vertices:  # the map closes the way to the next goal: a test decision?
-            found = self._test(request, cob, u_rep)
+            found = self._test(request, cob, u_rep, map_free)
             if found is not None:
                 path, test, test_sweeps = found
                 sweeps += test_sweeps
@@ -201,19 +204,23 @@ class AdpPlanner:
                     roadmap_nodes=rm.n_nodes, roadmap_edges=rm.n_free_edges, sweeps=sweeps,
                     test=test)
 
-    def _thread(self, request: PlanRequest, v: np.ndarray, gamma: float
-                ) -> tuple[np.ndarray, int] | None:
+    def _map_free(self, request: PlanRequest) -> BaseGeometry:
+        """The free space of the UGV's centre on the request's map, its features' disks as the
+        C-obstacles have them (r + margin + k sigma_f) as shapely polygons."""
+        setup, cs = self.setup, self.config.cspace
+        radii = disk_radii_m(setup.radius_m, request.map_covariances_m2, cs)
+        return free_space(setup, request.map_points_m, radii, setup.radius_m + cs.margin_m)
+
+    def _thread(self, request: PlanRequest, v: np.ndarray, gamma: float,
+                map_free: BaseGeometry) -> tuple[np.ndarray, int] | None:
         """A way through an opening the map leaves open but narrower than the roadmap's cells
         (whose nodes and edges then miss it): the shortest way on a fine grid through the
         map's free space (:func:`~gcs.planner.reach.shortest_way`, the C-obstacles as shapely
-        disks) from the UGV, followed until a point of it joins, in a straight line, a node
-        that reaches the goal; its points from the UGV (K, 2) and that node, or None."""
-        setup, cs = self.setup, self.config.cspace
-        pts = np.asarray(request.map_points_m, dtype=float).reshape(-1, 2)
-        # the map's inflation r + margin + k sigma_f
-        radii = disk_radii_m(setup.radius_m, request.map_covariances_m2, cs)
-        free = free_space(setup, pts, radii, setup.radius_m + cs.margin_m)
-        mine = piece_of(free, request.ugv_xy_m)
+        disks, ``map_free``) from the UGV, followed until a point of it joins, in a straight
+        line, a node that reaches the goal; its points from the UGV (K, 2) and that node, or
+        None."""
+        setup = self.setup
+        mine = piece_of(map_free, request.ugv_xy_m)
         goal = setup.goals_m[request.next_goal]
         if mine is None:
             return None
@@ -237,18 +244,19 @@ class AdpPlanner:
                 return np.vstack([start, way[1:k + 1]]), int(nodes[best])
         return None
 
-    def _test(self, request: PlanRequest, cob: CObstacles, u_rep: np.ndarray
+    def _test(self, request: PlanRequest, cob: CObstacles, u_rep: np.ndarray,
+              map_free: BaseGeometry | None = None
               ) -> tuple[list[np.ndarray], TestDecision, int] | None:
         """The path of the most valuable test decision with a positive value whose viewpoint
-        the UGV can reach on the map, its decision and the sweeps it took; None when there is
-        none. Its leg is solved as a goal's is, with the test's C-target (the nodes about its
+        the UGV can reach on the map (its free space ``map_free``, when already known), its
+        decision and the sweeps it took; None when there is none. Its leg is solved as a goal's is, with the test's C-target (the nodes about its
         viewpoint) attracting by (14) with its expected information as the value H."""
         config, sensor = self.config.tests, self.setup.sensor
         if config is None or sensor is None:
             return None
         config = replace(config, cspace=self.config.cspace)
         rm, gamma = self.roadmap, self.config.q.gamma
-        candidates = [t for t in choose_tests(self.setup, request, sensor, config)
+        candidates = [t for t in choose_tests(self.setup, request, sensor, config, map_free)
                       if t.value_s > 0.0]
         held = self._held_test
         if held is not None and held[0] == request.next_goal:
