@@ -78,6 +78,11 @@ class DecisionConfig:
     #: a metre of the way outside the confirmable free space (through features that may be
     #: noise) costs this many more: the way crosses a closed wall only where it is thin
     unconfirmable_penalty: float = 10.0
+    #: poses on the way into a closed stretch are tried over its last this many grid cells,
+    #: every ``mouth_step`` of them, facing the way ``mouth_ahead`` cells on
+    mouth_cells: int = 12
+    mouth_step: int = 2
+    mouth_ahead: int = 6
 
 
 @dataclass(frozen=True, eq=False)
@@ -151,14 +156,16 @@ def choose_tests(setup: PlannerSetup, request: PlanRequest, sensor: SensorSpec,
     clear_m = cs.k_sigma * sensor.sigma_m + MapConfig().cell_m * math.sqrt(0.5)
     fov = FieldOfView(sensor.range_m - clear_m, sensor.fov_rad)
     decisions = []
-    for closed_m in _closures(route, conf_free, map_free, request.ugv_xy_m, goal_xy, tol,
-                              config):
+    way = shortest_way(route, request.ugv_xy_m, goal_xy, tol, config.cell_m, conf_free,
+                       config.unconfirmable_penalty)
+    for lo, hi in _closures(way, map_free):
+        closed_m = way[lo:hi]
         blocking = _blocking(pts, radii, closed_m)
         if not len(blocking):
             continue
         gate = closed_m.mean(axis=0)
-        best = _viewpoint(pts[blocking], gain[blocking], gate, mine, fov, request.ugv_xy_m,
-                          config)
+        best = _viewpoint(pts[blocking], gain[blocking], gate, _mouth(way, lo, config), mine,
+                          fov, request.ugv_xy_m, config)
         if best is None:
             continue
         xy, yaw, inside = best
@@ -209,21 +216,28 @@ def opening_width_m(points_m: np.ndarray, closed_m: np.ndarray,
     return math.inf
 
 
-def _closures(route: BaseGeometry, conf_free: BaseGeometry, map_free: BaseGeometry,
-              start_xy: tuple[float, float], goal_xy: tuple[float, float], tol: float,
-              config: DecisionConfig) -> list[np.ndarray]:
-    """The stretches of the shortest way through ``route`` (:func:`~gcs.planner.reach.
-    shortest_way`, keeping to the confirmable free space ``conf_free`` where it can) from
-    ``start_xy`` to within ``tol`` of ``goal_xy`` that the map's free space lacks, in order
-    from the start: each (K, 2) grid points."""
-    way = shortest_way(route, start_xy, goal_xy, tol, config.cell_m, conf_free,
-                       config.unconfirmable_penalty)
+def _closures(way: np.ndarray | None, map_free: BaseGeometry) -> list[tuple[int, int]]:
+    """The stretches ``way[lo:hi]`` of a way (K, 2) that the map's free space lacks, in order
+    from its start, as (lo, hi); none without a way."""
     if way is None:
         return []
     closed = ~shapely.contains_xy(map_free, way[:, 0], way[:, 1])
     # contiguous stretches of closed cells along the way
     edges = np.flatnonzero(np.diff(np.r_[0, closed.astype(np.int8), 0]))
-    return [way[lo:hi] for lo, hi in zip(edges[::2], edges[1::2])]
+    return [(int(lo), int(hi)) for lo, hi in zip(edges[::2], edges[1::2])]
+
+
+def _mouth(way: np.ndarray, lo: int, config: DecisionConfig) -> list[tuple[np.ndarray, float]]:
+    """Poses on the way (K, 2) up to where its closed stretch starts at ``lo``: every
+    ``mouth_step`` of its last ``mouth_cells`` points, facing along the way (to the point
+    ``mouth_ahead`` cells on): the UGV driving into the opening as far as the map lets it,
+    looking down its channel (or, :func:`_viewpoint`, at a corner of it). Each (xy (2,),
+    yaw)."""
+    poses = []
+    for k in range(max(0, lo - config.mouth_cells), lo, config.mouth_step):
+        ahead = way[min(len(way) - 1, k + config.mouth_ahead)]
+        poses.append((way[k], math.atan2(ahead[1] - way[k][1], ahead[0] - way[k][0])))
+    return poses
 
 
 def _blocking(pts: np.ndarray, radii_m: np.ndarray, closed_m: np.ndarray) -> np.ndarray:
@@ -235,17 +249,31 @@ def _blocking(pts: np.ndarray, radii_m: np.ndarray, closed_m: np.ndarray) -> np.
     return np.flatnonzero(d < radii_m)
 
 
-def _viewpoint(pts: np.ndarray, gain: np.ndarray, gate_xy: np.ndarray, mine: BaseGeometry,
-               fov: FieldOfView, ugv_xy: tuple[float, float], config: DecisionConfig
+def _viewpoint(pts: np.ndarray, gain: np.ndarray, gate_xy: np.ndarray,
+               mouth: list[tuple[np.ndarray, float]], mine: BaseGeometry, fov: FieldOfView,
+               ugv_xy: tuple[float, float], config: DecisionConfig
                ) -> tuple[tuple[float, float], float, np.ndarray] | None:
     """The pose in ``mine`` whose field of view holds the most of the ``gain`` of a gate's
     blocking features ``pts`` (M, 2) (the nearest to the UGV of equals); its (x, y), yaw and
     which of the features it holds (bool (M,)), or None when no pose holds any. Poses are
     tried about the gate at ``gate_xy`` (2,) and about the features' centroid, each facing
     either of them or turned ``yaw_offsets_rad`` from the gate: the narrow sensor may see
-    both sides of a narrow opening at once, or one side of a wider one."""
+    both sides of a narrow opening at once, or one side of a wider one; and at the ``mouth``
+    poses (:func:`_mouth`), which reach into an opening deeper than the sensor's range."""
     aims = (np.asarray(gate_xy, dtype=float), pts.mean(axis=0))
     best, best_key = None, None
+    for xy_a, along in mouth:
+        xy = (float(xy_a[0]), float(xy_a[1]))
+        if not mine.contains(Point(xy)):
+            continue
+        # down the way, or toward a blocking feature in reach (the corners of the opening)
+        d = pts - xy_a
+        reach = np.hypot(d[:, 0], d[:, 1]) <= fov.range_m
+        for yaw in (along, *np.arctan2(d[reach, 1], d[reach, 0]).tolist()):
+            inside = fov.contains(xy[0], xy[1], yaw, pts)
+            key = (float(gain[inside].sum()), -math.dist(xy, ugv_xy))
+            if inside.any() and (best_key is None or key > best_key):
+                best, best_key = (xy, yaw, inside), key
     for centre in aims:
         for fraction in config.range_fractions:
             reach_m = fraction * fov.range_m

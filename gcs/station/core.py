@@ -160,7 +160,7 @@ class Station:
             self.setup, self.planner, scenario.world.origin, self.group,
             self.clients[self.ugv_name], self.clients.get(self.uav_name),
             (uav_spec.altitude_m or 2.0) if uav_spec else 2.0, scenario.mission.time_limit_s,
-            self.config.manager)
+            self.config.manager, uav_spec.sensor.range_m if uav_spec else None)
         self.watch = LinkWatch(self.clients)
         self.phase = Phase.CONNECTING
         self.t_s = 0.0

@@ -13,9 +13,10 @@ it done. One ``tick`` is a recipe of named steps:
    mission complete (MISSION_CURRENT) short of the next goal;
 4. drive the UGV: upload the path as a mission (re-uploaded when it changes) and fly it in AUTO,
    or, for a planner that steers by velocity, GUIDED velocity targets;
-5. lead the UAV: a GUIDED position target ``uav_lead_m`` ahead of the UGV along its path, which
-   the copter's position controller (the paper's proportional controller) flies at its own
-   speed, so its coarse measurements arrive first.
+5. lead the UAV: a GUIDED position target ``uav_lead_m`` ahead of the UGV along its path (or
+   on to the first point of it the UAV has not seen, :mod:`gcs.station.scout`), which the
+   copter's position controller (the paper's proportional controller) flies at its own speed,
+   so its coarse measurements arrive first.
 
 This module owns the manager's value types (config, map snapshot, status, record, events),
 the :class:`MissionRecorder` through which its parts write the record and tell their events,
@@ -40,6 +41,7 @@ from gcs.station.exchanges import Exchange
 from gcs.station.goals import GoalTracker
 from gcs.station.mavclient import ClientGroup, VehicleClient
 from gcs.station.openings import OpeningTracker
+from gcs.station.scout import Coverage, lead_point
 from gcs.station.ugvdriver import UgvDriver
 from gcs.station.watchedrequests import WatchedRequests
 from gcs.planner.planners import Plan, Planner, PlannerSetup, PlanRequest
@@ -70,11 +72,19 @@ class ManagerConfig:
     #: a new path is uploaded only when it leaves the uploaded one by more than this
     path_change_m: float = 0.1
     uav_lead_m: float = 2.0
+    #: the UAV is led on to the first point of the path up to this far ahead of the UGV that
+    #: its sensor has not covered (:mod:`gcs.station.scout`; 0: never beyond ``uav_lead_m``)
+    uav_scout_m: float = 6.0
+    #: the ground within this fraction of the UAV's sensor range counts as covered
+    uav_seen_fraction: float = 0.75
     uav_target_period_s: float = 0.5
     #: the UGV's mission holds the path's next ``upload_waypoints`` waypoints (0: all of
     #: them), so that an upload, a round trip of the mission protocol per item, is short; the
     #: next ones go up as it reaches the first
     upload_waypoints: int = 2
+    #: the UGV's autopilot counts a waypoint reached within this (the SITL rover's WP_RADIUS):
+    #: the leading waypoints of a path the UGV is already this close to are not uploaded
+    waypoint_reached_m: float = 0.1
     #: the UGV is stalled when it moved less than ``stall_distance_m`` in ``stall_window_s``
     stall_window_s: float = 30.0
     stall_distance_m: float = 0.2
@@ -148,7 +158,8 @@ class MissionManager:
     def __init__(self, setup: PlannerSetup, planner: Planner, origin: GeoOrigin,
                  group: ClientGroup, ugv: VehicleClient, uav: VehicleClient | None = None,
                  uav_altitude_m: float = 2.0, time_limit_s: float = math.inf,
-                 config: ManagerConfig | None = None) -> None:
+                 config: ManagerConfig | None = None,
+                 uav_sensor_range_m: float | None = None) -> None:
         self.setup = setup
         self.planner = planner
         self.origin = origin
@@ -171,6 +182,9 @@ class MissionManager:
         self._last_uav_s = -math.inf
         #: False while the UAV cannot be reached (its link lost): it is not led meanwhile
         self.uav_available = True
+        #: the ground the UAV's sensor has covered (None: its range not given, no scouting)
+        self.uav_coverage = None if uav is None or not uav_sensor_range_m else Coverage(
+            setup.size_m, self.config.uav_seen_fraction * uav_sensor_range_m)
         #: the start's exchanges until the mission has started (None after)
         self._starting: list[Exchange] | None = None
         #: the end's mode changes (UGV HOLD, UAV RTL), once the mission has ended
@@ -349,8 +363,11 @@ class MissionManager:
         if self.uav is None or self.plan is None or not self.uav_available or \
                 t_s - self._last_uav_s < self.config.uav_target_period_s:
             return
-        path = self.path
-        x, y = path.point_at(path.project(ugv_xy) + self.config.uav_lead_m)
+        position = self.uav.pos_enu_m
+        if self.uav_coverage is not None and position is not None:
+            self.uav_coverage.see((position[0], position[1]))
+        x, y = lead_point(self.path, ugv_xy, self.uav_coverage, self.config.uav_lead_m,
+                          self.config.uav_scout_m)
         self.requests.ensure_mode("uav", self.uav, "GUIDED")
         self.requests.send("uav", t_s,
                            lambda: self.uav.set_position_target_enu(x, y, self.uav_altitude_m))

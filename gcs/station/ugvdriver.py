@@ -131,9 +131,18 @@ class UgvDriver:
 
     # -- the mission horizon -------------------------------------------------------------------
     def _horizon(self, plan: Plan) -> np.ndarray:
-        """The waypoints of ``plan`` that go up: its next ``upload_waypoints`` (or all)."""
+        """The waypoints of ``plan`` that go up: its next ``upload_waypoints`` (or all), from
+        the first the UGV is not already within ``waypoint_reached_m`` of (a mission of
+        waypoints it stands on would be complete at once, and so would the same one
+        replanned, with the UGV never moving)."""
         k = self.config.upload_waypoints
-        return plan.path_m[1:1 + k] if k > 0 else plan.path_m[1:]
+        ahead = plan.path_m[1:]
+        position = self.ugv.pos_enu_m
+        if position is not None and len(ahead) > 1:
+            near = np.hypot(ahead[:-1, 0] - position[0], ahead[:-1, 1] - position[1]) \
+                <= self.config.waypoint_reached_m
+            ahead = ahead[int(np.argmin(near)) if not near.all() else len(near):]
+        return ahead[:k] if k > 0 else ahead
 
     def _path_changed(self, waypoints: np.ndarray) -> bool:
         old = self._uploaded

@@ -7,9 +7,10 @@ the UGV needs), kept apart from each other and from the start; goals with cleara
 obstacle and from each other. A draw is kept only when it parses as a scenario file and the
 oracle finds a collision-free path through its goals in order.
 
-Two families of draws (:class:`Family`): ``mixed``, the draws above, and ``passage``, a straight
-wall across the whole arena with exactly one opening a little wider than the UGV needs, the
-rover's start on one side and goals on both, so that every mission passes the opening.
+Two families of draws (:class:`Family`): ``passage``, a straight wall across the whole arena
+with exactly one opening a little wider than the UGV needs, the rover's start on one side and
+goals on both, so that every mission passes the opening; and ``mixed`` (``random:N``), the draws
+above with a ``passage`` draw mixed in at a share of ``PASSAGE_SHARE``.
 """
 
 from __future__ import annotations
@@ -47,6 +48,8 @@ WALL_BAND = (0.35, 0.65)
 OPENING_BAND = (0.2, 0.8)
 #: the other obstacles keep this far from the opening (and SEPARATION_M from the wall)
 OPENING_CLEARANCE_M = 1.2
+#: the share of the ``mixed`` family's draws that are ``passage`` draws
+PASSAGE_SHARE = 0.2
 
 
 class GenerationError(RuntimeError):
@@ -56,7 +59,9 @@ class GenerationError(RuntimeError):
 class Family(enum.Enum):
     """What a generated scenario's obstacles are."""
 
-    MIXED = "mixed"  #: rectangles, circles, traps and short passages (``random-<seed>-<i>``)
+    #: rectangles, circles, traps and short passages, and a share of ``PASSAGE``'s walls
+    #: (``random-<seed>-<i>``)
+    MIXED = "mixed"
     PASSAGE = "passage"  #: a wall across the arena with one opening (``passage-<seed>-<i>``)
 
 
@@ -174,8 +179,17 @@ def _with_draw(base: Scenario, rng: np.random.Generator, name: str, description:
                    goals=tuple(goals), mission=mission)
 
 
+def draw_mixed(rng: np.random.Generator, base: Scenario, name: str) -> Scenario | None:
+    """One candidate scenario of the ``mixed`` family (not yet checked feasible): one in
+    ``1 / PASSAGE_SHARE`` is a ``passage`` draw (:func:`draw_passage`), the others
+    :func:`draw`'s."""
+    if rng.random() < PASSAGE_SHARE:
+        return draw_passage(rng, base, name)
+    return draw(rng, base, name)
+
+
 def draw(rng: np.random.Generator, base: Scenario, name: str) -> Scenario:
-    """One candidate scenario of the ``mixed`` family (not yet checked feasible)."""
+    """One candidate scenario of obstacles of every kind (not yet checked feasible)."""
     w, h = base.world.size_m
     ugv = base.vehicle_of_kind(VehicleKind.ROVER)
     start = Point(ugv.start_m)
@@ -305,7 +319,7 @@ def feasible(scenario: Scenario) -> OraclePlanner | None:
 #: a family's draw of one candidate scenario (None: draw again)
 Draw = Callable[[np.random.Generator, Scenario, str], "Scenario | None"]
 #: each family's draw and the prefix of its scenarios' names
-_FAMILIES: dict[Family, tuple[Draw, str]] = {Family.MIXED: (draw, "random"),
+_FAMILIES: dict[Family, tuple[Draw, str]] = {Family.MIXED: (draw_mixed, "random"),
                                              Family.PASSAGE: (draw_passage, "passage")}
 
 

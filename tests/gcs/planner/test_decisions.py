@@ -152,3 +152,28 @@ def test_an_opening_narrower_than_the_roadmaps_cells_is_threaded():
     assert abs(crossing[1] - 5.0) < 0.1
     cob = planner.cobstacles(request(pts, 0.005))
     assert cob.segments_free(plan.path_m[:-1], plan.path_m[1:]).all()
+
+
+def channel(width_m: float, depth_m: float) -> np.ndarray:
+    """A wall from x = 5 to 5 + ``depth_m`` across the arena, its boundary sampled every
+    0.05 m, with a channel of ``width_m`` through it about y = 5."""
+    lo, hi = 5.0 - width_m / 2, 5.0 + width_m / 2
+    y = np.linspace(0.0, 10.0, 201)
+    y = y[(y <= lo) | (y >= hi)]
+    x = np.linspace(5.0, 5.0 + depth_m, round(depth_m / 0.05) + 1)
+    faces = [np.column_stack([np.full(len(y), x0), y]) for x0 in (5.0, 5.0 + depth_m)]
+    sides = [np.column_stack([x, np.full(len(x), y0)]) for y0 in (lo, hi)]
+    return np.unique(np.round(np.vstack(faces + sides), 9), axis=0)
+
+
+def test_a_channel_deeper_than_the_sensor_reaches_is_looked_down_from_its_mouth():
+    pts = channel(0.64, 1.5)  # closed on the map (0.7 m needed), open once confirmed (0.6 m)
+    best = choose_tests(SETUP, request(pts), UGV_SENSOR, CONFIG)[0]
+    x, y = best.viewpoint_xy_m
+    # on the UGV's side, at the channel's mouth, facing into it
+    assert 4.5 < x < 5.0 and abs(y - 5.0) < 0.2 and abs(best.yaw_rad) < math.radians(60.0)
+    fov = FieldOfView.from_sensor(UGV_SENSOR)
+    assert fov.contains(x, y, best.yaw_rad, pts[best.covered]).all()
+    # no pose about the middle of the closed stretch lies in the UGV's free space: without
+    # the mouth's poses there is no test
+    assert choose_tests(SETUP, request(pts), UGV_SENSOR, _replace(CONFIG, mouth_cells=0)) == []

@@ -279,3 +279,33 @@ def test_a_goal_no_way_reaches_ends_the_mission_in_the_replan_that_sees_it(openi
         assert [e.kind for e in manager.record.events][-1] == "end"
     else:  # an opening the rover fits through: it waits (and looks) on the blocked plan
         assert manager.record.status is MissionStatus.RUNNING and ugv.state.mode == "HOLD"
+
+
+def test_waypoints_the_ugv_already_stands_on_are_not_uploaded():
+    # a test's short approach: the first two waypoints within the autopilot's WP_RADIUS of the
+    # UGV would complete the mission at once, and the same path replanned would for ever
+    from gcs.station.missionitems import waypoints_from_enu
+    path = [(1.0, 1.0), (1.05, 1.02), (1.02, 1.08), (1.3, 1.4), (9.0, 9.0)]
+    manager, ugv = _manager(ListPlanner(path))
+    manager.tick(0.0, _map(0))
+    assert ugv.missions == [waypoints_from_enu(ORIGIN, np.array(path[3:5]), 0.0)]
+
+
+def test_the_uav_is_led_on_to_path_it_has_not_seen():
+    path = [(1.0, 1.0), (9.0, 1.0)]
+    uav = FakeVehicle()
+    ugv = FakeVehicle()
+    manager = MissionManager(SETUP, ListPlanner(path), ORIGIN, None, ugv, uav,
+                             config=ManagerConfig(uav_lead_m=2.0, uav_scout_m=6.0,
+                                                  uav_seen_fraction=1.0),
+                             uav_sensor_range_m=1.0)
+    for k, x_uav in enumerate(np.arange(1.0, 3.01, 0.5)):
+        uav.pos_enu_m = (x_uav, 1.0, 2.0)
+        manager.tick(0.5 * k, _map(0))
+    x, y, _ = uav.targets[-1]
+    assert 4.0 < x < 4.5 and y == pytest.approx(1.0)  # just past what it has seen
+    for k, x_uav in enumerate(np.arange(3.5, 7.01, 0.5), start=5):
+        uav.pos_enu_m = (x_uav, 1.0, 2.0)
+        manager.tick(0.5 * (k + 1), _map(0))
+    # it has seen the path 6 m ahead of the UGV: led uav_lead_m ahead again
+    assert uav.targets[-1] == pytest.approx((3.0, 1.0, 2.0))

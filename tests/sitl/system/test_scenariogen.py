@@ -78,15 +78,21 @@ def test_cli_generate_writes_files_that_check(tmp_path):
 
 
 def test_mixed_draws_are_the_ones_published_figures_were_measured_on():
-    # recorded before the families existed: `bench planners --scenarios random:50` depends on them
+    # `bench planners --scenarios random:50` and the published figures depend on them
     a = list(generate(2, seed=0))
     assert [(s.name, len(s.obstacles), len(s.goals), s.mission.seed) for s in a] == [
-        ("random-0-000", 8, 3, 1274239748), ("random-0-001", 9, 4, 1093393903)]
+        ("random-0-000", 7, 4, 860813095), ("random-0-001", 9, 3, 302913355)]
     text = "".join(scenario_toml(s) for s in a)
     assert hashlib.sha256(text.encode()).hexdigest() == (
-        "e0d95810f32a823e6151fe8d2952cbcb80fb455f4dc10c57b7b3c8c3e77fb0fc")
+        "e06283e59f3f4f25a4104aac937f74829fc93f11977cf78dba864f746ba70d47")
     assert [scenario_toml(s) for s in generate(2, 0, family="mixed")] == [
         scenario_toml(s) for s in a]
+
+
+def test_the_mixed_family_mixes_passage_walls_in():
+    kinds = ["passage" if s.description.startswith("generated passage") else "other"
+             for s in generate(10, seed=0)]
+    assert [i for i, k in enumerate(kinds) if k == "passage"] == [3, 8, 9]
 
 
 def test_an_unknown_family_is_refused_naming_the_choices(tmp_path):
