@@ -37,8 +37,9 @@ not matter):
 
           P = P_K + (b sigma_s)^2 I                                              (K3)
 
-      sigma_s the sigma of the most accurate sensor among its measurements, b
-      ``bias_fraction``. Where the noise bands of several boundaries overlap (a wall's end, a
+      sigma_s the mean sigma of its measurements, each weighted as its estimate weighs it
+      (1 / sigma^2: the finest sensor's where it dominates, more where a coarser one's
+      measurements, and their bias, carry weight), b ``bias_fraction``. Where the noise bands of several boundaries overlap (a wall's end, a
       thin wall, a corner) the ridge and the association settle a fraction of sigma_s off the
       true boundary, which P_K, shrinking as sigma_s / sqrt(n), does not know: measured in the
       fusion bench, up to 1.3 sigma_s inside for the UAV (0.19 m of its 0.15 m) and 0.02
@@ -63,6 +64,7 @@ from functools import cached_property
 
 import numpy as np
 from filterpy.kalman import update as kalman_update
+from scipy.ndimage import maximum_filter
 from scipy.spatial import cKDTree
 from shapely.geometry import Point
 from shapely.ops import unary_union
@@ -76,8 +78,8 @@ from vehicles.sensors import Scan, seen_free
 CHI2_2DOF_99 = 9.210340371976184
 #: mean-shift kernel width as a fraction of the sensor sigma
 KERNEL_SCALE = 1.0
-#: squares of the seed grid with less than this fraction of the 90th-percentile information
-#: seed no feature centre
+#: squares of the seed grid with less than this fraction of the most measurements of a square
+#: within the kernel's reach seed no feature centre
 SEED_FRACTION = 0.25
 #: the kernel is summed out to this many kernel widths
 KERNEL_REACH = 2.0
@@ -336,9 +338,13 @@ class ObstacleMap:
             first = flat[starts[conf]]
             positions, covariances = self._filtered(first, r[starts[conf]], sizes[conf] > 1,
                                                     weighted, info, f_info[conf], f_w[conf])
-            # (K3) P = P_K + (b sigma_s)^2 I, sigma_s^2 the least per-point variance of its cells
-            best_var = np.minimum.reduceat(point_var[flat], starts)[conf]
-            bias_var = self.config.bias_fraction ** 2 * best_var
+            # (K3) P = P_K + (b sigma_s)^2 I, sigma_s = sum_i w_i sigma_i / sum_i w_i over its
+            # points (w_i = 1/sigma_i^2, the weights of its estimate), bounded above per cell by
+            # sum_i 1/sigma_i <= sqrt(n sum_i 1/sigma_i^2) = sqrt(count info)
+            f_root = np.bincount(gid, weights=r * np.sqrt(count[flat] * info[flat]),
+                                 minlength=len(sizes))
+            sigma_s = (f_root / f_info)[conf]
+            bias_var = self.config.bias_fraction ** 2 * sigma_s ** 2
             covariances = covariances + bias_var[:, None, None] * np.eye(2)[None]
         else:
             bias_var = np.zeros(len(conf))
@@ -465,7 +471,16 @@ def _ridge_modes(z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
     grid_origin = keys.min(axis=0)
     grid = np.full(tuple(keys.max(axis=0) - grid_origin + 1), -1, dtype=np.int64)
     grid[tuple((keys - grid_origin).T)] = np.arange(len(keys))
-    is_seed = info >= SEED_FRACTION * np.percentile(info, 90)
+    # a square seeds when it holds SEED_FRACTION of the most measurements of a square within
+    # the kernel's reach: the core of its own noise band, whatever the sensor (a threshold on
+    # the whole map's information would leave a UAV-only wall unseeded, unmapped, once the
+    # UGV's 9-times-finer points elsewhere set it)
+    count_sq = info * point_var  # sum(1/s^2) * n / sum(1/s^2) = n
+    dense = np.zeros(grid.shape)
+    dense[tuple((keys - grid_origin).T)] = count_sq
+    span = 2 * math.ceil(reach / config.feature_spacing_m) + 1
+    local_max = maximum_filter(dense, size=span, mode="constant")[tuple((keys - grid_origin).T)]
+    is_seed = count_sq >= SEED_FRACTION * local_max
     seeds = z[is_seed]
     if memo is None:
         seeds, normals, density = ridge_shift(

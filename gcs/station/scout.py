@@ -4,8 +4,8 @@ The UAV pre-flies the UGV's planned path (DESIGN section 6), led ``lead_m`` ahea
 so that its coarse measurements arrive first. A path planned through ground no scan has covered
 is planned on the optimistic reading that it is free (a wall the UAV has not seen is not on the
 map), and the UGV, at a third of the UAV's speed, would find out by driving there. So the lead
-goes further when the path ahead is unseen: to the first point of the path, up to ``scout_m``
-ahead of the UGV, that lies outside what the UAV's sensor has covered. The UAV flies there at
+goes elsewhere when the path ahead is unseen: to the first point of the path, from the UGV to
+``scout_m`` ahead of it, that lies outside what the UAV's sensor has covered. The UAV flies there at
 its own speed, sees the path on the way, and the lead comes back to ``lead_m`` once the path
 ahead is seen.
 
@@ -67,11 +67,12 @@ class Coverage:
 def lead_point(path: Polyline, ugv_xy_m: tuple[float, float], coverage: Coverage | None,
                lead_m: float, scout_m: float, step_m: float = 0.1) -> tuple[float, float]:
     """The UAV's target on ``path``: ``lead_m`` ahead of the UGV's projection on it, or, when
-    the path between there and ``scout_m`` ahead holds a point ``coverage`` lacks, the first
-    such point (sampled every ``step_m``)."""
+    the path from the UGV to ``scout_m`` ahead of it holds a point ``coverage`` lacks, the
+    first such point (sampled every ``step_m``; nearer than ``lead_m`` too: the UGV is about
+    to drive there)."""
     s0 = path.project(ugv_xy_m)
-    if coverage is not None and scout_m > lead_m:
-        s = s0 + np.arange(lead_m, scout_m + step_m / 2, step_m)
+    if coverage is not None and scout_m > 0.0:
+        s = s0 + np.arange(0.0, scout_m + step_m / 2, step_m)
         points = np.array([path.point_at(float(v)) for v in s])
         unseen = np.flatnonzero(~coverage.is_covered(points))
         if len(unseen):

@@ -38,10 +38,16 @@ def test_one_feature_matches_sequential_filterpy_updates():
     x = sum(np.array([a, b]) / s ** 2 for a, b, s in zs) / info
     assert f.position_m == pytest.approx(x)
     assert f.kalman_covariance_m2 == pytest.approx(np.eye(2) / info)
-    # (K3): P = P_K + (b sigma_s)^2 I, sigma_s^2 the least per-point variance of its cells:
-    # the UGV's, whose last point has a cell of its own (x < 1)
+    # (K3): P = P_K + (b sigma_s)^2 I, sigma_s the points' sigma weighted by 1/sigma^2,
+    # sum 1/sigma / sum 1/sigma^2, with each cell's sum 1/sigma bounded by sqrt(n sum 1/sigma^2):
+    # cell (1, 2) holds the first UAV point and the first UGV one, (1, 1) the second UAV
+    # point, (0, 2) the second UGV point
+    mixed = math.sqrt(2 * (1 / 0.15 ** 2 + 1 / 0.05 ** 2))
+    sigma_s = (mixed + 1 / 0.15 + 1 / 0.05) / info
+    exact = (2 / 0.15 + 2 / 0.05) / info
+    assert 0.05 < exact <= sigma_s < 0.15
     b = MapConfig().bias_fraction
-    assert f.covariance_m2 == pytest.approx(np.eye(2) * (1 / info + (b * 0.05) ** 2))
+    assert f.covariance_m2 == pytest.approx(np.eye(2) * (1 / info + (b * sigma_s) ** 2))
     assert f.count == 4 and f.sources == ("uav", "ugv")
 
 

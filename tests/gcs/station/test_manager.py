@@ -303,7 +303,7 @@ def test_the_uav_is_led_on_to_path_it_has_not_seen():
         uav.pos_enu_m = (x_uav, 1.0, 2.0)
         manager.tick(0.5 * k, _map(0))
     x, y, _ = uav.targets[-1]
-    assert 4.0 < x < 4.5 and y == pytest.approx(1.0)  # just past what it has seen
+    assert 3.9 < x < 4.5 and y == pytest.approx(1.0)  # just past what it has seen
     for k, x_uav in enumerate(np.arange(3.5, 7.01, 0.5), start=5):
         uav.pos_enu_m = (x_uav, 1.0, 2.0)
         manager.tick(0.5 * (k + 1), _map(0))

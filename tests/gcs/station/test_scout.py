@@ -34,3 +34,8 @@ def test_the_uav_is_led_on_to_the_first_point_of_the_path_it_has_not_seen():
     assert lead_point(PATH, (1.0, 1.0), coverage, 2.0, 4.0) == pytest.approx((3.0, 1.0))
     assert lead_point(PATH, (1.0, 1.0), None, 2.0, 7.0) == pytest.approx((3.0, 1.0))
     assert lead_point(PATH, (1.0, 1.0), coverage, 2.0, 0.0) == pytest.approx((3.0, 1.0))
+    # unseen ground nearer than the lead: the UAV goes there first
+    near = Coverage((10.0, 10.0), reach_m=1.0, cell_m=0.25)
+    near.see((3.0, 1.0))  # from x = 2 to 4, but not the UGV's next metre
+    x, y = lead_point(PATH, (0.5, 1.0), near, lead_m=2.0, scout_m=7.0)
+    assert x < 2.0 and y == pytest.approx(1.0)
