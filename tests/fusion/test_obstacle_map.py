@@ -212,3 +212,25 @@ def test_looks_and_points_in_any_order_give_the_same_map(order):
     for i in order:
         m.apply(scans[i])
     assert m.features() == []
+
+
+def test_a_wall_only_the_uav_measured_stays_on_the_map_when_the_ugv_measures_another():
+    # each noise band seeds its features against its own neighbourhood: the UGV's points, nine
+    # times the information of the UAV's, measured elsewhere do not leave the UAV's wall unseeded
+    rng = np.random.default_rng(4)
+    y = np.arange(0.0, 3.0, 0.05)
+    uav_wall = np.column_stack([np.full(len(y), 2.0), y + 2.0])
+    ugv_wall = np.column_stack([np.full(len(y), 8.0), y + 2.0])
+    m = ObstacleMap(Policy.KALMAN)
+    seq = 0
+    for _ in range(12):
+        m.apply(scan("uav", seq, uav_wall + rng.normal(0.0, 0.15, uav_wall.shape), 0.15))
+        seq += 1
+    near_uav = lambda: [f for f in m.features() if abs(f.position_m[0] - 2.0) < 0.5]  # noqa: E731
+    alone = len(near_uav())
+    assert alone >= 10  # the 3 m wall, a feature every 0.1 m or so
+    for _ in range(12):
+        m.apply(scan("ugv", seq, ugv_wall + rng.normal(0.0, 0.05, ugv_wall.shape), 0.05))
+        seq += 1
+    assert any(abs(f.position_m[0] - 8.0) < 0.2 for f in m.features())
+    assert len(near_uav()) == alone
