@@ -39,12 +39,13 @@ not matter):
 
       sigma_s the mean sigma of its measurements, each weighted as its estimate weighs it
       (1 / sigma^2: the finest sensor's where it dominates, more where a coarser one's
-      measurements, and their bias, carry weight), b ``bias_fraction``. Where the noise bands of several boundaries overlap (a wall's end, a
-      thin wall, a corner) the ridge and the association settle a fraction of sigma_s off the
-      true boundary, which P_K, shrinking as sigma_s / sqrt(n), does not know: measured in the
-      fusion bench, up to 1.3 sigma_s inside for the UAV (0.19 m of its 0.15 m) and 0.02
-      sigma_s for the UGV. With b = 0.4 the C-space's k = 3 sigma_f covers 1.2 sigma_s of it,
-      so its margin need not (``bench fusion`` prints the bias against both covariances).
+      measurements, and their bias, carry weight), b ``bias_fraction``. Where the noise bands
+      of several boundaries overlap (a wall's end, a thin wall, a corner) the ridge and the
+      association settle a fraction of sigma_s off the true boundary, which P_K, shrinking as
+      sigma_s / sqrt(n), does not know: measured in the fusion bench, up to 1.3 sigma_s inside
+      for the UAV (0.20 m of its 0.15 m) and 0.02 sigma_s for the UGV. With b = 0.4 the
+      C-space's k = 3 sigma_f covers 1.2 sigma_s of it, so its margin need not (``bench
+      fusion`` prints the bias against both covariances).
 
 Free space. A ray sensor's scan (its ``view``: the UGV's) also says where it saw nothing: the
 cells its rays crossed before their first hit (:func:`~vehicles.sensors.seen_free`). Each scan

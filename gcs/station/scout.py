@@ -5,9 +5,9 @@ so that its coarse measurements arrive first. A path planned through ground no s
 is planned on the optimistic reading that it is free (a wall the UAV has not seen is not on the
 map), and the UGV, at a third of the UAV's speed, would find out by driving there. So the lead
 goes elsewhere when the path ahead is unseen: to the first point of the path, from the UGV to
-``scout_m`` ahead of it, that lies outside what the UAV's sensor has covered. The UAV flies there at
-its own speed, sees the path on the way, and the lead comes back to ``lead_m`` once the path
-ahead is seen.
+``scout_m`` ahead of it, that lies outside what the UAV's sensor has covered. The UAV flies
+there at its own speed, sees the path on the way, and the lead comes back to ``lead_m`` once
+the path ahead is seen.
 
 :class:`Coverage` is the ground the UAV's sensor has covered, a boolean grid of the arena marked
 with a disk of the sensor's reach about each position the UAV reported; :func:`lead_point` the
