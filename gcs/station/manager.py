@@ -76,7 +76,7 @@ class ManagerConfig:
     #: its sensor has not covered (:mod:`gcs.station.scout`; 0: never beyond ``uav_lead_m``)
     uav_scout_m: float = 6.0
     #: the ground within this fraction of the UAV's sensor range counts as covered
-    uav_seen_fraction: float = 0.75
+    uav_seen_fraction: float = 0.6
     uav_target_period_s: float = 0.5
     #: the UGV's mission holds the path's next ``upload_waypoints`` waypoints (0: all of
     #: them), so that an upload, a round trip of the mission protocol per item, is short; the
