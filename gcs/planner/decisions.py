@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Iterator
 
 import numpy as np
 import shapely
@@ -121,12 +122,14 @@ def information_gain(covariances_m2: np.ndarray, sigma_c_m: float) -> np.ndarray
 
 
 def choose_tests(setup: PlannerSetup, request: PlanRequest, sensor: SensorSpec,
-                 config: DecisionConfig | None = None, map_free: BaseGeometry | None = None
-                 ) -> list[TestDecision]:
+                 config: DecisionConfig | None = None, map_free: BaseGeometry | None = None,
+                 map_way_found: bool | None = None) -> list[TestDecision]:
     """The tests worth making for the request's next goal, best first (see the module
     docstring): none when the map already reaches the goal, or when not even the optimistic
     map does. ``map_free``: the map's free space (its disks of r + margin + k sigma_f, as
-    :func:`~gcs.planner.reach.free_space` makes it), when the caller has it already."""
+    :func:`~gcs.planner.reach.free_space` makes it), and ``map_way_found``: whether the
+    shortest way through the UGV's piece of it on a grid of ``config.cell_m`` reaches the goal,
+    when the caller has them already."""
     config = config or DecisionConfig()
     if request.next_goal >= len(setup.goals_m):
         return []
@@ -148,7 +151,10 @@ def choose_tests(setup: PlannerSetup, request: PlanRequest, sensor: SensorSpec,
     if mine is None or route is None or route.distance(goal) > tol:
         return []
     goal_xy = setup.goals_m[request.next_goal]
-    if shortest_way(mine, request.ugv_xy_m, goal_xy, tol, config.cell_m) is not None:
+    if map_way_found is None:
+        map_way_found = shortest_way(mine, request.ugv_xy_m, goal_xy, tol,
+                                     config.cell_m) is not None
+    if map_way_found:
         return []  # the map leaves a way (a sliver narrower than the grid's cells is none)
     gain = information_gain(cov, sigma_c)
     # the sector in which the UGV's scans both measure a feature and can see its ground free
@@ -260,8 +266,23 @@ def _viewpoint(pts: np.ndarray, gain: np.ndarray, gate_xy: np.ndarray,
     either of them or turned ``yaw_offsets_rad`` from the gate: the narrow sensor may see
     both sides of a narrow opening at once, or one side of a wider one; and at the ``mouth``
     poses (:func:`_mouth`), which reach into an opening deeper than the sensor's range."""
-    aims = (np.asarray(gate_xy, dtype=float), pts.mean(axis=0))
     best, best_key = None, None
+    for xy, yaws in _poses(pts, gate_xy, mouth, mine, fov, config):
+        for yaw in yaws:
+            inside = fov.contains(xy[0], xy[1], yaw, pts)
+            if not inside.any():
+                continue
+            key = (float(gain[inside].sum()), -math.dist(xy, ugv_xy))
+            if best_key is None or key > best_key:
+                best, best_key = (xy, yaw, inside), key
+    return best
+
+
+def _poses(pts: np.ndarray, gate_xy: np.ndarray, mouth: list[tuple[np.ndarray, float]],
+           mine: BaseGeometry, fov: FieldOfView, config: DecisionConfig
+           ) -> Iterator[tuple[tuple[float, float], list[float]]]:
+    """The candidate poses of :func:`_viewpoint`, each a place in ``mine`` and its yaws: the
+    ``mouth`` poses first, then those about the gate and about the features' centroid."""
     for xy_a, along in mouth:
         xy = (float(xy_a[0]), float(xy_a[1]))
         if not mine.contains(Point(xy)):
@@ -269,11 +290,8 @@ def _viewpoint(pts: np.ndarray, gain: np.ndarray, gate_xy: np.ndarray,
         # down the way, or toward a blocking feature in reach (the corners of the opening)
         d = pts - xy_a
         reach = np.hypot(d[:, 0], d[:, 1]) <= fov.range_m
-        for yaw in (along, *np.arctan2(d[reach, 1], d[reach, 0]).tolist()):
-            inside = fov.contains(xy[0], xy[1], yaw, pts)
-            key = (float(gain[inside].sum()), -math.dist(xy, ugv_xy))
-            if inside.any() and (best_key is None or key > best_key):
-                best, best_key = (xy, yaw, inside), key
+        yield xy, [along, *np.arctan2(d[reach, 1], d[reach, 0]).tolist()]
+    aims = (np.asarray(gate_xy, dtype=float), pts.mean(axis=0))
     for centre in aims:
         for fraction in config.range_fractions:
             reach_m = fraction * fov.range_m
@@ -285,11 +303,4 @@ def _viewpoint(pts: np.ndarray, gain: np.ndarray, gate_xy: np.ndarray,
                     continue
                 to_gate = math.atan2(aims[0][1] - xy[1], aims[0][0] - xy[0])
                 to_mass = math.atan2(aims[1][1] - xy[1], aims[1][0] - xy[0])
-                for yaw in (to_mass, *(to_gate + d for d in config.yaw_offsets_rad)):
-                    inside = fov.contains(xy[0], xy[1], yaw, pts)
-                    if not inside.any():
-                        continue
-                    key = (float(gain[inside].sum()), -math.dist(xy, ugv_xy))
-                    if best_key is None or key > best_key:
-                        best, best_key = (xy, yaw, inside), key
-    return best
+                yield xy, [to_mass, *(to_gate + d for d in config.yaw_offsets_rad)]

@@ -150,6 +150,7 @@ class AdpPlanner:
         reachable = True
         start: int | None = None
         map_free: BaseGeometry | None = None
+        map_way_found: bool | None = None  # the map's own way on the fine grid, once sought
         for leg in range(request.next_goal, len(self.targets)):
             target = self.targets[leg]
             if leg >= request.next_goal + self.config.legs_ahead or (
@@ -175,7 +176,7 @@ class AdpPlanner:
                                                          rm.dst, start, terminal)
             if not nodes and leg == request.next_goal:
                 map_free = self._map_free(request)  # for threading, and a test if need be
-                threaded = self._thread(request, result.v, gamma, map_free)
+                threaded, map_way_found = self._thread(request, result.v, gamma, map_free)
                 if threaded is not None:
                     prefix, start = threaded
                     nodes = greedy_path(result.q, self._adjacency.offsets, rm.dst, start,
@@ -196,7 +197,7 @@ class AdpPlanner:
             start = nodes[-1]
         test = None
         if not goal_vertices:  # the map closes the way to the next goal: a test decision?
-            found = self._test(request, cob, u_rep, map_free)
+            found = self._test(request, cob, u_rep, map_free, map_way_found)
             if found is not None:
                 path, test, test_sweeps = found
                 sweeps += test_sweeps
@@ -212,26 +213,30 @@ class AdpPlanner:
         return free_space(setup, request.map_points_m, radii, setup.radius_m + cs.margin_m)
 
     def _thread(self, request: PlanRequest, v: np.ndarray, gamma: float,
-                map_free: BaseGeometry) -> tuple[np.ndarray, int] | None:
+                map_free: BaseGeometry) -> tuple[tuple[np.ndarray, int] | None, bool | None]:
         """A way through an opening the map leaves open but narrower than the roadmap's cells
         (whose nodes and edges then miss it): the shortest way on a fine grid through the
         map's free space (:func:`~gcs.planner.reach.shortest_way`, the C-obstacles as shapely
         disks, ``map_free``) from the UGV, followed until a point of it joins, in a straight
         line, a node that reaches the goal; its points from the UGV (K, 2) and that node, or
-        None."""
+        None. Also whether the way through the whole of the UGV's piece (no room kept) reaches
+        the goal, when it was sought (else None), for the test decisions to reuse."""
         setup = self.setup
         mine = piece_of(map_free, request.ugv_xy_m)
         goal = setup.goals_m[request.next_goal]
         if mine is None:
-            return None
+            return None, None
         # the way through the middle where the opening leaves room, hugging its sides if not
+        found: bool | None = None
         for keep_m in self.config.thread_keep_m:
             way = shortest_way(mine.buffer(-keep_m) if keep_m else mine, request.ugv_xy_m,
                                goal, setup.goal_tolerance_m, self.config.thread_cell_m)
+            if not keep_m:
+                found = way is not None
             if way is not None:
                 break
         else:
-            return None
+            return None, found
         for k in range(1, len(way)):
             nodes, lengths, free_line = self.roadmap.connect(way[k])
             if not free_line or not len(nodes):
@@ -241,22 +246,27 @@ class AdpPlanner:
             best = int(np.argmax(score))
             if np.isfinite(score[best]) and score[best] > PESSIMISTIC / 2:
                 start = np.asarray(request.ugv_xy_m, dtype=float)[None]
-                return np.vstack([start, way[1:k + 1]]), int(nodes[best])
-        return None
+                return (np.vstack([start, way[1:k + 1]]), int(nodes[best])), found
+        return None, found
 
     def _test(self, request: PlanRequest, cob: CObstacles, u_rep: np.ndarray,
-              map_free: BaseGeometry | None = None
+              map_free: BaseGeometry | None = None, map_way_found: bool | None = None
               ) -> tuple[list[np.ndarray], TestDecision, int] | None:
         """The path of the most valuable test decision with a positive value whose viewpoint
-        the UGV can reach on the map (its free space ``map_free``, when already known), its
-        decision and the sweeps it took; None when there is none. Its leg is solved as a goal's is, with the test's C-target (the nodes about its
-        viewpoint) attracting by (14) with its expected information as the value H."""
+        the UGV can reach on the map (its free space ``map_free`` and whether a way through it
+        on the threading grid reaches the goal, when already known), its decision and the
+        sweeps it took; None when there is none. Its leg is solved as a goal's is, with the
+        test's C-target (the nodes about its viewpoint) attracting by (14) with its expected
+        information as the value H."""
         config, sensor = self.config.tests, self.setup.sensor
         if config is None or sensor is None:
             return None
         config = replace(config, cspace=self.config.cspace)
         rm, gamma = self.roadmap, self.config.q.gamma
-        candidates = [t for t in choose_tests(self.setup, request, sensor, config, map_free)
+        if config.cell_m != self.config.thread_cell_m:
+            map_way_found = None  # sought on another grid
+        candidates = [t for t in choose_tests(self.setup, request, sensor, config, map_free,
+                                              map_way_found)
                       if t.value_s > 0.0]
         held = self._held_test
         if held is not None and held[0] == request.next_goal:
