@@ -1,17 +1,22 @@
 """``coopnav fusion``: the fusion node.
 
-Subscribes every vehicle's scans (``coopnav/*/obstacles``), applies each scan once to the fused
-obstacle map (:class:`~fusion.fuser.Fuser`: duplicates by vehicle, sensor and sequence number
-are ignored; late scans are still applied), and publishes the map on ``coopnav/map/obstacles``
-when it has changed, at most ``rate_hz`` times a simulated second. On the lockstep clock of
-``coopnav run`` a round takes exactly the scans sent in earlier rounds, by key; on the wall
-clock (the default) scans are taken as they come. A malformed payload is dropped, counted and
-logged; the node keeps running. SIGINT and SIGTERM close the zenoh session cleanly.
+Subscribes every vehicle's scans (``coopnav/*/obstacles``) and looks for targets
+(``coopnav/*/targets``), applies each scan once to the fused obstacle map and each look once to
+the target tracker (:class:`~fusion.fuser.Fuser`: duplicates by vehicle, sensor and sequence
+number are ignored; late ones are still applied), and each round publishes the map on
+``coopnav/map/obstacles`` when it has changed, then the tracks on ``coopnav/map/targets``, each
+at most ``rate_hz`` times a simulated second (the tracks from the first look on). On the
+lockstep clock of ``coopnav run`` a round takes exactly the messages sent in earlier rounds, by
+key (both subscriptions are told the master before ready); on the wall clock (the default) they
+are taken as they come. A malformed payload is dropped, counted and logged; the node keeps
+running. Its own outputs, and the SITL truth on ``coopnav/truth/targets``, match the
+subscriptions and are passed over. SIGINT and SIGTERM close the zenoh session cleanly.
 """
 
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -22,7 +27,8 @@ from fusion.clocks import LockstepClock, ParticipantClock, WallClock
 from fusion.fuser import Fuser
 from fusion.kernels import warm_up
 from fusion.obstacle_map import Policy
-from fusion.schemas import MAP_KEY, SchemaError, scan_from_json
+from fusion.schemas import (MAP_KEY, TARGETS_KEY_PATTERN, TRACKS_KEY, TRUTH_TARGETS_KEY,
+                            SchemaError, detections_from_json, scan_from_json)
 
 log = logging.getLogger(__name__)
 
@@ -45,22 +51,33 @@ class FusionOptions:
 
 
 class ScanInbox:
-    """Scans from the bus into the fuser; bad ones counted."""
+    """Scans and looks for targets from the bus into the fuser; bad ones counted."""
 
     def __init__(self, fuser: Fuser) -> None:
         self.fuser = fuser
         self.malformed = 0
 
     def on_message(self, key: str, obj: dict[str, Any]) -> None:
+        """A payload on ``coopnav/*/obstacles``."""
         if key == MAP_KEY:
             return  # our own output matches coopnav/*/obstacles too
+        self._take(key, obj, scan_from_json, self.fuser.apply)
+
+    def on_targets(self, key: str, obj: dict[str, Any]) -> None:
+        """A payload on ``coopnav/*/targets``."""
+        if key in (TRACKS_KEY, TRUTH_TARGETS_KEY):
+            return  # our own output, and the SITL truth the node never reads
+        self._take(key, obj, detections_from_json, self.fuser.apply_targets)
+
+    def _take(self, key: str, obj: dict[str, Any], decode: Callable[[Any], Any],
+              apply: Callable[[Any], None]) -> None:
         try:
-            scan = scan_from_json(obj)
+            record = decode(obj)
         except SchemaError as exc:
             self.malformed += 1
             log.warning("dropped a payload on %s: %s", key, exc)
             return
-        self.fuser.apply(scan)
+        apply(record)
 
 
 def run_fusion(opts: FusionOptions) -> int:
@@ -70,9 +87,10 @@ def run_fusion(opts: FusionOptions) -> int:
     inbox = ScanInbox(fuser)
     with Bus(opts.bus) as bus, open_clock(opts, bus) as clock, StopFlag() as stop:
         clock.subscribe(SCANS_KEY, inbox.on_message)
+        clock.subscribe(TARGETS_KEY_PATTERN, inbox.on_targets)
         freeze_heap()
-        log.info("fusion (%s) publishing %s at %g Hz at most", opts.policy.value, MAP_KEY,
-                 opts.rate_hz)
+        log.info("fusion (%s) publishing %s and %s at %g Hz at most", opts.policy.value,
+                 MAP_KEY, TRACKS_KEY, opts.rate_hz)
         log.info("%s ready in %.2f s", "fusion", process_age_s())
         clock.ready()
         while not stop.requested:
@@ -83,10 +101,13 @@ def run_fusion(opts: FusionOptions) -> int:
             t_work = round_start_s(isinstance(clock, LockstepClock), before, t_s)
             if t_work is not None and fuser.due(t_work):
                 bus.publish(MAP_KEY, fuser.take_map(t_work, malformed_total(bus, inbox)))
+            if t_work is not None and fuser.tracks_due(t_work):
+                bus.publish(TRACKS_KEY, fuser.take_tracks(t_work, malformed_total(bus, inbox)))
             clock.done(t_s)
-        fmap = fuser.map
-        log.info("fusion stopped: %d scans, %d points, %d malformed payloads",
-                 fmap.scans_applied, fmap.points_applied, malformed_total(bus, inbox))
+        fmap, tracker = fuser.map, fuser.tracker
+        log.info("fusion stopped: %d scans, %d points, %d target looks, %d detections, "
+                 "%d malformed payloads", fmap.scans_applied, fmap.points_applied,
+                 tracker.scans_applied, tracker.detections_applied, malformed_total(bus, inbox))
     return 0
 
 

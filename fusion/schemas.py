@@ -4,33 +4,47 @@ codecs between them and the typed records.
 | key | kind | schema |
 |---|---|---|
 | ``coopnav/<vehicle>/obstacles`` | one sensor scan | :data:`SCAN_SCHEMA` |
+| ``coopnav/<vehicle>/targets`` | one look for targets | :data:`DETECTIONS_SCHEMA` |
 | ``coopnav/truth/<vehicle>/pose`` | a SITL vehicle's true pose | :data:`POSE_SCHEMA` |
+| ``coopnav/truth/targets`` | the SITL targets' true states | :data:`TRUTH_TARGETS_SCHEMA` |
 | ``coopnav/map/obstacles`` | the fused obstacle map | :data:`MAP_SCHEMA` |
+| ``coopnav/map/targets`` | the fused target tracks | :data:`TRACKS_SCHEMA` |
 | ``coopnav/gcs/mavlink/<sysid>/<NAME>`` | one MAVLink message the GCS sent or received | :data:`MAVLINK_SCHEMA` |
 | ``coopnav/gcs/plan`` | the mission planner's current plan | :data:`PLAN_SCHEMA` |
 | ``coopnav/gcs/roadmap`` | the planner's roadmap (nodes and free edges) | :data:`ROADMAP_SCHEMA` |
 | ``coopnav/gcs/events`` | one mission event | :data:`EVENT_SCHEMA` |
 
 :func:`kind_of_key` tells which kind a key carries (``None`` for keys with no schema of their
-own, such as target tracks, which are recorded as plain JSON objects).
+own, which are recorded as plain JSON objects).
 
 Local frame ENU metres, yaw radians counter-clockwise from east, stamps in simulated seconds.
 Decoding checks a payload against its schema and raises :class:`SchemaError` (one line: the
-message kind, the failing field, what was expected); it never raises anything else.
+message kind, the failing field, what was expected); it never raises anything else. The target
+messages' decoders also refuse a number that is not finite (JSON Schema cannot say so; a NaN
+can reach them in process, or in a JSON text that was not strict).
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 import jsonschema
 import numpy as np
 
+from vehicles.detection import TargetScan
 from vehicles.sensors import Scan
+
+if TYPE_CHECKING:  # imported where a Track is made: filterpy costs a second to load, and most
+    from fusion.tracker import Track  # processes that speak these messages never track
 
 #: the bus's keys (DESIGN section 5)
 MAP_KEY = "coopnav/map/obstacles"
+#: every vehicle's target detections (:func:`detections_key`), the fused tracks and the truth
+TARGETS_KEY_PATTERN = "coopnav/*/targets"
+TRACKS_KEY = "coopnav/map/targets"
+TRUTH_TARGETS_KEY = "coopnav/truth/targets"
 MAVLINK_PREFIX = "coopnav/gcs/mavlink"
 PLAN_KEY = "coopnav/gcs/plan"
 ROADMAP_KEY = "coopnav/gcs/roadmap"
@@ -170,6 +184,14 @@ PLAN_SCHEMA: dict[str, Any] = {
         "roadmap_edges": {"type": "integer", "minimum": 0},
         "replan_ms": {**_NUMBER, "description": "wall time the plan took [ms]"},
         "map_version": {"type": "integer", "minimum": 0},
+        "pursuit": {"oneOf": [{"type": "null"}, {"type": "integer", "minimum": 1}],
+                    "description": "the id of the target track the path pursues, if any"},
+        "ctargets": {"type": "array", "description": "the C-targets (Proposition 4.2) of the "
+                     "tracks the planner weighed: where each target can be over its horizon",
+                     "items": {"type": "object", "required": ["id", "outline"],
+                               "additionalProperties": False,
+                               "properties": {"id": {"type": "integer", "minimum": 1},
+                                              "outline": {"type": "array", "items": _POINT}}}},
     },
 }
 
@@ -212,9 +234,106 @@ EVENT_SCHEMA: dict[str, Any] = {
     },
 }
 
+_POSE = SCAN_SCHEMA["properties"]["pose"]
+_VIEW = SCAN_SCHEMA["properties"]["view"]
+
+DETECTIONS_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "$id": "https://coopnav.invalid/schemas/target_detections.json",
+    "title": "coopnav.TargetDetections",
+    "description": "One look of a sensor for targets, published on coopnav/<vehicle>/targets: "
+                   "the targets it detected in its view (paper (10)); none says it saw no "
+                   "target there. Numbers finite.",
+    "type": "object",
+    "required": ["vehicle", "sensor", "seq", "stamp_s", "pose", "sigma_m", "view",
+                 "detections"],
+    "additionalProperties": False,
+    "properties": {
+        "vehicle": {"type": "string", "minLength": 1, "description": "scenario vehicle name"},
+        "sensor": {"type": "string", "minLength": 1, "description": "sensor id"},
+        "seq": {"type": "integer", "minimum": 0,
+                "description": "look number, +1 per look of the vehicle"},
+        "stamp_s": {**_NUMBER, "description": "simulated time of the look [s]"},
+        "pose": {**_POSE, "description": "sensor pose when it looked (local ENU)"},
+        "sigma_m": {"type": "number", "exclusiveMinimum": 0,
+                    "description": "standard deviation of each detection, per axis [m]"},
+        "view": {**_VIEW, "description": "the field of view: range and full angle about the "
+                                         "yaw (2 pi for the UAV's downward footprint)"},
+        "detections": {"type": "array", "items": _POINT,
+                       "description": "detected target positions [[x_m, y_m], ...]"},
+    },
+}
+
+_COV4 = {"type": "array", "minItems": 4, "maxItems": 4,
+         "items": {"type": "array", "items": _NUMBER, "minItems": 4, "maxItems": 4}}
+
+TRACKS_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "$id": "https://coopnav.invalid/schemas/target_tracks.json",
+    "title": "coopnav.TargetTracks",
+    "description": "The fused target tracks, on coopnav/map/targets, predicted to stamp_s. "
+                   "Numbers finite.",
+    "type": "object",
+    "required": ["stamp_s", "scans_applied", "detections_applied", "malformed", "tracks"],
+    "additionalProperties": False,
+    "properties": {
+        "stamp_s": _NUMBER,
+        "scans_applied": {"type": "integer", "minimum": 0,
+                          "description": "target looks applied so far"},
+        "detections_applied": {"type": "integer", "minimum": 0},
+        "malformed": {"type": "integer", "minimum": 0,
+                      "description": "payloads dropped as malformed so far"},
+        "tracks": {"type": "array", "items": {
+            "type": "object",
+            "required": ["id", "x_m", "y_m", "vx_mps", "vy_mps", "cov", "hits",
+                         "first_seen_s", "last_seen_s", "sources"],
+            "additionalProperties": False,
+            "properties": {
+                "id": {"type": "integer", "minimum": 1,
+                       "description": "track id, from 1, never reused"},
+                "x_m": _NUMBER, "y_m": _NUMBER, "vx_mps": _NUMBER, "vy_mps": _NUMBER,
+                "cov": {**_COV4, "description": "4x4 state covariance, order x, y, vx, vy "
+                                                "[m^2, m^2/s, m^2/s^2]"},
+                "hits": {"type": "integer", "minimum": 1,
+                         "description": "detections that updated it"},
+                "first_seen_s": {**_NUMBER, "description": "stamp of its first detection"},
+                "last_seen_s": {**_NUMBER, "description": "stamp of its last detection"},
+                "sources": {"type": "array", "items": {"type": "string"},
+                            "description": "vehicles whose detections updated it"},
+            },
+        }},
+    },
+}
+
+TRUTH_TARGETS_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "$id": "https://coopnav.invalid/schemas/truth_targets.json",
+    "title": "coopnav.TruthTargets",
+    "description": "The SITL targets' true states, on coopnav/truth/targets (recorded, never "
+                   "read by the ground station or the fusion node). Numbers finite.",
+    "type": "object",
+    "required": ["stamp_s", "targets"],
+    "additionalProperties": False,
+    "properties": {
+        "stamp_s": _NUMBER,
+        "targets": {"type": "array", "items": {
+            "type": "object",
+            "required": ["index", "x_m", "y_m", "vx_mps", "vy_mps", "radius_m"],
+            "additionalProperties": False,
+            "properties": {
+                "index": {"type": "integer", "minimum": 0,
+                          "description": "the target's index in the scenario"},
+                "x_m": _NUMBER, "y_m": _NUMBER, "vx_mps": _NUMBER, "vy_mps": _NUMBER,
+                "radius_m": {"type": "number", "exclusiveMinimum": 0},
+            },
+        }},
+    },
+}
+
 _SCHEMAS = {"scan": SCAN_SCHEMA, "pose": POSE_SCHEMA, "map": MAP_SCHEMA,
             "mavlink": MAVLINK_SCHEMA, "plan": PLAN_SCHEMA, "roadmap": ROADMAP_SCHEMA,
-            "event": EVENT_SCHEMA}
+            "event": EVENT_SCHEMA, "detections": DETECTIONS_SCHEMA, "tracks": TRACKS_SCHEMA,
+            "truth_targets": TRUTH_TARGETS_SCHEMA}
 _VALIDATORS = {name: jsonschema.Draft202012Validator(schema) for name, schema in _SCHEMAS.items()}
 
 
@@ -224,21 +343,27 @@ def schema_of(kind: str) -> dict[str, Any]:
 
 
 def kind_of_key(key: str) -> str | None:
-    """The message kind a zenoh key carries: "scan", "pose", "map", "mavlink", "plan",
-    "roadmap", "event", or None for a key with no schema of its own."""
+    """The message kind a zenoh key carries: "scan", "detections", "pose", "truth_targets",
+    "map", "tracks", "mavlink", "plan", "roadmap", "event", or None for a key with no schema
+    of its own."""
     parts = key.split("/")
     if len(parts) < 3 or parts[0] != "coopnav":
         return None
     if parts[1] == "map":
-        return "map" if parts[2:] == ["obstacles"] else None
+        return {"obstacles": "map", "targets": "tracks"}.get(parts[2]) \
+            if len(parts) == 3 else None
     if parts[1] == "truth":
+        if len(parts) == 3:
+            return "truth_targets" if parts[2] == "targets" else None
         return "pose" if len(parts) == 4 and parts[3] == "pose" else None
     if parts[1] == "gcs":
         if parts[2] == "mavlink":
             return "mavlink" if len(parts) == 5 else None
         return {"plan": "plan", "roadmap": "roadmap", "events": "event"}.get(parts[2]) \
             if len(parts) == 3 else None
-    return "scan" if len(parts) == 3 and parts[2] == "obstacles" else None
+    if len(parts) != 3:
+        return None
+    return {"obstacles": "scan", "targets": "detections"}.get(parts[2])
 
 
 class SchemaError(ValueError):
@@ -273,27 +398,34 @@ def _number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-def _plainly_a_scan(obj: Any) -> bool:
-    """Whether ``obj`` is a scan by SCAN_SCHEMA, checked field by field: a fast path for the
-    scans a fusion node reads many times a simulated second (the JSON Schema validator costs a
-    millisecond a scan); anything it does not accept goes to the validator, for its reason."""
-    if not isinstance(obj, dict) or obj.keys() - {"view"} != _SCAN_FIELDS:
+def _plainly_a_look(obj: Any, required: frozenset[str], points: str) -> bool:
+    """Whether ``obj`` is a sensor look (a scan, or target detections) of exactly the fields
+    ``required`` (and an optional ``view`` where it is not among them), its points under
+    ``points``, checked field by field: a fast path for the looks a fusion node reads many
+    times a simulated second (the JSON Schema validator costs a millisecond a look); anything
+    it does not accept goes to the validator, for its reason."""
+    if not isinstance(obj, dict) or obj.keys() - ({"view"} - required) != required:
         return False
     view = obj.get("view")
     if "view" in obj and not (isinstance(view, dict) and view.keys() == _VIEW_FIELDS and
                                  all(_number(v) and v > 0 for v in view.values()) and
                                  view["fov_rad"] <= 2 * math.pi):
         return False
-    pose, points, seq = obj["pose"], obj["points"], obj["seq"]
+    pose, pts, seq = obj["pose"], obj[points], obj["seq"]
     return (isinstance(obj["vehicle"], str) and obj["vehicle"] != ""
             and isinstance(obj["sensor"], str) and obj["sensor"] != ""
             and isinstance(seq, int) and not isinstance(seq, bool) and seq >= 0
             and _number(obj["stamp_s"]) and _number(obj["sigma_m"]) and obj["sigma_m"] > 0
             and isinstance(pose, dict) and pose.keys() == _POSE_FIELDS
             and all(_number(v) for v in pose.values())
-            and isinstance(points, list)
+            and isinstance(pts, list)
             and all(isinstance(p, list) and len(p) == 2 and _number(p[0]) and _number(p[1])
-                    for p in points))
+                    for p in pts))
+
+
+def _plainly_a_scan(obj: Any) -> bool:
+    """Whether ``obj`` is a scan by SCAN_SCHEMA (:func:`_plainly_a_look`)."""
+    return _plainly_a_look(obj, _SCAN_FIELDS, "points")
 
 
 def scan_from_json(obj: Any) -> Scan:
@@ -361,3 +493,123 @@ def map_from_json(obj: Any) -> tuple[float, np.ndarray, np.ndarray]:
     if len(features) and not (np.isfinite(points).all() and np.isfinite(covariances).all()):
         raise SchemaError("map: features: expected finite numbers")
     return float(stamp), points, covariances
+
+
+# --------------------------------------------------------------------------- targets
+
+_DETECTIONS_FIELDS = frozenset(DETECTIONS_SCHEMA["required"])
+
+
+def _finite(kind: str, where: str, values: Any) -> None:
+    """Raise SchemaError unless every number in ``values`` is finite."""
+    arr = np.asarray(values, dtype=float)
+    if not np.isfinite(arr).all():
+        if arr.ndim == 2:  # rows of a list: name the first bad one
+            where = f"{where}/{int(np.flatnonzero(~np.isfinite(arr).all(axis=1))[0])}"
+        raise SchemaError(f"{kind}: {where}: expected finite numbers")
+
+
+def detections_key(vehicle: str) -> str:
+    """The key of ``vehicle``'s target detections."""
+    return f"coopnav/{vehicle}/targets"
+
+
+def detections_to_json(scan: TargetScan) -> dict[str, Any]:
+    """The payload of ``coopnav/<vehicle>/targets`` for one look (``true_target``, simulation
+    bookkeeping, is not sent)."""
+    x, y, z, yaw = (float(v) for v in scan.pose)
+    return {"vehicle": scan.vehicle, "sensor": scan.sensor, "seq": int(scan.seq),
+            "stamp_s": float(scan.stamp_s),
+            "pose": {"x_m": x, "y_m": y, "z_m": z, "yaw_rad": yaw},
+            "sigma_m": float(scan.sigma_m),
+            "view": {"range_m": float(scan.view[0]), "fov_rad": float(scan.view[1])},
+            "detections": np.asarray(scan.points_m, dtype=float).reshape(-1, 2).tolist()}
+
+
+def detections_from_json(obj: Any) -> TargetScan:
+    """The TargetScan of a detections payload (``true_target`` all -1: unknown); raises
+    SchemaError."""
+    if not _plainly_a_look(obj, _DETECTIONS_FIELDS, "detections"):
+        validate("detections", obj)
+    p, view = obj["pose"], obj["view"]
+    pose = (float(p["x_m"]), float(p["y_m"]), float(p["z_m"]), float(p["yaw_rad"]))
+    for where, value in (("stamp_s", obj["stamp_s"]), ("pose", pose),
+                         ("sigma_m", obj["sigma_m"]),
+                         ("view", (view["range_m"], view["fov_rad"]))):
+        _finite("detections", where, value)
+    points = np.array(obj["detections"], dtype=float).reshape(-1, 2)
+    _finite("detections", "detections", points)
+    return TargetScan(obj["vehicle"], obj["sensor"], obj["seq"], float(obj["stamp_s"]), pose,
+                      float(obj["sigma_m"]), (float(view["range_m"]), float(view["fov_rad"])),
+                      points, np.full(len(points), -1, dtype=np.int64))
+
+
+def tracks_to_json(stamp_s: float, tracks: Sequence[Track], scans_applied: int,
+                   detections_applied: int, malformed: int) -> dict[str, Any]:
+    """The payload of ``coopnav/map/targets``: the tracks (predicted to ``stamp_s``) and the
+    tracker's counts (``malformed``: payloads dropped so far)."""
+    return {"stamp_s": float(stamp_s), "scans_applied": int(scans_applied),
+            "detections_applied": int(detections_applied), "malformed": int(malformed),
+            "tracks": [{"id": int(t.track_id),
+                        "x_m": float(t.state[0]), "y_m": float(t.state[1]),
+                        "vx_mps": float(t.state[2]), "vy_mps": float(t.state[3]),
+                        "cov": np.asarray(t.cov, dtype=float).reshape(4, 4).tolist(),
+                        "hits": int(t.hits), "first_seen_s": float(t.first_seen_s),
+                        "last_seen_s": float(t.last_seen_s), "sources": list(t.sources)}
+                       for t in tracks]}
+
+
+def tracks_from_json(obj: Any) -> tuple[float, tuple[Track, ...]]:
+    """The stamp and the tracks (each at that stamp) of a tracks payload; raises SchemaError."""
+    from fusion.tracker import Track  # see the imports above
+
+    validate("tracks", obj)
+    stamp = obj["stamp_s"]
+    _finite("tracks", "stamp_s", stamp)
+    out = []
+    for i, t in enumerate(obj["tracks"]):
+        state = np.array([t["x_m"], t["y_m"], t["vx_mps"], t["vy_mps"]], dtype=float)
+        cov = np.array(t["cov"], dtype=float)
+        for where, value in (("state", state), ("cov", cov.ravel()),
+                             ("first_seen_s", t["first_seen_s"]),
+                             ("last_seen_s", t["last_seen_s"])):
+            _finite("tracks", f"tracks/{i}/{where}", value)
+        out.append(Track(t["id"], float(stamp), state, cov, t["hits"], float(t["first_seen_s"]),
+                         float(t["last_seen_s"]), tuple(t["sources"])))
+    return float(stamp), tuple(out)
+
+
+def truth_targets_to_json(stamp_s: float, positions_m: np.ndarray, velocities_mps: np.ndarray,
+                          radii_m: np.ndarray) -> dict[str, Any]:
+    """The payload of ``coopnav/truth/targets``: target i's position (T, 2), velocity (T, 2)
+    and radius (T,), indexed 0 .. T-1.
+
+    Raises:
+        SchemaError: the three do not describe the same targets.
+    """
+    pos = np.asarray(positions_m, dtype=float).reshape(-1, 2)
+    vel = np.asarray(velocities_mps, dtype=float).reshape(-1, 2)
+    radii = np.asarray(radii_m, dtype=float).reshape(-1)
+    if not len(pos) == len(vel) == len(radii):
+        raise SchemaError(f"truth_targets: (top): {len(pos)} positions, {len(vel)} velocities "
+                          f"and {len(radii)} radii do not agree")
+    return {"stamp_s": float(stamp_s),
+            "targets": [{"index": i, "x_m": float(p[0]), "y_m": float(p[1]),
+                         "vx_mps": float(v[0]), "vy_mps": float(v[1]), "radius_m": float(r)}
+                        for i, (p, v, r) in enumerate(zip(pos, vel, radii))]}
+
+
+def truth_targets_from_json(obj: Any) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """The stamp, positions (T, 2), velocities (T, 2) and radii (T,) of a truth payload, in the
+    order of the targets' indices; raises SchemaError (also for an index given twice)."""
+    validate("truth_targets", obj)
+    _finite("truth_targets", "stamp_s", obj["stamp_s"])
+    targets = obj["targets"]
+    rows = np.array([[t["x_m"], t["y_m"], t["vx_mps"], t["vy_mps"], t["radius_m"]]
+                     for t in targets], dtype=float).reshape(-1, 5)
+    _finite("truth_targets", "targets", rows)
+    indices = np.array([t["index"] for t in targets], dtype=np.int64)
+    if len(np.unique(indices)) != len(indices):
+        raise SchemaError("truth_targets: targets: an index given twice")
+    rows = rows[np.argsort(indices, kind="stable")]
+    return float(obj["stamp_s"]), rows[:, :2].copy(), rows[:, 2:4].copy(), rows[:, 4].copy()

@@ -111,6 +111,36 @@ class FieldOfView:
         """S(q) intersects ``shape`` (an obstacle or a target geometry)."""
         return self.polygon(x_m, y_m, yaw_rad).intersects(shape)
 
+    def intersects_disks(self, x_m: float, y_m: float, yaw_rad: float, centres_m: np.ndarray,
+                         radii_m: np.ndarray) -> np.ndarray:
+        """Which disks (centres (T, 2), radii (T,)) the exact sector S(q) intersects (touching
+        counts); returns a bool array (T,). The S_i cap T_l != empty test of paper (10).
+
+        With d the centre's offset from the apex and phi its angle off the boresight: a centre
+        within the sector's wedge (|phi| <= fov / 2) is |d| - range from the sector (0 inside),
+        one outside it is nearest to one of the two straight edges, the segments from the apex
+        to range * u(boresight +/- fov / 2). A full circle is a disk: |d| <= range + r.
+        """
+        c = np.asarray(centres_m, dtype=float).reshape(-1, 2)
+        r = np.broadcast_to(np.asarray(radii_m, dtype=float), (len(c),))
+        d = c - np.array([x_m, y_m])
+        dist = np.hypot(d[:, 0], d[:, 1])
+        near = dist <= self.range_m + r
+        if self.is_full_circle:
+            return near
+        half = self.fov_rad / 2.0
+        axis = yaw_rad + self.boresight_rad
+        off = np.abs(np.angle(np.exp(1j * (np.arctan2(d[:, 1], d[:, 0]) - axis))))
+        in_wedge = off <= half
+        edge_gap = np.full(len(c), np.inf)
+        for edge in (axis - half, axis + half):
+            u = np.array([math.cos(edge), math.sin(edge)])
+            # nearest point of the edge segment: t u, t = clamp(d . u, 0, range)
+            t = np.clip(d @ u, 0.0, self.range_m)
+            edge_gap = np.minimum(edge_gap, np.hypot(d[:, 0] - t * u[0], d[:, 1] - t * u[1]))
+        # (10): S_i cap T_l != empty <=> |d| <= range + r and (|phi| <= fov / 2 or edge gap <= r)
+        return near & (in_wedge | (edge_gap <= r))
+
     def bearing_in_view(self, yaw_rad: float, bearing_rad: float) -> bool:
         return abs(wrap_pi(bearing_rad - yaw_rad - self.boresight_rad)) <= self.fov_rad / 2
 

@@ -113,10 +113,19 @@ class TargetSpec:
 
 @dataclass(frozen=True)
 class SensorSpec:
+    """A vehicle's sensor: field of view S_i (``range_m``, ``fov_rad``), measurement noise
+    ``sigma_m`` and scan rate; and its target detection characteristics lambda_i of paper (10):
+    the probability of detecting a target whose geometry the field of view intersects, at zero
+    range (``p_detect_near``) and at ``range_m`` (``p_detect_far``), and the expected number of
+    false detections per scan (``false_alarms_per_scan``)."""
+
     range_m: float
     fov_rad: float
     sigma_m: float
     rate_hz: float
+    p_detect_near: float = 0.95
+    p_detect_far: float = 0.6
+    false_alarms_per_scan: float = 0.01
 
 
 @dataclass(frozen=True)
@@ -366,7 +375,7 @@ class _Reader:
 
     def sensor(self, value: Any, field: str) -> SensorSpec:
         doc = self.table(value, field)
-        self.only(doc, {"range", "fov", "sigma", "rate"}, field)
+        self.only(doc, {"range", "fov", "sigma", "rate", "p_detect", "false_alarm_rate"}, field)
         rng = self.number(self.get(doc, "range", f"{field}.range"), f"{field}.range", positive=True)
         fov = self.number(self.get(doc, "fov", f"{field}.fov"), f"{field}.fov", positive=True)
         if fov > 360.0:
@@ -374,7 +383,7 @@ class _Reader:
         sigma = self.number(self.get(doc, "sigma", f"{field}.sigma"), f"{field}.sigma",
                             non_negative=True)
         rate = self.number(self.get(doc, "rate", f"{field}.rate"), f"{field}.rate", positive=True)
-        return SensorSpec(rng, math.radians(fov), sigma, rate)
+        return SensorSpec(rng, math.radians(fov), sigma, rate, *_detection(self, doc, field))
 
     def vehicles(self, value: Any) -> dict[str, VehicleSpec]:
         doc = self.table(value, "vehicles")
@@ -464,5 +473,53 @@ class _Reader:
             check_point(f"goals[{i}].position", g.position_m, "a goal")
         for i, t in enumerate(targets):
             check_point(f"targets[{i}].start", t.start_m, "a target start")
+            problem = _target_problem(t, world, obstacles, shapes, vehicles)
+            if problem is not None:
+                raise self.fail(f"targets[{i}].{problem[0]}", problem[1])
         for name, v in vehicles.items():
             check_point(f"vehicles.{name}.start", v.start_m, "a start")
+
+
+def _detection(reader: _Reader, doc: dict[str, Any], field: str) -> tuple[float, float, float]:
+    """A sensor table's optional target detection characteristics lambda_i of paper (10):
+    ``p_detect = [p_near, p_far]`` and ``false_alarm_rate`` (per scan), else the defaults."""
+    p_near, p_far = SensorSpec.p_detect_near, SensorSpec.p_detect_far
+    if "p_detect" in doc:
+        p_near, p_far = reader.vector(doc["p_detect"], 2, f"{field}.p_detect")
+        if not 0.0 <= p_far <= p_near <= 1.0:
+            raise reader.fail(f"{field}.p_detect", "[p_near, p_far] with 0 <= p_far <= p_near "
+                              f"<= 1, got [{p_near:g}, {p_far:g}]")
+    false_alarms = SensorSpec.false_alarms_per_scan
+    if "false_alarm_rate" in doc:
+        false_alarms = reader.number(doc["false_alarm_rate"], f"{field}.false_alarm_rate",
+                                     non_negative=True)
+    return p_near, p_far, false_alarms
+
+
+def _target_problem(target: TargetSpec, world: World, obstacles: tuple[Obstacle, ...],
+                    shapes: list[Polygon], vehicles: dict[str, VehicleSpec]
+                    ) -> tuple[str, str] | None:
+    """What is wrong with a target, as (its field, what was expected), or None: its dwell
+    times are positive, it is slower than every vehicle (so the sensors can catch it), and its
+    disk starts inside the arena and clear of the obstacles (its motion keeps it so)."""
+    t_min, t_max = target.dwell_s
+    if t_min <= 0.0:
+        return "dwell", f"[t_min, t_max] with 0 < t_min <= t_max, got [{t_min:g}, {t_max:g}]"
+    v_max = target.speed_mps[1]
+    for name, v in vehicles.items():
+        if v_max >= v.max_speed_mps:
+            return "speed", ("a top speed below the sensors' top speed "
+                             f"(vehicles.{name}.max_speed = {v.max_speed_mps:g}), got {v_max:g}")
+    (x, y), r = target.start_m, target.radius_m
+    if not world.contains(x, y, margin_m=r):
+        return "start", (f"a target disk of radius {r:g} inside the arena [0, "
+                         f"{world.size_m[0]:g}] x [0, {world.size_m[1]:g}], got ({x:g}, {y:g})")
+    centre = Point(x, y)
+    for j, (ob, shape) in enumerate(zip(obstacles, shapes)):
+        # a circle exactly: its polygon() is inscribed
+        gap = math.hypot(x - ob.center_m[0], y - ob.center_m[1]) - ob.radius_m \
+            if isinstance(ob, CircleObstacle) else shape.distance(centre)
+        if gap < r:
+            return "start", (f"a target disk of radius {r:g} clear of every obstacle, got "
+                             f"({x:g}, {y:g}) overlapping obstacles[{j}]")
+    return None

@@ -16,6 +16,14 @@ encoding ``json``. Nothing here does I/O.
 | ``/foxglove/vehicles`` | ``foxglove.SceneUpdate`` | ``coopnav/truth/<vehicle>/pose`` |
 | ``/foxglove/<vehicle>/location`` | ``foxglove.LocationFix`` | GLOBAL_POSITION_INT received |
 | ``/foxglove/log`` | ``foxglove.Log`` | ``coopnav/gcs/events`` |
+| ``/foxglove/targets/truth`` | ``foxglove.SceneUpdate`` | ``coopnav/truth/targets`` |
+| ``/foxglove/targets/tracks`` | ``foxglove.SceneUpdate`` | ``coopnav/map/targets`` |
+| ``/foxglove/plan/ctargets`` | ``foxglove.SceneUpdate`` | ``coopnav/gcs/plan`` (its ``ctargets``) |
+
+The target scenes (:func:`scene_truth_targets`, :func:`scene_tracks`, :func:`scene_ctargets`)
+each start with an ``ALL`` deletion (Foxglove applies a message's deletions before its
+entities), then give the whole current set, one entity per target, track or C-target under an id
+made of its index or track id: a track or cone that is gone disappears with the next message.
 
 Frames: the fixed frame ``world`` is coopnav's local ENU frame in metres (x east, y north, z up,
 origin at the arena's bottom-left corner); each vehicle has a frame named after it (``/tf``), at
@@ -38,6 +46,9 @@ from shapely.ops import triangulate
 
 from fusion.schemas import kind_of_key
 from vehicles.scenario import Scenario, VehicleKind
+
+from gcs.log.targets import (TRACKS_KEY, TRUTH_TARGETS_KEY, ellipse_m, track_frame_from_json,
+                             truth_sample_from_json)
 
 FIXED_FRAME = "world"
 OBSTACLE_HEIGHT_M = 0.5
@@ -133,7 +144,9 @@ CHANNELS: tuple[FoxgloveChannel, ...] = tuple(FoxgloveChannel(t, s) for t, s in 
     ("/foxglove/obstacles", "foxglove.SceneUpdate"), ("/foxglove/map", "foxglove.SceneUpdate"),
     ("/foxglove/roadmap", "foxglove.SceneUpdate"), ("/foxglove/plan/path", "foxglove.PosesInFrame"),
     ("/tf", "foxglove.FrameTransform"), ("/foxglove/vehicles", "foxglove.SceneUpdate"),
-    ("/foxglove/log", "foxglove.Log")))
+    ("/foxglove/log", "foxglove.Log"), ("/foxglove/targets/truth", "foxglove.SceneUpdate"),
+    ("/foxglove/targets/tracks", "foxglove.SceneUpdate"),
+    ("/foxglove/plan/ctargets", "foxglove.SceneUpdate")))
 """The fixed topics; each vehicle adds ``location_topic(name)`` (``foxglove.LocationFix``)."""
 _TOPIC_SCHEMAS = {c.topic: c.schema_name for c in CHANNELS}
 
@@ -235,6 +248,13 @@ def _sphere(x: float, y: float, z: float, diameter_m: float, color: dict) -> dic
             "color": color}
 
 
+def _label(x: float, y: float, z: float, text: str, color: dict, font_size: float = 14.0
+           ) -> dict[str, Any]:
+    """TextPrimitive facing the camera at (x, y, z), ``font_size`` in pixels."""
+    return {"pose": _pose(x, y, z), "billboard": True, "font_size": font_size,
+            "scale_invariant": True, "color": color, "text": text}
+
+
 def _entity(entity_id: str, stamp: dict, frame_id: str = FIXED_FRAME,
             frame_locked: bool = False, metadata: dict[str, str] | None = None,
             **primitives: list) -> dict[str, Any]:
@@ -253,6 +273,12 @@ def _entity(entity_id: str, stamp: dict, frame_id: str = FIXED_FRAME,
 def _scene(*entities: dict[str, Any]) -> dict[str, Any]:
     """SceneUpdate; an entity replaces the earlier one of the same id on its topic."""
     return {"deletions": [], "entities": list(entities)}
+
+
+def _replacing_scene(stamp: dict, entities: list[dict[str, Any]]) -> dict[str, Any]:
+    """SceneUpdate that removes every entity of its topic (an ``ALL`` deletion, applied first)
+    and shows ``entities`` instead."""
+    return {"deletions": [{"timestamp": stamp, "type": 1, "id": ""}], "entities": entities}
 
 
 # --------------------------------------------------------------------------------------------
@@ -299,8 +325,7 @@ def scene_obstacles(scenario: Scenario, t_s: float = 0.0) -> dict[str, Any]:
     goals = [g.position_m for g in scenario.goals]
     entities.append(_entity(
         "goals", stamp, spheres=[_sphere(x, y, 0.1, 0.2, gold) for x, y in goals],
-        texts=[{"pose": _pose(x, y, 0.45), "billboard": True, "font_size": 18.0,
-                "scale_invariant": True, "color": gold, "text": str(n)}
+        texts=[_label(x, y, 0.45, str(n), gold, font_size=18.0)
                for n, (x, y) in enumerate(goals, start=1)]))
     w, h = scenario.world.size_m
     outline = np.array([[0, 0, 0], [w, 0, 0], [w, h, 0], [0, h, 0]], dtype=float)
@@ -415,6 +440,90 @@ def scene_vehicles(scenario: Scenario, pose_payload: dict[str, Any]) -> dict[str
         triangles=[fan]))
 
 
+TARGET_HEIGHT_M = 0.3       # the true targets' cylinders, standing on the ground
+TRACK_Z_M = 0.05            # height of the tracks' ellipses and means
+TRACK_SPHERE_M = 0.08       # diameter of a track's mean
+CTARGET_Z_M = 0.02          # height of the C-target outlines
+_TARGET_COLOR = _rgba(0.9, 0.1, 0.1, 0.6)
+_TRACK_COLOR = _rgba(1.0, 0.55, 0.0, 0.9)
+_CTARGET_COLOR = _rgba(0.9, 0.1, 0.1, 0.8)
+
+
+def _flat(xy_m: np.ndarray, z_m: float) -> np.ndarray:
+    """(N, 3) points of (N, 2) ``xy_m`` at height ``z_m``."""
+    return np.column_stack([xy_m, np.full(len(xy_m), z_m)])
+
+
+def _closed(xy_m: np.ndarray) -> np.ndarray:
+    """The outline (N, 2) with its first point repeated at the end (unless it is already)."""
+    return xy_m if len(xy_m) < 2 or np.array_equal(xy_m[0], xy_m[-1]) \
+        else np.vstack([xy_m, xy_m[:1]])
+
+
+def scene_truth_targets(truth_payload: dict[str, Any]) -> dict[str, Any]:
+    """SceneUpdate for ``/foxglove/targets/truth``: an ``ALL`` deletion, then an entity
+    ``target_<index>`` per true target, a red cylinder of its radius, 0.3 m high, standing on
+    the ground at its position, labelled ``T<index>``."""
+    sample = truth_sample_from_json(truth_payload)
+    stamp = timestamp(sample.stamp_s)
+    entities = []
+    for i, (x, y), r in zip(sample.index.tolist(), sample.xy_m.tolist(),
+                            sample.radii_m.tolist()):
+        body = {"pose": _pose(x, y, TARGET_HEIGHT_M / 2.0),
+                "size": _vec(2.0 * r, 2.0 * r, TARGET_HEIGHT_M), "bottom_scale": 1.0,
+                "top_scale": 1.0, "color": _TARGET_COLOR}
+        entities.append(_entity(f"target_{i}", stamp, metadata={"index": i, "radius_m": r},
+                                cylinders=[body],
+                                texts=[_label(x, y, TARGET_HEIGHT_M + 0.15, f"T{i}",
+                                              _TARGET_COLOR)]))
+    return _replacing_scene(stamp, entities)
+
+
+def scene_tracks(tracks_payload: dict[str, Any]) -> dict[str, Any]:
+    """SceneUpdate for ``/foxglove/targets/tracks``: an ``ALL`` deletion (tracks that are gone
+    disappear), then an entity ``track_<id>`` per fused track: its 2-sigma ellipse of the
+    position covariance (a closed LINE_STRIP, :func:`gcs.log.targets.ellipse_m`), a small
+    sphere at its mean and its id as text, all at z = 0.05 m."""
+    frame = track_frame_from_json(tracks_payload)
+    stamp = timestamp(frame.stamp_s)
+    entities = []
+    for raw, track_id, xy, cov in zip(tracks_payload["tracks"], frame.ids.tolist(),
+                                      frame.xy_m, frame.cov_m2):
+        x, y = float(xy[0]), float(xy[1])
+        outline = _flat(ellipse_m(xy, cov, n_sigma=2.0), TRACK_Z_M)
+        meta = {k: raw[k] for k in ("hits", "first_seen_s", "last_seen_s") if k in raw}
+        if isinstance(raw.get("sources"), list):
+            meta["sources"] = ",".join(str(v) for v in raw["sources"])
+        entities.append(_entity(
+            f"track_{track_id}", stamp, metadata=meta,
+            spheres=[_sphere(x, y, TRACK_Z_M, TRACK_SPHERE_M, _TRACK_COLOR)],
+            lines=[_line(0, outline, _TRACK_COLOR)],
+            texts=[_label(x, y, TRACK_Z_M + 0.2, str(track_id), _TRACK_COLOR)]))
+    return _replacing_scene(stamp, entities)
+
+
+def scene_ctargets(plan_payload: dict[str, Any]) -> dict[str, Any] | None:
+    """SceneUpdate for ``/foxglove/plan/ctargets`` from a plan's ``ctargets`` (the C-target
+    cones of Proposition 4.2 of the tracks the planner considered): an ``ALL`` deletion, then an
+    entity ``ctarget_<track id>`` per cone, its outline as a closed LINE_STRIP at z = 0.02 m.
+    None for a plan without the field (one from a planner that knows no targets)."""
+    if "ctargets" not in plan_payload:
+        return None
+    cones = plan_payload["ctargets"]
+    if not isinstance(cones, list):
+        raise ValueError("plan: expected ctargets [{id, outline}, ...]")
+    stamp = timestamp(_num(plan_payload, "stamp_s"))
+    entities = []
+    for cone in cones:
+        track_id = cone["id"]
+        if type(track_id) is not int:
+            raise ValueError(f"ctargets: expected an integer track id, got {track_id!r}")
+        outline = _closed(_xy_array(cone["outline"]))
+        entities.append(_entity(f"ctarget_{track_id}", stamp, metadata={"track": track_id},
+                                lines=[_line(0, _flat(outline, CTARGET_Z_M), _CTARGET_COLOR)]))
+    return _replacing_scene(stamp, entities)
+
+
 def location_fix(mavlink_payload: dict[str, Any], vehicle_name: str) -> dict[str, Any] | None:
     """LocationFix for ``/foxglove/<vehicle>/location`` from a received GLOBAL_POSITION_INT (lat,
     lon 1e-7 deg; alt mm above mean sea level); None for any other message."""
@@ -440,27 +549,49 @@ def log_entry(event_payload: dict[str, Any]) -> dict[str, Any]:
             "message": e["text"], "name": "coopnav.gcs", "file": "", "line": 0}
 
 
+def _each(views: list[tuple[str, Callable[[dict[str, Any]], dict[str, Any] | None]]],
+          payload: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
+    """The (topic, message) of each view of one payload that reads it (None or an error: none)."""
+    out = []
+    for topic, view in views:
+        try:
+            msg = view(payload)
+        except Exception:  # this view's fields are bad; the others may still be good
+            continue
+        if msg is not None:
+            out.append((topic, msg))
+    return out
+
+
 def convert(topic: str, payload: dict[str, Any], scenario: Scenario | None,
             vehicle_names_by_sysid: dict[int, str],
             wanted: Callable[[str], bool] | None = None) -> list[tuple[str, dict[str, Any]]]:
     """The (Foxglove topic, message) pairs one bus message yields: [] for a key with no Foxglove
     view or a payload that lacks, or mistypes, a field its view reads (payloads are not checked
     against the whole bus schema, so that new bus fields never hide a view); never raises.
-    A truth pose of a vehicle the scenario does not know yields its transform only. With
-    ``wanted``, the scenes of the fused map and of the vehicles are made only when
-    ``wanted(topic)`` (the costly ones, which a recorder thins)."""
+    A truth pose of a vehicle the scenario does not know yields its transform only. A plan
+    yields its path and, when it carries ``ctargets``, its cones, each view alone if the other's
+    fields are bad. With ``wanted``, the scenes of the fused map and of the vehicles are made
+    only when ``wanted(topic)`` (the costly ones, which a recorder thins)."""
     want = wanted or (lambda _: True)
     try:
+        if not isinstance(payload, dict):
+            return []
+        if topic == TRUTH_TARGETS_KEY:
+            return [("/foxglove/targets/truth", scene_truth_targets(payload))]
+        if topic == TRACKS_KEY:
+            return [("/foxglove/targets/tracks", scene_tracks(payload))]
         kind = kind_of_key(topic)
-        if kind in (None, "scan") or not isinstance(payload, dict):
+        if kind in (None, "scan"):
             return []
         out: list[tuple[str, dict[str, Any]]] = []
         if kind == "map":
             out = [("/foxglove/map", scene_map(payload))] if want("/foxglove/map") else []
         elif kind == "roadmap":
             out = [("/foxglove/roadmap", scene_roadmap(payload))]
-        elif kind == "plan":
-            out = [("/foxglove/plan/path", path_poses(payload))]
+        elif kind == "plan":  # the path and the cones apart: either may be there alone
+            out = _each([("/foxglove/plan/path", path_poses),
+                         ("/foxglove/plan/ctargets", scene_ctargets)], payload)
         elif kind == "event":
             out = [("/foxglove/log", log_entry(payload))]
         elif kind == "pose":

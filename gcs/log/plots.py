@@ -1,5 +1,6 @@
 """Figures of a run: the arena, obstacles in black, the vehicles' tracks dotted, goals numbered
-(the view of the paper's Fig. 2/3). Drawing only: the data come from the caller."""
+(the view of the paper's Fig. 2/3), and with targets their true paths and the fused tracks with
+their 2-sigma ellipses. Drawing only: the data come from the caller."""
 
 from __future__ import annotations
 
@@ -15,6 +16,9 @@ import numpy as np  # noqa: E402
 from vehicles.scenario import Scenario  # noqa: E402
 
 VEHICLE_COLOURS = {"uav": "magenta", "ugv": "tab:blue"}
+#: the targets' true paths; the fused tracks, by track id (cycled)
+TARGET_COLOUR = "tab:red"
+TRACK_COLOURS = ("tab:orange", "tab:brown", "tab:purple", "tab:olive", "tab:cyan", "tab:pink")
 
 
 def draw_arena(ax, scenario: Scenario, obstacle_zorder: int = 3) -> None:
@@ -26,6 +30,42 @@ def draw_arena(ax, scenario: Scenario, obstacle_zorder: int = 3) -> None:
         ax.plot(*g.position_m, marker="*", color="gold", markersize=14, markeredgecolor="k",
                 zorder=6)
         ax.annotate(str(i), g.position_m, textcoords="offset points", xytext=(6, 6))
+
+
+def track_colour(track_id: int) -> str:
+    """The colour of a fused track in the figures (by its id)."""
+    return TRACK_COLOURS[int(track_id) % len(TRACK_COLOURS)]
+
+
+def draw_targets(ax, truth_paths_m: Sequence[np.ndarray],
+                 track_positions_m: Mapping[int, np.ndarray],
+                 ellipses_m: Mapping[int, np.ndarray]) -> None:
+    """The targets' true paths (each (K, 2), a thin red line from a hollow circle at its
+    start), each fused track's positions ((N, 2) per track id, dots in the track's colour,
+    its id written at the last) and outlines ((M, 2) per track id: the tracks' last 2-sigma
+    ellipses, in the same colours)."""
+    for k, path in enumerate(truth_paths_m):
+        path = np.asarray(path, dtype=float).reshape(-1, 2)
+        if not len(path):
+            continue
+        label = "targets (truth)" if k == 0 else None
+        ax.plot(path[:, 0], path[:, 1], "-", color=TARGET_COLOUR, linewidth=0.8, zorder=5,
+                label=label)
+        ax.plot(*path[0], "o", markerfacecolor="none", markeredgecolor=TARGET_COLOUR,
+                markersize=6, zorder=5)
+    for k, (track_id, xy) in enumerate(sorted(track_positions_m.items())):
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        if not len(xy):
+            continue
+        colour = track_colour(track_id)
+        ax.scatter(xy[:, 0], xy[:, 1], s=6, color=colour, linewidths=0, zorder=6,
+                   label="target tracks" if k == 0 else None)
+        ax.annotate(str(track_id), xy[-1], textcoords="offset points", xytext=(4, -8),
+                    fontsize=7, color=colour)
+    for track_id, outline in sorted(ellipses_m.items()):
+        outline = np.asarray(outline, dtype=float).reshape(-1, 2)
+        ax.plot(outline[:, 0], outline[:, 1], "-", color=track_colour(track_id),
+                linewidth=0.8, zorder=6)
 
 
 def finish_axes(ax, scenario: Scenario, title: str) -> None:

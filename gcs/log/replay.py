@@ -3,9 +3,13 @@
 - :func:`measures` computes the mission's measures of DESIGN section 7 from the truth channels
   (``coopnav/truth/<vehicle>/pose``), the true obstacles of the attached scenario and the last
   fused map; the ground station's own verdict (its ``end`` event) is reported beside them for
-  comparison, never used for them. :func:`format_measures` is the short human table.
+  comparison, never used for them. A log with target truth (``coopnav/truth/targets``) also
+  gets the per-target measures of :mod:`gcs.log.targets`, from the looks
+  (``coopnav/<vehicle>/targets``) and the tracks (``coopnav/map/targets``).
+  :func:`format_measures` is the short human table.
 - :func:`plot_at` draws the paper's Fig. 2/3 view at a simulated time (:func:`scene_at` gives
-  what it draws: scan points, tracks, poses and the plan at that time).
+  what it draws: scan points, tracks, poses, the plan, the targets' true paths and the fused
+  target tracks at that time).
 - :func:`write_csv` writes one CSV table per channel.
 - :func:`publish_log` plays the bus messages back onto zenoh in (scaled) simulated time.
 - :func:`run_replay` does what the command line asks for (the only function that prints).
@@ -23,10 +27,11 @@ import json
 import logging
 import math
 import time
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 import matplotlib
 
@@ -34,12 +39,16 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from fusion.schemas import EVENTS_KEY, MAP_KEY, PLAN_KEY, kind_of_key  # noqa: E402
+from fusion.schemas import EVENTS_KEY, MAP_KEY, PLAN_KEY, SchemaError, kind_of_key  # noqa: E402
 from vehicles.geometry import FieldOfView, ObstacleField, disk_entry_time  # noqa: E402
 from vehicles.scenario import Scenario, ScenarioError, VehicleKind, VehicleSpec  # noqa: E402
 
 from gcs.log.mcaplog import LogError, LogMessage, RunLog, read_log  # noqa: E402
-from gcs.log.plots import VEHICLE_COLOURS, draw_arena, finish_axes  # noqa: E402
+from gcs.log.plots import VEHICLE_COLOURS, draw_arena, draw_targets, finish_axes  # noqa: E402
+from gcs.log.targets import (LOOKS_PATTERN, TRACKS_KEY, TRUTH_TARGETS_KEY,  # noqa: E402
+                             TargetMeasures, TrackFrame, TruthSample,
+                             TruthSeries, ellipse_m, look_from_json, target_measures,
+                             track_frame_from_json, truth_sample_from_json, truth_series)
 
 if TYPE_CHECKING:
     from fusion.bus import BusConfig
@@ -101,6 +110,11 @@ class RunMeasures:
     #: the planner's test decisions and the openings confirmed and abandoned, from the
     #: events: (stamp_s, kind, text) in log order, kind one of ``OPENING_EVENTS``
     openings: tuple[tuple[float, str, str], ...] = ()
+    #: the per-target measures (:mod:`gcs.log.targets`), in target index order; () for a log
+    #: without target truth
+    targets: tuple[TargetMeasures, ...] = ()
+    #: target messages (looks, tracks, truth) left out as malformed (each logged)
+    target_messages_skipped: int = 0
 
     def count(self, kind: str) -> int:
         """How many of ``openings`` are of ``kind``."""
@@ -225,6 +239,39 @@ def _openings(run_log: RunLog) -> tuple[tuple[float, str, str], ...]:
     return tuple(out)
 
 
+_R = TypeVar("_R")
+
+
+def _read_targets(msgs: Sequence[LogMessage], reader: Callable[[Any], _R]
+                  ) -> tuple[list[_R], int]:
+    """The records ``reader`` makes of the messages' payloads, and how many it refused (each
+    logged and skipped)."""
+    out, bad = [], 0
+    for m in msgs:
+        try:
+            out.append(reader(m.data))
+        except SchemaError as exc:
+            bad += 1
+            log.warning("%s at t = %.1f s: %s (skipped)", m.topic, m.log_time_s, exc)
+    return out, bad
+
+
+def _target_measures(run_log: RunLog, ugv: str, start_s: float, end_s: float
+                     ) -> tuple[tuple[TargetMeasures, ...], int]:
+    """The per-target measures of the log (() without target truth) and how many target
+    messages were skipped as malformed."""
+    samples, bad_truth = _read_targets(run_log.on(TRUTH_TARGETS_KEY), truth_sample_from_json)
+    truth, dropped = truth_series(samples)
+    if truth is None:
+        return (), bad_truth
+    looks, bad_looks = _read_targets(
+        [m for m in run_log.on(LOOKS_PATTERN) if m.topic not in (TRACKS_KEY, TRUTH_TARGETS_KEY)],
+        look_from_json)
+    frames, bad_frames = _read_targets(run_log.on(TRACKS_KEY), track_frame_from_json)
+    return (target_measures(truth, looks, frames, ugv, start_s, end_s),
+            bad_truth + dropped + bad_looks + bad_frames)
+
+
 def measures(run_log: RunLog) -> RunMeasures:
     """The measures of the run in ``run_log`` (see :class:`RunMeasures`); raises LogError when
     the log holds no readable scenario."""
@@ -275,6 +322,7 @@ def measures(run_log: RunLog) -> RunMeasures:
     data = end.get("data") if end is not None else None
     data = data if isinstance(data, dict) else {}
     reached = data.get("goals_reached")
+    targets, targets_skipped = _target_measures(run_log, ugv.name, start_s, end_s)
     return RunMeasures(
         start_s=start_s, goal_times_s=goal_times, goals=n_goals, goals_reached=len(goal_times),
         completion_time_s=completion, collisions=collisions, uav_collisions=uav_collisions,
@@ -285,7 +333,8 @@ def measures(run_log: RunLog) -> RunMeasures:
         gcs_goals_reached=reached if isinstance(reached, int) else None,
         gcs_completion_time_s=_optional_float(data.get("completion_time_s")),
         end_s=end_s, complete=run_log.complete, problem=run_log.problem,
-        openings=_openings(run_log))
+        openings=_openings(run_log), targets=targets,
+        target_messages_skipped=targets_skipped)
 
 
 def _fmt(value: float | None, unit: str, digits: int = 2) -> str:
@@ -323,10 +372,36 @@ def format_measures(m: RunMeasures) -> str:
     if m.openings:
         rows.append(("test decisions", f"{m.count('test')}: openings confirmed "
                                        f"{m.count('opening')}, abandoned {m.count('abandoned')}"))
+    if m.target_messages_skipped:
+        rows.append(("target messages", f"{m.target_messages_skipped} malformed, skipped"))
     width = max(len(name) for name, _ in rows)
     lines.extend(f"{name:<{width}}  {value}" for name, value in rows)
     lines.extend(f"  {stamp:7.1f} s  {text}" for stamp, _, text in m.openings)
+    if m.targets:
+        lines.extend(_target_table(m.targets))
     return "\n".join(lines)
+
+
+#: the per-target table's columns: heading, width
+_TARGET_COLUMNS = (("target", 6), ("first detection (s)", 19), ("UGV measured (s)", 16),
+                   ("tracked (%)", 11), ("track RMS (m)", 13))
+
+
+def _target_table(targets: Sequence[TargetMeasures]) -> list[str]:
+    """The line "targets: N detected of M, K measured by the UGV" and a row per target (mission
+    times, "-" where there is none)."""
+    detected = sum(t.detected for t in targets)
+    measured = sum(t.ugv_measured for t in targets)
+    lines = [f"targets: {detected} detected of {len(targets)}, {measured} measured by the UGV",
+             "  ".join(f"{name:>{w}}" for name, w in _TARGET_COLUMNS)]
+    for t in targets:
+        cells = (str(t.index),
+                 "-" if t.first_detection_s is None else f"{t.first_detection_s:.1f}",
+                 "-" if t.ugv_measured_s is None else f"{t.ugv_measured_s:.1f}",
+                 f"{100.0 * t.tracked_fraction:.1f}",
+                 "-" if t.track_rmse_m is None else f"{t.track_rmse_m:.3f}")
+        lines.append("  ".join(f"{c:>{w}}" for c, (_, w) in zip(cells, _TARGET_COLUMNS)))
+    return lines
 
 
 # ============================================================================ the figure
@@ -336,7 +411,10 @@ def format_measures(m: RunMeasures) -> str:
 class Scene:
     """What the figure shows at log time ``t_s``: every scan point received up to then per
     vehicle ((N, 2) arrays), each vehicle's truth track up to then ((N, 2)) and its last pose
-    (x_m, y_m, yaw_rad), and the latest plan's path ((N, 2), None without a plan)."""
+    (x_m, y_m, yaw_rad), and the latest plan's path ((N, 2), None without a plan). With
+    targets: each target's true positions up to then (``target_paths``, one (K, 2) array per
+    target in index order), each fused track's positions up to then (``track_positions``,
+    track id -> (N, 2)) and the latest track message (``last_tracks``)."""
 
     t_s: float
     scan_points: Mapping[str, np.ndarray]
@@ -345,6 +423,10 @@ class Scene:
     plan_path: np.ndarray | None = None
     plan_stamp_s: float | None = None
     planner: str = ""
+    target_paths: tuple[np.ndarray, ...] = ()
+    track_positions: Mapping[int, np.ndarray] = field(
+        default_factory=lambda: MappingProxyType({}))
+    last_tracks: TrackFrame | None = None
 
 
 def _points(value: Any) -> np.ndarray:
@@ -362,9 +444,20 @@ def scene_at(run_log: RunLog, t_s: float | None = None) -> Scene:
     tracks: dict[str, list[tuple[float, float]]] = {}
     poses: dict[str, tuple[float, float, float]] = {}
     plan: LogMessage | None = None
+    samples: list[TruthSample] = []
+    frames: list[TrackFrame] = []
     for m in run_log.messages:
         if m.log_time_s > t:
             break
+        if m.topic in (TRUTH_TARGETS_KEY, TRACKS_KEY):  # the bad ones skipped (as measures do)
+            try:
+                if m.topic == TRACKS_KEY:
+                    frames.append(track_frame_from_json(m.data))
+                else:
+                    samples.append(truth_sample_from_json(m.data))
+            except SchemaError:
+                pass
+            continue
         kind = kind_of_key(m.topic)
         if kind == "scan":
             vehicle = str(m.data.get("vehicle") or m.topic.split("/")[1])
@@ -380,6 +473,11 @@ def scene_at(run_log: RunLog, t_s: float | None = None) -> Scene:
             poses[vehicle] = (x, y, yaw)
         elif m.topic == PLAN_KEY:
             plan = m
+    truth, _ = truth_series(samples)
+    positions: dict[int, list[np.ndarray]] = {}
+    for frame in frames:
+        for track_id, xy in zip(frame.ids.tolist(), frame.xy_m):
+            positions.setdefault(int(track_id), []).append(xy)
     return Scene(
         t_s=t,
         scan_points={v: np.vstack(p) if p else np.empty((0, 2)) for v, p in scans.items()},
@@ -387,7 +485,16 @@ def scene_at(run_log: RunLog, t_s: float | None = None) -> Scene:
         poses=poses,
         plan_path=None if plan is None else _points(plan.data.get("path", [])),
         plan_stamp_s=None if plan is None else _optional_float(plan.data.get("stamp_s")),
-        planner="" if plan is None else str(plan.data.get("planner", "")))
+        planner="" if plan is None else str(plan.data.get("planner", "")),
+        target_paths=_target_paths(truth),
+        track_positions=MappingProxyType({i: np.asarray(p).reshape(-1, 2)
+                                          for i, p in positions.items()}),
+        last_tracks=frames[-1] if frames else None)
+
+
+def _target_paths(truth: TruthSeries | None) -> tuple[np.ndarray, ...]:
+    """Each target's sampled true positions, (K, 2) arrays in index order."""
+    return () if truth is None else tuple(truth.xy_m[:, i, :] for i in range(truth.targets))
 
 
 def _colour(scenario: Scenario, vehicle: str) -> str:
@@ -400,7 +507,8 @@ def _colour(scenario: Scenario, vehicle: str) -> str:
 def plot_at(run_log: RunLog, path: Path, at_s: float | None = None,
             scene_out: list[Scene] | None = None) -> Path:
     """Write a PNG of the paper's Fig. 2/3 view at log time ``at_s`` (default: the end of the
-    mission, else of the log) and return its path. ``scene_out``, when given, receives the :class:`Scene` drawn."""
+    mission, else of the log) and return its path. ``scene_out``, when given, receives the
+    :class:`Scene` drawn."""
     scenario = run_log.scenario()
     if at_s is None:  # the mission's end, where there is one (the UAV lands after it)
         ends = [m.log_time_s for m in run_log.on(EVENTS_KEY) if m.data.get("kind") == "end"]
@@ -439,6 +547,10 @@ def plot_at(run_log: RunLog, path: Path, at_s: float | None = None,
             p = scene.plan_path
             ax.plot(p[:, 0], p[:, 1], "--", color="tab:green", linewidth=0.8, zorder=4,
                     label="plan")
+        last = scene.last_tracks
+        ellipses = {} if last is None else {
+            int(i): ellipse_m(xy, cov) for i, xy, cov in zip(last.ids, last.xy_m, last.cov_m2)}
+        draw_targets(ax, scene.target_paths, scene.track_positions, ellipses)
         planner = run_log.run.get("planner") or scene.planner or "?"
         finish_axes(ax, scenario, f"{scenario.name}, planner {planner}, t = {scene.t_s:.1f} s")
         path = Path(path)

@@ -27,7 +27,7 @@ from shapely.geometry.base import BaseGeometry
 
 from fusion.policy import Policy
 from gcs.planner.adp import PESSIMISTIC, Adjacency, QConfig, greedy_path, q_learning, warm_start
-from gcs.planner.cspace import CObstacles, CSpaceConfig, DiskCTarget, disk_radii_m
+from gcs.planner.cspace import CObstacles, CSpaceConfig, CTarget, DiskCTarget, disk_radii_m
 from gcs.planner.decisions import SAME_GATE_M, DecisionConfig, TestDecision, choose_tests
 from gcs.planner.reach import free_space, piece_of, shortest_way
 from gcs.planner.adp import warm_up as _warm_up_adp
@@ -37,6 +37,7 @@ from gcs.planner.roadmap import (Roadmap, RoadmapChange, RoadmapConfig, polyline
                          project_onto, shortcut)
 from gcs.planner.roadmap import warm_up as _warm_up_roadmap
 from gcs.planner.records import Plan, PlanError, PlannerKind, PlannerSetup, PlanRequest
+from gcs.planner.targets import ConeConfig, ConeCTarget, cone_of, pursuit_value
 from vehicles.scenario import Obstacle, Scenario, VehicleKind
 
 
@@ -97,6 +98,13 @@ class AdpConfig:
     #: out of it where C-free allows no other), so that the rover, which turns to each
     #: waypoint, faces what it looks at
     test_look_m: float = 0.2
+    #: the C-targets of moving targets and the value of pursuing one (:mod:`gcs.planner.targets`)
+    cones: ConeConfig = ConeConfig()
+    #: a pursuit's path ends this share of the UGV sensor's range short of the target, facing it
+    pursuit_stand_off_share: float = 0.4
+    #: a search point (``PlanRequest.sweep_xy_m``: a fixed pattern's, or the UGV's own search
+    #: when it is alone) is reached within
+    sweep_reach_m: float = 0.3
 
 
 class AdpPlanner:
@@ -131,6 +139,8 @@ class AdpPlanner:
         self._adjacency = Adjacency(rm.src, rm.dst, rm.n_nodes)
         #: the test under way: the goal it is for, its decision and where its path ends
         self._held_test: tuple[int, TestDecision, np.ndarray] | None = None
+        #: the track the last plan pursued (kept while it is still to be measured)
+        self._held_pursuit: int | None = None
 
     def cobstacles(self, request: PlanRequest) -> CObstacles:
         """The known obstacles (inflated once) with the disks of the request's map."""
@@ -195,15 +205,134 @@ class AdpPlanner:
             path += list(leg_path[1:])
             goal_vertices.append(len(path) - 1)
             start = nodes[-1]
+        cones = self._cones(request)
+        if goal_vertices or request.next_goal >= len(self.targets):
+            # the goals' way is open (or none is left): is a target worth more?
+            pursued = self._pursue(request, cob, u_rep, cones, path, goal_vertices)
+            if pursued is not None:
+                pursuit_path, track_id, pursuit_sweeps = pursued
+                return Plan(np.array(pursuit_path).reshape(-1, 2), (), True,
+                            roadmap_nodes=rm.n_nodes, roadmap_edges=rm.n_free_edges,
+                            sweeps=sweeps + pursuit_sweeps, pursuit=track_id, ctargets=cones)
+        if request.next_goal >= len(self.targets) and request.sweep_xy_m is not None:
+            # no goal left and no target to pursue: on to the search's next point
+            swept = self._leg_to(request, cob, u_rep,
+                                 DiskCTarget(request.sweep_xy_m, self.config.sweep_reach_m))
+            if swept is not None:
+                path = list(swept[0])
+                sweeps += swept[1]
+            return Plan(np.array(path).reshape(-1, 2), (), swept is not None,
+                        roadmap_nodes=rm.n_nodes, roadmap_edges=rm.n_free_edges,
+                        sweeps=sweeps, ctargets=cones)
         test = None
-        if not goal_vertices:  # the map closes the way to the next goal: a test decision?
+        if not goal_vertices and request.next_goal < len(self.targets):
+            # the map closes the way to the next goal: a test decision?
             found = self._test(request, cob, u_rep, map_free, map_way_found)
             if found is not None:
                 path, test, test_sweeps = found
                 sweeps += test_sweeps
         return Plan(np.array(path).reshape(-1, 2), tuple(goal_vertices), reachable,
                     roadmap_nodes=rm.n_nodes, roadmap_edges=rm.n_free_edges, sweeps=sweeps,
-                    test=test)
+                    test=test, ctargets=cones)
+
+    def _cones(self, request: PlanRequest) -> tuple[ConeCTarget, ...]:
+        """The C-targets (Proposition 4.2) of the request's tracks for the UGV's sensor."""
+        motion, sensor = self.setup.target_motion, self.setup.sensor
+        if motion is None or sensor is None:
+            return ()
+        return tuple(cone_of(t, motion, sensor.range_m, sensor.sigma_m, self.config.cones)
+                     for t in request.tracks)
+
+    def _pursue(self, request: PlanRequest, cob: CObstacles, u_rep: np.ndarray,
+                cones: tuple[ConeCTarget, ...], goal_path: list[np.ndarray],
+                goal_vertices: list[int]) -> tuple[list[np.ndarray], int, int] | None:
+        """The path to the track most worth pursuing (its id, and the sweeps it took), or
+        None: each track the UGV has not measured is a leg solved as a goal's is, its cone as
+        the C-target attracting by (14) with its information value H; its value is
+        :func:`~gcs.planner.targets.pursuit_value` (kappa H less the detour from the way to
+        the next goal), and it is pursued when that is positive, or whenever no goal is left.
+        The track pursued last is kept while it is still to be measured."""
+        speed = self.setup.max_speed_mps
+        open_tracks = {t.track_id for t in request.tracks if not t.ugv_measured}
+        if self._held_pursuit not in open_tracks:
+            self._held_pursuit = None
+        candidates = [c for c in cones if c.track_id in open_tracks]
+        if not candidates:
+            return None
+        goals_left = request.next_goal < len(self.targets)
+        if goals_left:
+            direct_s = polyline_length_m(np.array(goal_path[:goal_vertices[0] + 1])) / speed
+            goal_xy = np.asarray(self.setup.goals_m[request.next_goal], dtype=float)
+        best: tuple[float, list[np.ndarray], int, int] | None = None
+        for cone in candidates:
+            found = self._pursuit_leg(request, cob, u_rep, cone)
+            if found is None:
+                continue
+            leg, leg_sweeps = found
+            pursuit_s = polyline_length_m(np.array(leg)) / speed
+            if goals_left:
+                on_s = float(np.hypot(*(goal_xy - np.asarray(cone.apex_m)))) / speed
+                value = pursuit_value(cone.info_value, pursuit_s, on_s, direct_s,
+                                      self.config.cones)
+            else:
+                value = pursuit_value(cone.info_value, pursuit_s, 0.0, 0.0, self.config.cones)
+            if cone.track_id == self._held_pursuit:
+                value = math.inf  # under way: kept until the UGV has measured it
+            if best is None or value > best[0]:
+                best = (value, leg, cone.track_id, leg_sweeps)
+        if best is None or (goals_left and best[0] <= 0.0):
+            self._held_pursuit = None
+            return None
+        self._held_pursuit = best[2]
+        return best[1], best[2], best[3]
+
+    def _pursuit_leg(self, request: PlanRequest, cob: CObstacles, u_rep: np.ndarray,
+                     cone: ConeCTarget) -> tuple[list[np.ndarray], int] | None:
+        """The UGV's path (K points) to ``cone``, ending facing its apex a stand-off short of
+        it where C-free allows, and the sweeps it took; None if none."""
+        found = self._leg_to(request, cob, u_rep, cone)
+        if found is None:
+            return None
+        leg, sweeps = found
+        apex = np.asarray(cone.apex_m, dtype=float)
+        last = leg[-1]
+        gap = float(np.hypot(*(apex - last)))
+        stand_off = self.config.pursuit_stand_off_share * self.setup.sensor.range_m
+        # on toward the apex: to the stand-off, or a short step when nearer (to face it)
+        step = gap - stand_off if gap > stand_off else min(gap, 0.05)
+        if step > 1e-6:
+            end = last + (apex - last) / gap * step
+            if cob.segments_free(last[None], end[None])[0]:
+                leg = np.vstack([leg, end[None]])
+        return list(leg), sweeps
+
+    def _leg_to(self, request: PlanRequest, cob: CObstacles, u_rep: np.ndarray,
+                target: CTarget) -> tuple[np.ndarray, int] | None:
+        """The UGV's path (K, 2) from where it is into ``target``, solved as a goal's leg is
+        (its C-target's nodes terminal, U_att (14) with its H attracting, from below every
+        value), and the sweeps it took; the UGV alone when it is already in it; None when no
+        node of it can be reached."""
+        rm, gamma = self.roadmap, self.config.q.gamma
+        ugv = np.asarray(request.ugv_xy_m, dtype=float)
+        if target.contains(ugv[None])[0]:
+            return ugv[None], 0
+        terminal = np.zeros(rm.n_nodes, dtype=bool)
+        terminal[rm.tagged(target)] = True
+        if not terminal.any():
+            return None
+        # Phi = -U, U = U_att (14) of the C-target, H = its information, + U_rep
+        phi = -(attractive(target.distance_m(rm.pos_m), target.info_value,
+                           self.config.potential) + u_rep)
+        reward = -self._time_cost + gamma * phi[rm.dst] - phi[rm.src]
+        result = q_learning(rm.src, rm.dst, reward, rm.edge_free, terminal, rm.n_nodes,
+                            np.full(len(rm.src), PESSIMISTIC), self.config.q,
+                            self._adjacency, prune=False)
+        start = self._entry(request.ugv_xy_m, result.v, gamma)
+        nodes = [] if start is None else greedy_path(result.q, self._adjacency.offsets,
+                                                     rm.dst, start, terminal)
+        if not nodes:
+            return None
+        return shortcut(np.vstack([ugv[None], rm.pos_m[nodes]]), cob), result.sweeps
 
     def _map_free(self, request: PlanRequest) -> BaseGeometry:
         """The free space of the UGV's centre on the request's map, its features' disks as the

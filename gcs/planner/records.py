@@ -13,6 +13,7 @@ import numpy as np
 
 from gcs.planner.cspace import DiskCTarget
 from gcs.planner.roadmap import polyline_length_m
+from gcs.planner.targets import ConeCTarget, TargetMotion, TrackEstimate
 from vehicles.scenario import Obstacle, Scenario, SensorSpec
 
 if TYPE_CHECKING:
@@ -34,8 +35,9 @@ class PlanError(ValueError):
 @dataclass(frozen=True)
 class PlannerSetup:
     """What a planner knows before the run: the arena, the UGV's radius and speed, the goals
-    in order with their tolerance, the obstacles known beforehand, and the UGV's sensor (the
-    one its test decisions measure with; None: no test decisions)."""
+    in order with their tolerance, the obstacles known beforehand, the UGV's sensor (the
+    one its test decisions measure with; None: no test decisions), and the targets to be
+    found: how many, and the bounds of their motion model (None: no targets)."""
 
     size_m: tuple[float, float]
     radius_m: float
@@ -44,14 +46,20 @@ class PlannerSetup:
     goal_tolerance_m: float
     known_obstacles: tuple[Obstacle, ...] = ()
     sensor: SensorSpec | None = None
+    n_targets: int = 0
+    target_motion: TargetMotion | None = None
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, vehicle: str = "ugv") -> "PlannerSetup":
         spec = scenario.vehicles[vehicle]
         known = tuple(scenario.obstacles[i] for i in scenario.mission.known_obstacles)
+        targets = scenario.targets
+        motion = TargetMotion(max(t.speed_mps[1] for t in targets),
+                              min(t.dwell_s[0] for t in targets),
+                              max(t.radius_m for t in targets)) if targets else None
         return cls(scenario.world.size_m, spec.radius_m, spec.max_speed_mps,
                    tuple(g.position_m for g in scenario.goals),
-                   scenario.mission.goal_tolerance_m, known, spec.sensor)
+                   scenario.mission.goal_tolerance_m, known, spec.sensor, len(targets), motion)
 
     def targets(self) -> tuple[DiskCTarget, ...]:
         return tuple(DiskCTarget(g, self.goal_tolerance_m) for g in self.goals_m)
@@ -59,13 +67,18 @@ class PlannerSetup:
 
 @dataclass(frozen=True, eq=False)
 class PlanRequest:
-    """The UGV's position, the index of its next goal, and the fused map: feature positions
-    (N, 2) and covariances (N, 2, 2), from the policy the planner asks for."""
+    """The UGV's position, the index of its next goal, the fused map: feature positions
+    (N, 2) and covariances (N, 2, 2), from the policy the planner asks for, the fused target
+    tracks the planner may pursue, and a search pattern's point to sweep to."""
 
     ugv_xy_m: tuple[float, float]
     next_goal: int
     map_points_m: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
     map_covariances_m2: np.ndarray = field(default_factory=lambda: np.empty((0, 2, 2)))
+    tracks: tuple[TrackEstimate, ...] = ()
+    #: once every goal is reached and no target is pursued: the point to search at next (a
+    #: fixed pattern's, or the UGV's own search; None: none)
+    sweep_xy_m: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -76,7 +89,9 @@ class Plan:
     ``goal_vertices`` gives the index in it of each of those goals. A planner that steers by
     velocity (``potential``) also gives ``velocity_enu_mps``. ``reachable`` is False when the
     next goal cannot be reached on the current map: the path then ends where it stops, or, when
-    the planner made a test decision (``test``), at the viewpoint the UGV measures from.
+    the planner made a test decision (``test``), at the viewpoint the UGV measures from. A plan
+    that pursues a target track (``pursuit``, its id) runs to where the UGV's sensor meets it
+    and holds no goal; ``ctargets`` are the C-targets of the tracks it weighed.
     """
 
     path_m: np.ndarray
@@ -87,6 +102,8 @@ class Plan:
     roadmap_edges: int = 0
     sweeps: int = 0
     test: "TestDecision | None" = None
+    pursuit: int | None = None
+    ctargets: tuple[ConeCTarget, ...] = ()
 
     @property
     def length_m(self) -> float:

@@ -24,12 +24,13 @@ import numpy as np
 
 from vehicles.mavlink import MAVLinkMessage
 from vehicles.scenario import Scenario, VehicleKind
-from fusion.schemas import SchemaError, map_from_json
+from fusion.schemas import SchemaError, map_from_json, tracks_from_json
 
 from gcs.station.exchanges import Exchange, StateWait
 from gcs.station.link import Link
 from gcs.station.manager import ManagerConfig, MapSnapshot, MissionManager
 from gcs.station.mavclient import ClientGroup, VehicleClient
+from gcs.station.pursuit import TrackSnapshot
 from gcs.planner.planners import (OraclePlanner, PlannerKind, PlannerSetup, PlanRequest, make_planner,
                          warm_up as warm_up_planner)
 
@@ -98,6 +99,32 @@ class MapInbox:
             return self._snapshot
 
 
+class TrackInbox:
+    """The latest fused target tracks from the bus, as a :class:`TrackSnapshot` whose version
+    counts the tracks messages received; a malformed one is dropped, counted and logged, the
+    last good one kept."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._snapshot = TrackSnapshot.empty()
+        self.malformed = 0
+
+    def on_tracks(self, key: str, obj: dict[str, Any]) -> None:
+        try:
+            stamp_s, tracks = tracks_from_json(obj)
+        except SchemaError as exc:
+            with self._lock:
+                self.malformed += 1
+            log.warning("dropped tracks on %s: %s", key, exc)
+            return
+        with self._lock:
+            self._snapshot = TrackSnapshot(stamp_s, tracks, self._snapshot.version + 1)
+
+    def snapshot(self) -> TrackSnapshot:
+        with self._lock:
+            return self._snapshot
+
+
 class LinkWatch:
     """Each vehicle's link, up or lost (no heartbeat for LINK_LOSS_S), with the changes as
     events."""
@@ -150,6 +177,7 @@ class Station:
         self.ugv_name, self.uav_name = vehicle_names(scenario, list(links))
         self.setup, self.planner = build_planner(planner, scenario, self.ugv_name)
         self.maps = MapInbox()
+        self.tracks = TrackInbox()
         self.group = ClientGroup()
         #: the clients in a fixed order (the UGV first): their messages are taken in it
         self.clients: dict[str, VehicleClient] = {}
@@ -160,7 +188,7 @@ class Station:
             self.setup, self.planner, scenario.world.origin, self.group,
             self.clients[self.ugv_name], self.clients.get(self.uav_name),
             (uav_spec.altitude_m or 2.0) if uav_spec else 2.0, scenario.mission.time_limit_s,
-            self.config.manager, uav_spec.sensor.range_m if uav_spec else None)
+            self.config.manager, uav_spec.sensor.range_m if uav_spec else None, self.ugv_name)
         self.watch = LinkWatch(self.clients)
         self.phase = Phase.CONNECTING
         self.t_s = 0.0
@@ -233,7 +261,7 @@ class Station:
         if self.ugv_name in self.watch.lost:
             self.manager.expire_if_late(t_s)  # the mission waits for it, up to its limit
         else:
-            self.manager.tick(t_s, self.maps.snapshot())
+            self.manager.tick(t_s, self.maps.snapshot(), self.tracks.snapshot())
         if not self.manager.running:
             self.phase = Phase.ENDING
 

@@ -76,6 +76,8 @@ class GoalTracker:
     def time_limit_passed(self, t_s: float, time_limit_s: float) -> str | None:
         """Why the mission ends at ``t_s`` if it is past ``time_limit_s``, else None."""
         if t_s - self.start_s > time_limit_s:
+            if self.all_reached:
+                return f"time limit {time_limit_s:g} s passed with targets still to measure"
             return f"time limit {time_limit_s:g} s passed before goal {self.next_goal + 1}"
         return None
 
@@ -84,16 +86,22 @@ class GoalTracker:
         """Whether the UGV has reached every goal (the mission has succeeded)."""
         return self.next_goal >= len(self.setup.goals_m)
 
-    def end_reason(self, t_s: float, ugv_xy: tuple[float, float],
-                   time_limit_s: float) -> str | None:
+    def end_reason(self, t_s: float, ugv_xy: tuple[float, float], time_limit_s: float,
+                   targets_done: bool = True, waiting: bool = False) -> str | None:
         """Why the mission ends at ``t_s`` (every goal reached, which :attr:`all_reached` tells,
-        or it fails: the time limit passed, the UGV stalled, its place then written into the
-        record), or None while it goes on; the UGV's position joins the stall window."""
-        if self.all_reached:
-            return "all goals reached"
+        and, with targets, each measured by the UGV, ``targets_done``; or it fails: the time
+        limit passed, the UGV stalled, its place then written into the record), or None while
+        it goes on; the UGV's position joins the stall window, unless it holds on purpose
+        (``waiting``: for a target to be found)."""
+        if self.all_reached and targets_done:
+            return "all goals reached" if self.setup.n_targets == 0 else \
+                "all goals reached and every target measured"
         late = self.time_limit_passed(t_s, time_limit_s)
         if late is not None:
             return late
+        if waiting:
+            self._trail.clear()
+            return None
         self._trail.append((t_s, *ugv_xy))
         window = self.config.stall_window_s
         while self._trail and self._trail[0][0] < t_s - window:
@@ -101,7 +109,8 @@ class GoalTracker:
         if t_s - self.start_s >= window and len(self._trail) > 1:
             if self._trail_within(self.config.stall_distance_m):
                 self.recorder.record.stalled_at_m = ugv_xy
-                between = (f"between goal {self.next_goal} and goal {self.next_goal + 1}"
+                between = ("after the last goal" if self.all_reached else
+                           f"between goal {self.next_goal} and goal {self.next_goal + 1}"
                            if self.next_goal else "before goal 1")
                 return f"stalled {between} at ({ugv_xy[0]:.2f}, {ugv_xy[1]:.2f})"
         return None

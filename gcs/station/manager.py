@@ -41,7 +41,8 @@ from gcs.station.exchanges import Exchange
 from gcs.station.goals import GoalTracker
 from gcs.station.mavclient import ClientGroup, VehicleClient
 from gcs.station.openings import OpeningTracker
-from gcs.station.scout import Coverage, lead_point
+from gcs.station.pursuit import TargetBook, TrackSnapshot
+from gcs.station.scout import Coverage, Sweep, lawnmower, lead_point
 from gcs.station.ugvdriver import UgvDriver
 from gcs.station.watchedrequests import WatchedRequests
 from gcs.planner.planners import Plan, Planner, PlannerSetup, PlanRequest
@@ -57,6 +58,16 @@ class MissionStatus(enum.Enum):
     RUNNING = "running"
     SUCCEEDED = "succeeded"
     FAILED = "failed"
+
+
+class SearchMode(enum.Enum):
+    """How the team looks for targets: ``team`` (the UAV searches what is not covered and
+    hands each target to the UGV, which the planner sends to the tracks worth pursuing) or
+    ``lawnmower`` (the baseline: each vehicle sweeps a fixed pattern, the UGV once every goal
+    is reached; no pursuit)."""
+
+    TEAM = "team"
+    LAWNMOWER = "lawnmower"
 
 
 class MissionError(Exception):
@@ -78,6 +89,11 @@ class ManagerConfig:
     #: the ground within this fraction of the UAV's sensor range counts as covered
     uav_seen_fraction: float = 0.6
     uav_target_period_s: float = 0.5
+    search: SearchMode = SearchMode.TEAM
+    #: the lawnmower's lanes apart (each vehicle's: this share of its sensor's range, twice)
+    #: and how near a sweep point counts as reached
+    sweep_share: float = 0.6
+    sweep_reach_m: float = 0.3
     #: the UGV's mission holds the path's next ``upload_waypoints`` waypoints (0: all of
     #: them), so that an upload, a round trip of the mission protocol per item, is short; the
     #: next ones go up as it reaches the first
@@ -159,7 +175,7 @@ class MissionManager:
                  group: ClientGroup, ugv: VehicleClient, uav: VehicleClient | None = None,
                  uav_altitude_m: float = 2.0, time_limit_s: float = math.inf,
                  config: ManagerConfig | None = None,
-                 uav_sensor_range_m: float | None = None) -> None:
+                 uav_sensor_range_m: float | None = None, ugv_name: str = "ugv") -> None:
         self.setup = setup
         self.planner = planner
         self.origin = origin
@@ -197,6 +213,28 @@ class MissionManager:
         self.driver = UgvDriver(ugv, origin, self.config, self.requests, self.recorder)
         #: the openings the planner's test decisions send the UGV to confirm
         self.openings = OpeningTracker(setup, self.recorder)
+        #: the targets' tracks, and those the UGV has measured
+        reach = (setup.sensor.range_m if setup.sensor is not None else 1.0) + \
+            (setup.target_motion.radius_m if setup.target_motion is not None else 0.0)
+        self.targets = TargetBook(setup.n_targets, ugv_name, self.recorder, reach)
+        #: the lawnmower's fixed patterns, the UGV's and the UAV's (None: not sweeping)
+        self.ugv_sweep = self.uav_sweep = None
+        #: the ground the UGV's own sensor has covered, where it searches once its goals are
+        #: reached when it has no UAV to search for it (None: not searching)
+        self.ugv_coverage = None
+        if uav is None and setup.n_targets and setup.sensor is not None and \
+                self.config.search is SearchMode.TEAM:
+            self.ugv_coverage = Coverage(setup.size_m,
+                                         self.config.uav_seen_fraction * setup.sensor.range_m)
+        if self.config.search is SearchMode.LAWNMOWER and setup.n_targets:
+            share = self.config.sweep_share
+            if setup.sensor is not None:
+                self.ugv_sweep = Sweep(lawnmower(setup.size_m, 2 * share * setup.sensor.range_m,
+                                                 setup.radius_m + 0.3))
+            if uav is not None and uav_sensor_range_m:
+                self.uav_sweep = Sweep(lawnmower(setup.size_m, 2 * share * uav_sensor_range_m,
+                                                 share * uav_sensor_range_m))
+        self._tracks_replanned = 0  # the tracks' version the last plan had
 
     @property
     def next_goal(self) -> int:
@@ -285,7 +323,8 @@ class MissionManager:
             self._path, self._path_of = Polyline(plan.path_m), plan
         return self._path
 
-    def tick(self, t_s: float, snapshot: MapSnapshot) -> None:
+    def tick(self, t_s: float, snapshot: MapSnapshot,
+             tracks: TrackSnapshot | None = None) -> None:
         """One control period of the mission (see the module docstring)."""
         if not self._started(t_s):
             return
@@ -296,10 +335,15 @@ class MissionManager:
         if self.goals.mark(t_s, ugv_xy, self.ugv.pos_time_s):
             self._replan_now = True  # the next leg starts now
             self.openings.forget()
-        reason = self.goals.end_reason(t_s, ugv_xy, self.time_limit_s)
+        if tracks is not None:
+            self.targets.follow(t_s, tracks, ugv_xy)
+        if self.ugv_coverage is not None:
+            self.ugv_coverage.see(ugv_xy)
+        reason = self.goals.end_reason(t_s, ugv_xy, self.time_limit_s, self.targets.done,
+                                       waiting=self._waiting())
         if reason is not None:
-            self._finish(t_s, MissionStatus.SUCCEEDED if self.goals.all_reached
-                         else MissionStatus.FAILED, reason)
+            self._finish(t_s, MissionStatus.SUCCEEDED if self.goals.all_reached and
+                         self.targets.done else MissionStatus.FAILED, reason)
             return
         if self._needs_replan(t_s, ugv_xy, snapshot):
             unreachable = self._replan(t_s, ugv_xy, snapshot)
@@ -323,6 +367,8 @@ class MissionManager:
         if snapshot.version != self._map_version and \
                 t_s - self._last_replan_s >= self.config.replan_period_s:
             return True
+        if self._tracks_moved() and t_s - self._last_replan_s >= self.config.replan_period_s:
+            return True
         if self.driver.finished_short(t_s, self._last_replan_s, self.next_goal) or \
                 self.driver.horizon_passed():
             return True
@@ -334,8 +380,14 @@ class MissionManager:
                 ) -> str | None:
         """Plan again on ``snapshot``; returns why the mission has to end when the next goal
         is out of reach on even the optimistic map (:mod:`gcs.planner.reach`), else None."""
+        sweep = self.ugv_sweep
+        if sweep is not None and self.goals.all_reached:
+            sweep.follow(ugv_xy, self.config.sweep_reach_m)
         request = PlanRequest(ugv_xy, self.next_goal, snapshot.points_m,
-                              snapshot.covariances_m2)
+                              snapshot.covariances_m2,
+                              self.targets.estimates(t_s) if sweep is None else (),
+                              self._search_point(ugv_xy))
+        self._tracks_replanned = self.targets.snapshot.version
         t0 = time.perf_counter()
         plan = self.planner.plan(request)
         elapsed_ms = (time.perf_counter() - t0) * 1000.0
@@ -348,15 +400,52 @@ class MissionManager:
         if not plan.reachable and (self.plan is None or self.plan.reachable):
             self.recorder.event(t_s, "unreachable",
                                 f"goal {self.next_goal + 1} unreachable on the map")
+        if plan.pursuit is not None and (self.plan is None or self.plan.pursuit != plan.pursuit):
+            self.recorder.event(t_s, "pursuit", f"ugv: pursuing target track {plan.pursuit}",
+                                track=plan.pursuit)
         self.openings.follow(t_s, plan, self.next_goal, snapshot.points_m)
         self.plan = plan
         self._map_version = snapshot.version
         self._last_replan_s = t_s
         self._replan_now = False
-        if plan.reachable or goal_reachable(self.setup, request):
+        if request.sweep_xy_m is not None and not plan.reachable:
+            # a search point the UGV cannot reach: on to the next
+            if sweep is not None:
+                sweep.skip()
+            if self.ugv_coverage is not None:
+                self.ugv_coverage.see(request.sweep_xy_m)
+            self._replan_now = True
+        if plan.reachable or self.goals.all_reached or goal_reachable(self.setup, request):
             return None
         return (f"goal {self.next_goal + 1} unreachable: the map closes every way to it, even "
                 f"with each obstacle inflated by the rover's radius alone")
+
+    def _search_point(self, ugv_xy: tuple[float, float]) -> tuple[float, float] | None:
+        """Where the UGV searches once every goal is reached: the lawnmower's next point, or,
+        alone, the nearest ground its own sensor has not covered (None: no search)."""
+        if not self.goals.all_reached:
+            return None
+        if self.ugv_sweep is not None:
+            return self.ugv_sweep.current
+        if self.ugv_coverage is not None and not self.targets.all_found:
+            return self.ugv_coverage.nearest_uncovered(ugv_xy)
+        return None
+
+    def _tracks_moved(self) -> bool:
+        """Whether tracks came since the last plan while one is pursued or still to be
+        measured by the UGV (the pursuit follows the target)."""
+        book = self.targets
+        if book.snapshot.version == self._tracks_replanned:
+            return False
+        return (self.plan is not None and self.plan.pursuit is not None) or \
+            any(t.track_id not in book.measured for t in book.snapshot.tracks)
+
+    def _waiting(self) -> bool:
+        """Whether the UGV holds on purpose: every goal reached, targets still to be
+        measured and none to pursue or search for (the UAV searches meanwhile); no stall
+        then."""
+        return self.goals.all_reached and not self.targets.done and \
+            (self.plan is None or (self.plan.pursuit is None and len(self.plan.path_m) < 2))
 
     # -- leading the UAV ----------------------------------------------------------------------
     def _lead_uav(self, t_s: float, ugv_xy: tuple[float, float]) -> None:
@@ -366,12 +455,35 @@ class MissionManager:
         position = self.uav.pos_enu_m
         if self.uav_coverage is not None and position is not None:
             self.uav_coverage.see((position[0], position[1]))
-        x, y = lead_point(self.path, ugv_xy, self.uav_coverage, self.config.uav_lead_m,
-                          self.config.uav_scout_m)
+        x, y = self._uav_point(t_s, ugv_xy, position)
         self.requests.ensure_mode("uav", self.uav, "GUIDED")
         self.requests.send("uav", t_s,
                            lambda: self.uav.set_position_target_enu(x, y, self.uav_altitude_m))
         self._last_uav_s = t_s
+
+    def _uav_point(self, t_s: float, ugv_xy: tuple[float, float],
+                   uav_enu_m: tuple[float, float, float] | None) -> tuple[float, float]:
+        """Where the UAV goes: ahead of the UGV on its path, on to unseen ground of it
+        (:func:`~gcs.station.scout.lead_point`); with targets to find, over the target the UGV
+        pursues (the hand-off: its track kept fresh until the UGV has measured it), else, while
+        the team knows fewer targets than it has to find and the path ahead is seen, to the
+        nearest ground not yet covered (the search)."""
+        path, coverage, config = self.path, self.uav_coverage, self.config
+        if self.uav_sweep is not None and uav_enu_m is not None:
+            self.uav_sweep.follow((uav_enu_m[0], uav_enu_m[1]), config.sweep_reach_m)
+            return self.uav_sweep.current
+        if self.targets.done or coverage is None or uav_enu_m is None:
+            return lead_point(path, ugv_xy, coverage, config.uav_lead_m, config.uav_scout_m)
+        pursued = self.plan.pursuit if self.plan is not None else None
+        if pursued is not None:
+            over = self.targets.position_of(pursued, t_s)
+            if over is not None:
+                return over
+        lead = lead_point(path, ugv_xy, coverage, config.uav_lead_m, config.uav_scout_m)
+        if not coverage.is_covered(np.array([lead]))[0] or self.targets.all_found:
+            return lead  # the UGV's way ahead is unseen: scouting it comes first
+        search = coverage.nearest_uncovered((uav_enu_m[0], uav_enu_m[1]))
+        return lead if search is None else search
 
     # -- the end -------------------------------------------------------------------------------
     def _finish(self, t_s: float, status: MissionStatus, reason: str) -> None:

@@ -54,7 +54,11 @@ def plan_to_json(stamp_s: float, planner: str, next_goal: int, plan: Plan, repla
             "goal_vertices": [int(g) for g in plan.goal_vertices],
             "velocity": None if v is None else [float(v[0]), float(v[1])],
             "roadmap_nodes": int(plan.roadmap_nodes), "roadmap_edges": int(plan.roadmap_edges),
-            "replan_ms": float(replan_ms), "map_version": int(map_version)}
+            "replan_ms": float(replan_ms), "map_version": int(map_version),
+            "pursuit": None if plan.pursuit is None else int(plan.pursuit),
+            "ctargets": [{"id": int(c.track_id),
+                          "outline": np.round(c.outline_m(), 4).tolist()}
+                         for c in plan.ctargets]}
 
 
 def roadmap_to_json(stamp_s: float, roadmap: Roadmap) -> dict[str, Any]:

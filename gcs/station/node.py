@@ -34,7 +34,7 @@ from vehicles.scenario import load_scenario
 from vehicles.signals import StopFlag, freeze_heap, process_age_s
 from fusion.bus import Bus, BusConfig, BusError, PayloadError
 from fusion.clocks import LockstepClock, ParticipantClock, WallClock
-from fusion.schemas import EVENTS_KEY, MAP_KEY, PLAN_KEY, ROADMAP_KEY
+from fusion.schemas import EVENTS_KEY, MAP_KEY, PLAN_KEY, ROADMAP_KEY, TRACKS_KEY
 
 from gcs.station.link import EndpointLink
 from gcs.station.manager import MissionError, MissionStatus
@@ -204,6 +204,7 @@ class GroundStation:
         self.news = News(self.station, self.publisher)
         self.clock = stack.enter_context(self._open_clock())
         self.clock.subscribe(MAP_KEY, self.station.maps.on_map)
+        self.clock.subscribe(TRACKS_KEY, self.station.tracks.on_tracks)
 
     def _open_clock(self) -> ParticipantClock:
         if self.opts.lockstep:

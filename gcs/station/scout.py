@@ -10,8 +10,10 @@ there at its own speed, sees the path on the way, and the lead comes back to ``l
 the path ahead is seen.
 
 :class:`Coverage` is the ground the UAV's sensor has covered, a boolean grid of the arena marked
-with a disk of the sensor's reach about each position the UAV reported; :func:`lead_point` the
-UAV's target on a path. Pure: numpy, no I/O.
+with a disk of the sensor's reach about each position the UAV reported (its nearest uncovered
+cell is where the UAV searches for targets); :func:`lead_point` the UAV's target on a path.
+:func:`lawnmower` and :class:`Sweep` are the fixed search pattern of the ``lawnmower``
+baseline: lanes across the arena flown in turn, over and over. Pure: numpy, no I/O.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ import numpy as np
 
 from gcs.planner.roadmap import Polyline
 
-__all__ = ["Coverage", "lead_point"]
+__all__ = ["Coverage", "Sweep", "lawnmower", "lead_point"]
 
 
 class Coverage:
@@ -63,6 +65,16 @@ class Coverage:
         out[on] = self.covered[i[on], j[on]]
         return out
 
+    def nearest_uncovered(self, xy_m: tuple[float, float]) -> tuple[float, float] | None:
+        """The centre of the uncovered cell nearest ``xy_m`` (None: every cell is covered):
+        where the UAV searches for targets next."""
+        free = ~self.covered
+        if not free.any():
+            return None
+        cx, cy = self._cx[free], self._cy[free]
+        k = int(np.argmin((cx - xy_m[0]) ** 2 + (cy - xy_m[1]) ** 2))
+        return float(cx[k]), float(cy[k])
+
 
 def lead_point(path: Polyline, ugv_xy_m: tuple[float, float], coverage: Coverage | None,
                lead_m: float, scout_m: float, step_m: float = 0.1) -> tuple[float, float]:
@@ -78,3 +90,43 @@ def lead_point(path: Polyline, ugv_xy_m: tuple[float, float], coverage: Coverage
         if len(unseen):
             return tuple(points[unseen[0]])  # type: ignore[return-value]
     return path.point_at(s0 + lead_m)
+
+
+def lawnmower(size_m: tuple[float, float], spacing_m: float, margin_m: float) -> np.ndarray:
+    """The corners of a boustrophedon over the arena, (K, 2): lanes along x, ``spacing_m``
+    apart in y, ``margin_m`` in from the edges, flown east, then west, and so on."""
+    w, h = size_m
+    n = max(1, math.ceil((h - 2 * margin_m) / spacing_m) + 1)
+    ys = np.linspace(margin_m, h - margin_m, n)
+    corners = []
+    for k, y in enumerate(ys):
+        xs = (margin_m, w - margin_m) if k % 2 == 0 else (w - margin_m, margin_m)
+        corners += [(xs[0], float(y)), (xs[1], float(y))]
+    return np.array(corners)
+
+
+class Sweep:
+    """A fixed pattern's points (K, 2) visited in turn, starting over after the last."""
+
+    def __init__(self, points_m: np.ndarray) -> None:
+        self.points_m = np.asarray(points_m, dtype=float).reshape(-1, 2)
+        self.index = 0
+
+    @property
+    def current(self) -> tuple[float, float]:
+        x, y = self.points_m[self.index]
+        return float(x), float(y)
+
+    def skip(self) -> None:
+        """On to the next point (the current one cannot be reached)."""
+        self.index = (self.index + 1) % len(self.points_m)
+
+    def follow(self, xy_m: tuple[float, float], reach_m: float) -> bool:
+        """Move on past the points within ``reach_m`` of ``xy_m``; whether it moved."""
+        moved = False
+        for _ in range(len(self.points_m)):
+            if math.dist(self.current, xy_m) > reach_m:
+                break
+            self.skip()
+            moved = True
+        return moved

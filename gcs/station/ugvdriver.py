@@ -64,7 +64,7 @@ class UgvDriver:
             self.requests.send("ugv", t_s,
                                lambda: self.ugv.set_velocity_target_enu(*plan.velocity_enu_mps))
             return
-        if not plan.reachable and len(plan.path_m) < 2:
+        if len(plan.path_m) < 2:  # nowhere to go (or to wait: for a target to be found)
             self.requests.ensure_mode("ugv", self.ugv, "HOLD")
             self._uploaded = self._settled = None
             return

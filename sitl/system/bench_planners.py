@@ -66,12 +66,13 @@ def parse_planners(text: str) -> tuple[PlannerKind, ...]:
 
 
 #: ``<prefix>:N`` in ``--scenarios``: N generated scenarios of the family
-GENERATED = {"random": Family.MIXED, "passage": Family.PASSAGE}
+GENERATED = {"random": Family.MIXED, "passage": Family.PASSAGE, "targets": Family.TARGETS}
 
 
 def resolve_scenarios(text: str, seed: int) -> list[ScenarioSource]:
     """``paper,random:50,passage:20,dir/,file.toml``: built-in names, N generated scenarios
-    (from ``seed``; ``random`` the mixed family, ``passage`` the wall with one opening),
+    (from ``seed``; ``random`` the mixed family, ``passage`` the wall with one opening,
+    ``targets`` the mixed family with targets),
     directories (every ``*.toml`` in them) and files."""
     out: list[ScenarioSource] = []
     for item in filter(None, (t.strip() for t in text.split(","))):

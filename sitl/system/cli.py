@@ -8,8 +8,9 @@
     coopnav bench planners [--planner adp,potential,oracle] [--scenarios paper,random:50]
                            [--seed S] [--jobs 2] [--json FILE]
     coopnav bench system [--speedup 1,10,50,max] [--planner adp] [--json FILE]
+    coopnav bench targets [--scenarios targets,random:20] [--seed S] [--jobs 2] [--json FILE]
     coopnav scenarios list | check FILE...
-    coopnav scenarios generate --count N [--seed S] [--family mixed|passage] --out DIR
+    coopnav scenarios generate --count N [--seed S] [--family mixed|passage|targets] --out DIR
 """
 
 from __future__ import annotations
@@ -86,6 +87,16 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
                    help="seed of the random:N and passage:N scenarios (0)")
     b.add_argument("--jobs", type=count, default=1, help="worker processes (1)")
     b.add_argument("--json", type=Path, default=None, help="also write the results as JSON")
+    b = bench.add_parser("targets", help="the team's search, tracking and pursuit of targets "
+                                         "against the UGV alone and a lawnmower sweep")
+    b.add_argument("--scenarios", default="targets,random:20",
+                   help="as for bench planners (also targets:N, N generated scenarios with "
+                        "targets); a scenario without targets is given two moving and one "
+                        "stationary (default targets,random:20)")
+    b.add_argument("--seed", type=int, default=0,
+                   help="seed of the generated scenarios and of the targets given (0)")
+    b.add_argument("--jobs", type=count, default=1, help="worker processes (1)")
+    b.add_argument("--json", type=Path, default=None, help="also write the results as JSON")
 
 
 def _add_scenarios(sub: argparse._SubParsersAction) -> None:
@@ -100,10 +111,11 @@ def _add_scenarios(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--count", type=count, required=True, help="how many scenarios")
     g.add_argument("--seed", type=int, default=0, help="random seed (0); the same seed gives "
                                                        "the same scenarios")
-    g.add_argument("--family", choices=["mixed", "passage"], default="mixed",  # scenariogen.Family
+    g.add_argument("--family", choices=["mixed", "passage", "targets"],  # scenariogen.Family
+                   default="mixed",
                    help="mixed: rectangles, circles, traps and short walls with a gap; passage: "
-                        "a wall across the arena with one opening and goals on both sides "
-                        "(mixed)")
+                        "a wall across the arena with one opening and goals on both sides; "
+                        "targets: mixed with two moving targets and one stationary (mixed)")
     g.add_argument("--out", type=Path, required=True, help="folder to write them to")
 
 
@@ -130,6 +142,14 @@ def _run_bench(args: argparse.Namespace) -> int:
 
         try:
             return bench_planners(args.planner, args.scenarios, args.seed, args.jobs, args.json)
+        except BenchError as exc:
+            raise UsageError(str(exc)) from None
+    if args.bench == "targets":
+        from sitl.system.bench_planners import BenchError
+        from sitl.system.bench_targets import bench_targets
+
+        try:
+            return bench_targets(args.scenarios, args.seed, args.jobs, args.json)
         except BenchError as exc:
             raise UsageError(str(exc)) from None
     if args.bench == "fusion":

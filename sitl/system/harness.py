@@ -20,7 +20,8 @@ from vehicles.mavlink import (AUTOPILOT_COMPONENT, GCS_COMPONENT, GCS_SYSID, Cod
                               MAVLinkMessage)
 from vehicles.scenario import Scenario
 from sitl.vehicle.autopilot import AutopilotConfig
-from sitl.vehicle.simvehicle import DEFAULT_DT_S, SimVehicle, vehicle_rng
+from sitl.vehicle.simvehicle import DEFAULT_DT_S, SimVehicle, detect_rng, vehicle_rng
+from sitl.vehicle.targets import TargetTruth
 
 
 def default_sysids(scenario: Scenario) -> dict[str, int]:
@@ -101,10 +102,15 @@ class Harness:
         seed = scenario.mission.seed if seed is None else seed
         self.vehicles: dict[str, SimVehicle] = {}
         self.links: dict[str, HarnessLink] = {}
+        targets = TargetTruth.of(scenario, seed)  # one truth, read by every vehicle
+        #: the targets' true motion (None: the scenario has none)
+        self.target_truth = targets
         for name, spec in scenario.vehicles.items():
             config = (configs or {}).get(name) or AutopilotConfig(sysid=sysids[name])
             self.vehicles[name] = SimVehicle(spec, scenario, config,
-                                             vehicle_rng(seed, config.sysid), dt_s)
+                                             vehicle_rng(seed, config.sysid), dt_s,
+                                             targets=targets,
+                                             detect_rng=detect_rng(seed, config.sysid))
             self.links[name] = HarnessLink(self, name, config.sysid)
 
     def link(self, name: str) -> HarnessLink:

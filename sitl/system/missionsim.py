@@ -14,16 +14,22 @@ import math
 import time
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from vehicles.clock import round_time_s
 from vehicles.scenario import Scenario, VehicleKind
 from fusion.fuser import Fuser
 from fusion.kernels import warm_up as warm_up_map
-from fusion.schemas import MAP_KEY
+from fusion.schemas import MAP_KEY, TRACKS_KEY
+from gcs.log.targets import (TargetMeasures, TrackFrame, TruthSeries, target_measures,
+                             track_frame_from_json)
 from gcs.station.manager import ManagerConfig, MissionStatus
 from gcs.planner.planners import OraclePlanner, PlannerKind
 from gcs.planner.planners import warm_up as warm_up_planner
 from gcs.station.core import Station, StationConfig
 from sitl.system.harness import Harness
+from sitl.vehicle.process import TRUTH_PERIOD_S
+from sitl.vehicle.targets import TargetTruth
 
 
 @dataclass
@@ -54,6 +60,8 @@ class MissionResult:
     tests: int = 0
     openings_confirmed: int = 0
     openings_abandoned: int = 0
+    #: per target of the scenario: its detection, the UGV's measurement and its tracking
+    targets: tuple[TargetMeasures, ...] = ()
 
     @property
     def realtime_factor(self) -> float:
@@ -100,7 +108,10 @@ def run_mission(scenario: Scenario, planner_kind: PlannerKind | str, seed: int |
     truth = ugv.obstacles  # the true obstacles the simulated rover collides with
     uav = harness.vehicles[uav_name] if with_uav else None
     scans: list = []  # sensed in the last round, fused in this one
+    looks: list = []  # likewise the target scans
     maps: list[dict] = []  # put out in the last round, read by the ground station in this one
+    tracks: list[dict] = []
+    target_log = TargetLog(harness.target_truth)
     leads: list[float] = []
     # the least clearance of the UGV's centre; the least of the UGV's own is that less its
     # radius (subtraction rounds monotonically, so that is the least of the differences)
@@ -116,18 +127,25 @@ def run_mission(scenario: Scenario, planner_kind: PlannerKind | str, seed: int |
         harness.run_to(round_time_s(index))
         sensed = [scan for name in sorted(harness.vehicles)
                   for scan in harness.vehicles[name].take_scans()]
+        looked = [look for name in sorted(harness.vehicles)
+                  for look in harness.vehicles[name].take_target_scans()]
         # the fusion node: the scans of the last round, by vehicle (as by key on the bus)
+        new_maps, new_tracks = [], []
         if fuser is not None:
             for scan in sorted(scans, key=lambda s: s.vehicle):
                 fuser.apply(scan)
+            for look in sorted(looks, key=lambda s: s.vehicle):
+                fuser.apply_targets(look)
             new_maps = [fuser.take_map(t0)] if fuser.due(t0) else []
-        else:
-            new_maps = []
-        scans = sensed
-        # the ground station: the telemetry and the maps of the last round
+            new_tracks = [fuser.take_tracks(t0)] if fuser.tracks_due(t0) else []
+        scans, looks = sensed, looked
+        target_log.add(harness.t_s, looked, new_tracks)
+        # the ground station: the telemetry, the maps and the tracks of the last round
         for obj in maps:
             station.maps.on_map(MAP_KEY, obj)
-        maps = new_maps
+        for obj in tracks:
+            station.tracks.on_tracks(TRACKS_KEY, obj)
+        maps, tracks = new_maps, new_tracks
         station.step(t0, inbound)
         # truth, for the measures only
         xy = ugv.nav().pos_enu_m[:2]
@@ -141,9 +159,13 @@ def run_mission(scenario: Scenario, planner_kind: PlannerKind | str, seed: int |
             leads.append(path.project(uav.nav().pos_enu_m[:2]) - path.project(xy))
     record = manager.record
     wall = time.perf_counter() - wall0
+    start_s = manager.goals.start_s
+    measures = target_log.measures(ugv_spec.name, start_s,
+                                   start_s + (record.end_s or harness.t_s - start_s))
+    targets_met = all(m.detected and m.ugv_measured for m in measures)
     return MissionResult(
         scenario=scenario.name, planner=kind.value,
-        success=record.status is MissionStatus.SUCCEEDED and not ugv.collisions,
+        success=record.status is MissionStatus.SUCCEEDED and not ugv.collisions and targets_met,
         reason=record.reason if not ugv.collisions else
         f"{record.reason}; {len(ugv.collisions)} collision(s)",
         goals=len(scenario.goals), goals_reached=len(record.goals_reached),
@@ -155,4 +177,33 @@ def run_mission(scenario: Scenario, planner_kind: PlannerKind | str, seed: int |
         roadmap_edges=record.roadmap_edges, stalled_at_m=record.stalled_at_m,
         goal_times_s=[t for _, t in record.goals_reached], uav_lead_m=leads,
         tests=manager.openings.tests, openings_confirmed=manager.openings.confirmed,
-        openings_abandoned=manager.openings.abandoned)
+        openings_abandoned=manager.openings.abandoned, targets=measures)
+
+
+class TargetLog:
+    """What the measures of the targets are computed from, gathered as a run's log holds it:
+    the targets' truth every TRUTH_PERIOD_S, every target scan, and the tracks put out."""
+
+    def __init__(self, truth: TargetTruth | None) -> None:
+        self.truth = truth
+        self.t_s: list[float] = []
+        self.xy_m: list = []
+        self.looks: list = []
+        self.frames: list[TrackFrame] = []
+        self._due_s = 0.0
+
+    def add(self, t_s: float, looks: list, tracks: list[dict]) -> None:
+        if self.truth is None:
+            return
+        if t_s + 1e-9 >= self._due_s:
+            self.t_s.append(t_s)
+            self.xy_m.append(self.truth.state_at(t_s)[0])
+            self._due_s += TRUTH_PERIOD_S
+        self.looks += looks
+        self.frames += [track_frame_from_json(obj) for obj in tracks]
+
+    def measures(self, ugv: str, start_s: float, end_s: float) -> tuple[TargetMeasures, ...]:
+        if self.truth is None or not self.t_s:
+            return ()
+        series = TruthSeries(np.array(self.t_s), np.array(self.xy_m), self.truth.radii_m)
+        return target_measures(series, self.looks, self.frames, ugv, start_s, end_s)

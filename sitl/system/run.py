@@ -34,7 +34,8 @@ from vehicles.clock import QUANTUM_S
 from gcs.log.mcaplog import LogError, read_log
 from gcs.log.record import speedup_text
 from gcs.planner.planners import PlannerKind, map_policy_of
-from gcs.log.replay import path_length_m, plot_at
+from gcs.log.replay import measures, path_length_m, plot_at
+from gcs.log.targets import TargetMeasures
 from sitl.system.clockmaster import ClockMaster
 from sitl.system.launcher import ProcessGroup, coopnav_argv, free_port, sitl_argv, wait_for
 
@@ -100,6 +101,8 @@ class RunSummary:
     master_cpu_s: float = 0.0
     #: mission time of each goal reached (simulated s from the mission's start), in order
     goal_times_s: list[float] = field(default_factory=list)
+    #: per target of the scenario, from the log: its detection, measurement and tracking
+    targets: tuple[TargetMeasures, ...] = ()
     def lines(self) -> list[str]:
         done = f"{self.completion_time_s:.1f} s" if self.completion_time_s is not None else "-"
         verdict = "SUCCEEDED" if self.success else "FAILED"
@@ -122,6 +125,11 @@ class RunSummary:
             out.append(f"  crashed          {', '.join(self.crashed)}")
         if self.held_by:
             out.append(f"  held by          {', '.join(self.held_by)}")
+        if self.targets:
+            n = len(self.targets)
+            out.append(f"  targets          {sum(m.detected for m in self.targets)}/{n} "
+                       f"detected, {sum(m.ugv_measured for m in self.targets)}/{n} measured "
+                       "by the UGV")
         out.append(f"log:  {self.log_path}")
         out.append(f"plot: {self.plot_path if self.plot_path else '-'}")
         return out
@@ -356,6 +364,9 @@ def run(opts: RunOptions) -> RunSummary:
     success = status == "succeeded" and follower.collisions == 0 and not crashed and \
         not interrupted and not outcome.held_by and gcs_status == 0
     plot_path = _plot(mission.log_path, run_dir / "run.png")
+    targets = _targets(mission.log_path) if scenario.targets else ()
+    success = success and all(m.detected and m.ugv_measured for m in targets) and \
+        len(targets) == len(scenario.targets)
     mission_s = 0.0
     if follower.started_s is not None and follower.ended_s is not None:
         mission_s = follower.ended_s - follower.started_s
@@ -368,7 +379,7 @@ def run(opts: RunOptions) -> RunSummary:
                       crashed, interrupted, dict(mission.cpu_s), outcome.startup_wall_s,
                       outcome.held_by, stats.grants if stats else 0,
                       stats.wall_s if stats else 0.0, time.process_time() - cpu0,
-                      follower.goal_times_s())
+                      follower.goal_times_s(), targets)
 
 
 def _wait(mission: MissionRun, master: ClockMaster, follower: Follower, stop: StopFlag,
@@ -426,6 +437,15 @@ def _plot(log_path: Path, png: Path) -> Path | None:
     except (LogError, OSError, ValueError) as exc:
         log.warning("no plot: %s", exc)
         return None
+
+
+def _targets(log_path: Path) -> tuple[TargetMeasures, ...]:
+    """The per-target measures of the log (none, with a warning, when it cannot be read)."""
+    try:
+        return measures(read_log(log_path)).targets
+    except (LogError, OSError, ValueError) as exc:
+        log.warning("no target measures: %s", exc)
+        return ()
 
 
 def run_main(opts: RunOptions) -> int:

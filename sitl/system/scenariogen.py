@@ -29,8 +29,8 @@ from shapely.ops import unary_union
 
 from gcs.planner.planners import OraclePlanner, PlanError
 from vehicles.scenario import (CircleObstacle, Goal, Obstacle, PolygonObstacle,
-                               RectangleObstacle, Scenario, VehicleKind, load_scenario,
-                               parse_scenario)
+                               RectangleObstacle, Scenario, SensorSpec, TargetSpec, VehicleKind,
+                               load_scenario, parse_scenario)
 
 KINDS = ("rectangle", "circle", "trap", "passage")
 #: obstacles keep this far from each other and from the vehicles' start
@@ -63,6 +63,8 @@ class Family(enum.Enum):
     #: (``random-<seed>-<i>``)
     MIXED = "mixed"
     PASSAGE = "passage"  #: a wall across the arena with one opening (``passage-<seed>-<i>``)
+    #: a ``mixed`` draw with two moving targets and one stationary (``targets-<seed>-<i>``)
+    TARGETS = "targets"
 
 
 class FamilyError(ValueError):
@@ -306,6 +308,54 @@ def draw_passage(rng: np.random.Generator, base: Scenario, name: str) -> Scenari
     return _with_draw(base, rng, name, description, obstacles, goals)
 
 
+#: the targets of the ``targets`` family: how many move and how many stand, their radius,
+#: speeds (m/s), dwells (s), clearance from the obstacles and distance from the start (m), and
+#: the mission time they are given
+MOVING_TARGETS, STATIONARY_TARGETS = 2, 1
+TARGET_RADIUS_M = 0.15
+TARGET_SPEED_MPS = (0.03, 0.08)
+TARGET_DWELL_S = (10.0, 25.0)
+TARGET_CLEARANCE_M = 0.4
+TARGET_START_M = 2.0
+TARGETS_TIME_LIMIT_S = 600.0
+
+
+def with_targets(rng: np.random.Generator, scenario: Scenario) -> Scenario | None:
+    """``scenario`` with the ``targets`` family's targets drawn into its free space (None:
+    no room for them in 200 draws): MOVING_TARGETS moving, STATIONARY_TARGETS standing, each
+    TARGET_CLEARANCE_M clear of the obstacles and of each other and TARGET_START_M from the
+    UGV's start; its time limit at least TARGETS_TIME_LIMIT_S."""
+    w, h = scenario.world.size_m
+    start = Point(scenario.vehicle_of_kind(VehicleKind.ROVER).start_m)
+    taken = unary_union([o.polygon() for o in scenario.obstacles]) if scenario.obstacles \
+        else None
+    targets: list[TargetSpec] = []
+    for _ in range(200):
+        if len(targets) == MOVING_TARGETS + STATIONARY_TARGETS:
+            break
+        m = TARGET_RADIUS_M + TARGET_CLEARANCE_M
+        p = Point(float(rng.uniform(m, w - m)), float(rng.uniform(m, h - m)))
+        if (taken is not None and taken.distance(p) < m) or p.distance(start) < TARGET_START_M \
+                or any(p.distance(Point(t.start_m)) < 2 * m for t in targets):
+            continue
+        moving = len(targets) < MOVING_TARGETS
+        targets.append(TargetSpec((_mm(p.x), _mm(p.y)), TARGET_RADIUS_M,
+                                  TARGET_SPEED_MPS if moving else (0.0, 0.0),
+                                  TARGET_DWELL_S, math.radians(round(float(rng.uniform(0, 360))))))
+    else:
+        return None
+    mission = replace(scenario.mission,
+                      time_limit_s=max(scenario.mission.time_limit_s, TARGETS_TIME_LIMIT_S))
+    return replace(scenario, targets=tuple(targets), mission=mission)
+
+
+def draw_targets(rng: np.random.Generator, base: Scenario, name: str) -> Scenario | None:
+    """One candidate scenario of the ``targets`` family: a ``mixed`` draw
+    (:func:`draw_mixed`) with targets (:func:`with_targets`)."""
+    drawn = draw_mixed(rng, base, name)
+    return None if drawn is None else with_targets(rng, drawn)
+
+
 def feasible(scenario: Scenario) -> OraclePlanner | None:
     """The oracle of ``scenario`` if it finds a path through every goal, else None."""
     if len(scenario.goals) < 3:
@@ -320,7 +370,8 @@ def feasible(scenario: Scenario) -> OraclePlanner | None:
 Draw = Callable[[np.random.Generator, Scenario, str], "Scenario | None"]
 #: each family's draw and the prefix of its scenarios' names
 _FAMILIES: dict[Family, tuple[Draw, str]] = {Family.MIXED: (draw_mixed, "random"),
-                                             Family.PASSAGE: (draw_passage, "passage")}
+                                             Family.PASSAGE: (draw_passage, "passage"),
+                                             Family.TARGETS: (draw_targets, "targets")}
 
 
 def generate(count: int, seed: int, base: Scenario | None = None,
@@ -409,7 +460,7 @@ def scenario_toml(s: Scenario) -> str:
             lines.append(f"max_yaw_rate = {_num(math.degrees(v.max_yaw_rate_radps))}")
         lines += [f"sensor = {{ range = {_num(sensor.range_m)}, fov = "
                   f"{_num(math.degrees(sensor.fov_rad))}, sigma = {_num(sensor.sigma_m)}, "
-                  f"rate = {_num(sensor.rate_hz)} }}", ""]
+                  f"rate = {_num(sensor.rate_hz)}{_detection(sensor)} }}", ""]
     m = s.mission
     lines += ["[mission]", f"ordered_goals = {'true' if m.ordered_goals else 'false'}",
               f"goal_tolerance = {_num(m.goal_tolerance_m)}",
@@ -417,6 +468,18 @@ def scenario_toml(s: Scenario) -> str:
               f"known_obstacles = [{', '.join(str(i) for i in m.known_obstacles)}]",
               f"seed = {m.seed}", ""]
     return "\n".join(lines)
+
+
+def _detection(sensor: SensorSpec) -> str:
+    """The sensor's detection characteristics as TOML keys, where they are not the defaults."""
+    default = SensorSpec(sensor.range_m, sensor.fov_rad, sensor.sigma_m, sensor.rate_hz)
+    out = ""
+    if (sensor.p_detect_near, sensor.p_detect_far) != (default.p_detect_near,
+                                                       default.p_detect_far):
+        out += f", p_detect = {_vec((sensor.p_detect_near, sensor.p_detect_far))}"
+    if sensor.false_alarms_per_scan != default.false_alarms_per_scan:
+        out += f", false_alarm_rate = {_num(sensor.false_alarms_per_scan)}"
+    return out
 
 
 def _quote(text: str) -> str:

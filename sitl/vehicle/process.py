@@ -3,7 +3,8 @@
 A thin shell around :class:`~sitl.vehicle.simvehicle.SimVehicle`. Each round of its clock is a recipe:
 take the messages the ground station sent at the round's start (on the lockstep clock of
 ``coopnav run``, exactly those sent in earlier rounds), step the vehicle to the round's end,
-put its scans and true pose on the bus, and say the round is done. On the wall clock
+put its scans, looks for targets and true pose (the rover also the targets' truth) on the bus,
+and say the round is done. On the wall clock
 (``--clock wall``, the default) a round is now: the vehicle steps to the present, then takes
 what has arrived; the next round comes at the next physics step or when a message arrives. SIGINT and SIGTERM end it
 cleanly.
@@ -21,9 +22,11 @@ from vehicles.scenario import VehicleKind, load_scenario
 from vehicles.signals import StopFlag, freeze_heap, process_age_s
 from fusion.bus import Bus, BusConfig
 from fusion.clocks import LockstepClock, ParticipantClock, WallClock
-from fusion.schemas import pose_to_json, scan_to_json
+from fusion.schemas import (TRUTH_TARGETS_KEY, detections_key, detections_to_json,
+                            pose_to_json, scan_to_json, truth_targets_to_json)
 from sitl.vehicle.autopilot import AutopilotConfig
-from sitl.vehicle.simvehicle import DEFAULT_DT_S, SimVehicle, vehicle_rng
+from sitl.vehicle.simvehicle import DEFAULT_DT_S, SimVehicle, detect_rng, vehicle_rng
+from sitl.vehicle.targets import TargetTruth
 
 log = logging.getLogger(__name__)
 
@@ -64,7 +67,8 @@ def build_vehicle(opts: SitlOptions) -> SimVehicle:
                              gcs_failsafe_rtl=opts.gcs_failsafe_rtl)
     seed = scenario.mission.seed if opts.seed is None else opts.seed
     return SimVehicle(spec, scenario, config, vehicle_rng(seed, opts.sysid), opts.dt_s,
-                      sensing=opts.bus is not None)
+                      sensing=opts.bus is not None, targets=TargetTruth.of(scenario, seed),
+                      detect_rng=detect_rng(seed, opts.sysid))
 
 
 def run_sitl(opts: SitlOptions) -> int:
@@ -83,7 +87,7 @@ def run_sitl(opts: SitlOptions) -> int:
                  ", publishing on zenoh" if bus else "")
         log.info("%s ready in %.2f s", name, process_age_s())
         clock.ready()
-        next_truth_s = 0.0
+        next_truth_s = next_targets_s = 0.0
         down, up = mavlink_stream(name, "down"), mavlink_stream(name, "up")
         while not stop.requested:
             before = clock.now_s
@@ -99,6 +103,7 @@ def run_sitl(opts: SitlOptions) -> int:
             step_to(link, vehicle, t_s)
             publish_scans(bus, vehicle)
             next_truth_s = publish_truth(bus, vehicle, next_truth_s)
+            next_targets_s = publish_target_truth(bus, vehicle, next_targets_s)
             clock.done(t_s, {up: link.sent})
         log.info("%s stopped at t=%.2f s, %d collisions", name, vehicle.t_s,
                  vehicle.autopilot.counters.collisions)
@@ -139,12 +144,28 @@ def step_to(link: MavlinkEndpoint, vehicle: SimVehicle, t_s: float) -> None:
 
 
 def publish_scans(bus: Bus | None, vehicle: SimVehicle) -> None:
-    """Each new scan on ``coopnav/<vehicle>/obstacles``."""
-    scans = vehicle.take_scans()
+    """Each new scan on ``coopnav/<vehicle>/obstacles``, and each look for targets on
+    ``coopnav/<vehicle>/targets``."""
+    scans, looks = vehicle.take_scans(), vehicle.take_target_scans()
     if bus is None:
         return
     for scan in scans:
         bus.publish(f"coopnav/{vehicle.spec.name}/obstacles", scan_to_json(scan))
+    for look in looks:
+        bus.publish(detections_key(vehicle.spec.name), detections_to_json(look))
+
+
+def publish_target_truth(bus: Bus | None, vehicle: SimVehicle, due_s: float) -> float:
+    """The targets' true states on ``coopnav/truth/targets`` once a TRUTH_PERIOD_S, from the
+    rover (the one vehicle every mission has; the UAV computes the same truth for its sensor
+    but does not repeat it); returns when the next one is due."""
+    truth = vehicle.targets
+    if bus is None or truth is None or vehicle.is_copter or vehicle.t_s < due_s:
+        return due_s
+    positions, velocities = truth.state_at(vehicle.t_s)
+    bus.publish(TRUTH_TARGETS_KEY, truth_targets_to_json(vehicle.t_s, positions, velocities,
+                                                         truth.radii_m))
+    return max(due_s + TRUTH_PERIOD_S, vehicle.t_s)
 
 
 def publish_truth(bus: Bus | None, vehicle: SimVehicle, due_s: float) -> float:

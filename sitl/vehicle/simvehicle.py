@@ -2,24 +2,30 @@
 
 This is the core that both the deterministic harness and the ``coopnav sitl`` process run. It
 takes decoded MAVLink messages, advances the physics in fixed steps of ``dt_s`` simulated seconds
-and returns the MAVLink messages the autopilot sends.
+and returns the MAVLink messages the autopilot sends. At its sensor's rate it scans the true
+obstacles and, in a scenario with moving targets, looks for them with the same sensor (the
+detection model of :mod:`vehicles.detection`), drawing from a stream of its own so that the
+obstacle scans are the same with targets or without.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from functools import partial
 
 import numpy as np
 
 from vehicles import quadrotor, rover
+from vehicles.detection import TargetScan, detect
 from vehicles.frames import clamp
 from vehicles.geometry import ROUNDING_SLACK_M, DiskGeometry, ObstacleField
 from vehicles.sensors import (DOWNWARD_FOOTPRINT, FORWARD_RANGE, Boundaries, FootprintSensor,
-                              RangeSensor, Scan)
+                              RangeSensor, Scan, cast_rays)
 from vehicles.mavlink import MAVLinkMessage
 from vehicles.scenario import Scenario, VehicleKind, VehicleSpec
 from sitl.vehicle.autopilot import Autopilot, AutopilotConfig, NavState, Setpoint, SetpointKind
+from sitl.vehicle.targets import TargetTruth
 
 DEFAULT_DT_S = 0.02
 LAND_SPEED_MPS = 0.4
@@ -58,12 +64,35 @@ def vehicle_rng(seed: int, sysid: int) -> np.random.Generator:
     return np.random.default_rng([seed, sysid])
 
 
+def detect_rng(seed: int, sysid: int) -> np.random.Generator:
+    """The random numbers of the target detections of the vehicle of ``sysid`` in a mission of
+    ``seed``: a stream apart from :func:`vehicle_rng`, the same in the harness and a process."""
+    return np.random.default_rng([seed, sysid, 0x7A46])
+
+
+def sight_blocked(boundaries: Boundaries, origin_m: tuple[float, float],
+                  points_m: np.ndarray) -> np.ndarray:
+    """Which sight lines from ``origin_m`` to ``points_m`` (K, 2) an obstacle boundary crosses
+    before the point: a ray cast to each (:func:`~vehicles.sensors.cast_rays`) hits nearer than
+    the point; bool (K,). The ground sensor's occlusion of targets."""
+    pts = np.asarray(points_m, dtype=float).reshape(-1, 2)
+    if not len(pts):
+        return np.zeros(0, dtype=bool)
+    dx, dy = pts[:, 0] - origin_m[0], pts[:, 1] - origin_m[1]
+    dist = np.hypot(dx, dy)
+    ranges, _ = cast_rays(origin_m, np.arctan2(dy, dx), float(dist.max()), boundaries)
+    return ranges < dist
+
+
 class SimVehicle:
     """A vehicle of the scenario with its autopilot; ``t_s`` is its simulated time."""
 
     def __init__(self, spec: VehicleSpec, scenario: Scenario, config: AutopilotConfig,
                  rng: np.random.Generator, dt_s: float = DEFAULT_DT_S,
-                 sensing: bool = True) -> None:
+                 sensing: bool = True, *, targets: TargetTruth | None = None,
+                 detect_rng: np.random.Generator | None = None) -> None:
+        if targets is not None and detect_rng is None:
+            raise ValueError("a vehicle among targets needs its detect_rng")
         self.spec = spec
         self.scenario = scenario
         self.dt_s = dt_s
@@ -86,6 +115,10 @@ class SimVehicle:
         self.scan_seq = 0
         self.scans: list[Scan] = []  # taken by the owner with take_scans()
         self.sensing = sensing  # off: no scans are made (nobody would read them)
+        self.targets = targets  # the true targets, looked for at every scan (None: none)
+        self.detect_rng = detect_rng
+        self.target_scan_seq = 0
+        self.target_scans: list[TargetScan] = []  # taken by the owner with take_target_scans()
         x, y = spec.start_m
         if spec.kind is VehicleKind.QUADROTOR:
             self.quad_params = quadrotor.QuadrotorParams(max_speed_mps=spec.max_speed_mps)
@@ -94,6 +127,8 @@ class SimVehicle:
             self.sensor: RangeSensor | FootprintSensor = FootprintSensor(spec.sensor,
                                                                          self.boundaries)
             self.sensor_name = DOWNWARD_FOOTPRINT
+            # the downward footprint is a full circle, for targets as for obstacles
+            self.target_sensor = replace(spec.sensor, fov_rad=2.0 * math.pi)
         else:
             self.rover_params = rover.RoverParams(max_speed_mps=spec.max_speed_mps,
                                                   max_yaw_rate_radps=spec.max_yaw_rate_radps
@@ -101,6 +136,7 @@ class SimVehicle:
             self.state = rover.RoverState(x, y, spec.start_yaw_rad)
             self.sensor = RangeSensor(spec.sensor)
             self.sensor_name = FORWARD_RANGE
+            self.target_sensor = spec.sensor
 
     @property
     def is_copter(self) -> bool:
@@ -152,6 +188,8 @@ class SimVehicle:
         if self.sensing and self.t_s + 1e-9 >= self.next_scan_s:
             self.next_scan_s += self.scan_period_s
             self.scans.append(self.scan(nav))
+            if self.targets is not None:
+                self.target_scans.append(self.target_scan(nav))
         return out
 
     def scan(self, nav: NavState) -> Scan:
@@ -170,6 +208,29 @@ class SimVehicle:
     def take_scans(self) -> list[Scan]:
         """The scans made since the last call, oldest first."""
         out, self.scans = self.scans, []
+        return out
+
+    def target_scan(self, nav: NavState) -> TargetScan:
+        """One look of the vehicle's sensor for the targets at its current pose and time: the
+        rover's forward sector with obstacles in the way occluding, the quadrotor's downward
+        footprint (a full circle, nothing in the way). Draws from ``detect_rng`` only; made
+        with no detection too (the look says where the targets were not)."""
+        if self.targets is None or self.detect_rng is None:
+            raise ValueError(f"{self.spec.name} has no targets to look for")
+        x, y, z = nav.pos_enu_m
+        centres_m, _ = self.targets.state_at(self.t_s)
+        occluded = None if self._copter else partial(sight_blocked, self.boundaries)
+        points, truth = detect((x, y, nav.yaw_rad), self.target_sensor, centres_m,
+                               self.targets.radii_m, self.detect_rng, occluded)
+        self.target_scan_seq += 1
+        sensor = self.target_sensor
+        return TargetScan(self.spec.name, self.sensor_name, self.target_scan_seq,
+                          round(self.t_s, 6), (x, y, z, nav.yaw_rad), sensor.sigma_m,
+                          (sensor.range_m, sensor.fov_rad), points, truth)
+
+    def take_target_scans(self) -> list[TargetScan]:
+        """The target scans made since the last call, oldest first."""
+        out, self.target_scans = self.target_scans, []
         return out
 
     def _at_rest(self) -> bool:

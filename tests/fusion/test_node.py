@@ -1,8 +1,10 @@
 """The fusion node with real processes and real zenoh sessions on loopback: both SITL vehicles
-fly a short pass, the node publishes a fused map, and a malformed payload is counted."""
+fly a short pass, the node publishes a fused map, and a malformed payload is counted; a
+vehicle's target detections come back as tracks, on the wall clock and on the lockstep clock."""
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import socket
@@ -16,10 +18,14 @@ from vehicles.clock import SimClock
 from vehicles.geometry import ObstacleField
 from vehicles.scenario import VehicleKind
 from fusion.bus import Bus, BusConfig
-from fusion.schemas import SchemaError, validate
+from fusion.clocks import LockstepClock
+from fusion.schemas import (MAP_KEY, TRACKS_KEY, TRUTH_TARGETS_KEY, SchemaError, detections_key,
+                            detections_to_json, truth_targets_to_json, validate)
 from gcs.station.link import EndpointLink
 from gcs.station.mavclient import ClientGroup, VehicleClient, waypoints_from_enu
+from sitl.system.clockmaster import ClockMaster
 from sitl.system.launcher import coopnav_argv, free_port, sitl_argv
+from vehicles.detection import TargetScan
 
 pytestmark = pytest.mark.integration
 
@@ -150,4 +156,136 @@ def test_fusion_node_ends_cleanly_on_signals(processes, sig):
         assert heard.wait(20.0)  # it publishes an empty map from the start
     os.kill(node.pid, sig)
     assert node.popen.wait(15) == 0
+    assert "Traceback" not in node.log_path.read_text()
+
+
+def a_look(seq: int, stamp_s: float, x_m: float) -> TargetScan:
+    """A look of the UGV's forward sensor detecting one target at (x_m, 3.0)."""
+    return TargetScan("ugv", "forward_range", seq, stamp_s, (1.5, 3.0, 0.0, 0.0), 0.05,
+                      (0.75, math.radians(45.0)), np.array([[x_m, 3.0]]))
+
+
+class Tracks:
+    """Every tracks payload heard, each checked against its schema (the test's own malformed
+    payloads are on another key)."""
+
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.payloads: list[dict] = []
+        self.maps = 0
+        self.invalid: list[str] = []
+
+    def on_tracks(self, key, obj):
+        try:
+            validate("tracks", obj)
+        except SchemaError as exc:
+            self.invalid.append(str(exc))
+            return
+        with self.lock:
+            self.payloads.append(obj)
+
+    def on_map(self, key, obj):
+        with self.lock:
+            self.maps += 1
+
+    def first(self, condition):
+        with self.lock:
+            return next((p for p in self.payloads if condition(p)), None)
+
+
+def test_fusion_node_tracks_a_vehicles_detections(processes):
+    """Ten looks of the UGV at a target moving at 0.05 m/s make one confirmed track on
+    coopnav/map/targets; the SITL truth on coopnav/truth/targets (which the node's subscription
+    matches) is passed over; a malformed look is counted and the node goes on."""
+    endpoint = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
+    clock = SimClock(SPEEDUP, time.time())
+    node = processes.start("fusion", coopnav_argv("fusion", "--zenoh-listen", endpoint,
+                                                  "--speedup", f"{SPEEDUP:g}", "--epoch",
+                                                  repr(clock.epoch_wall_s)))
+    heard = Tracks()
+    with Bus(BusConfig(connect=(endpoint,))) as bus:
+        bus.subscribe(TRACKS_KEY, heard.on_tracks)
+        bus.subscribe(MAP_KEY, heard.on_map)
+        assert wait(lambda: heard.maps > 0, 60.0)  # up: its first map goes out at once
+        assert heard.first(lambda p: True) is None  # no tracks before a look
+        t0 = clock.now()
+        for seq in range(10):  # 0.2 s apart, the last 0.2 s ago
+            bus.publish(detections_key("ugv"),
+                        detections_to_json(a_look(seq, t0 - 2.0 + 0.2 * seq, 2.0 + 0.01 * seq)))
+        bus.publish(TRUTH_TARGETS_KEY, truth_targets_to_json(t0, [[2.1, 3.0]], [[0.05, 0.0]],
+                                                             [0.1]))
+
+        def tracked(p):
+            return p["scans_applied"] == 10 and len(p["tracks"]) == 1
+
+        assert wait(lambda: heard.first(tracked) is not None, 20.0), heard.payloads[-3:]
+        obj = heard.first(tracked)
+        (track,) = obj["tracks"]
+        assert track["id"] == 1 and track["sources"] == ["ugv"] and track["hits"] == 10
+        assert abs(track["x_m"] - 2.1) < 0.3 and abs(track["y_m"] - 3.0) < 0.1
+        assert obj["detections_applied"] == 10 and obj["malformed"] == 0
+        assert obj["stamp_s"] >= track["last_seen_s"] == pytest.approx(t0 - 0.2)
+        # a malformed look, and a payload that is no JSON: counted, and the node goes on
+        stamp = heard.payloads[-1]["stamp_s"]
+        bus.publish(detections_key("uav"), {"vehicle": "uav", "seq": "seven"})
+        bus.session.put(detections_key("uav"), b"\xff\xfe not json")
+        assert wait(lambda: heard.first(lambda p: p["malformed"] >= 2 and p["stamp_s"] > stamp)
+                    is not None, 20.0), heard.payloads[-1]
+        assert heard.payloads[-1]["scans_applied"] == 10  # nothing else was applied
+        stamps = [p["stamp_s"] for p in heard.payloads]
+        assert all(b - a >= 1.0 - 1e-6 for a, b in zip(stamps, stamps[1:]))  # once a second
+        assert heard.invalid == []
+    assert node.stop() == 0
+    log = node.log_path.read_text()
+    assert "Traceback" not in log and "dropped a payload on coopnav/uav/targets" in log
+
+
+def test_fusion_node_tracks_on_the_lockstep_clock(processes):
+    """The node as a participant of a lockstep run (a master and a UGV here, in the test): the
+    UGV's looks of each round are tracked from the next, and the tracks go out once a simulated
+    second, stamped at the round they were made in, from the first look on; the UGV, which
+    subscribes them, waits for each, so the world holds unless the node's second subscription
+    and its output are in the round."""
+    endpoint = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
+    heard: list[tuple[float, dict]] = []
+    with Bus(BusConfig(listen=(endpoint,))) as master_bus, \
+            Bus(BusConfig(connect=(endpoint,))) as ugv_bus:
+        master = ClockMaster(master_bus, ["fusion", "ugv"], math.inf)
+        ugv = LockstepClock(ugv_bus, "ugv")
+        try:
+            node = processes.start("fusion", coopnav_argv("fusion", "--zenoh-connect", endpoint,
+                                                          "--clock", "lockstep"))
+            ugv.subscribe(TRACKS_KEY, lambda key, obj: heard.append((ugv.now_s, obj)))
+            ugv.ready()
+            deadline = time.monotonic() + 90.0
+            looks = 0
+            while not heard or heard[-1][1]["stamp_s"] < 3.0 - 1e-9:
+                t = ugv.advance(lambda: time.monotonic() > deadline)
+                assert t is not None, (ugv.waiting_for(), heard[-1:])
+                if looks < 10:  # rounds 0.0 .. 0.9
+                    ugv_bus.publish(detections_key("ugv"),
+                                    detections_to_json(a_look(looks, t, 2.0 + 0.01 * looks)))
+                    looks += 1
+                elif looks == 10:
+                    ugv_bus.publish(detections_key("ugv"), {"vehicle": "ugv", "seq": "ten"})
+                    looks += 1
+                ugv.done(t)
+        finally:
+            ugv.close()
+            master.close()
+    for _, obj in heard:
+        validate("tracks", obj)
+    stamps = [obj["stamp_s"] for _, obj in heard]
+    assert stamps == pytest.approx([0.0, 1.0, 2.0, 3.0], abs=1e-9)
+    # each heard in the round after the one the node made it in
+    assert [at for at, _ in heard] == pytest.approx([0.2, 1.2, 2.2, 3.2], abs=1e-9)
+    first, second = heard[0][1], heard[1][1]
+    assert first["tracks"] == [] and first["scans_applied"] == 1
+    # at 1.0 the node had the looks of rounds 0.0 .. 0.9 and the malformed one of 1.0
+    assert second["scans_applied"] == 10 and second["malformed"] == 1
+    (track,) = second["tracks"]
+    assert track["id"] == 1 and track["hits"] == 10 and track["last_seen_s"] == \
+        pytest.approx(0.9)
+    assert abs(track["x_m"] - 2.1) < 0.1 and abs(track["vx_mps"] - 0.1) < 0.1
+    assert node.stop() == 0
     assert "Traceback" not in node.log_path.read_text()

@@ -78,6 +78,51 @@ BAD_CASES = [
 ]
 
 
+UGV_SENSOR = "sensor = { range = 0.75, fov = 45.0, sigma = 0.05, rate = 5.0 }"
+
+
+def _target(start="[1.5, 3.0]", radius="0.2", speed="[0.05, 0.2]", dwell="[2.0, 6.0]",
+            extra="") -> str:
+    return PAPER_TEXT + (f"\n[[targets]]\nstart = {start}\nradius = {radius}\nspeed = {speed}\n"
+                         f"dwell = {dwell}\nheading = 30.0\n{extra}")
+
+
+def _ugv_sensor(extra: str) -> str:
+    return _edit(UGV_SENSOR, UGV_SENSOR[:-2] + ", " + extra + " }")
+
+
+BAD_CASES += [
+    ("p_detect above 1", _ugv_sensor("p_detect = [1.2, 0.5]"), "vehicles.ugv.sensor.p_detect",
+     "0 <= p_far <= p_near <= 1"),
+    ("p_far above p_near", _ugv_sensor("p_detect = [0.5, 0.6]"), "vehicles.ugv.sensor.p_detect",
+     "0 <= p_far <= p_near <= 1"),
+    ("p_far below 0", _ugv_sensor("p_detect = [0.5, -0.1]"), "vehicles.ugv.sensor.p_detect",
+     "0 <= p_far <= p_near <= 1"),
+    ("p_detect not a pair", _ugv_sensor("p_detect = [0.9]"), "vehicles.ugv.sensor.p_detect",
+     "an array of 2 numbers"),
+    ("negative false alarms", _ugv_sensor("false_alarm_rate = -0.1"),
+     "vehicles.ugv.sensor.false_alarm_rate", "a number >= 0"),
+    ("unknown sensor field", _ugv_sensor("colour = 1"), "vehicles.ugv.sensor.colour",
+     "no such field"),
+    ("target speeds reversed", _target(speed="[0.2, 0.1]"), "targets[0].speed", "min <= max"),
+    ("target negative speed", _target(speed="[-0.1, 0.1]"), "targets[0].speed[0]", ">= 0"),
+    ("target as fast as a vehicle", _target(speed="[0.1, 0.25]"), "targets[0].speed",
+     "below the sensors' top speed (vehicles.ugv.max_speed = 0.25), got 0.25"),
+    ("target zero dwell", _target(dwell="[0.0, 2.0]"), "targets[0].dwell", "0 < t_min <= t_max"),
+    ("target dwell reversed", _target(dwell="[3.0, 2.0]"), "targets[0].dwell", "min <= max"),
+    ("target outside arena", _target(start="[11.0, 3.0]"), "targets[0].start",
+     "inside the arena"),
+    ("target in obstacle", _target(start="[5.0, 3.2]"), "targets[0].start",
+     "inside obstacles[2]"),
+    ("target disk over the edge", _target(start="[0.1, 3.0]"), "targets[0].start",
+     "a target disk of radius 0.2 inside the arena"),
+    ("target disk on a circle", _target(start="[3.4, 6.65]"), "targets[0].start",
+     "overlapping obstacles[3]"),
+    ("target unknown field", _target(extra="colour = 1\n"), "targets[0].colour",
+     "no such field"),
+]
+
+
 @pytest.mark.parametrize("case,text,field,expected", BAD_CASES, ids=[c[0] for c in BAD_CASES])
 def test_bad_scenario_refused_with_one_line(tmp_path, case, text, field, expected):
     path = tmp_path / "bad.toml"
@@ -89,6 +134,27 @@ def test_bad_scenario_refused_with_one_line(tmp_path, case, text, field, expecte
     assert message.startswith(f"{path}: {field}: "), message
     assert expected in message
     assert info.value.field == field
+
+
+def test_detection_characteristics_default_and_read():
+    paper = parse_scenario(PAPER_TEXT)
+    for v in paper.vehicles.values():
+        assert (v.sensor.p_detect_near, v.sensor.p_detect_far,
+                v.sensor.false_alarms_per_scan) == (0.95, 0.6, 0.01)
+    ugv = parse_scenario(_ugv_sensor("p_detect = [0.8, 0.0], false_alarm_rate = 0")
+                         ).vehicles["ugv"].sensor
+    assert (ugv.p_detect_near, ugv.p_detect_far, ugv.false_alarms_per_scan) == (0.8, 0.0, 0.0)
+    assert ugv.range_m == 0.75 and ugv.rate_hz == 5.0
+
+
+def test_targets_are_read_and_a_still_one_is_allowed():
+    target, = parse_scenario(_target(speed="[0.0, 0.0]")).targets
+    assert target.start_m == (1.5, 3.0) and target.radius_m == 0.2
+    assert target.speed_mps == (0.0, 0.0) and target.dwell_s == (2.0, 6.0)
+    assert target.heading_rad == pytest.approx(math.radians(30.0))
+    # a disk that just touches an obstacle or the arena's edge is clear of it
+    assert parse_scenario(_target(start="[0.2, 3.0]")).targets[0].start_m == (0.2, 3.0)
+    assert parse_scenario(_target(start="[3.4, 6.6]", radius="0.2")).targets
 
 
 def test_missing_file_and_unknown_name(tmp_path):

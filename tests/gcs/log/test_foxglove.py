@@ -40,6 +40,23 @@ EVENT = {"stamp_s": 4.0, "kind": "goal", "level": "warning", "text": "goal 1 rea
          "data": {"goal": 0}}
 
 
+def _track(tid, x, y, cov_xy):
+    cov = np.eye(4)
+    cov[:2, :2] = cov_xy
+    return {"id": tid, "x_m": x, "y_m": y, "vx_mps": 0.05, "vy_mps": 0.0, "cov": cov.tolist(),
+            "hits": 5, "first_seen_s": 1.0, "last_seen_s": 6.0, "sources": ["uav", "ugv"]}
+
+
+TRUTH_TARGETS = {"stamp_s": 6.5, "targets": [
+    {"index": 0, "x_m": 2.0, "y_m": 3.0, "vx_mps": 0.1, "vy_mps": 0.0, "radius_m": 0.15},
+    {"index": 1, "x_m": 7.0, "y_m": 1.0, "vx_mps": 0.0, "vy_mps": 0.05, "radius_m": 0.25}]}
+TRACKS = {"stamp_s": 6.0, "scans_applied": 30, "detections_applied": 12, "malformed": 0,
+          "tracks": [_track(4, 2.1, 3.0, np.diag([0.04, 0.01])),
+                     _track(7, 7.0, 1.2, [[0.05, 0.02], [0.02, 0.03]])]}
+CONE = [[2.0, 3.0], [3.0, 2.5], [3.2, 3.0], [3.0, 3.5]]
+PLAN_CTARGETS = {**PLAN, "ctargets": [{"id": 4, "outline": CONE}]}
+
+
 def _gpi(direction="in", name="GLOBAL_POSITION_INT", sysid=1):
     return {"stamp_s": 5.25, "direction": direction, "vehicle": SYSIDS.get(sysid, "other"),
             "sysid": sysid, "src_system": sysid,
@@ -279,9 +296,10 @@ _JSON = st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | s
                      | st.dictionaries(st.text(max_size=8), kids, max_size=4), max_leaves=12)
 _KEYS = st.sampled_from(["coopnav/map/obstacles", "coopnav/gcs/roadmap", "coopnav/gcs/plan",
                          "coopnav/truth/uav/pose", "coopnav/gcs/mavlink/1/GLOBAL_POSITION_INT",
-                         "coopnav/gcs/events"])
+                         "coopnav/gcs/events", "coopnav/truth/targets", "coopnav/map/targets"])
 _FIELDS = ["stamp_s", "features", "nodes", "edges", "path", "vehicle", "x_m", "y_m", "z_m",
-           "yaw_rad", "direction", "sysid", "name", "fields", "level", "text", "kind"]
+           "yaw_rad", "direction", "sysid", "name", "fields", "level", "text", "kind",
+           "targets", "tracks", "ctargets"]
 
 
 @settings(max_examples=300, deadline=None)
@@ -306,9 +324,11 @@ def test_any_valid_pose_converts(paper, name, t, x, y, z, yaw):
 
 
 _VALID = {"coopnav/map/obstacles": _map([_feature(0, 0.1, ["uav"]), _feature(1, 0.1, ["ugv"])]),
-          "coopnav/gcs/roadmap": ROADMAP, "coopnav/gcs/plan": PLAN, "coopnav/gcs/events": EVENT,
+          "coopnav/gcs/roadmap": ROADMAP, "coopnav/gcs/plan": PLAN_CTARGETS,
+          "coopnav/gcs/events": EVENT,
           "coopnav/truth/uav/pose": pose_to_json("uav", 1.0, (1, 1, 2, 0), 0),
-          "coopnav/gcs/mavlink/1/GLOBAL_POSITION_INT": _gpi()}
+          "coopnav/gcs/mavlink/1/GLOBAL_POSITION_INT": _gpi(),
+          "coopnav/truth/targets": TRUTH_TARGETS, "coopnav/map/targets": TRACKS}
 
 
 @settings(max_examples=400, deadline=None)
@@ -332,3 +352,121 @@ def test_convert_survives_one_mangled_field(paper, key, data):
     out = fx.convert(key, payload, paper, SYSIDS)
     for topic, msg in out:
         _check(topic, msg)
+
+
+# ------------------------------------------------------------------------------ targets
+
+
+def test_target_scenes_validate():
+    _check("/foxglove/targets/truth", fx.scene_truth_targets(TRUTH_TARGETS))
+    _check("/foxglove/targets/truth", fx.scene_truth_targets({**TRUTH_TARGETS, "targets": []}))
+    _check("/foxglove/targets/tracks", fx.scene_tracks(TRACKS))
+    _check("/foxglove/targets/tracks", fx.scene_tracks({**TRACKS, "tracks": []}))
+    _check("/foxglove/plan/ctargets", fx.scene_ctargets(PLAN_CTARGETS))
+    _check("/foxglove/plan/ctargets", fx.scene_ctargets({**PLAN, "ctargets": []}))
+    assert fx.scene_ctargets(PLAN) is None
+
+
+def _deletes_all(scene):
+    deletion, = scene["deletions"]
+    return deletion["type"] == 1
+
+
+def test_truth_targets_are_cylinders_of_their_radius():
+    scene = fx.scene_truth_targets(TRUTH_TARGETS)
+    assert _deletes_all(scene)
+    entities = {e["id"]: e for e in scene["entities"]}
+    assert set(entities) == {"target_0", "target_1"}
+    for t in TRUTH_TARGETS["targets"]:
+        body, = entities[f"target_{t['index']}"]["cylinders"]
+        assert body["size"]["x"] == body["size"]["y"] == pytest.approx(2 * t["radius_m"])
+        assert body["pose"]["position"]["x"] == t["x_m"]
+        assert body["pose"]["position"]["y"] == t["y_m"]
+        assert body["pose"]["position"]["z"] == pytest.approx(body["size"]["z"] / 2)
+    assert entities["target_1"]["texts"][0]["text"] == "T1"
+
+
+def test_tracks_replace_the_scene_and_a_lost_track_disappears():
+    scene = fx.scene_tracks(TRACKS)
+    assert _deletes_all(scene)
+    assert [e["id"] for e in scene["entities"]] == ["track_4", "track_7"]
+    track = scene["entities"][0]
+    assert track["texts"][0]["text"] == "4"
+    mean, = track["spheres"]
+    assert (mean["pose"]["position"]["x"], mean["pose"]["position"]["y"]) == (2.1, 3.0)
+    assert {m["key"]: m["value"] for m in track["metadata"]}["sources"] == "uav,ugv"
+    later = fx.scene_tracks({**TRACKS, "stamp_s": 7.0, "tracks": TRACKS["tracks"][1:]})
+    assert _deletes_all(later) and [e["id"] for e in later["entities"]] == ["track_7"]
+    assert fx.scene_tracks(TRACKS) == scene  # deterministic
+
+
+def _ellipse(track):
+    """The (N, 2) ellipse of a one-track scene, relative to the track's mean."""
+    entity, = fx.scene_tracks({**TRACKS, "tracks": [track]})["entities"]
+    line, = entity["lines"]
+    assert line["type"] == 0 and line["points"][0] == line["points"][-1]  # a closed strip
+    return _xy(line["points"]) - [track["x_m"], track["y_m"]]
+
+
+def test_track_ellipse_is_2_sigma_along_the_axes_of_a_diagonal_covariance():
+    d = _ellipse(_track(1, 2.0, 3.0, np.diag([0.09, 0.01])))
+    assert np.abs(d[:, 0]).max() == pytest.approx(0.6)   # 2 x 0.3
+    assert np.abs(d[:, 1]).max() == pytest.approx(0.2)   # 2 x 0.1
+
+
+def test_track_ellipse_is_2_sigma_along_the_principal_axes_of_a_rotated_covariance():
+    a = math.radians(60)
+    rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+    cov = rot @ np.diag([0.16, 0.0025]) @ rot.T
+    d = _ellipse(_track(1, 2.0, 3.0, cov))
+    assert np.abs(d @ rot[:, 0]).max() == pytest.approx(0.8)   # 2 x 0.4
+    assert np.abs(d @ rot[:, 1]).max() == pytest.approx(0.1)   # 2 x 0.05
+    # not the extents along x and y
+    assert np.abs(d[:, 0]).max() < 0.5
+
+
+def test_ctargets_are_closed_outlines_per_track():
+    scene = fx.scene_ctargets(PLAN_CTARGETS)
+    assert _deletes_all(scene)
+    entity, = scene["entities"]
+    assert entity["id"] == "ctarget_4"
+    line, = entity["lines"]
+    xy = _xy(line["points"])
+    assert line["type"] == 0 and np.allclose(xy, [*CONE, CONE[0]])
+    assert all(p["z"] == pytest.approx(fx.CTARGET_Z_M) for p in line["points"])
+
+
+def test_convert_dispatches_the_target_messages(paper):
+    cases = {
+        "coopnav/truth/targets": (TRUTH_TARGETS, ["/foxglove/targets/truth"]),
+        "coopnav/map/targets": (TRACKS, ["/foxglove/targets/tracks"]),
+        "coopnav/gcs/plan": (PLAN_CTARGETS, ["/foxglove/plan/path", "/foxglove/plan/ctargets"]),
+        "coopnav/uav/targets": ({"vehicle": "uav", "stamp_s": 1.0, "detections": []}, []),
+    }
+    for key, (payload, topics) in cases.items():
+        out = fx.convert(key, payload, paper, SYSIDS)
+        assert [t for t, _ in out] == topics, key
+        for topic, msg in out:
+            _check(topic, msg)
+    # a bad cone costs the plan its cones only, a bad path its path only
+    bad_cone = {**PLAN_CTARGETS, "ctargets": [{"id": "4", "outline": CONE}]}
+    assert [t for t, _ in fx.convert("coopnav/gcs/plan", bad_cone, paper, SYSIDS)] == \
+        ["/foxglove/plan/path"]
+    bad_path = {**PLAN_CTARGETS, "path": "nope"}
+    assert [t for t, _ in fx.convert("coopnav/gcs/plan", bad_path, paper, SYSIDS)] == \
+        ["/foxglove/plan/ctargets"]
+
+
+def test_convert_rejects_malformed_target_payloads(paper):
+    track = TRACKS["tracks"][0]
+    bad = [
+        ("coopnav/truth/targets", {**TRUTH_TARGETS, "targets": "nope"}),
+        ("coopnav/truth/targets", {**TRUTH_TARGETS, "stamp_s": -1.0}),
+        ("coopnav/truth/targets", {"stamp_s": 1.0, "targets": [
+            {**TRUTH_TARGETS["targets"][0], "radius_m": math.inf}]}),
+        ("coopnav/map/targets", {**TRACKS, "tracks": [{**track, "cov": [[1, 0], [0, 1]]}]}),
+        ("coopnav/map/targets", {**TRACKS, "tracks": [{**track, "id": 1.5}]}),
+        ("coopnav/map/targets", {"tracks": []}),
+    ]
+    for key, payload in bad:
+        assert fx.convert(key, payload, paper, SYSIDS) == [], key

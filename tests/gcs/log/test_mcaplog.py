@@ -50,9 +50,11 @@ def test_channels_carry_the_schema_of_their_kind(tmp_path):
                 encode_payload(pose_to_json("ugv", 0.9, (1, 2, 0, 0), 0)),
                 bus_schema("coopnav/truth/ugv/pose"), publish_time_s=0.9)
         w.write("coopnav/ugv/targets", 2.0, b'{"a": 1}', bus_schema("coopnav/ugv/targets"))
+        w.write("coopnav/ugv/notes", 3.0, b'{"a": 1}', bus_schema("coopnav/ugv/notes"))
     log = read_log(path)
-    pose, other = log.messages
+    pose, looks, other = log.messages
     assert pose.schema_name == "coopnav.TruthPose" and pose.publish_time_s == 0.9
+    assert looks.schema_name == "coopnav.TargetDetections"  # stored as sent, schema and all
     assert other.schema_name == ANY_JSON_SCHEMA["title"]
 
 

@@ -62,9 +62,54 @@ def _boundary_points(offset_m: float) -> list[tuple[float, float]]:
             + [(2.1 - offset_m, 1.2), (3.1 + offset_m, 1.2)])
 
 
+#: the targets of the logs with targets: 0 stands in the UGV's way up the first leg (x = 0.5),
+#: 1 creeps north far from the route, never seen
+TARGET_0 = (0.5, 3.0)
+TARGET_1 = (9.0, 1.0)
+TARGET_RADIUS_M = 0.1
+TRACK_OFFSET_M = 0.05     # the fused track of target 0 is this far east of it
+TRACKED_FROM_K = 20       # ... from the 20th pose on (t = START_S + 2 s)
+
+
+def _target_messages(w: LogWriter, k: int, tk: float, xy: tuple[float, float], yaw: float,
+                     seq: int, bad: bool) -> None:
+    """The target messages of pose ``k``: truth every pose, looks with the scans (the UAV
+    detects target 0 exactly from pose TRACKED_FROM_K on; the UGV never detects, it only
+    looks), the tracks every 10th pose; with ``bad``, one malformed message of each kind at
+    pose 30."""
+    t1 = (TARGET_1[0], TARGET_1[1] + 0.01 * tk)
+    _write(w, "coopnav/truth/targets", tk, {"stamp_s": tk, "targets": [
+        {"index": i, "x_m": p[0], "y_m": p[1], "vx_mps": 0.0, "vy_mps": v,
+         "radius_m": TARGET_RADIUS_M} for i, (p, v) in enumerate(((TARGET_0, 0.0), (t1, 0.01)))]})
+    if k % 2 == 0:
+        for vehicle, sensor in (("uav", 1.5), ("ugv", 0.75)):
+            detections = [list(TARGET_0)] if vehicle == "uav" and k >= TRACKED_FROM_K else []
+            _write(w, f"coopnav/{vehicle}/targets", tk, {
+                "vehicle": vehicle, "sensor": "camera", "seq": seq, "stamp_s": tk,
+                "pose": {"x_m": xy[0], "y_m": xy[1], "z_m": 0.0, "yaw_rad": yaw},
+                "sigma_m": 0.05,
+                "view": {"range_m": sensor,
+                         "fov_rad": 2 * math.pi if vehicle == "uav" else math.pi / 4},
+                "detections": detections})
+    if k % 10 == 0:
+        cov = (np.eye(4) * 0.01).tolist()
+        tracks = [{"id": 3, "x_m": TARGET_0[0] + TRACK_OFFSET_M, "y_m": TARGET_0[1],
+                   "vx_mps": 0.0, "vy_mps": 0.0, "cov": cov, "hits": k, "first_seen_s": 3.0,
+                   "last_seen_s": tk, "sources": ["uav"]}] if k >= TRACKED_FROM_K else []
+        _write(w, "coopnav/map/targets", tk, {"stamp_s": tk, "scans_applied": k,
+                                               "detections_applied": k, "malformed": 0,
+                                               "tracks": tracks})
+    if bad and k == 30:
+        _write(w, "coopnav/truth/targets", tk, {"stamp_s": tk, "targets": "nope"})
+        _write(w, "coopnav/uav/targets", tk, {"vehicle": "uav", "stamp_s": tk})
+        _write(w, "coopnav/map/targets", tk, {"stamp_s": tk, "tracks": [{"id": 1}]})
+
+
 def make_log(path: Path, route=ROUTE, map_offset_m: float = 0.0, end: bool = True,
-             close: bool = True, flush_at_s: float | None = None) -> dict:
-    """A hand-made mission log; returns facts to check against (the route's arc lengths)."""
+             close: bool = True, flush_at_s: float | None = None, targets: bool = False,
+             bad_targets: bool = False) -> dict:
+    """A hand-made mission log; returns facts to check against (the route's arc lengths).
+    With ``targets``, the target messages of :func:`_target_messages` too."""
     scenario = load_scenario("paper")
     tol = scenario.mission.goal_tolerance_m
     xy, arc = _sample(route)
@@ -84,6 +129,8 @@ def make_log(path: Path, route=ROUTE, map_offset_m: float = 0.0, end: bool = Tru
                pose_to_json("ugv", tk, (x, y, 0.0, yaw), collisions))
         _write(w, "coopnav/truth/uav/pose", tk,
                pose_to_json("uav", tk, (x + 0.3, y, 2.0, yaw), 0))
+        if targets:
+            _target_messages(w, k, tk, (x, y), yaw, seq, bad_targets)
         if k % 2 == 0:  # scans at 5 Hz, one point each
             for vehicle, px in (("uav", x + 1.0), ("ugv", x + 0.5)):
                 scan = Scan(vehicle, "lidar", seq, tk, (x, y, 0.0, yaw), 0.05,
@@ -95,7 +142,9 @@ def make_log(path: Path, route=ROUTE, map_offset_m: float = 0.0, end: bool = Tru
                    {"stamp_s": tk, "planner": "adp", "next_goal": 0, "reachable": True,
                     "path": [list(p) for p in route], "goal_vertices": [2, 5, 7, 8],
                     "velocity": None, "roadmap_nodes": 40, "roadmap_edges": 120,
-                    "replan_ms": 12.5, "map_version": 1})
+                    "replan_ms": 12.5, "map_version": 1,
+                    **({"ctargets": [{"id": 3, "outline": [[0.5, 3.0], [1.0, 2.5], [1.0, 3.5]]}]}
+                       if targets else {})})
         if flush_at_s is not None and tk >= flush_at_s and flush_at_s >= 0:
             w.flush()
             facts_flush = len(path.read_bytes())
@@ -119,7 +168,7 @@ def make_log(path: Path, route=ROUTE, map_offset_m: float = 0.0, end: bool = Tru
         goal_arcs.append(arc[k])
     facts = {"goal_times": [a / SPEED for a in goal_arcs], "length": float(arc[-1]),
              "end_t": end_t, "poses": len(xy), "collisions": collisions,
-             "scans": 2 * seq, "writer": w}
+             "scans": 2 * seq, "writer": w, "t": t, "xy": xy}
     if flush_at_s == -1.0:
         facts["flushed_bytes"] = facts_flush
     return facts
@@ -210,6 +259,55 @@ def test_a_log_cut_short_is_measured_up_to_where_it_ends(tmp_path):
     assert f"t = {m.end_s:.1f} s" in format_measures(m)
 
 
+def test_a_log_without_targets_has_no_target_measures(mission):
+    m = measures(mission[0])
+    assert m.targets == () and m.target_messages_skipped == 0
+    assert "targets:" not in format_measures(m)
+
+
+def test_target_measures_of_a_log_with_targets(tmp_path):
+    facts = make_log(tmp_path / "targets.mcap", targets=True)
+    m = measures(read_log(tmp_path / "targets.mcap"))
+    assert m.target_messages_skipped == 0
+    t0, t1 = m.targets
+    assert (t0.index, t1.index) == (0, 1)
+    # the UAV's first detection is with pose TRACKED_FROM_K (a scan pose, k even)
+    assert t0.first_detection_s == pytest.approx(facts["t"][TRACKED_FROM_K] - START_S)
+    # the UGV, heading north up x = 0.5 at 0.25 m/s, first sees target 0's disk at range 0.75:
+    # its first look (5 Hz) with y >= 3.0 - 0.1 - 0.75
+    y = facts["xy"][:, 1]
+    k = next(k for k in range(0, len(y), 2) if y[k] >= TARGET_0[1] - TARGET_RADIUS_M - 0.75)
+    assert t0.ugv_measured_s == pytest.approx(facts["t"][k] - START_S)
+    # tracked in the frames from pose 20 on, of those every 10th pose up to the end
+    frames = [kk for kk in range(0, facts["poses"], 10)]
+    tracked = [kk for kk in frames if kk >= TRACKED_FROM_K]
+    assert t0.tracked_fraction == pytest.approx(len(tracked) / len(frames))
+    assert t0.track_rmse_m == pytest.approx(TRACK_OFFSET_M)
+    assert not t1.detected and not t1.ugv_measured
+    assert (t1.tracked_fraction, t1.track_rmse_m) == (0.0, None)
+    text = format_measures(m)
+    assert "targets: 1 detected of 2, 1 measured by the UGV" in text
+    header = next(line for line in text.splitlines() if "first detection (s)" in line)
+    for column in ("target", "UGV measured (s)", "tracked (%)", "track RMS (m)"):
+        assert column in header
+    row0 = text.splitlines()[text.splitlines().index(header) + 1].split()
+    assert row0 == ["0", f"{t0.first_detection_s:.1f}", f"{t0.ugv_measured_s:.1f}",
+                    f"{100 * t0.tracked_fraction:.1f}", f"{t0.track_rmse_m:.3f}"]
+    row1 = text.splitlines()[text.splitlines().index(header) + 2].split()
+    assert row1 == ["1", "-", "-", "0.0", "-"]
+
+
+def test_malformed_target_messages_are_counted_and_skipped(tmp_path):
+    make_log(tmp_path / "good.mcap", targets=True)
+    make_log(tmp_path / "bad.mcap", targets=True, bad_targets=True)
+    good = measures(read_log(tmp_path / "good.mcap"))
+    bad = measures(read_log(tmp_path / "bad.mcap"))
+    assert bad.target_messages_skipped == 3
+    assert bad.targets == good.targets
+    assert "target messages   3 malformed, skipped" in format_measures(bad)
+    assert bad.success and bad.goals_reached == 4  # the rest of the measures stand
+
+
 # ------------------------------------------------------------------------------ the figure
 
 
@@ -240,6 +338,23 @@ def test_plot_writes_a_png_and_draws_fewer_points_earlier(mission, tmp_path):
     assert sum(map(len, early.scan_points.values())) < sum(map(len, end.scan_points.values()))
     assert end.plan_path is not None and len(end.plan_path) == len(ROUTE)
     assert end.planner == "adp"
+
+
+def test_a_log_with_targets_renders_their_paths_and_tracks(tmp_path):
+    facts = make_log(tmp_path / "targets.mcap", targets=True, bad_targets=True)
+    run_log = read_log(tmp_path / "targets.mcap")
+    scenes: list[Scene] = []
+    png = plot_at(run_log, tmp_path / "targets.png", scene_out=scenes)
+    assert png.stat().st_size > 0 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    scene, = scenes
+    path0, path1 = scene.target_paths
+    assert len(path0) == len(path1) == facts["poses"]   # a truth message per pose
+    assert np.allclose(path0, TARGET_0)
+    assert path1[-1, 1] > path1[0, 1]                    # target 1 crept north
+    assert set(scene.track_positions) == {3}
+    assert scene.last_tracks is not None and scene.last_tracks.ids.tolist() == [3]
+    early = scene_at(run_log, START_S + 1.0)            # before the track was born
+    assert early.track_positions == {} and len(early.target_paths[0]) == 11
 
 
 # ------------------------------------------------------------------------------ CSV

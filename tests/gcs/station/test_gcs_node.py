@@ -14,6 +14,7 @@ import pytest
 from fusion.obstacle_map import Feature
 from fusion.schemas import map_to_json, validate
 from gcs.station.manager import MissionEvent
+from gcs.planner.targets import ConeCTarget
 from gcs.station.messages import (event_to_json, mavlink_key, mavlink_to_json, plan_to_json,
                           roadmap_to_json)
 from gcs.station.node import MirroredLink, Publisher
@@ -57,6 +58,12 @@ def test_plans_roadmaps_and_events_match_their_schemas():
     assert obj["path"][1] == [2.0, 1.0] and obj["velocity"] is None
     validate("plan", plan_to_json(3.0, "potential", 1, Plan(plan.path_m, (2,), True,
                                                              (0.1, -0.2)), 0.1, 7))
+    cone = ConeCTarget(4, (3.0, 3.0), 0.5, math.pi / 2, 0.4, 0.3, 0.375, 0.8)
+    pursuit = plan_to_json(3.0, "adp", 4, Plan(plan.path_m, (), True, pursuit=4,
+                                               ctargets=(cone,)), 2.0, 7)
+    validate("plan", pursuit)
+    assert pursuit["pursuit"] == 4 and pursuit["ctargets"][0]["id"] == 4
+    assert len(pursuit["ctargets"][0]["outline"]) > 8
     roadmap = Roadmap((2.0, 2.0), 0.15)
     roadmap.edge_free[:] = True
     obj = roadmap_to_json(1.0, roadmap)

@@ -1,0 +1,132 @@
+"""The mission's targets: what the team has found and measured, and where the UAV searches.
+
+Owns :class:`TargetBook`, the part of the :class:`~gcs.station.manager.MissionManager` that
+follows the fused tracks (``coopnav/map/targets``): each new track is told as an event
+("target_detected"), and so is the first time the UGV's sensor measured one (its detections
+updated the track: "target_measured"). With targets in the scenario the mission succeeds only
+when, beyond every goal, as many tracks as there are targets have been measured by the UGV
+(the paper's C-target condition: its field of view met the target). The book gives the planner
+the tracks as :class:`~gcs.planner.targets.TrackEstimate` records, predicted to the time of
+the plan.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from fusion.tracker import Track
+from gcs.planner.targets import TrackEstimate
+
+if TYPE_CHECKING:
+    from gcs.station.manager import MissionRecorder
+
+__all__ = ["TargetBook", "TrackSnapshot"]
+
+
+@dataclass(frozen=True, eq=False)
+class TrackSnapshot:
+    """The fused tracks as the ground station last received them: their stamp and a version
+    that changes with every tracks message."""
+
+    stamp_s: float
+    tracks: tuple[Track, ...]
+    version: int
+
+    @classmethod
+    def empty(cls) -> "TrackSnapshot":
+        return cls(0.0, (), 0)
+
+
+class TargetBook:
+    """The tracks of the mission's ``n_targets`` targets and which the UGV (``ugv``, its
+    vehicle name in the tracks' sources) has measured; events told through ``recorder``.
+
+    A track counts as measured by the UGV when the UGV's detections have updated it while it
+    is where the UGV's sensor reaches (within ``reach_m`` of the UGV, and known to
+    ``sure_sigma_m``): a false alarm of the UGV's that a coasting track, grown uncertain far
+    away, took in does not count."""
+
+    def __init__(self, n_targets: int, ugv: str, recorder: "MissionRecorder",
+                 reach_m: float = 1.0, sure_sigma_m: float = 0.3) -> None:
+        self.n_targets = n_targets
+        self.ugv = ugv
+        self.recorder = recorder
+        self.reach_m = reach_m
+        self.sure_sigma_m = sure_sigma_m
+        self.snapshot = TrackSnapshot.empty()
+        #: every track id seen, and those the UGV has measured
+        self.seen: set[int] = set()
+        self.measured: set[int] = set()
+
+    @property
+    def done(self) -> bool:
+        """Whether the UGV has measured as many tracks as there are targets (always, without
+        targets)."""
+        return len(self.measured) >= self.n_targets
+
+    @property
+    def all_found(self) -> bool:
+        """Whether the team accounts for every target: those the UGV has measured and the live
+        tracks still to be measured (a track lost before the UGV measured it is to be found
+        again)."""
+        live = {t.track_id for t in self.snapshot.tracks} - self.measured
+        return len(self.measured) + len(live) >= self.n_targets
+
+    def follow(self, t_s: float, snapshot: TrackSnapshot,
+               ugv_xy_m: tuple[float, float] | None = None) -> bool:
+        """Take the latest tracks, the UGV at ``ugv_xy_m``; whether they are new (a replan may
+        be due)."""
+        if snapshot.version == self.snapshot.version:
+            return False
+        self.snapshot = snapshot
+        for track in snapshot.tracks:
+            x, y = (float(v) for v in track.position_m)
+            if track.track_id not in self.seen:
+                self.seen.add(track.track_id)
+                self.recorder.event(t_s, "target_detected",
+                                    f"target track {track.track_id} at ({x:.2f}, {y:.2f})",
+                                    track=track.track_id, x_m=x, y_m=y,
+                                    sources=list(track.sources))
+            if track.track_id not in self.measured and self._measured_now(track, ugv_xy_m):
+                self.measured.add(track.track_id)
+                self.recorder.event(t_s, "target_measured",
+                                    f"target track {track.track_id} measured by the UGV at "
+                                    f"({x:.2f}, {y:.2f}) ({len(self.measured)} of "
+                                    f"{self.n_targets})", track=track.track_id, x_m=x, y_m=y)
+        return True
+
+    def _measured_now(self, track: Track, ugv_xy_m: tuple[float, float] | None) -> bool:
+        if self.ugv not in track.sources or ugv_xy_m is None:
+            return False
+        sigma = float(np.sqrt(max(np.linalg.eigvalsh(np.asarray(track.position_cov_m2)).max(),
+                                  0.0)))
+        gap = float(np.hypot(*(np.asarray(track.position_m) - np.asarray(ugv_xy_m))))
+        return sigma <= self.sure_sigma_m and gap <= self.reach_m + 2.0 * sigma
+
+    def estimates(self, t_s: float) -> tuple[TrackEstimate, ...]:
+        """The tracks for the planner, each moved on at its velocity to ``t_s`` (its
+        covariance grown by the velocity's over that time)."""
+        out = []
+        for track in self.snapshot.tracks:
+            dt = max(t_s - self.snapshot.stamp_s, 0.0)
+            p = np.asarray(track.position_m, dtype=float)
+            v = np.asarray(track.velocity_mps, dtype=float)
+            cov = np.asarray(track.cov, dtype=float)
+            # x(t) = x + v dt;  P_xx(t) = P_xx + dt (P_xv + P_vx) + dt^2 P_vv
+            pos_cov = cov[:2, :2] + dt * (cov[:2, 2:] + cov[2:, :2]) + dt * dt * cov[2:, 2:]
+            xy = p + v * dt
+            out.append(TrackEstimate(track.track_id, (float(xy[0]), float(xy[1])),
+                                     (float(v[0]), float(v[1])), pos_cov, cov[2:, 2:].copy(),
+                                     track.track_id in self.measured))
+        return tuple(out)
+
+    def position_of(self, track_id: int, t_s: float) -> tuple[float, float] | None:
+        """Where the track of ``track_id`` is estimated at ``t_s`` (None: no such track)."""
+        for est in self.estimates(t_s):
+            if est.track_id == track_id:
+                return est.position_m
+        return None
+

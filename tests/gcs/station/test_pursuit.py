@@ -1,0 +1,68 @@
+"""gcs.station.pursuit: the mission's book of target tracks, and what it tells the planner."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fusion.tracker import Track
+from gcs.station.manager import MissionRecord, MissionRecorder
+from gcs.station.pursuit import TargetBook, TrackSnapshot
+
+
+def track(track_id, xy, v=(0.0, 0.0), sources=("uav",), t_s=10.0):
+    cov = np.diag([0.01, 0.01, 0.0004, 0.0004])
+    cov[0, 2] = cov[2, 0] = cov[1, 3] = cov[3, 1] = 0.001
+    return Track(track_id, t_s, np.array([*xy, *v]), cov, 5, 1.0, t_s, tuple(sources))
+
+
+def book(n_targets=2):
+    record = MissionRecord()
+    return TargetBook(n_targets, "ugv", MissionRecorder(record)), record
+
+
+def test_new_tracks_and_the_ugv_measuring_them_are_events_until_all_are_measured():
+    targets, record = book()
+    assert not targets.done and not targets.all_found
+    assert targets.follow(10.0, TrackSnapshot(10.0, (track(1, (2.0, 3.0)),), 1))
+    assert not targets.follow(10.2, TrackSnapshot(10.0, (track(1, (2.0, 3.0)),), 1))  # same
+    targets.follow(11.0, TrackSnapshot(11.0, (track(1, (2.1, 3.0), sources=("uav", "ugv")),
+                                              track(2, (7.0, 7.0))), 2), ugv_xy_m=(1.5, 3.0))
+    kinds = [e.kind for e in record.events]
+    assert kinds == ["target_detected", "target_measured", "target_detected"]
+    assert targets.all_found and not targets.done
+    far = TrackSnapshot(12.0, (track(2, (7.0, 7.0), sources=("ugv",)),), 3)
+    targets.follow(12.0, far, ugv_xy_m=(1.5, 3.0))  # the UGV's detection, but far away
+    assert not targets.done
+    targets.follow(13.0, TrackSnapshot(13.0, far.tracks, 4), ugv_xy_m=(6.5, 7.0))
+    assert targets.done  # track 1 gone from the tracks, but measured all the same
+    assert record.events[-1].data["track"] == 2
+
+
+def test_a_track_lost_before_the_ugv_measured_it_is_to_be_found_again():
+    targets, _ = book()
+    targets.follow(10.0, TrackSnapshot(10.0, (track(1, (2.0, 3.0), sources=("ugv",)),
+                                              track(2, (7.0, 7.0))), 1), ugv_xy_m=(2.0, 2.5))
+    assert targets.all_found
+    targets.follow(60.0, TrackSnapshot(60.0, (), 2))  # both lost; only 1 was measured
+    assert not targets.all_found and not targets.done
+
+
+def test_the_planner_gets_each_track_moved_on_to_the_time_of_the_plan():
+    targets, _ = book()
+    moving = track(1, (2.0, 3.0), v=(0.1, -0.05))
+    targets.follow(10.0, TrackSnapshot(10.0, (moving,), 1))
+    (est,) = targets.estimates(12.0)
+    assert est.position_m == pytest.approx((2.2, 2.9))
+    assert est.velocity_mps == pytest.approx((0.1, -0.05))
+    # P_xx(t) = P_xx + dt (P_xv + P_vx) + dt^2 P_vv
+    assert est.cov_m2[0, 0] == pytest.approx(0.01 + 2 * 2.0 * 0.001 + 4.0 * 0.0004)
+    assert not est.ugv_measured
+    assert targets.position_of(1, 12.0) == pytest.approx((2.2, 2.9))
+    assert targets.position_of(7, 12.0) is None
+
+
+def test_a_mission_without_targets_has_them_all_done():
+    targets, record = book(n_targets=0)
+    assert targets.done and targets.all_found and targets.estimates(5.0) == ()
+    assert not record.events
