@@ -168,6 +168,9 @@ class TrackerConfig:
     velocity_tau_s: float = 20.0
     #: (T6): tracks further apart than this [m] never merge
     merge_distance_m: float = 0.5
+    #: a confirmed track unobserved until its position's standard deviation exceeds this [m]
+    #: has lost its target and is dropped (before death_s)
+    lost_sigma_m: float = 1.0
     #: step 2b: a confirmed track that an unoccluded view held (its predicted position this
     #: many sigma inside the range) without a detection, this many instants running, has
     #: lost its target and is dropped (ten 5 Hz looks: p_far = 0.6 misses ten in 1e-4)
@@ -179,7 +182,7 @@ class TrackerConfig:
     def __post_init__(self) -> None:
         for name in ("gate_chi2", "exclusion_chi2", "birth_window_s", "death_s", "merge_chi2",
                      "coast_merge_chi2", "coast_s", "accel_psd_m2ps3", "init_speed_sigma_mps",
-                     "velocity_tau_s", "merge_distance_m", "miss_sigmas"):
+                     "velocity_tau_s", "merge_distance_m", "miss_sigmas", "lost_sigma_m"):
             value = getattr(self, name)
             if isinstance(value, bool) or not (isinstance(value, (int, float)) and
                                                math.isfinite(value) and value > 0):
@@ -491,8 +494,18 @@ class TargetTracker:
     def _prune(self, now_s: float) -> None:
         cfg = self.config
         self._filters = [f for f in self._filters if
-                         (now_s - f.last_seen_s <= cfg.death_s if f.confirmed else
-                          now_s - f.first_seen_s <= cfg.birth_window_s)]
+                         (now_s - f.last_seen_s <= cfg.death_s and not self._lost(f, now_s)
+                          if f.confirmed else now_s - f.first_seen_s <= cfg.birth_window_s)]
+
+    def _lost(self, f: _Filter, now_s: float) -> bool:
+        """Whether a track, unobserved, no longer knows where its target is: the largest
+        standard deviation of its position at ``now_s`` beyond ``lost_sigma_m`` (a gate that
+        wide would take another target's detections)."""
+        cfg = self.config
+        if now_s - f.last_seen_s < cfg.coast_s:
+            return False
+        _, _, cov = f.predicted(now_s, cfg.accel_psd_m2ps3, cfg.velocity_tau_s)
+        return float(np.linalg.eigvalsh(cov[:2, :2]).max()) > cfg.lost_sigma_m ** 2
 
     def _confirm(self) -> None:
         """Step 7: the tentative tracks with enough hits get the next ids, in the order they
@@ -539,11 +552,12 @@ class TargetTracker:
 
     # -- output ------------------------------------------------------------------------------
     def tracks(self, t_s: float) -> tuple[Track, ...]:
-        """The confirmed tracks alive at ``t_s`` (observed within ``death_s``), each predicted
-        to ``t_s`` (not before its own time) without changing its filter, by id. The instant
+        """The confirmed tracks alive at ``t_s`` (observed within ``death_s``, not lost), each
+        predicted to ``t_s`` (not before its own time) without changing its filter, by id. The instant
         of the last scans applied is taken to be over (steps 7-8)."""
         self._settle()
         q, death = self.config.accel_psd_m2ps3, self.config.death_s
         tau = self.config.velocity_tau_s
-        return tuple(f.record(t_s, q, tau) for f in sorted(self._filters, key=lambda f: f.track_id)
-                     if f.confirmed and t_s - f.last_seen_s <= death)
+        alive = [f for f in sorted(self._filters, key=lambda f: f.track_id)
+                 if f.confirmed and t_s - f.last_seen_s <= death and not self._lost(f, t_s)]
+        return tuple(f.record(t_s, q, tau) for f in alive)

@@ -106,7 +106,9 @@ class GoalTracker:
         window = self.config.stall_window_s
         while self._trail and self._trail[0][0] < t_s - window:
             self._trail.popleft()
-        if t_s - self.start_s >= window and len(self._trail) > 1:
+        # a verdict only on a trail about as long as the window (not one begun after a wait)
+        if t_s - self.start_s >= window and t_s - self._trail[0][0] >= window - 0.5 and \
+                len(self._trail) > 1:
             if self._trail_within(self.config.stall_distance_m):
                 self.recorder.record.stalled_at_m = ugv_xy
                 between = ("after the last goal" if self.all_reached else

@@ -216,7 +216,8 @@ class MissionManager:
         #: the targets' tracks, and those the UGV has measured
         reach = (setup.sensor.range_m if setup.sensor is not None else 1.0) + \
             (setup.target_motion.radius_m if setup.target_motion is not None else 0.0)
-        self.targets = TargetBook(setup.n_targets, ugv_name, self.recorder, reach)
+        self.targets = TargetBook(setup.n_targets, ugv_name, self.recorder, reach,
+                                  motion=setup.target_motion)
         #: the lawnmower's fixed patterns, the UGV's and the UAV's (None: not sweeping)
         self.ugv_sweep = self.uav_sweep = None
         #: the ground the UGV's own sensor has covered, where it searches once its goals are

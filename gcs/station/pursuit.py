@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from fusion.tracker import Track
-from gcs.planner.targets import TrackEstimate
+from gcs.planner.targets import TargetMotion, TrackEstimate
 
 if TYPE_CHECKING:
     from gcs.station.manager import MissionRecorder
@@ -47,25 +47,42 @@ class TargetBook:
     A track counts as measured by the UGV when the UGV's detections have updated it while it
     is where the UGV's sensor reaches (within ``reach_m`` of the UGV, and known to
     ``sure_sigma_m``): a false alarm of the UGV's that a coasting track, grown uncertain far
-    away, took in does not count."""
+    away, took in does not count. A measured track that is lost and a new track born soon
+    after (``same_within_s``) where its target can have got to since (``motion``: v_max
+    times the time gone, at most ``same_reach_m``) are taken for one target: the new one is
+    measured, and not counted again."""
 
     def __init__(self, n_targets: int, ugv: str, recorder: "MissionRecorder",
-                 reach_m: float = 1.0, sure_sigma_m: float = 0.3) -> None:
+                 reach_m: float = 1.0, sure_sigma_m: float = 0.3,
+                 motion: TargetMotion | None = None, same_within_s: float = 30.0,
+                 same_reach_m: float = 1.0) -> None:
         self.n_targets = n_targets
         self.ugv = ugv
         self.recorder = recorder
         self.reach_m = reach_m
         self.sure_sigma_m = sure_sigma_m
+        self.motion = motion
+        self.same_within_s = same_within_s
+        self.same_reach_m = same_reach_m
+        #: the measured tracks that are gone: where and when they were last, and their sigma
+        self._gone: dict[int, tuple[np.ndarray, float, float]] = {}
+        #: the measured tracks taken for the target of one measured before (not counted again)
+        self.same_as: dict[int, int] = {}
         self.snapshot = TrackSnapshot.empty()
         #: every track id seen, and those the UGV has measured
         self.seen: set[int] = set()
         self.measured: set[int] = set()
 
     @property
+    def targets_measured(self) -> int:
+        """How many targets the UGV has measured (tracks taken for one target count once)."""
+        return len(self.measured) - len(self.same_as)
+
+    @property
     def done(self) -> bool:
-        """Whether the UGV has measured as many tracks as there are targets (always, without
+        """Whether the UGV has measured as many targets as there are (always, without
         targets)."""
-        return len(self.measured) >= self.n_targets
+        return self.targets_measured >= self.n_targets
 
     @property
     def all_found(self) -> bool:
@@ -73,7 +90,7 @@ class TargetBook:
         tracks still to be measured (a track lost before the UGV measured it is to be found
         again)."""
         live = {t.track_id for t in self.snapshot.tracks} - self.measured
-        return len(self.measured) + len(live) >= self.n_targets
+        return self.targets_measured + len(live) >= self.n_targets
 
     def follow(self, t_s: float, snapshot: TrackSnapshot,
                ugv_xy_m: tuple[float, float] | None = None) -> bool:
@@ -81,28 +98,63 @@ class TargetBook:
         be due)."""
         if snapshot.version == self.snapshot.version:
             return False
+        live = {t.track_id for t in snapshot.tracks}
+        for track in self.snapshot.tracks:  # the measured tracks lost since the last tracks
+            if track.track_id in self.measured and track.track_id not in live:
+                self._gone[track.track_id] = (np.asarray(track.position_m, dtype=float),
+                                              self.snapshot.stamp_s, _sigma_m(track))
         self.snapshot = snapshot
         for track in snapshot.tracks:
             x, y = (float(v) for v in track.position_m)
             if track.track_id not in self.seen:
                 self.seen.add(track.track_id)
+                was = self._lost_target_of(track, snapshot.stamp_s)
                 self.recorder.event(t_s, "target_detected",
-                                    f"target track {track.track_id} at ({x:.2f}, {y:.2f})",
+                                    f"target track {track.track_id} at ({x:.2f}, {y:.2f})" +
+                                    (f", taken for the target of track {was}, measured "
+                                     "before" if was is not None else ""),
                                     track=track.track_id, x_m=x, y_m=y,
-                                    sources=list(track.sources))
+                                    sources=list(track.sources), same_as=was)
+                if was is not None:
+                    self.measured.add(track.track_id)
+                    self.same_as[track.track_id] = was
             if track.track_id not in self.measured and self._measured_now(track, ugv_xy_m):
                 self.measured.add(track.track_id)
                 self.recorder.event(t_s, "target_measured",
                                     f"target track {track.track_id} measured by the UGV at "
-                                    f"({x:.2f}, {y:.2f}) ({len(self.measured)} of "
+                                    f"({x:.2f}, {y:.2f}) ({self.targets_measured} of "
                                     f"{self.n_targets})", track=track.track_id, x_m=x, y_m=y)
         return True
+
+    def _lost_target_of(self, track: Track, t_s: float) -> int | None:
+        """The lost measured track whose target ``track`` is taken to be (the nearest), or
+        None: lost within ``same_within_s`` and where its target can have got to since, at
+        most ``same_reach_m`` on (with 3 sigma of the new track and the tolerance of a sure
+        track): further, two of a few targets in an arena are as likely."""
+        if self.motion is None:
+            return None
+        p, sigma = np.asarray(track.position_m, dtype=float), _sigma_m(track)
+        best: tuple[float, int] | None = None
+        for track_id, (q, lost_s, _) in list(self._gone.items()):
+            since = t_s - lost_s
+            if since > self.same_within_s:
+                del self._gone[track_id]
+                continue
+            gap = float(np.hypot(*(p - q)))
+            # |p - q| <= min(v_max (t - t_lost), same_reach_m) + 3 sigma + sure sigma
+            reach = min(self.motion.v_max_mps * max(since, 0.0), self.same_reach_m) + \
+                3.0 * sigma + self.sure_sigma_m
+            if gap <= reach and (best is None or gap < best[0]):
+                best = (gap, track_id)
+        if best is None:
+            return None
+        del self._gone[best[1]]  # one lost target, one new track
+        return best[1]
 
     def _measured_now(self, track: Track, ugv_xy_m: tuple[float, float] | None) -> bool:
         if self.ugv not in track.sources or ugv_xy_m is None:
             return False
-        sigma = float(np.sqrt(max(np.linalg.eigvalsh(np.asarray(track.position_cov_m2)).max(),
-                                  0.0)))
+        sigma = _sigma_m(track)
         gap = float(np.hypot(*(np.asarray(track.position_m) - np.asarray(ugv_xy_m))))
         return sigma <= self.sure_sigma_m and gap <= self.reach_m + 2.0 * sigma
 
@@ -130,3 +182,9 @@ class TargetBook:
                 return est.position_m
         return None
 
+
+
+def _sigma_m(track: Track) -> float:
+    """The largest standard deviation of a track's position."""
+    cov = np.asarray(track.position_cov_m2, dtype=float)
+    return float(np.sqrt(max(float(np.linalg.eigvalsh(cov).max()), 0.0)))

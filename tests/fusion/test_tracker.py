@@ -314,9 +314,10 @@ def test_birth_needs_three_detections_within_the_window():
 def test_a_track_dies_after_death_s_unobserved_and_its_id_is_not_reused():
     """Seen for 10 s by the coarse sensor (without false alarms, so that nothing else updates
     the track), then no look at all: the track is there until death_s after its last
-    detection, gone after; the target seen again is a new track with a new id."""
+    detection, gone after; the target seen again is a new track with a new id. (Its
+    uncertainty would drop it before, lost_sigma_m: set wide here.)"""
     path = Path((3.0, 3.0), (Leg(100.0, 0.4, 0.05),))
-    tracker = TargetTracker()
+    tracker = TargetTracker(TrackerConfig(lost_sigma_m=100.0))
     clean = dataclasses.replace(COARSE, false_alarms_per_scan=0.0)
     samples = feed(tracker, simulate([path], 10.2, seed=2, fine=False, coarse=clean),
                    every_s=0.2)
@@ -373,8 +374,9 @@ def test_a_coasting_track_does_not_swallow_a_target_a_metre_away():
     """Targets A and B, 1 m apart, seen by the coarse sensor for 10 s, then A by nothing (a
     sector sensor looks at B, and A is out of its range): A's track coasts, its covariance
     growing to cover B, but the two never merge (merge_distance_m; without it they do, T6 on
-    a coasting track): two targets, two tracks, until A's dies unobserved."""
-    tracker = TargetTracker()
+    a coasting track): two targets, two tracks, until A's dies unobserved (lost_sigma_m, which
+    would drop it sooner, set wide)."""
+    tracker = TargetTracker(TrackerConfig(lost_sigma_m=100.0))
     rng = np.random.default_rng(3)
     a, b = np.array([[3.0, 3.0]]), np.array([[3.0, 4.0]])
     clean = dataclasses.replace(COARSE, false_alarms_per_scan=0.0)
@@ -474,3 +476,18 @@ def test_a_target_gone_from_an_unoccluded_view_is_dropped_after_miss_limit_insta
     samples = feed(tracker, simulate([path], 20.0, seed=2, fine=False, visible_until_s=10.0,
                                      coarse=sector), every_s=0.2)
     assert samples[-1][2] and samples[-1][2][0].track_id == 1
+
+
+def test_a_track_that_no_longer_knows_where_its_target_is_is_dropped():
+    """Unobserved, a track's position uncertainty grows; past lost_sigma_m it is dropped, long
+    before death_s (its gate would take any target's detections)."""
+    path = Path((3.0, 3.0), (Leg(100.0, 0.4, 0.05),))
+    clean = dataclasses.replace(COARSE, false_alarms_per_scan=0.0)
+    tracker = TargetTracker()
+    feed(tracker, simulate([path], 10.2, seed=2, fine=False, coarse=clean), every_s=0.2)
+    (track,) = tracker.tracks(10.2)
+    cfg = tracker.config
+    gone = next(t for t in np.arange(10.2, 60.0, 0.2) if not tracker.tracks(float(t)))
+    assert gone - track.last_seen_s < cfg.death_s
+    (before,) = tracker.tracks(float(gone) - 0.2)
+    assert np.linalg.eigvalsh(before.position_cov_m2).max() <= cfg.lost_sigma_m ** 2

@@ -7,6 +7,7 @@ import pytest
 
 from fusion.tracker import Track
 from gcs.station.manager import MissionRecord, MissionRecorder
+from gcs.planner.targets import TargetMotion
 from gcs.station.pursuit import TargetBook, TrackSnapshot
 
 
@@ -66,3 +67,23 @@ def test_a_mission_without_targets_has_them_all_done():
     targets, record = book(n_targets=0)
     assert targets.done and targets.all_found and targets.estimates(5.0) == ()
     assert not record.events
+
+
+def test_a_lost_measured_target_found_again_is_not_counted_twice():
+    record = MissionRecord()
+    targets = TargetBook(2, "ugv", MissionRecorder(record),
+                         motion=TargetMotion(0.1, 10.0, 0.15))
+    targets.follow(10.0, TrackSnapshot(10.0, (track(1, (2.0, 3.0), sources=("ugv",)),), 1),
+                   ugv_xy_m=(2.0, 2.5))
+    assert targets.targets_measured == 1
+    targets.follow(20.0, TrackSnapshot(20.0, (), 2))  # lost
+    # 10 s later, 0.8 m away: where its target can have got to (v_max 0.1 m/s)
+    targets.follow(30.0, TrackSnapshot(30.0, (track(2, (2.8, 3.0), t_s=30.0),), 3))
+    assert 2 in targets.measured and targets.same_as == {2: 1}
+    assert targets.targets_measured == 1 and not targets.done
+    assert "taken for the target of track 1" in record.events[-1].text
+    (est,) = targets.estimates(30.0)
+    assert est.ugv_measured  # not to be pursued again
+    # one far from anywhere the lost one can be: another target
+    targets.follow(31.0, TrackSnapshot(31.0, (track(3, (8.0, 8.0), t_s=31.0),), 4))
+    assert 3 not in targets.measured and targets.all_found

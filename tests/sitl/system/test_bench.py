@@ -1,5 +1,5 @@
-"""``coopnav bench sitl``, ``bench fusion``, ``bench planners`` and ``bench system``: what they run
-and report."""
+"""``coopnav bench sitl``, ``bench fusion``, ``bench planners``, ``bench system`` and ``bench
+targets``: what they run and report."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ from sitl.system.bench_planners import bench_planners, resolve_scenarios
 from sitl.system.launcher import coopnav_argv
 from sitl.system.scenariogen import scenario_toml
 from vehicles.geometry import ObstacleField
-from vehicles.scenario import RectangleObstacle
+from vehicles.scenario import RectangleObstacle, load_scenario, parse_scenario
 from vehicles.sensors import Scan
 
 @pytest.mark.integration
@@ -178,7 +178,7 @@ def test_feature_bias_measures_depth_inside_against_k_sigma():
     from gcs.planner.cspace import CSpaceConfig
     from sitl.system.bench import feature_bias
     from vehicles.geometry import ObstacleField
-    from vehicles.scenario import RectangleObstacle
+    from vehicles.scenario import RectangleObstacle, load_scenario, parse_scenario
 
     truth = ObstacleField((RectangleObstacle((5.0, 5.0), (2.0, 2.0), 0.0),))  # x, y in 4..6
     pts = np.array([[4.2, 5.0],    # 0.2 m inside, sigma 0.02: needs 0.2 - 0.06 = 0.14 m
@@ -192,3 +192,36 @@ def test_feature_bias_measures_depth_inside_against_k_sigma():
     assert bias.beyond_k_sigma == 2 and bias.margin_m == 0.15
     none = feature_bias(np.empty((0, 2)), np.empty((0, 2, 2)), truth)
     assert (none.features, none.max_inside_m, none.margin_needed_m) == (0, 0.0, 0.0)
+
+
+@pytest.mark.integration
+def test_bench_targets_prints_the_team_against_both_baselines_and_writes_json(tmp_path):
+    out = tmp_path / "targets.json"
+    result = subprocess.run(coopnav_argv("bench", "targets", "--scenarios", "targets",
+                                         "--json", str(out)),
+                            capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr
+    rows = [line.split()[0] for line in result.stdout.splitlines()
+            if line[:1].strip() and line.split()[0] in ("adp", "ugv-only", "lawnmower")]
+    assert rows == ["adp", "ugv-only", "lawnmower"]  # the team first
+    data = json.loads(out.read_text())
+    assert list(data["planners"]) == ["adp", "ugv-only", "lawnmower"]
+    for row in data["planners"].values():
+        for key in ("success_rate", "detected_fraction", "first_detection_s_median",
+                    "tracked_fraction_median", "track_rmse_m_median"):
+            assert key in row and key in row["scenarios"]["targets"]
+        assert len(row["scenarios"]["targets"]["targets"]) == 3
+    adp = data["planners"]["adp"]
+    assert adp["success_rate"] == 1.0 and adp["detected_fraction"] == 1.0
+    assert adp["track_rmse_m_median"] < 0.5
+
+
+def test_bench_targets_gives_a_scenario_without_targets_the_targets_familys():
+    from sitl.system.bench_targets import give_targets
+
+    sources = resolve_scenarios("paper,targets", seed=0)
+    given = give_targets(sources, seed=0)
+    paper, targets = (parse_scenario(s.text) for s in given)
+    assert len(paper.targets) == 3 and paper.obstacles == load_scenario("paper").obstacles
+    assert given[1].text == sources[1].text  # a scenario with targets keeps its own
+    assert give_targets(sources, seed=0) == given  # the same seed, the same targets

@@ -436,3 +436,39 @@ def test_a_passage_mission_flies_through_the_opening_its_test_decisions_confirm(
                             capture_output=True, text=True, timeout=DEADLINE_WALL_S)
     assert replay.returncode == 0, replay.stderr
     assert "test decisions" in replay.stdout and "confirmed: measured width" in replay.stdout
+
+
+def test_a_targets_mission_detects_tracks_and_measures_every_target(tmp_path):
+    """``coopnav run --scenario targets --speedup max``: the team finds the two moving targets
+    and the stationary one, the UGV's sensor meets each, and the log holds the truth, every
+    look and the tracks, from which replay prints the per-target measures."""
+    run = CoopnavRun(tmp_path / "run", "--scenario", "targets", "--planner", "adp",
+                     "--speedup", "max")
+    try:
+        code = run.wait(DEADLINE_WALL_S)
+        stdout, run_dir = run.stdout, run.run_dir()
+    finally:
+        run.close()
+    assert code == 0, stdout
+    assert "mission SUCCEEDED: all goals reached and every target measured" in stdout
+    assert re.search(r"targets\s+3/3 detected, 3/3 measured by the UGV", stdout), stdout
+    log = read_log(run_dir / "run.mcap")
+    topics = log.topics()
+    assert topics.get("coopnav/truth/targets", 0) > 100
+    for vehicle in ("uav", "ugv"):
+        assert topics.get(f"coopnav/{vehicle}/targets", 0) > 100
+    assert topics.get("coopnav/map/targets", 0) > 10
+    schema = {m.topic: m.schema_name for m in log.messages}
+    assert schema["coopnav/map/targets"] == "coopnav.TargetTracks"
+    assert schema["/foxglove/targets/tracks"] == "foxglove.SceneUpdate"
+    kinds = [m.data["kind"] for m in log.on("coopnav/gcs/events")]
+    assert kinds.count("target_measured") >= 3 and "pursuit" in kinds
+    m = measures(log)
+    assert len(m.targets) == 3 and all(t.detected and t.ugv_measured for t in m.targets)
+    assert all(t.track_rmse_m is not None and t.track_rmse_m < 0.5 for t in m.targets)
+    replay = subprocess.run([sys.executable, "-m", "sitl", "replay", str(run_dir / "run.mcap")],
+                            capture_output=True, text=True, timeout=DEADLINE_WALL_S)
+    assert replay.returncode == 0, replay.stderr
+    assert "targets: 3 detected of 3, 3 measured by the UGV" in replay.stdout
+    assert re.search(r"^\s+2\s+\d+\.\d\s+\d+\.\d\s+\d+\.\d\s+0\.\d{3}$", replay.stdout, re.M), \
+        replay.stdout

@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from shapely.geometry import box
+from shapely.geometry import Point, box
 from shapely.ops import unary_union
 
-from sitl.system.scenariogen import (Family, FamilyError, draw, draw_passage, feasible,
-                                     generate, scenario_toml, write_scenarios)
+from sitl.system.scenariogen import (MOVING_TARGETS, STATIONARY_TARGETS, TARGET_CLEARANCE_M,
+                                     Family, FamilyError, draw, draw_passage, feasible,
+                                     generate, scenario_toml, with_targets, write_scenarios)
 from sitl.system.launcher import coopnav_argv
 from vehicles.scenario import (PolygonObstacle, Scenario, VehicleKind, load_scenario,
                                parse_scenario)
@@ -97,7 +98,7 @@ def test_the_mixed_family_mixes_passage_walls_in():
 
 def test_an_unknown_family_is_refused_naming_the_choices(tmp_path):
     with pytest.raises(FamilyError, match=r"scenario family 'maze': expected one of mixed, "
-                                          r"passage$"):
+                                          r"passage, targets$"):
         generate(1, 0, family="maze")
     with pytest.raises(FamilyError):
         write_scenarios(1, 0, tmp_path / "out", family="maze")
@@ -188,3 +189,36 @@ def test_cli_generates_passages_that_check(tmp_path):
     r = subprocess.run(coopnav_argv("scenarios", "generate", "--family", "maze", "--count", "1",
                                     "--out", str(out)), capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "--family" in r.stderr and "passage" in r.stderr
+
+
+def test_targets_scenarios_hold_moving_and_stationary_targets_clear_of_everything():
+    a = list(generate(3, seed=4, family=Family.TARGETS))
+    assert [scenario_toml(s) for s in a] == [scenario_toml(s) for s in
+                                               generate(3, seed=4, family="targets")]
+    for s in a:
+        assert s.name.startswith("targets-4-")
+        moving = [t for t in s.targets if t.speed_mps[1] > 0]
+        assert len(moving) == MOVING_TARGETS
+        assert len(s.targets) - len(moving) == STATIONARY_TARGETS
+        shapes = unary_union([o.polygon() for o in s.obstacles])
+        for t in s.targets:
+            p = Point(t.start_m)
+            assert shapes.distance(p) >= t.radius_m + TARGET_CLEARANCE_M - 1e-3
+            assert all(v < min(spec.max_speed_mps for spec in s.vehicles.values())
+                       for v in t.speed_mps)
+        assert s.mission.time_limit_s >= 600.0
+        assert parse_scenario(scenario_toml(s)).targets == s.targets  # reads back as drawn
+
+
+def test_targets_can_be_given_to_any_scenario_and_detection_characteristics_are_written(paper):
+    given = with_targets(np.random.default_rng(1), paper)
+    assert given is not None and len(given.targets) == 3
+    assert given.obstacles == paper.obstacles and given.goals == paper.goals
+    ugv = paper.vehicles["ugv"]
+    keen = dataclasses.replace(paper, vehicles={**paper.vehicles, "ugv": dataclasses.replace(
+        ugv, sensor=dataclasses.replace(ugv.sensor, p_detect_near=0.99, p_detect_far=0.9,
+                                        false_alarms_per_scan=0.0))})
+    text = scenario_toml(keen)
+    assert "p_detect = [0.99, 0.9]" in text and "false_alarm_rate = 0.0" in text
+    assert parse_scenario(text).vehicles["ugv"].sensor == keen.vehicles["ugv"].sensor
+    assert "p_detect" not in scenario_toml(paper)  # the defaults are not written
