@@ -50,7 +50,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                         "last-measurement-only rule")
     p.add_argument("--rate", type=positive, default=1.0,
                    help="map publications per simulated second at the most, when the map has "
-                        "changed (1)")
+                        "changed, and target track publications per simulated second once a "
+                        "look for targets has come (1)")
     clock_arguments(p)
     zenoh_arguments(p)
     p.set_defaults(handler=_run_fusion, process=True)

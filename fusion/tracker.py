@@ -168,6 +168,8 @@ class TrackerConfig:
     velocity_tau_s: float = 20.0
     #: (T6): tracks further apart than this [m] never merge
     merge_distance_m: float = 0.5
+    #: step 4b: a track unobserved for coast_s takes detections only this near [m]
+    reacquire_m: float = 1.0
     #: a confirmed track unobserved until its position's standard deviation exceeds this [m]
     #: has lost its target and is dropped (before death_s)
     lost_sigma_m: float = 1.0
@@ -182,7 +184,8 @@ class TrackerConfig:
     def __post_init__(self) -> None:
         for name in ("gate_chi2", "exclusion_chi2", "birth_window_s", "death_s", "merge_chi2",
                      "coast_merge_chi2", "coast_s", "accel_psd_m2ps3", "init_speed_sigma_mps",
-                     "velocity_tau_s", "merge_distance_m", "miss_sigmas", "lost_sigma_m"):
+                     "velocity_tau_s", "merge_distance_m", "miss_sigmas", "lost_sigma_m",
+                     "reacquire_m"):
             value = getattr(self, name)
             if isinstance(value, bool) or not (isinstance(value, (int, float)) and
                                                math.isfinite(value) and value > 0):
@@ -387,7 +390,7 @@ class TargetTracker:
             f.predict_to(t, cfg.accel_psd_m2ps3, cfg.velocity_tau_s)
         r = float(scan.sigma_m) ** 2 * np.eye(2)
         confirmed, tentative, newborn = self._candidates(t)
-        gated = self._distances(confirmed, z, r)
+        gated = self._reacquiring(confirmed, z, t, self._distances(confirmed, z, r))
         left = self._assign(confirmed, gated, z, np.arange(len(z)), r, t, scan.vehicle)
         # step 6: what lies near a confirmed track is its clutter, never a new track
         near = (gated[0][:, left] <= cfg.exclusion_chi2).any(axis=0)
@@ -463,6 +466,19 @@ class TargetTracker:
             d2[i] = np.einsum("ni,ij,nj->n", y, np.linalg.inv(s), y)
             # (T5) c = d^2 + ln det S
             cost[i] = d2[i] + math.log(np.linalg.det(s))
+        return d2, cost
+
+    def _reacquiring(self, group: list[_Filter], z: np.ndarray, t_s: float,
+                     gated: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """Step 4b: a track unobserved for ``coast_s`` takes a detection only within
+        ``reacquire_m`` of where it predicts its target: its covariance has grown to gate
+        other targets' detections too, which would drag it onto them."""
+        d2, cost = gated
+        cfg = self.config
+        for i, f in enumerate(group):
+            if t_s - f.last_seen_s >= cfg.coast_s:
+                far = np.hypot(*(z - f.prior_x[:2]).T) > cfg.reacquire_m
+                d2[i, far] = np.inf
         return d2, cost
 
     def _assign(self, group: list[_Filter], gated: tuple[np.ndarray, np.ndarray],

@@ -47,9 +47,10 @@ from shapely.geometry import Point
 from shapely.geometry.base import BaseGeometry
 
 from fusion.obstacle_map import MapConfig
-from gcs.planner.cspace import CSpaceConfig, disk_radii_m
+from gcs.planner.cspace import CObstacles, CSpaceConfig, disk_radii_m
 from gcs.planner.records import PlannerSetup, PlanRequest
-from gcs.planner.reach import free_space, optimistic_radii, piece_of, shortest_way
+from gcs.planner.reach import (free_space, map_free_space, optimistic_radii, piece_of,
+                               shortest_way)
 from vehicles.geometry import FieldOfView
 from vehicles.scenario import SensorSpec
 
@@ -141,7 +142,7 @@ def choose_tests(setup: PlannerSetup, request: PlanRequest, sensor: SensorSpec,
     known_m = setup.radius_m + cs.margin_m
     radii = disk_radii_m(setup.radius_m, cov, cs)
     if map_free is None:
-        map_free = free_space(setup, pts, radii, known_m)
+        map_free = map_free_space(setup, request, cs)
     conf_free = free_space(setup, pts, disk_radii_m(setup.radius_m, cov, cs, sigma_c), known_m)
     goal = Point(setup.goals_m[request.next_goal])
     tol = setup.goal_tolerance_m
@@ -304,3 +305,22 @@ def _poses(pts: np.ndarray, gate_xy: np.ndarray, mouth: list[tuple[np.ndarray, f
                 to_gate = math.atan2(aims[0][1] - xy[1], aims[0][0] - xy[0])
                 to_mass = math.atan2(aims[1][1] - xy[1], aims[1][0] - xy[0])
                 yield xy, [to_mass, *(to_gate + d for d in config.yaw_offsets_rad)]
+
+
+def approach(test: TestDecision, from_xy: np.ndarray, cob: CObstacles, look_m: float
+             ) -> np.ndarray:
+    """The last points of the path of ``test`` from ``from_xy``, (K, 2), so that the rover,
+    which turns to each waypoint, ends facing what the test looks at: a leg of ``look_m`` (or
+    half of it) into the viewpoint along its heading, else one out of it as long as C-free
+    allows, else the viewpoint alone (the C-obstacles as ``cob``)."""
+    view = np.asarray(test.viewpoint_xy_m, dtype=float)
+    heading = np.array([math.cos(test.yaw_rad), math.sin(test.yaw_rad)])
+    for length in (look_m, look_m / 2):
+        before = view - length * heading
+        if cob.segments_free(np.array([from_xy, before]), np.array([before, view])).all():
+            return np.vstack([before, view])
+    for length in (look_m, look_m / 2):
+        after = view + length * heading
+        if cob.segments_free(np.array([from_xy, view]), np.array([view, after])).all():
+            return np.vstack([view, after])
+    return view[None]

@@ -27,9 +27,10 @@ from shapely.geometry.base import BaseGeometry
 
 from fusion.policy import Policy
 from gcs.planner.adp import PESSIMISTIC, Adjacency, QConfig, greedy_path, q_learning, warm_start
-from gcs.planner.cspace import CObstacles, CSpaceConfig, CTarget, DiskCTarget, disk_radii_m
-from gcs.planner.decisions import SAME_GATE_M, DecisionConfig, TestDecision, choose_tests
-from gcs.planner.reach import free_space, piece_of, shortest_way
+from gcs.planner.cspace import CObstacles, CSpaceConfig, CTarget, DiskCTarget
+from gcs.planner.decisions import (SAME_GATE_M, DecisionConfig, TestDecision, approach,
+                                   choose_tests)
+from gcs.planner.reach import map_free_space, piece_of, shortest_way
 from gcs.planner.adp import warm_up as _warm_up_adp
 from gcs.planner.cspace import warm_up as _warm_up_cspace
 from gcs.planner.potential import PotentialParams, attractive, point_field_gradient, repulsive
@@ -37,7 +38,8 @@ from gcs.planner.roadmap import (Roadmap, RoadmapChange, RoadmapConfig, polyline
                          project_onto, shortcut)
 from gcs.planner.roadmap import warm_up as _warm_up_roadmap
 from gcs.planner.records import Plan, PlanError, PlannerKind, PlannerSetup, PlanRequest
-from gcs.planner.targets import ConeConfig, ConeCTarget, cone_of, pursuit_value
+from gcs.planner.pursuit import Pursuit
+from gcs.planner.targets import ConeConfig
 from vehicles.scenario import Obstacle, Scenario, VehicleKind
 
 
@@ -139,8 +141,8 @@ class AdpPlanner:
         self._adjacency = Adjacency(rm.src, rm.dst, rm.n_nodes)
         #: the test under way: the goal it is for, its decision and where its path ends
         self._held_test: tuple[int, TestDecision, np.ndarray] | None = None
-        #: the track the last plan pursued (kept while it is still to be measured)
-        self._held_pursuit: int | None = None
+        #: the pursuit of target tracks (:mod:`gcs.planner.pursuit`)
+        self.pursuit = Pursuit(setup, self.config.cones, self.config.pursuit_stand_off_share)
 
     def cobstacles(self, request: PlanRequest) -> CObstacles:
         """The known obstacles (inflated once) with the disks of the request's map."""
@@ -150,7 +152,8 @@ class AdpPlanner:
     def plan(self, request: PlanRequest) -> Plan:
         rm = self.roadmap
         cob = self.cobstacles(request)
-        self._repair_clearance(cob, rm.update(cob))
+        self._clearance = repaired_clearance(self._clearance, cob, rm.update(cob), rm,
+                                              self.config.potential.d0_m)
         gamma = self.config.q.gamma
         # the repulsive part of (13) at every node, shared by all legs
         u_rep = repulsive(self._clearance, self.config.potential)
@@ -185,7 +188,7 @@ class AdpPlanner:
             nodes = [] if start is None else greedy_path(result.q, self._adjacency.offsets,
                                                          rm.dst, start, terminal)
             if not nodes and leg == request.next_goal:
-                map_free = self._map_free(request)  # for threading, and a test if need be
+                map_free = map_free_space(self.setup, request, self.config.cspace)  # thread, test
                 threaded, map_way_found = self._thread(request, result.v, gamma, map_free)
                 if threaded is not None:
                     prefix, start = threaded
@@ -205,10 +208,12 @@ class AdpPlanner:
             path += list(leg_path[1:])
             goal_vertices.append(len(path) - 1)
             start = nodes[-1]
-        cones = self._cones(request)
+        cones = self.pursuit.cones(request)
         if goal_vertices or request.next_goal >= len(self.targets):
             # the goals' way is open (or none is left): is a target worth more?
-            pursued = self._pursue(request, cob, u_rep, cones, path, goal_vertices)
+            pursued = self.pursuit.choose(request, cones, path, goal_vertices,
+                                          lambda c: self._leg_to(request, cob, u_rep, c),
+                                          cob.segments_free)
             if pursued is not None:
                 pursuit_path, track_id, pursuit_sweeps = pursued
                 return Plan(np.array(pursuit_path).reshape(-1, 2), (), True,
@@ -234,77 +239,6 @@ class AdpPlanner:
         return Plan(np.array(path).reshape(-1, 2), tuple(goal_vertices), reachable,
                     roadmap_nodes=rm.n_nodes, roadmap_edges=rm.n_free_edges, sweeps=sweeps,
                     test=test, ctargets=cones)
-
-    def _cones(self, request: PlanRequest) -> tuple[ConeCTarget, ...]:
-        """The C-targets (Proposition 4.2) of the request's tracks for the UGV's sensor."""
-        motion, sensor = self.setup.target_motion, self.setup.sensor
-        if motion is None or sensor is None:
-            return ()
-        return tuple(cone_of(t, motion, sensor.range_m, sensor.sigma_m, self.config.cones)
-                     for t in request.tracks)
-
-    def _pursue(self, request: PlanRequest, cob: CObstacles, u_rep: np.ndarray,
-                cones: tuple[ConeCTarget, ...], goal_path: list[np.ndarray],
-                goal_vertices: list[int]) -> tuple[list[np.ndarray], int, int] | None:
-        """The path to the track most worth pursuing (its id, and the sweeps it took), or
-        None: each track the UGV has not measured is a leg solved as a goal's is, its cone as
-        the C-target attracting by (14) with its information value H; its value is
-        :func:`~gcs.planner.targets.pursuit_value` (kappa H less the detour from the way to
-        the next goal), and it is pursued when that is positive, or whenever no goal is left.
-        The track pursued last is kept while it is still to be measured."""
-        speed = self.setup.max_speed_mps
-        open_tracks = {t.track_id for t in request.tracks if not t.ugv_measured}
-        if self._held_pursuit not in open_tracks:
-            self._held_pursuit = None
-        candidates = [c for c in cones if c.track_id in open_tracks]
-        if not candidates:
-            return None
-        goals_left = request.next_goal < len(self.targets)
-        if goals_left:
-            direct_s = polyline_length_m(np.array(goal_path[:goal_vertices[0] + 1])) / speed
-            goal_xy = np.asarray(self.setup.goals_m[request.next_goal], dtype=float)
-        best: tuple[float, list[np.ndarray], int, int] | None = None
-        for cone in candidates:
-            found = self._pursuit_leg(request, cob, u_rep, cone)
-            if found is None:
-                continue
-            leg, leg_sweeps = found
-            pursuit_s = polyline_length_m(np.array(leg)) / speed
-            if goals_left:
-                on_s = float(np.hypot(*(goal_xy - np.asarray(cone.apex_m)))) / speed
-                value = pursuit_value(cone.info_value, pursuit_s, on_s, direct_s,
-                                      self.config.cones)
-            else:
-                value = pursuit_value(cone.info_value, pursuit_s, 0.0, 0.0, self.config.cones)
-            if cone.track_id == self._held_pursuit:
-                value = math.inf  # under way: kept until the UGV has measured it
-            if best is None or value > best[0]:
-                best = (value, leg, cone.track_id, leg_sweeps)
-        if best is None or (goals_left and best[0] <= 0.0):
-            self._held_pursuit = None
-            return None
-        self._held_pursuit = best[2]
-        return best[1], best[2], best[3]
-
-    def _pursuit_leg(self, request: PlanRequest, cob: CObstacles, u_rep: np.ndarray,
-                     cone: ConeCTarget) -> tuple[list[np.ndarray], int] | None:
-        """The UGV's path (K points) to ``cone``, ending facing its apex a stand-off short of
-        it where C-free allows, and the sweeps it took; None if none."""
-        found = self._leg_to(request, cob, u_rep, cone)
-        if found is None:
-            return None
-        leg, sweeps = found
-        apex = np.asarray(cone.apex_m, dtype=float)
-        last = leg[-1]
-        gap = float(np.hypot(*(apex - last)))
-        stand_off = self.config.pursuit_stand_off_share * self.setup.sensor.range_m
-        # on toward the apex: to the stand-off, or a short step when nearer (to face it)
-        step = gap - stand_off if gap > stand_off else min(gap, 0.05)
-        if step > 1e-6:
-            end = last + (apex - last) / gap * step
-            if cob.segments_free(last[None], end[None])[0]:
-                leg = np.vstack([leg, end[None]])
-        return list(leg), sweeps
 
     def _leg_to(self, request: PlanRequest, cob: CObstacles, u_rep: np.ndarray,
                 target: CTarget) -> tuple[np.ndarray, int] | None:
@@ -333,13 +267,6 @@ class AdpPlanner:
         if not nodes:
             return None
         return shortcut(np.vstack([ugv[None], rm.pos_m[nodes]]), cob), result.sweeps
-
-    def _map_free(self, request: PlanRequest) -> BaseGeometry:
-        """The free space of the UGV's centre on the request's map, its features' disks as the
-        C-obstacles have them (r + margin + k sigma_f) as shapely polygons."""
-        setup, cs = self.setup, self.config.cspace
-        radii = disk_radii_m(setup.radius_m, request.map_covariances_m2, cs)
-        return free_space(setup, request.map_points_m, radii, setup.radius_m + cs.margin_m)
 
     def _thread(self, request: PlanRequest, v: np.ndarray, gamma: float,
                 map_free: BaseGeometry) -> tuple[tuple[np.ndarray, int] | None, bool | None]:
@@ -391,7 +318,6 @@ class AdpPlanner:
         if config is None or sensor is None:
             return None
         config = replace(config, cspace=self.config.cspace)
-        rm, gamma = self.roadmap, self.config.q.gamma
         if config.cell_m != self.config.thread_cell_m:
             map_way_found = None  # sought on another grid
         candidates = [t for t in choose_tests(self.setup, request, sensor, config, map_free,
@@ -409,57 +335,16 @@ class AdpPlanner:
                 candidates = same + [t for t in candidates if t not in same]
         self._held_test = None
         for test in candidates:
-            target = DiskCTarget(test.viewpoint_xy_m, self.config.test_reach_m, test.info_nats)
-            terminal = np.zeros(rm.n_nodes, dtype=bool)
-            terminal[rm.tagged(target)] = True
-            # Phi = -U, U = U_att (14) of the test's C-target, H = its information, + U_rep
-            phi = -(attractive(target.distance_m(rm.pos_m), target.info_value,
-                               self.config.potential) + u_rep)
-            reward = -self._time_cost + gamma * phi[rm.dst] - phi[rm.src]
-            result = q_learning(rm.src, rm.dst, reward, rm.edge_free, terminal, rm.n_nodes,
-                                np.full(len(rm.src), PESSIMISTIC), self.config.q,
-                                self._adjacency, prune=False)
-            start = self._entry(request.ugv_xy_m, result.v, gamma)
-            nodes = [] if start is None else greedy_path(result.q, self._adjacency.offsets,
-                                                         rm.dst, start, terminal)
-            if not nodes:
+            # its leg: the test's C-target attracting by (14), H = its information
+            found = self._leg_to(request, cob, u_rep, DiskCTarget(
+                test.viewpoint_xy_m, self.config.test_reach_m, test.info_nats))
+            if found is None:
                 continue
-            leg = np.vstack([np.asarray(request.ugv_xy_m, dtype=float)[None], rm.pos_m[nodes]])
-            leg = shortcut(leg, cob)
-            leg = np.vstack([leg, self._approach(test, leg[-1], cob)])
+            leg, test_sweeps = found
+            leg = np.vstack([leg, approach(test, leg[-1], cob, self.config.test_look_m)])
             self._held_test = (request.next_goal, test, leg[-1])
-            return list(leg), test, result.sweeps
+            return list(leg), test, test_sweeps
         return None
-
-    def _approach(self, test: TestDecision, from_xy: np.ndarray, cob: CObstacles
-                  ) -> np.ndarray:
-        """The last points of the path of ``test`` from ``from_xy``, (K, 2), so that the rover,
-        which turns to each waypoint, ends facing what the test looks at: a leg of
-        ``test_look_m`` (or half of it) into the viewpoint along its heading, else one out of
-        it as long as C-free allows, else the viewpoint alone (the C-obstacles as ``cob``)."""
-        view = np.asarray(test.viewpoint_xy_m, dtype=float)
-        heading = np.array([math.cos(test.yaw_rad), math.sin(test.yaw_rad)])
-        for length in (self.config.test_look_m, self.config.test_look_m / 2):
-            before = view - length * heading
-            if cob.segments_free(np.array([from_xy, before]), np.array([before, view])).all():
-                return np.vstack([before, view])
-        for length in (self.config.test_look_m, self.config.test_look_m / 2):
-            after = view + length * heading
-            if cob.segments_free(np.array([from_xy, view]), np.array([view, after])).all():
-                return np.vstack([view, after])
-        return view[None]
-
-    def _repair_clearance(self, cob: CObstacles, change: RoadmapChange) -> None:
-        """Bring the nodes' clearance in line with ``cob``: all of it after a full update of
-        the roadmap, else only where a disk that appeared or went away is within r + d0 (a
-        node further from every changed disk has the same clearance below d0 as before)."""
-        d0 = self.config.potential.d0_m
-        rm = self.roadmap
-        if change.full:
-            self._clearance = cob.clearance_m(rm.pos_m, within_m=d0)
-        elif len(change.disks_m):
-            nodes = rm.nodes_near(change.disks_m[:, :2], float(change.disks_m[:, 2].max()) + d0)
-            self._clearance[nodes] = cob.clearance_m(rm.pos_m[nodes], within_m=d0)
 
     def _warm_start(self, leg: int, phi: np.ndarray, terminal: np.ndarray
                     ) -> tuple[np.ndarray, np.ndarray | None]:
@@ -484,6 +369,21 @@ class AdpPlanner:
         score = -lengths / self.setup.max_speed_mps + gamma * v[nodes]
         best = int(np.argmax(score))
         return int(nodes[best]) if np.isfinite(score[best]) else None
+
+
+def repaired_clearance(clearance_m: np.ndarray, cob: CObstacles, change: RoadmapChange,
+                       rm: Roadmap, d0_m: float) -> np.ndarray:
+    """The nodes' clearance (N,) from the C-obstacles as far as the repulsion reaches (d0; inf
+    beyond) brought in line with ``cob``: all of it after a full update of the roadmap, else
+    only where a disk that appeared or went away is within r + d0 (a node further from every
+    changed disk has the same clearance below d0 as before)."""
+    if change.full:
+        return cob.clearance_m(rm.pos_m, within_m=d0_m)
+    if len(change.disks_m):
+        nodes = rm.nodes_near(change.disks_m[:, :2], float(change.disks_m[:, 2].max()) + d0_m)
+        clearance_m = clearance_m.copy()
+        clearance_m[nodes] = cob.clearance_m(rm.pos_m[nodes], within_m=d0_m)
+    return clearance_m
 
 
 # ------------------------------------------------------------------------------------------

@@ -27,7 +27,7 @@ from shapely.ops import unary_union
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from gcs.planner.cspace import feature_sigma_m
+from gcs.planner.cspace import CSpaceConfig, disk_radii_m, feature_sigma_m
 from gcs.planner.records import PlannerSetup, PlanRequest
 
 __all__ = ["free_space", "goal_reachable", "optimistic_radii", "piece_of", "pieces_of",
@@ -63,6 +63,16 @@ def free_space(setup: PlannerSetup, features_m: np.ndarray, radii_m: np.ndarray 
         return arena
     return arena.difference(unary_union(blocked))
 
+
+
+def map_free_space(setup: PlannerSetup, request: PlanRequest, cspace: CSpaceConfig
+                   ) -> BaseGeometry:
+    """The free space of the UGV's centre on the request's map, its features' disks as the
+    C-obstacles have them (r + margin + k sigma_f) and the known obstacles inflated by
+    r + margin."""
+    points = np.asarray(request.map_points_m, dtype=float).reshape(-1, 2)
+    radii = disk_radii_m(setup.radius_m, request.map_covariances_m2, cspace)
+    return free_space(setup, points, radii, setup.radius_m + cspace.margin_m)
 
 def optimistic_radii(setup: PlannerSetup, covariances_m2: np.ndarray, k_sigma: float = 3.0,
                      confirmed_sigma_m: float = 0.0) -> np.ndarray:

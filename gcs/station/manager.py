@@ -23,8 +23,9 @@ the :class:`MissionRecorder` through which its parts write the record and tell t
 and the manager itself: the start, the period's recipe, replanning, leading the UAV, and the
 end. Its parts are kept beside it: the goals and the end's verdict in :mod:`gcs.station.goals`
 (:class:`~gcs.station.goals.GoalTracker`), the UGV's mission horizon and modes in
-:mod:`gcs.station.ugvdriver` (:class:`~gcs.station.ugvdriver.UgvDriver`), and the requests
-whose failures become events in :mod:`gcs.station.watchedrequests`.
+:mod:`gcs.station.ugvdriver` (:class:`~gcs.station.ugvdriver.UgvDriver`), the requests
+whose failures become events in :mod:`gcs.station.watchedrequests`, and the targets (their
+tracks, the search for them and the copter's hand-off) in :mod:`gcs.station.pursuit`.
 """
 
 from __future__ import annotations
@@ -41,8 +42,8 @@ from gcs.station.exchanges import Exchange
 from gcs.station.goals import GoalTracker
 from gcs.station.mavclient import ClientGroup, VehicleClient
 from gcs.station.openings import OpeningTracker
-from gcs.station.pursuit import TargetBook, TrackSnapshot
-from gcs.station.scout import Coverage, Sweep, lawnmower, lead_point
+from gcs.station.pursuit import SearchMode, TargetSearch, TrackSnapshot
+from gcs.station.scout import Coverage
 from gcs.station.ugvdriver import UgvDriver
 from gcs.station.watchedrequests import WatchedRequests
 from gcs.planner.planners import Plan, Planner, PlannerSetup, PlanRequest
@@ -58,16 +59,6 @@ class MissionStatus(enum.Enum):
     RUNNING = "running"
     SUCCEEDED = "succeeded"
     FAILED = "failed"
-
-
-class SearchMode(enum.Enum):
-    """How the team looks for targets: ``team`` (the UAV searches what is not covered and
-    hands each target to the UGV, which the planner sends to the tracks worth pursuing) or
-    ``lawnmower`` (the baseline: each vehicle sweeps a fixed pattern, the UGV once every goal
-    is reached; no pursuit)."""
-
-    TEAM = "team"
-    LAWNMOWER = "lawnmower"
 
 
 class MissionError(Exception):
@@ -168,6 +159,16 @@ class MissionRecorder:
         log.info("%7.1f s  %s", t_s, text)
 
 
+def expect_type(client: VehicleClient, mav_type: int, role: str) -> None:
+    """Raise MissionError unless the vehicle of ``client`` is of ``mav_type`` (MAV_TYPE)."""
+    got = client.state.mav_type
+    if got != mav_type:
+        want = mavlink.enums["MAV_TYPE"][mav_type].name
+        have = mavlink.enums["MAV_TYPE"][got].name if got in mavlink.enums["MAV_TYPE"] \
+            else str(got)
+        raise MissionError(f"{role}: vehicle {client.sysid} is {have}, expected {want}")
+
+
 class MissionManager:
     """Runs one mission of ``setup`` with ``planner`` on the UGV (and the UAV, if given)."""
 
@@ -213,28 +214,10 @@ class MissionManager:
         self.driver = UgvDriver(ugv, origin, self.config, self.requests, self.recorder)
         #: the openings the planner's test decisions send the UGV to confirm
         self.openings = OpeningTracker(setup, self.recorder)
-        #: the targets' tracks, and those the UGV has measured
-        reach = (setup.sensor.range_m if setup.sensor is not None else 1.0) + \
-            (setup.target_motion.radius_m if setup.target_motion is not None else 0.0)
-        self.targets = TargetBook(setup.n_targets, ugv_name, self.recorder, reach,
-                                  motion=setup.target_motion)
-        #: the lawnmower's fixed patterns, the UGV's and the UAV's (None: not sweeping)
-        self.ugv_sweep = self.uav_sweep = None
-        #: the ground the UGV's own sensor has covered, where it searches once its goals are
-        #: reached when it has no UAV to search for it (None: not searching)
-        self.ugv_coverage = None
-        if uav is None and setup.n_targets and setup.sensor is not None and \
-                self.config.search is SearchMode.TEAM:
-            self.ugv_coverage = Coverage(setup.size_m,
-                                         self.config.uav_seen_fraction * setup.sensor.range_m)
-        if self.config.search is SearchMode.LAWNMOWER and setup.n_targets:
-            share = self.config.sweep_share
-            if setup.sensor is not None:
-                self.ugv_sweep = Sweep(lawnmower(setup.size_m, 2 * share * setup.sensor.range_m,
-                                                 setup.radius_m + 0.3))
-            if uav is not None and uav_sensor_range_m:
-                self.uav_sweep = Sweep(lawnmower(setup.size_m, 2 * share * uav_sensor_range_m,
-                                                 share * uav_sensor_range_m))
+        #: the targets: their tracks, the search for them and the fixed patterns
+        self.search = TargetSearch(setup, self.config, self.recorder, ugv_name, uav is not None,
+                                   uav_sensor_range_m)
+        self.targets = self.search.book
         self._tracks_replanned = 0  # the tracks' version the last plan had
 
     @property
@@ -246,9 +229,9 @@ class MissionManager:
     def start(self) -> None:
         """Check the vehicle types; submit the UGV's HOLD and arming and the UAV's take-off to
         its altitude. The mission starts on the first :meth:`tick` that finds them done."""
-        self._expect_type(self.ugv, mavlink.MAV_TYPE_GROUND_ROVER, "ugv")
+        expect_type(self.ugv, mavlink.MAV_TYPE_GROUND_ROVER, "ugv")
         if self.uav is not None:
-            self._expect_type(self.uav, mavlink.MAV_TYPE_QUADROTOR, "uav")
+            expect_type(self.uav, mavlink.MAV_TYPE_QUADROTOR, "uav")
         self._starting = [self.ugv.begin_mode("HOLD"), self.ugv.begin_arm()]
         if self.uav is not None:
             self._starting.append(self.uav.begin_take_off(self.uav_altitude_m))
@@ -271,15 +254,6 @@ class MissionManager:
         self.goals.start_s = t_s
         self.recorder.event(t_s, "start", "mission started")
         return True
-
-    @staticmethod
-    def _expect_type(client: VehicleClient, mav_type: int, role: str) -> None:
-        got = client.state.mav_type
-        if got != mav_type:
-            want = mavlink.enums["MAV_TYPE"][mav_type].name
-            have = mavlink.enums["MAV_TYPE"][got].name if got in mavlink.enums["MAV_TYPE"] \
-                else str(got)
-            raise MissionError(f"{role}: vehicle {client.sysid} is {have}, expected {want}")
 
     def note(self, t_s: float, kind: str, text: str, **data: object) -> None:
         """Add an event of the ground station's own (a link lost or back, a landing)."""
@@ -336,12 +310,9 @@ class MissionManager:
         if self.goals.mark(t_s, ugv_xy, self.ugv.pos_time_s):
             self._replan_now = True  # the next leg starts now
             self.openings.forget()
-        if tracks is not None:
-            self.targets.follow(t_s, tracks, ugv_xy)
-        if self.ugv_coverage is not None:
-            self.ugv_coverage.see(ugv_xy)
+        self.search.follow(t_s, tracks, ugv_xy)
         reason = self.goals.end_reason(t_s, ugv_xy, self.time_limit_s, self.targets.done,
-                                       waiting=self._waiting())
+                                       self.search.waiting(self.goals.all_reached, self.plan))
         if reason is not None:
             self._finish(t_s, MissionStatus.SUCCEEDED if self.goals.all_reached and
                          self.targets.done else MissionStatus.FAILED, reason)
@@ -368,7 +339,8 @@ class MissionManager:
         if snapshot.version != self._map_version and \
                 t_s - self._last_replan_s >= self.config.replan_period_s:
             return True
-        if self._tracks_moved() and t_s - self._last_replan_s >= self.config.replan_period_s:
+        if self.search.tracks_moved(self.plan, self._tracks_replanned) and \
+                t_s - self._last_replan_s >= self.config.replan_period_s:
             return True
         if self.driver.finished_short(t_s, self._last_replan_s, self.next_goal) or \
                 self.driver.horizon_passed():
@@ -381,13 +353,9 @@ class MissionManager:
                 ) -> str | None:
         """Plan again on ``snapshot``; returns why the mission has to end when the next goal
         is out of reach on even the optimistic map (:mod:`gcs.planner.reach`), else None."""
-        sweep = self.ugv_sweep
-        if sweep is not None and self.goals.all_reached:
-            sweep.follow(ugv_xy, self.config.sweep_reach_m)
         request = PlanRequest(ugv_xy, self.next_goal, snapshot.points_m,
-                              snapshot.covariances_m2,
-                              self.targets.estimates(t_s) if sweep is None else (),
-                              self._search_point(ugv_xy))
+                              snapshot.covariances_m2, self.search.tracks_for_plan(t_s),
+                              self.search.search_point(self.goals.all_reached, ugv_xy))
         self._tracks_replanned = self.targets.snapshot.version
         t0 = time.perf_counter()
         plan = self.planner.plan(request)
@@ -401,52 +369,19 @@ class MissionManager:
         if not plan.reachable and (self.plan is None or self.plan.reachable):
             self.recorder.event(t_s, "unreachable",
                                 f"goal {self.next_goal + 1} unreachable on the map")
-        if plan.pursuit is not None and (self.plan is None or self.plan.pursuit != plan.pursuit):
-            self.recorder.event(t_s, "pursuit", f"ugv: pursuing target track {plan.pursuit}",
-                                track=plan.pursuit)
+        self.search.note_plan(t_s, self.plan, plan)
         self.openings.follow(t_s, plan, self.next_goal, snapshot.points_m)
         self.plan = plan
         self._map_version = snapshot.version
         self._last_replan_s = t_s
         self._replan_now = False
         if request.sweep_xy_m is not None and not plan.reachable:
-            # a search point the UGV cannot reach: on to the next
-            if sweep is not None:
-                sweep.skip()
-            if self.ugv_coverage is not None:
-                self.ugv_coverage.see(request.sweep_xy_m)
+            self.search.unreachable(request.sweep_xy_m)  # on to the next search point
             self._replan_now = True
         if plan.reachable or self.goals.all_reached or goal_reachable(self.setup, request):
             return None
         return (f"goal {self.next_goal + 1} unreachable: the map closes every way to it, even "
                 f"with each obstacle inflated by the rover's radius alone")
-
-    def _search_point(self, ugv_xy: tuple[float, float]) -> tuple[float, float] | None:
-        """Where the UGV searches once every goal is reached: the lawnmower's next point, or,
-        alone, the nearest ground its own sensor has not covered (None: no search)."""
-        if not self.goals.all_reached:
-            return None
-        if self.ugv_sweep is not None:
-            return self.ugv_sweep.current
-        if self.ugv_coverage is not None and not self.targets.all_found:
-            return self.ugv_coverage.nearest_uncovered(ugv_xy)
-        return None
-
-    def _tracks_moved(self) -> bool:
-        """Whether tracks came since the last plan while one is pursued or still to be
-        measured by the UGV (the pursuit follows the target)."""
-        book = self.targets
-        if book.snapshot.version == self._tracks_replanned:
-            return False
-        return (self.plan is not None and self.plan.pursuit is not None) or \
-            any(t.track_id not in book.measured for t in book.snapshot.tracks)
-
-    def _waiting(self) -> bool:
-        """Whether the UGV holds on purpose: every goal reached, targets still to be
-        measured and none to pursue or search for (the UAV searches meanwhile); no stall
-        then."""
-        return self.goals.all_reached and not self.targets.done and \
-            (self.plan is None or (self.plan.pursuit is None and len(self.plan.path_m) < 2))
 
     # -- leading the UAV ----------------------------------------------------------------------
     def _lead_uav(self, t_s: float, ugv_xy: tuple[float, float]) -> None:
@@ -456,35 +391,12 @@ class MissionManager:
         position = self.uav.pos_enu_m
         if self.uav_coverage is not None and position is not None:
             self.uav_coverage.see((position[0], position[1]))
-        x, y = self._uav_point(t_s, ugv_xy, position)
+        x, y = self.search.uav_point(t_s, self.plan, self.path, ugv_xy, position,
+                                     self.uav_coverage)
         self.requests.ensure_mode("uav", self.uav, "GUIDED")
         self.requests.send("uav", t_s,
                            lambda: self.uav.set_position_target_enu(x, y, self.uav_altitude_m))
         self._last_uav_s = t_s
-
-    def _uav_point(self, t_s: float, ugv_xy: tuple[float, float],
-                   uav_enu_m: tuple[float, float, float] | None) -> tuple[float, float]:
-        """Where the UAV goes: ahead of the UGV on its path, on to unseen ground of it
-        (:func:`~gcs.station.scout.lead_point`); with targets to find, over the target the UGV
-        pursues (the hand-off: its track kept fresh until the UGV has measured it), else, while
-        the team knows fewer targets than it has to find and the path ahead is seen, to the
-        nearest ground not yet covered (the search)."""
-        path, coverage, config = self.path, self.uav_coverage, self.config
-        if self.uav_sweep is not None and uav_enu_m is not None:
-            self.uav_sweep.follow((uav_enu_m[0], uav_enu_m[1]), config.sweep_reach_m)
-            return self.uav_sweep.current
-        if self.targets.done or coverage is None or uav_enu_m is None:
-            return lead_point(path, ugv_xy, coverage, config.uav_lead_m, config.uav_scout_m)
-        pursued = self.plan.pursuit if self.plan is not None else None
-        if pursued is not None:
-            over = self.targets.position_of(pursued, t_s)
-            if over is not None:
-                return over
-        lead = lead_point(path, ugv_xy, coverage, config.uav_lead_m, config.uav_scout_m)
-        if not coverage.is_covered(np.array([lead]))[0] or self.targets.all_found:
-            return lead  # the UGV's way ahead is unseen: scouting it comes first
-        search = coverage.nearest_uncovered((uav_enu_m[0], uav_enu_m[1]))
-        return lead if search is None else search
 
     # -- the end -------------------------------------------------------------------------------
     def _finish(self, t_s: float, status: MissionStatus, reason: str) -> None:

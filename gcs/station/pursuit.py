@@ -8,22 +8,43 @@ when, beyond every goal, as many tracks as there are targets have been measured 
 (the paper's C-target condition: its field of view met the target). The book gives the planner
 the tracks as :class:`~gcs.planner.targets.TrackEstimate` records, predicted to the time of
 the plan.
+
+:class:`TargetSearch` is the rest of the targets' part of the manager: what the planner is
+asked (the tracks, or a search point once every goal is reached), whether the rover holds on
+purpose, and where the copter goes: pre-flying the rover's path, over the target the rover
+pursues (the hand-off), or searching the nearest ground its sensor has not covered; and the
+``lawnmower`` baseline's fixed patterns (:class:`~gcs.station.scout.Sweep`) in place of all
+that.
 """
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from fusion.tracker import Track
+from gcs.planner.planners import Plan, PlannerSetup
+from gcs.planner.roadmap import Polyline
 from gcs.planner.targets import TargetMotion, TrackEstimate
+from gcs.station.scout import Coverage, Sweep, lawnmower, lead_point
 
 if TYPE_CHECKING:
-    from gcs.station.manager import MissionRecorder
+    from gcs.station.manager import ManagerConfig, MissionRecorder
 
-__all__ = ["TargetBook", "TrackSnapshot"]
+__all__ = ["SearchMode", "TargetBook", "TargetSearch", "TrackSnapshot"]
+
+
+class SearchMode(enum.Enum):
+    """How the team looks for targets: ``team`` (the UAV searches what is not covered and
+    hands each target to the UGV, which the planner sends to the tracks worth pursuing) or
+    ``lawnmower`` (the baseline: each vehicle sweeps a fixed pattern, the UGV once every goal
+    is reached; no pursuit)."""
+
+    TEAM = "team"
+    LAWNMOWER = "lawnmower"
 
 
 @dataclass(frozen=True, eq=False)
@@ -54,7 +75,7 @@ class TargetBook:
 
     def __init__(self, n_targets: int, ugv: str, recorder: "MissionRecorder",
                  reach_m: float = 1.0, sure_sigma_m: float = 0.3,
-                 motion: TargetMotion | None = None, same_within_s: float = 30.0,
+                 motion: TargetMotion | None = None, same_within_s: float = 120.0,
                  same_reach_m: float = 1.0) -> None:
         self.n_targets = n_targets
         self.ugv = ugv
@@ -104,6 +125,7 @@ class TargetBook:
                 self._gone[track.track_id] = (np.asarray(track.position_m, dtype=float),
                                               self.snapshot.stamp_s, _sigma_m(track))
         self.snapshot = snapshot
+        self._take_up_new(t_s)
         for track in snapshot.tracks:
             x, y = (float(v) for v in track.position_m)
             if track.track_id not in self.seen:
@@ -125,6 +147,22 @@ class TargetBook:
                                     f"({x:.2f}, {y:.2f}) ({self.targets_measured} of "
                                     f"{self.n_targets})", track=track.track_id, x_m=x, y_m=y)
         return True
+
+    def _take_up_new(self, t_s: float) -> None:
+        """A track born before the measured one it stands for was lost (the target found again
+        while the old track still coasted): taken for that target, as a track born after."""
+        for track in self.snapshot.tracks:
+            if track.track_id in self.measured or track.track_id not in self.seen or \
+                    not self._gone:
+                continue
+            was = self._lost_target_of(track, self.snapshot.stamp_s)
+            if was is not None:
+                self.measured.add(track.track_id)
+                self.same_as[track.track_id] = was
+                self.recorder.event(t_s, "target_detected",
+                                    f"target track {track.track_id} taken for the target of "
+                                    f"track {was}, measured before", track=track.track_id,
+                                    same_as=was)
 
     def _lost_target_of(self, track: Track, t_s: float) -> int | None:
         """The lost measured track whose target ``track`` is taken to be (the nearest), or
@@ -188,3 +226,116 @@ def _sigma_m(track: Track) -> float:
     """The largest standard deviation of a track's position."""
     cov = np.asarray(track.position_cov_m2, dtype=float)
     return float(np.sqrt(max(float(np.linalg.eigvalsh(cov).max()), 0.0)))
+
+
+class TargetSearch:
+    """The targets' part of the mission of ``setup`` (see the module docstring): the book of
+    tracks, the UGV's own search when it has no UAV (``with_uav`` False), and the
+    ``lawnmower`` patterns when ``config.search`` asks for them."""
+
+    def __init__(self, setup: PlannerSetup, config: "ManagerConfig",
+                 recorder: "MissionRecorder", ugv: str, with_uav: bool,
+                 uav_sensor_range_m: float | None) -> None:
+        self.config = config
+        reach = (setup.sensor.range_m if setup.sensor is not None else 1.0) + \
+            (setup.target_motion.radius_m if setup.target_motion is not None else 0.0)
+        #: the targets' tracks, and those the UGV has measured
+        self.book = TargetBook(setup.n_targets, ugv, recorder, reach,
+                               motion=setup.target_motion)
+        lawn = config.search is SearchMode.LAWNMOWER and setup.n_targets > 0
+        share = config.sweep_share
+        #: the lawnmower's fixed patterns, the UGV's and the UAV's (None: not sweeping)
+        self.ugv_sweep = Sweep(lawnmower(setup.size_m, 2 * share * setup.sensor.range_m,
+                                         setup.radius_m + 0.3)) \
+            if lawn and setup.sensor is not None else None
+        self.uav_sweep = Sweep(lawnmower(setup.size_m, 2 * share * uav_sensor_range_m,
+                                         share * uav_sensor_range_m)) \
+            if lawn and with_uav and uav_sensor_range_m else None
+        #: the ground the UGV's own sensor has covered, where it searches once its goals are
+        #: reached when it has no UAV to search for it (None: not searching)
+        self.ugv_coverage = Coverage(setup.size_m, config.uav_seen_fraction *
+                                     setup.sensor.range_m) \
+            if not with_uav and not lawn and setup.n_targets and setup.sensor is not None \
+            else None
+
+    def follow(self, t_s: float, tracks: TrackSnapshot | None,
+               ugv_xy_m: tuple[float, float]) -> None:
+        """Take the latest tracks (None: none came) and where the UGV is."""
+        if tracks is not None:
+            self.book.follow(t_s, tracks, ugv_xy_m)
+        if self.ugv_coverage is not None:
+            self.ugv_coverage.see(ugv_xy_m)
+
+    def tracks_for_plan(self, t_s: float) -> tuple[TrackEstimate, ...]:
+        """The tracks the planner may pursue (none for the lawnmower, which does not)."""
+        return () if self.ugv_sweep is not None else self.book.estimates(t_s)
+
+    def search_point(self, goals_done: bool, ugv_xy_m: tuple[float, float]
+                     ) -> tuple[float, float] | None:
+        """Where the UGV searches once every goal is reached (``goals_done``): the
+        lawnmower's next point, or, alone, the nearest ground its own sensor has not covered
+        (None: no search)."""
+        if not goals_done:
+            return None
+        if self.ugv_sweep is not None:
+            self.ugv_sweep.follow(ugv_xy_m, self.config.sweep_reach_m)
+            return self.ugv_sweep.current
+        if self.ugv_coverage is not None and not self.book.all_found:
+            return self.ugv_coverage.nearest_uncovered(ugv_xy_m)
+        return None
+
+    def unreachable(self, point_m: tuple[float, float]) -> None:
+        """A search point the UGV cannot reach: the next one instead."""
+        if self.ugv_sweep is not None:
+            self.ugv_sweep.skip()
+        if self.ugv_coverage is not None:
+            self.ugv_coverage.see(point_m)
+
+    def tracks_moved(self, plan: Plan | None, replanned_version: int) -> bool:
+        """Whether tracks came since the plan (made on the tracks of ``replanned_version``)
+        while one is pursued or still to be measured by the UGV (the pursuit follows the
+        target)."""
+        book = self.book
+        if book.snapshot.version == replanned_version:
+            return False
+        return (plan is not None and plan.pursuit is not None) or \
+            any(t.track_id not in book.measured for t in book.snapshot.tracks)
+
+    def waiting(self, goals_done: bool, plan: Plan | None) -> bool:
+        """Whether the UGV holds on purpose: every goal reached, targets still to be
+        measured and none to pursue or search for (the UAV searches meanwhile); no stall
+        then."""
+        return goals_done and not self.book.done and \
+            (plan is None or (plan.pursuit is None and len(plan.path_m) < 2))
+
+    def note_plan(self, t_s: float, last: Plan | None, plan: Plan) -> None:
+        """Tell a pursuit the new plan begins as an event."""
+        if plan.pursuit is not None and (last is None or last.pursuit != plan.pursuit):
+            self.book.recorder.event(t_s, "pursuit",
+                                     f"ugv: pursuing target track {plan.pursuit}",
+                                     track=plan.pursuit)
+
+    def uav_point(self, t_s: float, plan: Plan | None, path: Polyline,
+                  ugv_xy_m: tuple[float, float], uav_enu_m: tuple[float, float, float] | None,
+                  coverage: Coverage | None) -> tuple[float, float]:
+        """Where the UAV goes: ahead of the UGV on its ``path``, on to unseen ground of it
+        (:func:`~gcs.station.scout.lead_point`, ``coverage`` the UAV's); with targets to
+        find, over the target the UGV pursues (the hand-off: its track kept fresh until the
+        UGV has measured it), else, while the team knows fewer targets than it has to find
+        and the path ahead is seen, to the nearest ground not yet covered (the search); the
+        lawnmower's next point instead of all that."""
+        config = self.config
+        if self.uav_sweep is not None and uav_enu_m is not None:
+            self.uav_sweep.follow((uav_enu_m[0], uav_enu_m[1]), config.sweep_reach_m)
+            return self.uav_sweep.current
+        lead = lead_point(path, ugv_xy_m, coverage, config.uav_lead_m, config.uav_scout_m)
+        if self.book.done or coverage is None or uav_enu_m is None:
+            return lead
+        pursued = plan.pursuit if plan is not None else None
+        over = self.book.position_of(pursued, t_s) if pursued is not None else None
+        if over is not None:
+            return over
+        if not coverage.is_covered(np.array([lead]))[0] or self.book.all_found:
+            return lead  # the UGV's way ahead is unseen: scouting it comes first
+        search = coverage.nearest_uncovered((uav_enu_m[0], uav_enu_m[1]))
+        return lead if search is None else search

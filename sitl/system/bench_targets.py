@@ -32,7 +32,8 @@ import numpy as np
 
 from gcs.log.targets import TargetMeasures, summary
 from gcs.planner.planners import OraclePlanner, PlanError, PlannerKind
-from gcs.station.manager import ManagerConfig, SearchMode
+from gcs.station.manager import ManagerConfig
+from gcs.station.pursuit import SearchMode
 from sitl.system.bench_planners import (Progress, ScenarioSource, Skipped, _json_default,
                                         resolve_scenarios)
 from sitl.system.missionsim import MissionResult, run_mission

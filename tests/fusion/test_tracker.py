@@ -491,3 +491,23 @@ def test_a_track_that_no_longer_knows_where_its_target_is_is_dropped():
     assert gone - track.last_seen_s < cfg.death_s
     (before,) = tracker.tracks(float(gone) - 0.2)
     assert np.linalg.eigvalsh(before.position_cov_m2).max() <= cfg.lost_sigma_m ** 2
+
+
+def test_a_coasting_track_takes_no_detection_beyond_reacquire_m():
+    """A track unobserved for 15 s has a gate metres wide; a target's detections 1.5 m from its
+    prediction make a track of their own (step 4b) rather than drag the old one there (which
+    the unoccluded view then misses and drops), and detections within reacquire_m take the
+    old one up again."""
+    clean = dataclasses.replace(COARSE, false_alarms_per_scan=0.0)
+    rng = np.random.default_rng(7)
+    for where, ids in (((4.5, 3.0), [2]), ((3.5, 3.0), [1])):
+        tracker = TargetTracker(TrackerConfig(lost_sigma_m=100.0))
+        for k in range(50):
+            tracker.update(look("uav", k, k / RATE_HZ, clean, COARSE_POSE,
+                                np.array([[3.0, 3.0]]), rng))
+        for k in range(125, 160):  # 15 s later, elsewhere
+            tracker.update(look("uav", k, k / RATE_HZ, clean, COARSE_POSE,
+                                np.array([where]), rng))
+        tracks = tracker.tracks(32.0)
+        assert [tr.track_id for tr in tracks] == ids
+        assert np.hypot(*(tracks[0].position_m - np.array(where))) < 0.3

@@ -6,7 +6,8 @@ from __future__ import annotations
 import pytest
 
 from gcs.planner.planners import OraclePlanner
-from gcs.station.manager import ManagerConfig, SearchMode
+from gcs.station.manager import ManagerConfig
+from gcs.station.pursuit import SearchMode
 from sitl.system.missionsim import run_mission
 from vehicles.scenario import load_scenario
 
