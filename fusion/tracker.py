@@ -27,6 +27,17 @@ at most 0.3 m/s), once a dwell of about 5-20 s: q ~ E|dv|^2 / 10 s ~ 1e-3 m^2/s^
 target within the gate of the coarse sensor, while a target holding its course is smoothed over
 a few seconds (test_tracker measures both).
 
+The velocity also reverts to zero over ``velocity_tau_s`` (tau, about a dwell: the Markov model
+redraws heading and speed every dwell), the integrated Ornstein-Uhlenbeck model
+
+    F = [[I, tau (1 - e^(-dt/tau)) I], [0, e^(-dt/tau) I]]                              (T1')
+    Q_vv = q/(2 beta) (1 - e^(-2 beta dt)),  Q_xv = q/(2 beta^2) (1 - e^(-beta dt))^2,
+    Q_xx = q/(2 beta^3) (2 beta dt - 3 + 4 e^(-beta dt) - e^(-2 beta dt)),  beta = 1/tau  (T3')
+
+per axis (T3 where dt/tau < 1e-3): over a look's 0.2 s it is the constant-velocity filter, while
+a track left unobserved stays about where its target was rather than coasting on across the
+arena.
+
 A new track starts from its first detection at rest, with the sensor's covariance in position
 and ``init_speed_sigma_mps`` per axis in velocity (0.1 m/s: a speed of at most v_max = 0.15 m/s
 in any direction has E[v_x^2] <= v_max^2 / 2).
@@ -35,7 +46,13 @@ Per scan (:meth:`TargetTracker.update`), in this order:
 
 1. a scan applied before (same vehicle, sensor and sequence number) changes nothing;
 2. tentative tracks not confirmed within ``birth_window_s`` of their first detection, and
-   confirmed tracks unobserved for ``death_s``, are dropped (at the latest stamp applied);
+   confirmed tracks that have lost their target, are dropped (at the latest stamp applied):
+   unobserved for ``death_s``, or unobserved until the largest standard deviation of their
+   position exceeds ``lost_sigma_m`` (a gate that wide takes other targets' detections);
+   2b. a look of a full-circle (downward, unoccluded) view whose range holds a confirmed
+   track's predicted position ``miss_sigmas`` sigma inside, without a detection for it, is a
+   miss; ``miss_limit`` instants of misses running drop the track (a sector sensor's look says
+   nothing: an obstacle the tracker does not know may hide the target from it);
 3. every track is predicted to the scan's stamp by (T1), never backwards: a late scan is applied
    at the track's own time. The state and covariance predicted to a time, before any update
    there, is the track's *prior* at that time;
@@ -44,7 +61,9 @@ Per scan (:meth:`TargetTracker.update`), in this order:
        d^2 = y^T S^-1 y,   y = z - H x,   S = H P H^T + R,   d^2 <= gate_chi2            (T4)
 
    (9.21: 99 % for 2 degrees of freedom). Every scan of one instant is gated against the same
-   priors, whichever of them came first;
+   priors, whichever of them came first; 4b. a track unobserved for ``coast_s`` gates only the
+   detections within ``reacquire_m`` of its predicted position (its grown covariance would
+   take another target's and drag it onto them);
 5. association by global nearest neighbour: ``scipy.optimize.linear_sum_assignment`` over the
    gated pairs, each costing its negative log-likelihood (up to a constant),
 
@@ -569,8 +588,8 @@ class TargetTracker:
     # -- output ------------------------------------------------------------------------------
     def tracks(self, t_s: float) -> tuple[Track, ...]:
         """The confirmed tracks alive at ``t_s`` (observed within ``death_s``, not lost), each
-        predicted to ``t_s`` (not before its own time) without changing its filter, by id. The instant
-        of the last scans applied is taken to be over (steps 7-8)."""
+        predicted to ``t_s`` (not before its own time) without changing its filter, by id.
+        The instant of the last scans applied is taken to be over (steps 7-8)."""
         self._settle()
         q, death = self.config.accel_psd_m2ps3, self.config.death_s
         tau = self.config.velocity_tau_s

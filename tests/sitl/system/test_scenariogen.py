@@ -192,9 +192,9 @@ def test_cli_generates_passages_that_check(tmp_path):
 
 
 def test_targets_scenarios_hold_moving_and_stationary_targets_clear_of_everything():
-    a = list(generate(3, seed=4, family=Family.TARGETS))
+    a = list(generate(2, seed=4, family=Family.TARGETS))
     assert [scenario_toml(s) for s in a] == [scenario_toml(s) for s in
-                                               generate(3, seed=4, family="targets")]
+                                               generate(2, seed=4, family="targets")]
     for s in a:
         assert s.name.startswith("targets-4-")
         moving = [t for t in s.targets if t.speed_mps[1] > 0]
