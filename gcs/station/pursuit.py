@@ -25,13 +25,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from fusion.tracker import Track
 from gcs.planner.planners import Plan, PlannerSetup
 from gcs.planner.roadmap import Polyline
 from gcs.planner.targets import TargetMotion, TrackEstimate
 from gcs.station.scout import Coverage, Sweep, lawnmower, lead_point
 
 if TYPE_CHECKING:
+    from fusion.tracker import Track  # filterpy loads in a second: the tracks' codec loads it
     from gcs.station.manager import ManagerConfig, MissionRecorder
 
 __all__ = ["SearchMode", "TargetBook", "TargetSearch", "TrackSnapshot"]
@@ -53,7 +53,7 @@ class TrackSnapshot:
     that changes with every tracks message."""
 
     stamp_s: float
-    tracks: tuple[Track, ...]
+    tracks: "tuple[Track, ...]"
     version: int
 
     @classmethod

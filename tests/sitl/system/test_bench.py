@@ -214,6 +214,10 @@ def test_bench_targets_prints_the_team_against_both_baselines_and_writes_json(tm
     adp = data["planners"]["adp"]
     assert adp["success_rate"] == 1.0 and adp["detected_fraction"] == 1.0
     assert adp["track_rmse_m_median"] < 0.5
+    for m in adp["scenarios"]["targets"]["targets"]:  # each found, then met by the UGV
+        assert m["first_detection_s"] <= m["ugv_measured_s"] and m["tracked_fraction"] > 0.0
+    # the copter's lawnmower sweep covers the whole arena: every target found
+    assert data["planners"]["lawnmower"]["detected_fraction"] == 1.0
 
 
 def test_bench_targets_gives_a_scenario_without_targets_the_targets_familys():

@@ -6,8 +6,6 @@ from __future__ import annotations
 import pytest
 
 from gcs.planner.planners import OraclePlanner
-from gcs.station.manager import ManagerConfig
-from gcs.station.pursuit import SearchMode
 from sitl.system.missionsim import run_mission
 from vehicles.scenario import load_scenario
 
@@ -49,27 +47,11 @@ def test_the_same_seed_flies_the_same_mission(paper, oracle):
                                                            b.path_length_m)
 
 
-def test_the_team_finds_tracks_and_measures_every_target_of_the_targets_scenario():
-    targets = load_scenario("targets")
-    result = run_mission(targets, "adp")
-    assert result.success, result.reason
-    assert result.reason == "all goals reached and every target measured"
-    assert result.goals_reached == 4 and result.collisions == 0
-    assert len(result.targets) == 3
-    for m in result.targets:
-        assert m.detected and m.ugv_measured
-        assert m.first_detection_s <= m.ugv_measured_s  # found first, then met by the UGV
-        assert 0.0 < m.tracked_fraction <= 1.0
-        assert m.track_rmse_m < 0.5  # the track knows where its target is
-
-
-def test_the_ugv_alone_searches_after_its_goals_and_the_lawnmower_does_not_pursue():
+def test_the_ugv_alone_searches_for_targets_once_its_goals_are_reached():
+    # (the team and the lawnmower on this scenario: tests/sitl/system/test_bench.py)
     targets = load_scenario("targets")
     alone = run_mission(targets, "adp", with_uav=False)
     # no UAV: the UGV's own detections only, and its own search once its goals are reached
     assert alone.goals_reached == 4
     last_goal_s = alone.goal_times_s[-1]
     assert any(m.detected and m.first_detection_s > last_goal_s for m in alone.targets)
-    mower = run_mission(targets, "adp", config=ManagerConfig(search=SearchMode.LAWNMOWER))
-    assert mower.goals_reached == 4
-    assert all(m.detected for m in mower.targets)  # the copter's sweep covers the arena
