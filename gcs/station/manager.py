@@ -342,7 +342,9 @@ class MissionManager:
         if self.search.tracks_moved(self.plan, self._tracks_replanned) and \
                 t_s - self._last_replan_s >= self.config.replan_period_s:
             return True
-        if self.driver.finished_short(t_s, self._last_replan_s, self.next_goal) or \
+        short_of = f"goal {self.next_goal + 1}" if not self.goals.all_reached else \
+            "the target" if self.plan.pursuit is not None else "the search point"
+        if self.driver.finished_short(t_s, self._last_replan_s, short_of) or \
                 self.driver.horizon_passed():
             return True
         path = self.path

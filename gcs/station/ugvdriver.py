@@ -106,16 +106,17 @@ class UgvDriver:
             self.requests.ensure_mode("ugv", self.ugv, "AUTO")
 
     # -- what calls for a replan ---------------------------------------------------------------
-    def finished_short(self, t_s: float, last_replan_s: float, next_goal: int) -> bool:
-        """Whether the UGV reports its uploaded mission complete (MISSION_CURRENT) while goals
-        remain (``next_goal`` the one it makes for): its path ended short of the goal, so it is
-        replanned (once a replan period, counted from ``last_replan_s``)."""
+    def finished_short(self, t_s: float, last_replan_s: float, short_of: str) -> bool:
+        """Whether the UGV reports its uploaded mission complete (MISSION_CURRENT) while it is
+        still to get somewhere (``short_of``: the next goal, the target it pursues or the
+        search point, as the event says): its path ended short of it, so it is replanned (once
+        a replan period, counted from ``last_replan_s``)."""
         if self._uploaded is None or t_s - last_replan_s < self.config.replan_period_s:
             return False
         if getattr(self.ugv.state, "mission_state", 0) != mavlink.MISSION_STATE_COMPLETE:
             return False
-        self.recorder.event(t_s, "mission", f"ugv: mission complete short of goal "
-                                            f"{next_goal + 1}; replanning")
+        self.recorder.event(t_s, "mission", f"ugv: mission complete short of {short_of}; "
+                                            "replanning")
         self._uploaded = self._settled = None  # the new path goes up even if it looks the same
         return True
 
