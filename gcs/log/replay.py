@@ -315,14 +315,18 @@ def measures(run_log: RunLog) -> RunMeasures:
     collisions = _max_collisions(poses)
     uav_poses = _truth_poses(run_log, uav.name) if uav is not None else []
     uav_collisions = _max_collisions(uav_poses) if uav_poses else None
+    targets, targets_skipped = _target_measures(run_log, ugv.name, start_s, end_s)
+    # with targets, also every one detected and measured by the UGV (docs/departures.md)
+    targets_met = not scenario.targets or (
+        len(targets) == len(scenario.targets) and
+        all(t.detected and t.ugv_measured for t in targets))
     success = (completion is not None and completion <= scenario.mission.time_limit_s
-               and collisions == 0)
+               and collisions == 0 and targets_met)
     map_rms, map_features = _map_error(run_log, obstacles)
 
     data = end.get("data") if end is not None else None
     data = data if isinstance(data, dict) else {}
     reached = data.get("goals_reached")
-    targets, targets_skipped = _target_measures(run_log, ugv.name, start_s, end_s)
     return RunMeasures(
         start_s=start_s, goal_times_s=goal_times, goals=n_goals, goals_reached=len(goal_times),
         completion_time_s=completion, collisions=collisions, uav_collisions=uav_collisions,

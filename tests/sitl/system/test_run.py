@@ -465,6 +465,7 @@ def test_a_targets_mission_detects_tracks_and_measures_every_target(tmp_path):
     assert kinds.count("target_measured") >= 3 and "pursuit" in kinds
     m = measures(log)
     assert len(m.targets) == 3 and all(t.detected and t.ugv_measured for t in m.targets)
+    assert m.success  # every goal, every target detected and measured, no collision
     assert all(t.track_rmse_m is not None and t.track_rmse_m < 0.5 for t in m.targets)
     replay = subprocess.run([sys.executable, "-m", "sitl", "replay", str(run_dir / "run.mcap")],
                             capture_output=True, text=True, timeout=DEADLINE_WALL_S)
