@@ -241,14 +241,13 @@ class AdpPlanner:
                     test=test, ctargets=cones)
 
     def _leg_to(self, request: PlanRequest, cob: CObstacles, u_rep: np.ndarray,
-                target: CTarget) -> tuple[np.ndarray, int] | None:
-        """The UGV's path (K, 2) from where it is into ``target``, solved as a goal's leg is
-        (its C-target's nodes terminal, U_att (14) with its H attracting, from below every
-        value), and the sweeps it took; the UGV alone when it is already in it; None when no
-        node of it can be reached."""
+                target: CTarget, solve_inside: bool = False) -> tuple[np.ndarray, int] | None:
+        """The UGV's path (K, 2) into ``target``, solved as a goal's leg is (U_att (14) with its
+        H), and the sweeps it took; the UGV alone when already in it (unless ``solve_inside``:
+        a test's leg joins a node of it first); None when no node of it can be reached."""
         rm, gamma = self.roadmap, self.config.q.gamma
         ugv = np.asarray(request.ugv_xy_m, dtype=float)
-        if target.contains(ugv[None])[0]:
+        if target.contains(ugv[None])[0] and not solve_inside:
             return ugv[None], 0
         terminal = np.zeros(rm.n_nodes, dtype=bool)
         terminal[rm.tagged(target)] = True
@@ -337,7 +336,8 @@ class AdpPlanner:
         for test in candidates:
             # its leg: the test's C-target attracting by (14), H = its information
             found = self._leg_to(request, cob, u_rep, DiskCTarget(
-                test.viewpoint_xy_m, self.config.test_reach_m, test.info_nats))
+                test.viewpoint_xy_m, self.config.test_reach_m, test.info_nats),
+                solve_inside=True)
             if found is None:
                 continue
             leg, test_sweeps = found
