@@ -18,7 +18,8 @@ import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Sequence, TextIO
+from functools import partial
+from typing import Callable, Sequence, TextIO
 
 import numpy as np
 
@@ -183,23 +184,32 @@ def _fmt(value: float | None, spec: str) -> str:
     return "-".rjust(width) if value is None else format(value, spec)
 
 
-def bench_planners(planners_text: str, scenarios_text: str, seed: int, jobs: int,
-                   json_path: Path | None, out: TextIO = sys.stdout) -> int:
-    planners = parse_planners(planners_text)
-    sources = resolve_scenarios(scenarios_text, seed)
+def fly_all(sources: Sequence[ScenarioSource],
+            fly: Callable[[ScenarioSource], list[MissionResult] | Skipped], jobs: int
+            ) -> list[list[MissionResult] | Skipped]:
+    """``fly`` on every source, in ``jobs`` worker processes when more than one, with the
+    progress on stderr; the outcomes in the sources' order."""
     progress = Progress(len(sources))
-    outcome: list[list[MissionResult] | Skipped | None] = [None] * len(sources)
+    outcome: list = [None] * len(sources)
     if jobs > 1 and len(sources) > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = {pool.submit(fly_scenario, s, planners): i for i, s in enumerate(sources)}
+            futures = {pool.submit(fly, s): i for i, s in enumerate(sources)}
             for future in as_completed(futures):
                 i = futures[future]
                 outcome[i] = future.result()
                 progress.step(sources[i].name)
     else:
         for i, s in enumerate(sources):
-            outcome[i] = fly_scenario(s, planners)
+            outcome[i] = fly(s)
             progress.step(s.name)
+    return outcome
+
+
+def bench_planners(planners_text: str, scenarios_text: str, seed: int, jobs: int,
+                   json_path: Path | None, out: TextIO = sys.stdout) -> int:
+    planners = parse_planners(planners_text)
+    sources = resolve_scenarios(scenarios_text, seed)
+    outcome = fly_all(sources, partial(fly_scenario, planners=planners), jobs)
     skipped = [o for o in outcome if isinstance(o, Skipped)]
     flown = {s.name: o for s, o in zip(sources, outcome) if isinstance(o, list)}
     rows = [summarise(kind, [results[i] for results in flown.values()])

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import json
 import sys
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Sequence, TextIO
@@ -34,7 +33,7 @@ from gcs.log.targets import TargetMeasures, summary
 from gcs.planner.planners import OraclePlanner, PlanError, PlannerKind
 from gcs.station.manager import ManagerConfig
 from gcs.station.pursuit import SearchMode
-from sitl.system.bench_planners import (Progress, ScenarioSource, Skipped, _json_default,
+from sitl.system.bench_planners import (ScenarioSource, Skipped, _json_default, fly_all,
                                         resolve_scenarios)
 from sitl.system.missionsim import MissionResult, run_mission
 from sitl.system.scenariogen import scenario_toml, with_targets
@@ -97,19 +96,7 @@ def row_of(way: str, results: Sequence[MissionResult]) -> TargetRow:
 def bench_targets(scenarios_text: str, seed: int, jobs: int, json_path: Path | None,
                   out: TextIO = sys.stdout) -> int:
     sources = give_targets(resolve_scenarios(scenarios_text, seed), seed)
-    progress = Progress(len(sources))
-    outcome: list[list[MissionResult] | Skipped | None] = [None] * len(sources)
-    if jobs > 1 and len(sources) > 1:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = {pool.submit(fly_ways, s): i for i, s in enumerate(sources)}
-            for future in as_completed(futures):
-                i = futures[future]
-                outcome[i] = future.result()
-                progress.step(sources[i].name)
-    else:
-        for i, s in enumerate(sources):
-            outcome[i] = fly_ways(s)
-            progress.step(s.name)
+    outcome = fly_all(sources, fly_ways, jobs)
     skipped = [o for o in outcome if isinstance(o, Skipped)]
     flown = {s.name: o for s, o in zip(sources, outcome) if isinstance(o, list)}
     rows = [row_of(way, [results[i] for results in flown.values()])

@@ -14,6 +14,7 @@ from vehicles.detection import detection_probability
 from vehicles.scenario import VehicleKind, parse_scenario, resolve_scenario
 from sitl.system.harness import Harness
 from sitl.vehicle.autopilot import AutopilotConfig
+from sitl.system.launcher import free_port
 from sitl.vehicle.process import SitlOptions, build_vehicle
 from sitl.vehicle.simvehicle import SimVehicle, detect_rng, sight_blocked, vehicle_rng
 from sitl.vehicle.targets import TargetTruth
@@ -136,7 +137,7 @@ def test_a_vehicle_process_is_built_with_the_targets_and_its_detection_stream(tm
     path = tmp_path / "targets.toml"
     path.write_text(PAPER_TEXT + NEAR_TARGET)
     opts = SitlOptions(kind=VehicleKind.ROVER, scenario=str(path), sysid=2,
-                       mavlink="udpout:127.0.0.1:14550", seed=9)
+                       mavlink=f"udpout:127.0.0.1:{free_port()}", seed=9)
     vehicle = build_vehicle(opts)
     assert vehicle.targets is not None and len(vehicle.targets) == 1
     assert vehicle.detect_rng.random() == detect_rng(9, 2).random()
