@@ -30,6 +30,13 @@ connect to them: the session that others connect to needs an explicit ``listen``
 for example a free port on 127.0.0.1 picked at run time, and a peer that other machines must
 reach needs a listen address on their network.
 
+Authentication and the user's zenoh configuration
+-------------------------------------------------
+:class:`BusConfig` lives in :mod:`fusion.busconfig` (and is exported here): with a per-run
+credentials file every session presents zenoh user-password credentials and requires them of
+whoever connects, so a session without them cannot join; a user's own zenoh configuration file
+(routers, TLS, access control) can be the base coopnav's settings apply to. See that module.
+
 Multicast scouting is off by default
 ------------------------------------
 zenoh can discover peers and routers by UDP multicast. In containers and CI
@@ -63,24 +70,32 @@ from __future__ import annotations
 
 import json
 import logging
-import re
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass
 from types import TracebackType
-from typing import Any, Literal, Self
+from typing import Any, Self
 
 import numpy as np
 import zenoh
 
+from fusion.busconfig import (LOOPBACK_LISTEN, BusConfig, BusError, Mode, ZenohCredentials,
+                              read_credentials_file, write_credentials_file)
+from fusion.busconfig import zenoh_reason as _zenoh_reason
+
 __all__ = [
+    "LOOPBACK_LISTEN",
     "Bus",
     "BusConfig",
     "BusError",
     "MessageCallback",
+    "Mode",
     "PayloadError",
+    "ZenohCredentials",
     "decode_payload",
     "encode_payload",
+    "query",
+    "read_credentials_file",
+    "write_credentials_file",
 ]
 
 log = logging.getLogger(__name__)
@@ -88,18 +103,6 @@ log = logging.getLogger(__name__)
 MessageCallback = Callable[..., None]
 """``callback(key, obj)``: the concrete key a message was put on and its decoded object (and,
 for a subscription ``with_bytes``, ``callback(key, obj, data)`` with the payload's bytes)."""
-
-Mode = Literal["peer", "client"]
-_MODES: tuple[str, ...] = ("peer", "client")
-
-
-#: Where a peer with no ``listen`` endpoint listens: an ephemeral port on loopback.
-LOOPBACK_LISTEN = "tcp/127.0.0.1:0"
-
-
-class BusError(Exception):
-    """A bus failure: invalid configuration or endpoint, a session that cannot open, an invalid
-    key expression, or use of a bus that is not open."""
 
 
 class PayloadError(BusError):
@@ -158,85 +161,12 @@ def decode_payload(data: bytes) -> dict[str, Any]:
         raise PayloadError(f"invalid JSON ({exc.msg} at char {exc.pos})") from exc
     except RecursionError as exc:
         raise PayloadError("invalid JSON (nested too deeply)") from exc
+    except ValueError as exc:  # an integer of more digits than Python reads (4300)
+        raise PayloadError(f"invalid JSON ({exc})") from exc
     if not isinstance(obj, dict):
         kind = _JSON_TYPE_NAMES.get(type(obj), type(obj).__name__)
         raise PayloadError(f"JSON {kind} is not an object")
     return obj
-
-
-# --------------------------------------------------------------------------- configuration
-
-
-@dataclass(frozen=True)
-class BusConfig:
-    """How a :class:`Bus` joins the zenoh network (see the module documentation).
-
-    Validated when built: an unknown ``mode`` or an endpoint that is not of the form
-    ``<protocol>/<address>`` raises :class:`BusError`. Lists are accepted for the endpoint
-    fields and stored as tuples.
-    """
-
-    mode: Mode = "peer"
-    connect: tuple[str, ...] = ()
-    listen: tuple[str, ...] = ()
-    multicast_scouting: bool = False
-
-    def __post_init__(self) -> None:
-        if self.mode not in _MODES:
-            raise BusError(f"mode must be one of {_MODES}, not {self.mode!r}")
-        for name in ("connect", "listen"):
-            value = getattr(self, name)
-            if isinstance(value, str):  # a bare string would become a tuple of characters
-                raise BusError(f"{name} must be a tuple of endpoint strings, not the string "
-                               f"{value!r}")
-            endpoints = tuple(value)
-            for endpoint in endpoints:
-                if not isinstance(endpoint, str):
-                    raise BusError(f"{name} endpoint must be a string, not {endpoint!r}")
-            object.__setattr__(self, name, endpoints)
-        self.to_zenoh()  # zenoh checks each endpoint's form
-
-    def to_zenoh(self) -> zenoh.Config:
-        """A fresh ``zenoh.Config`` with these settings.
-
-        Only the keys below are set; everything else keeps zenoh's defaults, except that a
-        peer with an empty ``listen`` listens on ``LOOPBACK_LISTEN`` (an ephemeral port on
-        127.0.0.1) rather than on every interface.
-
-        Raises:
-            BusError: zenoh rejects a value (e.g. an endpoint without ``<protocol>/``).
-        """
-        config = zenoh.Config()
-        # insert_json5 takes a JSON5 *text* (json.dumps of the value), not a Python object.
-        entries: list[tuple[str, Any]] = [
-            ("mode", self.mode),
-            ("scouting/multicast/enabled", self.multicast_scouting),
-        ]
-        if self.connect:
-            entries.append(("connect/endpoints", list(self.connect)))
-        listen = list(self.listen)
-        if not listen and self.mode == "peer":
-            listen = [LOOPBACK_LISTEN]  # not zenoh's all-interfaces default
-        if listen:
-            entries.append(("listen/endpoints", listen))
-        for key, value in entries:
-            try:
-                config.insert_json5(key, json.dumps(value))
-            except zenoh.ZError as exc:
-                raise BusError(f"invalid zenoh setting {key}={value!r}: "
-                               f"{_zenoh_reason(exc)}") from exc
-        return config
-
-
-def _zenoh_reason(exc: BaseException) -> str:
-    """A zenoh error as one short line: the message inside ``Json5Err(Message { msg: ... })``
-    if any, without the Rust source location (`` at /...rs:NN.``) zenoh appends."""
-    text = str(exc).strip()
-    found = re.search(r'msg: "(.*?)(?:"|\s+at /)', text)
-    if found:
-        text = found.group(1)
-    text = text.split(" at /", 1)[0].strip()
-    return text.splitlines()[0] if text else type(exc).__name__
 
 
 # --------------------------------------------------------------------------- bus
@@ -276,6 +206,7 @@ class Bus:
         self._counter_lock = threading.Lock()  # the four counters below
         self._session: zenoh.Session | None = None
         self._subscribers: list[zenoh.Subscriber[None]] = []
+        self._queryables: list[zenoh.Queryable[None]] = []
         #: a declared publisher per key published on (a put through one costs a third of a
         #: session put), up to MAX_PUBLISHERS keys
         self._publishers: dict[str, zenoh.Publisher] = {}
@@ -292,20 +223,28 @@ class Bus:
         """Open the zenoh session; returns the bus.
 
         Raises:
-            BusError: the bus was closed, or zenoh cannot open the session (endpoint protocol
+            BusError: the bus was closed, a file of the config cannot be read (see
+                :meth:`BusConfig.to_zenoh`), or zenoh cannot open the session (endpoint protocol
                 unsupported, port in use, client without a reachable router, ...).
         """
         with self._state_lock:
             if self._closed:
                 raise BusError("bus is closed; create a new Bus")
             if self._session is None:
+                cfg = self.config
+                zenoh_config, replaced = cfg._zenoh_config()
+                if replaced:
+                    log.info("bus: zenoh config file %s sets %s: used instead of coopnav's "
+                             "value", cfg.zenoh_config, ", ".join(replaced))
                 try:
-                    self._session = zenoh.open(self.config.to_zenoh())
+                    self._session = zenoh.open(zenoh_config)
                 except zenoh.ZError as exc:
-                    raise BusError(f"cannot open zenoh session ({self.config.mode}, "
-                                   f"connect={list(self.config.connect)}, "
-                                   f"listen={list(self.config.listen)}): "
-                                   f"{_zenoh_reason(exc)}") from exc
+                    user_file = "" if cfg.zenoh_config is None else \
+                        f", zenoh config {cfg.zenoh_config}"
+                    raise BusError(f"cannot open zenoh session ({cfg.mode}, "
+                                   f"connect={list(cfg.connect)}, "
+                                   f"listen={list(cfg.listen)}{user_file}): "
+                                   f"{_zenoh_reason(exc)}") from None  # zenoh may quote it all
         return self
 
     def close(self) -> None:
@@ -316,6 +255,8 @@ class Bus:
         with self._state_lock:
             session, self._session = self._session, None
             subscribers, self._subscribers = self._subscribers, []
+            subscribers += self._queryables  # undeclared alike
+            self._queryables = []
             publishers, self._publishers = self._publishers, {}
             self._closed = True
         if session is None:
@@ -418,6 +359,29 @@ class Bus:
                                f"{_zenoh_reason(exc)}") from exc
             self._subscribers.append(subscriber)
 
+    def queryable(self, key: str, answer: Callable[[], bytes]) -> None:
+        """Answer every zenoh query on ``key`` with ``answer()`` (JSON bytes) on a zenoh
+        thread, until :meth:`close` (:func:`query` asks); an exception of ``answer`` is
+        counted in :attr:`callback_errors` and logged, and the query gets no reply.
+
+        Raises:
+            BusError: the bus is not open, or ``key`` is not a valid key expression.
+        """
+        def on_query(query: zenoh.Query) -> None:
+            try:
+                query.reply(key, answer(), encoding=zenoh.Encoding.APPLICATION_JSON)
+            except Exception:
+                with self._counter_lock:
+                    self._callback_errors[key] = self._callback_errors.get(key, 0) + 1
+                log.exception("bus: the answer to a query on %s failed", key)
+
+        with self._state_lock:
+            try:
+                self._queryables.append(self.session.declare_queryable(key, on_query))
+            except zenoh.ZError as exc:
+                raise BusError(f"cannot answer queries on {key!r}: "
+                               f"{_zenoh_reason(exc)}") from exc
+
     def _handler(self, callback: MessageCallback, with_bytes: bool = False
                  ) -> Callable[[zenoh.Sample], None]:
         def on_sample(sample: zenoh.Sample) -> None:
@@ -479,3 +443,23 @@ class Bus:
     def __repr__(self) -> str:
         state = "open" if self.is_open else ("closed" if self._closed else "new")
         return f"Bus({self.config!r}, {state})"
+
+
+def query(bus: Bus, selector: str, timeout_s: float = 10.0) -> list[bytes]:
+    """The payloads of the replies to a zenoh query of ``selector`` on ``bus`` within
+    ``timeout_s`` wall seconds (error replies are logged and left out); see
+    :meth:`Bus.queryable`.
+
+    Raises:
+        BusError: the bus is not open, or ``selector`` is not valid.
+    """
+    try:
+        out = []
+        for reply in bus.session.get(selector, timeout=timeout_s):
+            if reply.ok is not None:
+                out.append(reply.ok.payload.to_bytes())
+            else:
+                log.warning("bus: query %s: %s", selector, reply.err.payload.to_string())
+        return out
+    except zenoh.ZError as exc:
+        raise BusError(f"cannot query {selector!r}: {_zenoh_reason(exc)}") from exc

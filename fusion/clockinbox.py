@@ -137,6 +137,30 @@ class Inbox:
                 if self._matching(stream):
                     self._pending.add(stream)
 
+    def rebase(self, totals: Mapping[str, int]) -> None:
+        """A rejoining participant's start: what ``totals`` count was sent before it joined and
+        is gone for it, and so is what it has received so far (the world held for its join,
+        so every message sent before is in the totals: the ones it has are among them)."""
+        for stream, total in totals.items():
+            self.totals[stream] = max(self.totals.get(stream, 0), total)
+            for index in self._matching(stream):
+                slot = (index, stream)
+                self._queues.pop(slot, None)
+                self._dispatched[slot] = self._received[slot] = total
+        self._pending.clear()
+
+    def trim(self, totals: Mapping[str, int]) -> None:
+        """Drop what was received of each stream beyond its total in ``totals`` (the last
+        words of a process that ended, never to be counted)."""
+        for stream, total in totals.items():
+            for index in self._matching(stream):
+                slot = (index, stream)
+                extra = self._received.get(slot, 0) - max(total, self._dispatched.get(slot, 0))
+                queue = self._queues.get(slot)
+                for _ in range(min(extra, len(queue or ()))):
+                    queue.pop()
+                    self._received[slot] -= 1
+
     def all_received(self) -> bool:
         """Whether every subscription has received the totals of its streams."""
         for stream in self._pending:

@@ -28,6 +28,24 @@ keys, with JSON payloads:
     grant; a receiver keeps the cumulative dictionary (merging is a per-stream maximum, so a
     repeated grant changes nothing).
 
+``coopnav/clock/join/<name>`` ``{"name": str, "t_s": float, "totals": {stream: count}}``
+    From the master, to a participant started again under the same name (``--rejoin``) after
+    its process ended: the world holds for it meanwhile (it stays live, its last done behind
+    the last grant). Once it says ready and every other participant has done the last grant's
+    round, the join goes out: ``t_s`` is the last grant, to work up to, and ``totals`` every
+    stream's cumulative count so far, every message sent before the join. The joiner takes
+    those as gone (what it has received of them too) and counts its own sends on from its
+    predecessor's, so the others' counts go on; it takes no grant before its join, and the
+    master sends the join again for each repeated ready until its first done.
+
+``coopnav/clock/trim/<name>`` ``{"name": str, "t_s": float, "totals": {stream: count}}``
+    From the master, to every participant, when ``name``'s process ended and is being
+    started again: ``totals`` are the counts of the streams it sent on, as far as its dones
+    counted them. What a participant holds of those streams beyond them (sent by the dead
+    process in its last round, never to be counted) is dropped, so that the joiner's messages
+    are the next ones taken; a MAVLink stream's reader drops them from its link
+    (:attr:`fusion.clocks.LockstepClock.on_trim`).
+
 Grant 0 (``t_s`` = 0.0) goes out when every expected participant is ready; start-up takes no
 simulated time. Grant n+1 = grant n + quantum (0.1 s by default) goes out when every live
 participant's done ``t_s`` has reached grant n and, at a finite speedup K, not before the wall
@@ -56,8 +74,10 @@ __all__ = [
     "CLOCK_PREFIX",
     "DONE_KEYS",
     "GRANT_KEY",
+    "Join",
     "READY_KEYS",
     "READY_REPEAT_WALL_S",
+    "TRIM_KEYS",
     "T_EPS_S",
     "ClockError",
     "Done",
@@ -68,16 +88,22 @@ __all__ = [
     "check_name",
     "check_time",
     "done_key",
+    "join_key",
     "is_clock_key",
+    "mavlink_stream",
     "parse_done",
     "parse_grant",
+    "parse_join",
     "parse_ready",
+    "proxied_stream",
     "ready_key",
+    "trim_key",
 ]
 
 CLOCK_PREFIX = "coopnav/clock/"
 GRANT_KEY = "coopnav/clock/grant"
 READY_KEYS = "coopnav/clock/ready/*"
+TRIM_KEYS = "coopnav/clock/trim/*"
 DONE_KEYS = "coopnav/clock/done/*"
 #: wall seconds between repeats of a participant's ready, until it sees its first grant
 READY_REPEAT_WALL_S = 0.5
@@ -118,6 +144,30 @@ def done_key(name: str) -> str:
     return f"{CLOCK_PREFIX}done/{check_name(name)}"
 
 
+def join_key(name: str) -> str:
+    """``coopnav/clock/join/<name>``."""
+    return f"{CLOCK_PREFIX}join/{check_name(name)}"
+
+
+def trim_key(name: str) -> str:
+    """``coopnav/clock/trim/<name>``."""
+    return f"{CLOCK_PREFIX}trim/{check_name(name)}"
+
+
+def mavlink_stream(vehicle: str, direction: str, proxied: bool = False) -> str:
+    """The stream name of a vehicle's MAVLink link: ``mavlink/<vehicle>/up`` from the vehicle
+    to the ground station, ``.../down`` the other way; ``proxied``, what a lockstep
+    ``coopnav linkproxy`` in the link passes on of it (:func:`proxied_stream`)."""
+    stream = f"mavlink/{check_name(vehicle)}/{direction}"
+    return proxied_stream(stream) if proxied else stream
+
+
+def proxied_stream(stream: str) -> str:
+    """The stream a lockstep link proxy forwards of ``stream`` (``<stream>/proxied``): the one
+    the receiver counts when the link goes through a proxy."""
+    return f"{stream}/proxied"
+
+
 def is_clock_key(key: str) -> bool:
     """Whether ``key`` is one of the clock's own keys (``coopnav/clock/**``: not a stream)."""
     return key.startswith(CLOCK_PREFIX)
@@ -154,12 +204,27 @@ class Grant:
     totals: dict[str, int] = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class Join:
+    """A join: the rejoining participant ``name`` may work up to ``t_s``; ``totals`` holds
+    every stream's cumulative count so far."""
+
+    name: str
+    t_s: float
+    totals: dict[str, int] = field(default_factory=dict)
+
+
 def check_time(value: object, what: str) -> float:
     """``value`` as a float if it is a finite number >= 0 (a ``t_s`` field called ``what``).
     Raises :class:`MalformedClockMessage` otherwise."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
-            or value < 0:
-        raise MalformedClockMessage(f"{what} must be a finite number >= 0, not {value!r}")
+    try:
+        finite = not isinstance(value, bool) and isinstance(value, (int, float)) and \
+            math.isfinite(value) and value >= 0
+    except OverflowError:  # an int no float holds
+        finite = False
+    if not finite:
+        raise MalformedClockMessage(f"{what} must be a finite number >= 0, not "
+                                    f"{str(value)[:40]}")
     return float(value)
 
 
@@ -216,3 +281,14 @@ def parse_grant(obj: Mapping[str, Any]) -> Grant:
         MalformedClockMessage: a missing or wrong field.
     """
     return Grant(check_time(obj.get("t_s"), "t_s"), check_counts(obj.get("totals", {}), "totals"))
+
+
+def parse_join(key: str, obj: Mapping[str, Any]) -> Join:
+    """The :class:`Join` in a payload received on ``key``.
+
+    Raises:
+        MalformedClockMessage: a missing or wrong field, or a name other than the key's.
+    """
+    name = _payload_name(key, obj)
+    return Join(name, check_time(obj.get("t_s"), "t_s"),
+                check_counts(obj.get("totals", {}), "totals"))

@@ -46,11 +46,12 @@ from typing import Any, Protocol, Self
 from fusion import clockproto
 from fusion.bus import Bus, BusError
 from fusion.clockinbox import Due, Handler, Inbox
-from fusion.clockproto import (CLOCK_PREFIX, DONE_KEYS, GRANT_KEY, READY_KEYS,
+from fusion.clockproto import (CLOCK_PREFIX, DONE_KEYS, GRANT_KEY, READY_KEYS, TRIM_KEYS,
                                READY_REPEAT_WALL_S, T_EPS_S, ClockError, Done, Grant,
-                               MalformedClockMessage, Ready, check_counts, check_name, check_time,
-                               done_key, is_clock_key, parse_done, parse_grant, parse_ready,
-                               ready_key)
+                               Join, MalformedClockMessage, Ready, check_counts, check_name,
+                               check_time, done_key, is_clock_key, join_key, mavlink_stream,
+                               parse_done, parse_grant, parse_join, parse_ready, proxied_stream,
+                               ready_key, trim_key)
 from vehicles.clock import SimClock
 
 __all__ = ["Handler", "LockstepClock", "ParticipantClock", "WallClock"]
@@ -120,7 +121,59 @@ def _handler_name(handler: Handler) -> str:
     return getattr(handler, "__qualname__", repr(handler))
 
 
+def _changed_counts(name: str, bus: Bus, sent: Mapping[str, int] | None,
+                    base: Mapping[str, int], reported: Mapping[str, int]) -> dict[str, int]:
+    """A done's counts: the bus's per-key sent counts (not the clock's keys) and the caller's
+    ``sent`` (a name in both takes the caller's), each on from ``base`` (a rejoiner's: its
+    predecessor's), those that changed since ``reported``."""
+    counts = {k: n for k, n in bus.sent_counts().items() if not is_clock_key(k)}
+    if sent:
+        try:
+            counts.update(check_counts(dict(sent), "sent"))
+        except MalformedClockMessage as exc:
+            raise ClockError(f"{name}: {exc}") from None
+    counts = {k: n + base.get(k, 0) for k, n in counts.items()}
+    return {k: n for k, n in counts.items() if reported.get(k) != n}
+
+
 # --------------------------------------------------------------------------- lockstep
+
+
+class ReadyRepeater:
+    """A participant's ready on ``coopnav/clock/ready/<name>``: published at :meth:`start`,
+    and again every READY_REPEAT_WALL_S wall seconds on a thread of its own until
+    :meth:`stop` (zenoh may drop a put made before the master's subscription reached us)."""
+
+    def __init__(self, bus: Bus, name: str) -> None:
+        self._bus, self._key, self._name = bus, ready_key(name), name
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self, payload: dict[str, Any]) -> None:
+        """Publish ``payload`` now and keep repeating it.
+
+        Raises:
+            BusError: the first publish failed.
+        """
+        self._bus.publish(self._key, payload)
+        self._thread = threading.Thread(target=self._repeat, args=(payload,),
+                                        name=f"clock-ready-{self._name}", daemon=True)
+        self._thread.start()
+
+    def _repeat(self, payload: dict[str, Any]) -> None:
+        while not self._stop.wait(READY_REPEAT_WALL_S):
+            try:
+                self._bus.publish(self._key, payload)
+            except BusError as exc:
+                log.debug("clock %s: repeating ready failed: %s", self._name, exc)
+                return
+
+    def stop(self, wait: bool = True) -> None:
+        """Stop repeating; with ``wait``, wait for the thread (unless called on it). Idempotent."""
+        self._stop.set()
+        thread = self._thread
+        if wait and thread is not None and thread is not threading.current_thread():
+            thread.join()
 
 
 class LockstepClock:
@@ -130,7 +183,7 @@ class LockstepClock:
     every key first, then call :meth:`ready`; then loop on :meth:`advance` and :meth:`done`.
     """
 
-    def __init__(self, bus: Bus, name: str) -> None:
+    def __init__(self, bus: Bus, name: str, rejoin: bool = False) -> None:
         self.name = check_name(name)
         self._bus = bus
         self._cond = threading.Condition()
@@ -148,13 +201,23 @@ class LockstepClock:
         self._ready = False
         self._closed = False
         self._first_grant = threading.Event()
-        self._ready_thread: threading.Thread | None = None
-        self._stop_ready = threading.Event()
+        self._repeater = ReadyRepeater(bus, self.name)
         self.malformed_grants = 0
         """Grant payloads dropped as malformed."""
         self.handler_errors = 0
         """Exceptions raised by handlers (logged with their traceback; dispatch goes on)."""
+        #: a restarted participant (``rejoin``): it takes no grant before its join, and counts
+        #: its sends on from what its predecessor's were (:mod:`fusion.clockproto`)
+        self.rejoin = rejoin
+        self._joined = False
+        self._sent_base: dict[str, int] = {}
+        #: ``on_trim(totals)``, called in :meth:`advance` for a trim (:mod:`fusion.clockproto`)
+        self.on_trim: Callable[[dict[str, int]], None] | None = None
+        self._trims: list[dict[str, int]] = []
         bus.subscribe(GRANT_KEY, self._on_grant)
+        bus.subscribe(TRIM_KEYS, self._on_grant)
+        if rejoin:
+            bus.subscribe(join_key(self.name), self._on_grant)
 
     # ---------------------------------------------------------------- subscriptions
 
@@ -173,23 +236,36 @@ class LockstepClock:
     # ---------------------------------------------------------------- grants
 
     def _on_grant(self, key: str, obj: dict[str, Any]) -> None:  # a zenoh thread
+        """A grant; or (on ``coopnav/clock/join/<name>``) a rejoiner's join, a grant that also
+        says what was sent before it; or a trim (:mod:`fusion.clockproto`)."""
+        join = key != GRANT_KEY
         try:
-            grant = parse_grant(obj)
+            grant = parse_join(key, obj) if join else parse_grant(obj)
+            trim = key.startswith(TRIM_KEYS[:-1])
         except MalformedClockMessage as exc:
             with self._cond:
                 self.malformed_grants += 1
             log.warning("clock %s: dropped malformed grant %s: %s", self.name, obj, exc)
             return
         with self._cond:
-            if self._closed:
-                return
+            if trim:  # what it holds of a process that ended, beyond its counts, goes
+                self._inbox.trim(grant.totals)
+                self._trims.append(dict(grant.totals))
+                return self._cond.notify_all()
+            if self._closed or (self.rejoin and self._joined == join):
+                return  # a grant before the join, or a repeated join
+            if join:
+                self._joined = True
+                self._sent_base = dict(grant.totals)
+                self._inbox.rebase(grant.totals)
+                log.info("clock %s: joined the run at t_s=%s", self.name, grant.t_s)
             if self._granted_s is None or grant.t_s > self._granted_s:
                 self._granted_s = grant.t_s
             self._inbox.add_totals(grant.totals)
             self._cond.notify_all()
         if not self._first_grant.is_set():
             self._first_grant.set()
-            self._stop_ready.set()
+            self._repeater.stop(wait=False)
 
     def _granted_beyond_now(self) -> bool:
         return self._granted_s is not None and (
@@ -210,20 +286,7 @@ class LockstepClock:
                 return
             self._ready = True
             payload = {"name": self.name, "subscribes": self._inbox.freeze()}
-        key = ready_key(self.name)
-        self._bus.publish(key, payload)
-        thread = threading.Thread(target=self._repeat_ready, args=(key, payload),
-                                  name=f"clock-ready-{self.name}", daemon=True)
-        self._ready_thread = thread
-        thread.start()
-
-    def _repeat_ready(self, key: str, payload: dict[str, Any]) -> None:
-        while not self._stop_ready.wait(READY_REPEAT_WALL_S):
-            try:
-                self._bus.publish(key, payload)
-            except BusError as exc:
-                log.debug("clock %s: repeating ready failed: %s", self.name, exc)
-                return
+        self._repeater.start(payload)
 
     def advance(self, stop: Callable[[], bool] | None = None, poll_wall_s: float = 0.05,
                 done_first: bool = False) -> float | None:
@@ -255,6 +318,9 @@ class LockstepClock:
             while not (self._granted_beyond_now() and self._inbox.all_received()):
                 if self._closed or (stop is not None and stop()):
                     return None
+                for totals in self._trims if self.on_trim is not None else ():
+                    self.on_trim(totals)
+                self._trims.clear()
                 self._cond.wait(poll_wall_s if stop is not None else None)
             if self._closed:
                 return None
@@ -315,16 +381,9 @@ class LockstepClock:
             raise ClockError(f"{self.name}: {exc}") from None
         if t > granted + T_EPS_S:
             raise ClockError(f"{self.name}: done at t_s={t} beyond the last grant {granted}")
-        counts = {k: n for k, n in self._bus.sent_counts().items() if not is_clock_key(k)}
-        if sent:
-            try:
-                counts.update(check_counts(dict(sent), "sent"))
-            except MalformedClockMessage as exc:
-                raise ClockError(f"{self.name}: {exc}") from None
-        reported = self._reported
-        delta = {k: n for k, n in counts.items() if reported.get(k) != n}
+        delta = _changed_counts(self.name, self._bus, sent, self._sent_base, self._reported)
         self._bus.publish(done_key(self.name), {"name": self.name, "t_s": t, "sent": delta})
-        reported.update(delta)
+        self._reported.update(delta)
 
     # ---------------------------------------------------------------- state
 
@@ -337,6 +396,13 @@ class LockstepClock:
     def granted_s(self) -> float | None:
         """The latest grant received (simulated s); None before grant 0."""
         return self._granted_s
+
+    @property
+    def join_totals(self) -> dict[str, int] | None:
+        """A rejoined participant's join: every stream's count before it joined (what it
+        missed); None before its join, or for one that did not rejoin."""
+        with self._cond:
+            return dict(self._sent_base) if self._joined else None
 
     def waiting_for(self) -> dict[str, tuple[int, int]]:
         """Subscribed streams still short of the latest totals: key -> (received, total), the
@@ -359,10 +425,7 @@ class LockstepClock:
             self._closed = True
             self._inbox.closed = True
             self._cond.notify_all()
-        self._stop_ready.set()
-        thread = self._ready_thread
-        if thread is not None and thread is not threading.current_thread():
-            thread.join()
+        self._repeater.stop()
 
     def __enter__(self) -> Self:
         return self

@@ -25,6 +25,7 @@ from vehicles.signals import StopFlag, freeze_heap, process_age_s
 from fusion.bus import Bus, BusConfig
 from fusion.clocks import LockstepClock, ParticipantClock, WallClock
 from fusion.fuser import Fuser
+from fusion.history import fetch_history
 from fusion.kernels import warm_up
 from fusion.obstacle_map import Policy
 from fusion.schemas import (MAP_KEY, TARGETS_KEY_PATTERN, TRACKS_KEY, TRUTH_TARGETS_KEY,
@@ -48,6 +49,9 @@ class FusionOptions:
     epoch_wall_s: float | None = None
     #: on the lockstep clock of a run, else on the wall clock
     lockstep: bool = False
+    #: on the lockstep clock, a node restarted in a run: it rejoins the clock and catches up
+    #: on the scans it missed from the run's recorder (:mod:`fusion.history`)
+    rejoin: bool = False
 
 
 class ScanInbox:
@@ -98,6 +102,8 @@ def run_fusion(opts: FusionOptions) -> int:
             t_s = clock.advance(lambda: stop.requested)  # the scans of the round applied
             if t_s is None:
                 break
+            if before is None and opts.rejoin:
+                catch_up(bus, clock, inbox)
             t_work = round_start_s(isinstance(clock, LockstepClock), before, t_s)
             if t_work is not None and fuser.due(t_work):
                 bus.publish(MAP_KEY, fuser.take_map(t_work, malformed_total(bus, inbox)))
@@ -111,9 +117,25 @@ def run_fusion(opts: FusionOptions) -> int:
     return 0
 
 
+def catch_up(bus: Bus, clock: ParticipantClock, inbox: ScanInbox) -> None:
+    """A rejoined node's first round: the scans and looks its join counted, from the
+    recorder, applied in the order the node would have applied them."""
+    counts = clock.join_totals if isinstance(clock, LockstepClock) else None
+    if counts is None:
+        return
+    missed = fetch_history(bus, counts)
+    for key, obj in missed:
+        if key.endswith("/obstacles"):
+            inbox.on_message(key, obj)
+        else:
+            inbox.on_targets(key, obj)
+    log.info("fusion rejoined at t=%.1f s: %d scans and looks missed, applied", clock.now_s,
+             len(missed))
+
+
 def open_clock(opts: FusionOptions, bus: Bus) -> ParticipantClock:
     if opts.lockstep:
-        return LockstepClock(bus, CLOCK_NAME)
+        return LockstepClock(bus, CLOCK_NAME, opts.rejoin)
     return WallClock(bus, opts.speedup, opts.epoch_wall_s, WALL_PERIOD_S)
 
 

@@ -19,9 +19,12 @@ own, which are recorded as plain JSON objects).
 
 Local frame ENU metres, yaw radians counter-clockwise from east, stamps in simulated seconds.
 Decoding checks a payload against its schema and raises :class:`SchemaError` (one line: the
-message kind, the failing field, what was expected); it never raises anything else. The target
-messages' decoders also refuse a number that is not finite (JSON Schema cannot say so; a NaN
-can reach them in process, or in a JSON text that was not strict).
+message kind, the failing field, what was expected); it never raises anything else. The
+decoders also refuse a number that is not finite, and an integer too large for a float (JSON
+Schema can say neither; a NaN can reach them in process, or in a JSON text that was not strict,
+and JSON integers have no bound). Integer fields (sequence numbers, ids, counts) are at most
+:data:`MAX_INTEGER`. Whether a well-formed scan is plausible (its pose, sigma and points) is
+the fusion's to judge (:func:`fusion.fuser.implausible`), not the schema's.
 """
 
 from __future__ import annotations
@@ -51,6 +54,9 @@ ROADMAP_KEY = "coopnav/gcs/roadmap"
 EVENTS_KEY = "coopnav/gcs/events"
 
 _NUMBER = {"type": "number"}
+#: the largest integer field (a sequence number, an id, a count) a payload may carry: an int64,
+#: so that every one is a float and an int64 array element exactly as it is a JSON integer
+MAX_INTEGER = 2 ** 63 - 1
 _POINT = {"type": "array", "items": _NUMBER, "minItems": 2, "maxItems": 2}
 
 SCAN_SCHEMA: dict[str, Any] = {
@@ -64,7 +70,8 @@ SCAN_SCHEMA: dict[str, Any] = {
     "properties": {
         "vehicle": {"type": "string", "minLength": 1, "description": "scenario vehicle name"},
         "sensor": {"type": "string", "minLength": 1, "description": "sensor id"},
-        "seq": {"type": "integer", "minimum": 0, "description": "scan number, +1 per scan"},
+        "seq": {"type": "integer", "minimum": 0, "maximum": MAX_INTEGER,
+                "description": "scan number, +1 per scan"},
         "stamp_s": {**_NUMBER, "description": "simulated time of the scan [s]"},
         "pose": {
             "type": "object", "description": "sensor pose when it measured (local ENU)",
@@ -118,7 +125,8 @@ MAP_SCHEMA: dict[str, Any] = {
         "scans_applied": {"type": "integer", "minimum": 0},
         "points_applied": {"type": "integer", "minimum": 0},
         "malformed": {"type": "integer", "minimum": 0,
-                      "description": "scan payloads dropped as malformed so far"},
+                      "description": "scan payloads dropped as malformed, or refused as no "
+                                     "sensor's (fusion.fuser.implausible), so far"},
         "features": {"type": "array", "items": {
             "type": "object", "required": ["id", "x_m", "y_m", "cov_m2", "count", "sources"],
             "additionalProperties": False,
@@ -251,7 +259,7 @@ DETECTIONS_SCHEMA: dict[str, Any] = {
     "properties": {
         "vehicle": {"type": "string", "minLength": 1, "description": "scenario vehicle name"},
         "sensor": {"type": "string", "minLength": 1, "description": "sensor id"},
-        "seq": {"type": "integer", "minimum": 0,
+        "seq": {"type": "integer", "minimum": 0, "maximum": MAX_INTEGER,
                 "description": "look number, +1 per look of the vehicle"},
         "stamp_s": {**_NUMBER, "description": "simulated time of the look [s]"},
         "pose": {**_POSE, "description": "sensor pose when it looked (local ENU)"},
@@ -282,19 +290,20 @@ TRACKS_SCHEMA: dict[str, Any] = {
                           "description": "target looks applied so far"},
         "detections_applied": {"type": "integer", "minimum": 0},
         "malformed": {"type": "integer", "minimum": 0,
-                      "description": "payloads dropped as malformed so far"},
+                      "description": "payloads dropped as malformed, and looks refused as no "
+                                     "sensor's (fusion.fuser.implausible), so far"},
         "tracks": {"type": "array", "items": {
             "type": "object",
             "required": ["id", "x_m", "y_m", "vx_mps", "vy_mps", "cov", "hits",
                          "first_seen_s", "last_seen_s", "sources"],
             "additionalProperties": False,
             "properties": {
-                "id": {"type": "integer", "minimum": 1,
+                "id": {"type": "integer", "minimum": 1, "maximum": MAX_INTEGER,
                        "description": "track id, from 1, never reused"},
                 "x_m": _NUMBER, "y_m": _NUMBER, "vx_mps": _NUMBER, "vy_mps": _NUMBER,
                 "cov": {**_COV4, "description": "4x4 state covariance, order x, y, vx, vy "
                                                 "[m^2, m^2/s, m^2/s^2]"},
-                "hits": {"type": "integer", "minimum": 1,
+                "hits": {"type": "integer", "minimum": 1, "maximum": MAX_INTEGER,
                          "description": "detections that updated it"},
                 "first_seen_s": {**_NUMBER, "description": "stamp of its first detection"},
                 "last_seen_s": {**_NUMBER, "description": "stamp of its last detection"},
@@ -321,7 +330,7 @@ TRUTH_TARGETS_SCHEMA: dict[str, Any] = {
             "required": ["index", "x_m", "y_m", "vx_mps", "vy_mps", "radius_m"],
             "additionalProperties": False,
             "properties": {
-                "index": {"type": "integer", "minimum": 0,
+                "index": {"type": "integer", "minimum": 0, "maximum": MAX_INTEGER,
                           "description": "the target's index in the scenario"},
                 "x_m": _NUMBER, "y_m": _NUMBER, "vx_mps": _NUMBER, "vy_mps": _NUMBER,
                 "radius_m": {"type": "number", "exclusiveMinimum": 0},
@@ -398,6 +407,22 @@ def _number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
+def _finite(kind: str, where: str, values: Any) -> np.ndarray:
+    """``values`` (numbers, or rectangular lists of them, as a schema has checked them) as a
+    float array; raises SchemaError unless every number is finite (an integer too large for a
+    float, which JSON allows, is not)."""
+    try:
+        arr = np.asarray(values, dtype=float)
+    except OverflowError:
+        raise SchemaError(f"{kind}: {where}: expected finite numbers (an integer too large "
+                          f"for a float)") from None
+    if not np.isfinite(arr).all():
+        if arr.ndim == 2:  # rows of a list: name the first bad one
+            where = f"{where}/{int(np.flatnonzero(~np.isfinite(arr).all(axis=1))[0])}"
+        raise SchemaError(f"{kind}: {where}: expected finite numbers")
+    return arr
+
+
 def _plainly_a_look(obj: Any, required: frozenset[str], points: str) -> bool:
     """Whether ``obj`` is a sensor look (a scan, or target detections) of exactly the fields
     ``required`` (and an optional ``view`` where it is not among them), its points under
@@ -414,7 +439,7 @@ def _plainly_a_look(obj: Any, required: frozenset[str], points: str) -> bool:
     pose, pts, seq = obj["pose"], obj[points], obj["seq"]
     return (isinstance(obj["vehicle"], str) and obj["vehicle"] != ""
             and isinstance(obj["sensor"], str) and obj["sensor"] != ""
-            and isinstance(seq, int) and not isinstance(seq, bool) and seq >= 0
+            and isinstance(seq, int) and not isinstance(seq, bool) and 0 <= seq <= MAX_INTEGER
             and _number(obj["stamp_s"]) and _number(obj["sigma_m"]) and obj["sigma_m"] > 0
             and isinstance(pose, dict) and pose.keys() == _POSE_FIELDS
             and all(_number(v) for v in pose.values())
@@ -429,15 +454,31 @@ def _plainly_a_scan(obj: Any) -> bool:
 
 
 def scan_from_json(obj: Any) -> Scan:
-    """The Scan of a decoded payload; raises SchemaError."""
+    """The Scan of a decoded payload; raises SchemaError (also for a number that is not
+    finite)."""
     if not _plainly_a_scan(obj):
         validate("scan", obj)
+    stamp, pose, sigma, view = _look_numbers("scan", obj)
+    points = _finite("scan", "points", obj["points"]).reshape(-1, 2)
+    return Scan(obj["vehicle"], obj["sensor"], int(obj["seq"]), stamp, pose, sigma, points,
+                view)
+
+
+def _look_numbers(kind: str, obj: dict[str, Any]
+                  ) -> tuple[float, tuple[float, float, float, float], float,
+                             tuple[float, float] | None]:
+    """The stamp, pose, sigma and view (None: none) of a look (a scan, or target detections)
+    that matches its schema, each checked finite (:func:`_finite`)."""
     p = obj["pose"]
-    return Scan(obj["vehicle"], obj["sensor"], obj["seq"], float(obj["stamp_s"]),
-                (float(p["x_m"]), float(p["y_m"]), float(p["z_m"]), float(p["yaw_rad"])),
-                float(obj["sigma_m"]), np.array(obj["points"], dtype=float).reshape(-1, 2),
-                None if "view" not in obj else (float(obj["view"]["range_m"]),
-                                                float(obj["view"]["fov_rad"])))
+    stamp = float(_finite(kind, "stamp_s", obj["stamp_s"]))
+    x, y, z, yaw = _finite(kind, "pose", (p["x_m"], p["y_m"], p["z_m"], p["yaw_rad"])).tolist()
+    sigma = float(_finite(kind, "sigma_m", obj["sigma_m"]))
+    view = None
+    if "view" in obj:
+        range_m, fov_rad = _finite(kind, "view", (obj["view"]["range_m"],
+                                                  obj["view"]["fov_rad"])).tolist()
+        view = (range_m, fov_rad)
+    return stamp, (x, y, z, yaw), sigma, view
 
 
 def pose_to_json(vehicle: str, stamp_s: float, pose: tuple[float, float, float, float],
@@ -471,10 +512,10 @@ def map_from_json(obj: Any) -> tuple[float, np.ndarray, np.ndarray]:
     stamp, features = obj["stamp_s"], obj["features"]
     if not isinstance(stamp, (int, float)) or isinstance(stamp, bool):
         raise SchemaError("map: stamp_s: expected a number")
+    stamp = float(_finite("map", "stamp_s", stamp))
     if not isinstance(features, list):
         raise SchemaError("map: features: expected an array")
-    points = np.empty((len(features), 2))
-    covariances = np.empty((len(features), 2, 2))
+    positions, covs = [], []
     for i, f in enumerate(features):
         try:
             x, y, cov = f["x_m"], f["y_m"], f["cov_m2"]
@@ -488,25 +529,16 @@ def map_from_json(obj: Any) -> tuple[float, np.ndarray, np.ndarray]:
         if not ok:
             raise SchemaError(f"map: features/{i}: expected x_m, y_m numbers and cov_m2 a 2x2 "
                               f"array of numbers")
-        points[i] = (x, y)
-        covariances[i] = cov
-    if len(features) and not (np.isfinite(points).all() and np.isfinite(covariances).all()):
-        raise SchemaError("map: features: expected finite numbers")
-    return float(stamp), points, covariances
+        positions.append((x, y))
+        covs.append(cov)
+    points = _finite("map", "features", positions).reshape(-1, 2)
+    covariances = _finite("map", "features", covs).reshape(-1, 2, 2)
+    return stamp, points, covariances
 
 
 # --------------------------------------------------------------------------- targets
 
 _DETECTIONS_FIELDS = frozenset(DETECTIONS_SCHEMA["required"])
-
-
-def _finite(kind: str, where: str, values: Any) -> None:
-    """Raise SchemaError unless every number in ``values`` is finite."""
-    arr = np.asarray(values, dtype=float)
-    if not np.isfinite(arr).all():
-        if arr.ndim == 2:  # rows of a list: name the first bad one
-            where = f"{where}/{int(np.flatnonzero(~np.isfinite(arr).all(axis=1))[0])}"
-        raise SchemaError(f"{kind}: {where}: expected finite numbers")
 
 
 def detections_key(vehicle: str) -> str:
@@ -531,16 +563,10 @@ def detections_from_json(obj: Any) -> TargetScan:
     SchemaError."""
     if not _plainly_a_look(obj, _DETECTIONS_FIELDS, "detections"):
         validate("detections", obj)
-    p, view = obj["pose"], obj["view"]
-    pose = (float(p["x_m"]), float(p["y_m"]), float(p["z_m"]), float(p["yaw_rad"]))
-    for where, value in (("stamp_s", obj["stamp_s"]), ("pose", pose),
-                         ("sigma_m", obj["sigma_m"]),
-                         ("view", (view["range_m"], view["fov_rad"]))):
-        _finite("detections", where, value)
-    points = np.array(obj["detections"], dtype=float).reshape(-1, 2)
-    _finite("detections", "detections", points)
-    return TargetScan(obj["vehicle"], obj["sensor"], obj["seq"], float(obj["stamp_s"]), pose,
-                      float(obj["sigma_m"]), (float(view["range_m"]), float(view["fov_rad"])),
+    stamp, pose, sigma, view = _look_numbers("detections", obj)
+    assert view is not None  # required by the schema
+    points = _finite("detections", "detections", obj["detections"]).reshape(-1, 2)
+    return TargetScan(obj["vehicle"], obj["sensor"], int(obj["seq"]), stamp, pose, sigma, view,
                       points, np.full(len(points), -1, dtype=np.int64))
 
 
@@ -564,19 +590,19 @@ def tracks_from_json(obj: Any) -> tuple[float, tuple[Track, ...]]:
     from fusion.tracker import Track  # see the imports above
 
     validate("tracks", obj)
-    stamp = obj["stamp_s"]
-    _finite("tracks", "stamp_s", stamp)
+    stamp = float(_finite("tracks", "stamp_s", obj["stamp_s"]))
     out = []
     for i, t in enumerate(obj["tracks"]):
-        state = np.array([t["x_m"], t["y_m"], t["vx_mps"], t["vy_mps"]], dtype=float)
-        cov = np.array(t["cov"], dtype=float)
-        for where, value in (("state", state), ("cov", cov.ravel()),
-                             ("first_seen_s", t["first_seen_s"]),
-                             ("last_seen_s", t["last_seen_s"])):
-            _finite("tracks", f"tracks/{i}/{where}", value)
-        out.append(Track(t["id"], float(stamp), state, cov, t["hits"], float(t["first_seen_s"]),
-                         float(t["last_seen_s"]), tuple(t["sources"])))
-    return float(stamp), tuple(out)
+        where = f"tracks/{i}"
+        state = _finite("tracks", f"{where}/state", (t["x_m"], t["y_m"], t["vx_mps"],
+                                                     t["vy_mps"]))
+        cov = _finite("tracks", f"{where}/cov", [v for row in t["cov"] for v in row]
+                      ).reshape(4, 4)
+        first = float(_finite("tracks", f"{where}/first_seen_s", t["first_seen_s"]))
+        last = float(_finite("tracks", f"{where}/last_seen_s", t["last_seen_s"]))
+        out.append(Track(int(t["id"]), stamp, state, cov, int(t["hits"]), first, last,
+                         tuple(t["sources"])))
+    return stamp, tuple(out)
 
 
 def truth_targets_to_json(stamp_s: float, positions_m: np.ndarray, velocities_mps: np.ndarray,
@@ -603,13 +629,13 @@ def truth_targets_from_json(obj: Any) -> tuple[float, np.ndarray, np.ndarray, np
     """The stamp, positions (T, 2), velocities (T, 2) and radii (T,) of a truth payload, in the
     order of the targets' indices; raises SchemaError (also for an index given twice)."""
     validate("truth_targets", obj)
-    _finite("truth_targets", "stamp_s", obj["stamp_s"])
+    stamp = float(_finite("truth_targets", "stamp_s", obj["stamp_s"]))
     targets = obj["targets"]
-    rows = np.array([[t["x_m"], t["y_m"], t["vx_mps"], t["vy_mps"], t["radius_m"]]
-                     for t in targets], dtype=float).reshape(-1, 5)
-    _finite("truth_targets", "targets", rows)
-    indices = np.array([t["index"] for t in targets], dtype=np.int64)
+    rows = _finite("truth_targets", "targets",
+                   [[t["x_m"], t["y_m"], t["vx_mps"], t["vy_mps"], t["radius_m"]]
+                    for t in targets]).reshape(-1, 5)
+    indices = np.array([int(t["index"]) for t in targets], dtype=np.int64)
     if len(np.unique(indices)) != len(indices):
         raise SchemaError("truth_targets: targets: an index given twice")
     rows = rows[np.argsort(indices, kind="stable")]
-    return float(obj["stamp_s"]), rows[:, :2].copy(), rows[:, 2:4].copy(), rows[:, 4].copy()
+    return stamp, rows[:, :2].copy(), rows[:, 2:4].copy(), rows[:, 4].copy()

@@ -10,6 +10,9 @@ from __future__ import annotations
 
 import argparse
 import math
+from pathlib import Path
+
+from vehicles.secretfiles import SecretFileError, decode_signing_key, read_signing_key_file
 
 
 class UsageError(Exception):
@@ -37,13 +40,36 @@ def sysid(text: str) -> int:
 
 
 def hex_key(text: str) -> bytes:
+    """A MAVLink 2 signing key given as 64 hex digits on the command line."""
     try:
-        key = bytes.fromhex(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError("expected 64 hex digits (a 32-byte key)") from None
-    if len(key) != 32:
-        raise argparse.ArgumentTypeError(f"expected 64 hex digits (a 32-byte key), got {len(text)}")
-    return key
+        return decode_signing_key(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def signing_key_file(text: str) -> bytes:
+    """The MAVLink 2 signing key in the file ``text``: 64 hex digits, in a file only its owner
+    may read (see :mod:`vehicles.secretfiles`)."""
+    try:
+        return read_signing_key_file(Path(text))
+    except SecretFileError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def signing_arguments(p: argparse.ArgumentParser) -> None:
+    """``--signing-key HEX`` or ``--signing-key-file FILE`` (one of them; both set
+    ``signing_key``, the 32-byte key, or None): MAVLink 2 signing of a vehicle link."""
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--signing-key", dest="signing_key", type=hex_key, default=None,
+                       metavar="HEX",
+                       help="MAVLink 2 signing key (64 hex digits): sign what is sent, refuse "
+                            "unsigned, wrongly signed and replayed input. A command line is "
+                            "visible to every user of the machine (ps, /proc/PID/cmdline): "
+                            "prefer --signing-key-file")
+    group.add_argument("--signing-key-file", dest="signing_key", type=signing_key_file,
+                       default=None, metavar="FILE",
+                       help="read the MAVLink 2 signing key from FILE: 64 hex digits, the file "
+                            "readable by its owner only (mode 0600)")
 
 
 def count(text: str) -> int:

@@ -8,6 +8,8 @@ Everything that touches MAVLink imports the dialect from here, so both sides agr
 from __future__ import annotations
 
 import enum
+import hashlib
+import hmac
 import os
 from collections import deque
 from typing import Callable
@@ -18,6 +20,7 @@ from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from vehicles.scenario import VehicleKind  # noqa: E402
+from vehicles.udppeers import PeerFilter  # noqa: E402
 
 mavutil.set_dialect("ardupilotmega")
 
@@ -179,12 +182,28 @@ class Codec:
         return [msg]
 
 
+def _valid_frame(data: bytes, signing_key: bytes | None) -> bool:
+    """Whether ``data`` starts with a valid MAVLink frame: its CRC right and, with
+    ``signing_key``, signed with it (a parser of its own, so the link's is left as it was)."""
+    parser = mavlink.MAVLink(None)
+    parser.robust_parsing = True
+    if signing_key is not None:
+        parser.signing.secret_key = signing_key
+        parser.signing.allow_unsigned_callback = lambda mav, msg_id: False
+    try:
+        msgs = parser.parse_buffer(data) or []
+    except mavlink.MAVError:
+        return False
+    return any(m.get_type() != "BAD_DATA" for m in msgs)
+
+
 class MavlinkEndpoint:
     """A pymavlink connection (any connection string) with counted bad input.
 
     ``poll()`` drains what has arrived; corrupt or foreign datagrams (BAD_DATA: bad prefix, CRC or
     length, or a refused signature) are counted in ``bad_data`` and dropped, never raised. With a
-    ``signing_key`` outgoing messages are signed and unsigned or wrongly signed input refused.
+    ``signing_key`` outgoing messages are signed, and unsigned, wrongly signed or replayed input is
+    refused (counted in ``signature_rejects`` too; see :func:`_signature_before_timestamp`).
     This is the only socket code of the MAVLink side; vehicles and ground station both use it.
     """
 
@@ -212,11 +231,22 @@ class MavlinkEndpoint:
         if signing_key is not None:
             self.conn.setup_signing(signing_key, sign_outgoing=True,
                                     allow_unsigned_callback=lambda mav, msg_id: False)
+            self.conn.mav.check_signature = _signature_before_timestamp(self.conn.mav)
+        #: a UDP link takes only its peers' datagrams (:mod:`vehicles.udppeers`)
+        self.peers = PeerFilter(self.conn, lambda data: _valid_frame(data, signing_key)) \
+            if self._datagrams else None
+        if self.peers is not None:
+            self.conn.recv = self.peers.recv
 
     @property
     def signature_rejects(self) -> int:
+        """Messages refused by signing: unsigned, wrongly signed, or replayed (a timestamp not
+        after the last one of its stream). Each refused message counts once (it is also one
+        ``bad_data``, reason "Invalid signature"); 0 without a signing key."""
         s = self.conn.mav.signing
-        return s.reject_count + s.badsig_count if s.secret_key is not None else 0
+        # with allow_unsigned_callback set, every refused message passes through reject_count
+        # (badsig_count counts the wrongly signed ones a second time)
+        return s.reject_count if s.secret_key is not None else 0
 
     def poll(self, limit: int = 1000) -> list[MAVLinkMessage]:
         """Every message that has arrived (at most ``limit``), without blocking."""
@@ -299,6 +329,20 @@ class MavlinkEndpoint:
         self.taken += n
         return [m for m in out if m is not None]
 
+    def skip_to(self, total: int) -> None:
+        """Count ``total`` messages taken so far (a restarted participant's link: what its
+        predecessor took is gone); what has arrived and not been taken stays next."""
+        self.taken = max(self.taken, total)
+
+    def trim_to(self, total: int) -> int:
+        """Drop what has arrived beyond ``total`` messages in all (the last words of a peer
+        process that ended, which its peer's count never took in); how many were dropped."""
+        self._fill()
+        extra = self.taken + len(self._inbox) - max(total, self.taken)
+        for _ in range(max(extra, 0)):
+            self._inbox.pop()
+        return max(extra, 0)
+
     def _fill(self) -> None:
         bad = self.bad_data
         self._inbox.extend(self.poll())
@@ -315,6 +359,31 @@ class MavlinkEndpoint:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _signature_before_timestamp(mav: "mavlink.MAVLink") -> Callable[[bytearray, int, int], bool]:
+    """``mav.check_signature`` that checks a signed frame's signature before its timestamp.
+
+    pymavlink's own check (2.4.50) stores a frame's timestamp as the newest of its stream
+    (link id, system, component) *before* it compares the signature, so one forged frame with the
+    stream's ids and a far-future timestamp, however wrongly signed, makes every later authentic
+    frame of that stream "old" and refused: anyone who can send a datagram could silence a
+    link. Here the signature is compared first (in constant time), as the MAVLink C library
+    does, and only an authentic frame reaches pymavlink's timestamp rules (a replayed or
+    older frame refused; a new stream accepted within a minute of the newest timestamp seen).
+    """
+    check_timestamp = mav.check_signature
+
+    def check(msgbuf: bytearray, src_system: int, src_component: int) -> bool:
+        key = mav.signing.secret_key
+        if key is None:
+            return check_timestamp(msgbuf, src_system, src_component)
+        digest = hashlib.sha256(bytes(key) + bytes(msgbuf[:-6])).digest()[:6]
+        if not hmac.compare_digest(digest, bytes(msgbuf[-6:])):
+            return False
+        return check_timestamp(msgbuf, src_system, src_component)
+
+    return check
 
 
 class MavlinkConnectionError(OSError):

@@ -13,7 +13,9 @@ file and held in radians in the records (``yaw_rad``).
 from __future__ import annotations
 
 import enum
+import json
 import math
+import re
 import tomllib
 from dataclasses import dataclass
 from importlib import resources
@@ -208,9 +210,20 @@ def parse_scenario(text: str, source: str = "<scenario>") -> Scenario:
     """Parse TOML text into a checked Scenario; raises ScenarioError."""
     try:
         doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
+    except ValueError as exc:  # TOMLDecodeError, or an integer of more digits than int() reads
         raise ScenarioError(source, "toml", f"valid TOML ({exc})") from None
     return _Reader(source).scenario(doc)
+
+
+#: a TOML bare key: what a vehicle's name must be (it is also one chunk of the zenoh keys the
+#: vehicle publishes on, coopnav/<vehicle>/...)
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def _key(name: str) -> str:
+    """A table key as TOML writes it: bare where it can be, else quoted, so that the name of a
+    field in an error stays one unambiguous line whatever the key holds."""
+    return name if _BARE_KEY.fullmatch(name) else json.dumps(name)
 
 
 _OBSTACLE_FIELDS = {
@@ -220,8 +233,9 @@ _OBSTACLE_FIELDS = {
 }
 
 
-class _Reader:
-    """Field-by-field reader that names the failing field in its errors."""
+class _Fields:
+    """The primitive fields of a scenario file, read one by one, each failing with an error that
+    names the file, the field and what was expected."""
 
     def __init__(self, source: str) -> None:
         self.source = source
@@ -243,14 +257,17 @@ class _Reader:
     def only(self, doc: dict[str, Any], allowed: set[str], field: str) -> None:
         extra = sorted(set(doc) - allowed)
         if extra:
-            where = f"{field}.{extra[0]}" if field else extra[0]
+            where = f"{field}.{_key(extra[0])}" if field else _key(extra[0])
             raise self.fail(where, f"no such field (known: {', '.join(sorted(allowed))})")
 
     def number(self, value: Any, field: str, *, positive: bool = False,
                non_negative: bool = False) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(field, f"a number, got {type(value).__name__}")
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:  # an integer no float holds (tomllib's integers have no bound)
+            raise self.fail(field, "a finite number") from None
         if not math.isfinite(value):
             raise self.fail(field, "a finite number")
         if positive and value <= 0.0:
@@ -284,6 +301,10 @@ class _Reader:
         if lo > hi:
             raise self.fail(field, f"[min, max] with min <= max, got [{lo:g}, {hi:g}]")
         return lo, hi
+
+
+class _Reader(_Fields):
+    """Field-by-field reader of a scenario file's tables (the primitives in :class:`_Fields`)."""
 
     # -- sections -------------------------------------------------------------------------
     def scenario(self, doc: dict[str, Any]) -> Scenario:
@@ -391,6 +412,9 @@ class _Reader:
             raise self.fail("vehicles", "at least one [vehicles.<name>] table")
         out: dict[str, VehicleSpec] = {}
         for name, sub in doc.items():
+            if not _BARE_KEY.fullmatch(name):
+                raise self.fail(f"vehicles.{_key(name)}", "a vehicle name of letters, digits, "
+                                "'_' and '-' (one chunk of its zenoh keys)")
             out[name] = self.vehicle(name, sub, f"vehicles.{name}")
         return out
 
@@ -441,6 +465,8 @@ class _Reader:
                 raise self.fail(f"mission.known_obstacles[{i}]",
                                 f"an obstacle index in [0, {n_obstacles - 1}], got {k}")
         seed = self.integer(self.get(doc, "seed", "mission.seed"), "mission.seed")
+        if seed < 0:  # numpy's random generators take no negative seed
+            raise self.fail("mission.seed", f"an integer >= 0, got {seed}")
         return MissionSpec(ordered, tol, limit, known, seed)
 
     def check_placement(self, world: World, obstacles: tuple[Obstacle, ...],

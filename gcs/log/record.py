@@ -5,7 +5,8 @@ channel per key with the JSON Schema of its kind, the payload's bytes as they we
 plus the Foxglove channels derived from them (:mod:`gcs.log.foxglove`) and, at the start, the true
 obstacles and goals as a Foxglove scene. Flushes the log four times a simulated second, so a
 recorder killed with SIGKILL loses well under the last second; SIGINT and SIGTERM close it
-cleanly. A message's log time is the simulated time it was taken in (on the lockstep clock of
+cleanly. It keeps every scan and look for targets, for a fusion node that restarts
+(:mod:`gcs.log.history`). A message's log time is the simulated time it was taken in (on the lockstep clock of
 ``coopnav run``: the start of the round after the one it was sent in), its publish time the
 stamp it carries. The lockstep clock's own keys are not recorded.
 """
@@ -27,6 +28,7 @@ from fusion.bus import Bus, BusConfig, PayloadError, encode_payload
 from fusion.clocks import LockstepClock, ParticipantClock, WallClock
 
 from gcs.log import foxglove
+from gcs.log.history import HISTORY_KEY, History
 from gcs.log.mcaplog import MAX_TIME_S, LogWriter, bus_schema
 
 log = logging.getLogger(__name__)
@@ -157,12 +159,16 @@ class Taker:
     """Each bus message into the recording at the recorder's current simulated time; no
     message may cost the log the ones after it."""
 
-    def __init__(self, recording: Recording, flush: Flusher) -> None:
+    def __init__(self, recording: Recording, flush: Flusher,
+                 history: History | None = None) -> None:
         self.recording, self.flush = recording, flush
+        self.history = history
         self.t_s = 0.0
         self.taken = 0
 
     def on_message(self, key: str, obj: dict[str, Any], data: bytes) -> None:
+        if self.history is not None:
+            self.history.add(key, data)
         try:
             self.recording.record(self.t_s, key, obj, data)
         except Exception:
@@ -191,8 +197,10 @@ def run_recorder(opts: RecordOptions) -> int:
         recording = Recording(writer, scenario)
         recording.start(0.0)
         flush = Flusher(writer, opts.flush_period_s)
-        taker = Taker(recording, flush)
+        history = History()  # for a fusion node that restarts (coopnav/record/history)
+        taker = Taker(recording, flush, history)
         clock.subscribe(RECORD_KEY, taker.on_message, with_bytes=True)
+        bus.queryable(HISTORY_KEY, history.payload)
         freeze_heap()
         log.info("recording %s to %s", RECORD_KEY, opts.out)
         log.info("%s ready in %.2f s", "record", process_age_s())

@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 import logging
 
-from vehicles.cliargs import UsageError, clock_arguments, hex_key, positive
+from vehicles.cliargs import UsageError, clock_arguments, positive, signing_arguments
 from vehicles.scenario import load_scenario
 from fusion.cli import bus_config, has_endpoint, lockstep, zenoh_arguments
 
@@ -38,10 +38,15 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                         "ugv=udpin:0.0.0.0:14551 (repeatable; the rover is required)")
     planner_argument(p)
     clock_arguments(p)
+    p.add_argument("--rejoin", action="store_true",
+                   help="on the lockstep clock: a ground station started again in a run; it "
+                        "rejoins the clock and takes the mission over")
+    p.add_argument("--linkproxy", action="store_true",
+                   help="on the lockstep clock: the MAVLink links go through lockstep "
+                        "coopnav linkproxy processes (take what they pass on)")
     p.add_argument("--connect-timeout", type=positive, default=60.0,
                    help="simulated seconds to wait for each vehicle's heartbeat (60)")
-    p.add_argument("--signing-key", type=hex_key, default=None,
-                   help="MAVLink 2 signing key (64 hex digits)")
+    signing_arguments(p)
     zenoh_arguments(p)
     p.set_defaults(handler=_run_gcs, process=True)
 
@@ -59,4 +64,5 @@ def _run_gcs(args: argparse.Namespace) -> int:
                     "that find it")
     return run_gcs(GcsOptions(args.scenario, vehicles, PlannerKind(args.planner),
                               bus_config(args), args.speedup, args.epoch, args.connect_timeout,
-                              signing_key=args.signing_key, lockstep=lockstep(args)))
+                              signing_key=args.signing_key, lockstep=lockstep(args),
+                              linkproxy=args.linkproxy, rejoin=args.rejoin))

@@ -31,6 +31,7 @@ from gcs.station.link import Link
 from gcs.station.manager import ManagerConfig, MapSnapshot, MissionManager
 from gcs.station.mavclient import ClientGroup, VehicleClient
 from gcs.station.pursuit import TrackSnapshot
+from gcs.station.recovery import Recovered
 from gcs.planner.planners import (OraclePlanner, PlannerKind, PlannerSetup, PlanRequest, make_planner,
                          warm_up as warm_up_planner)
 
@@ -38,8 +39,9 @@ log = logging.getLogger(__name__)
 
 #: simulated seconds between the mission manager's control periods
 CONTROL_PERIOD_S = 0.2
-#: simulated seconds without a vehicle heartbeat after which its link counts as lost
-LINK_LOSS_S = 3.0
+#: simulated seconds without a vehicle heartbeat after which its link counts as lost (as the
+#: vehicles' own GCS failsafe, ArduPilot's FS_GCS_TIMEOUT default: five heartbeats at 1 Hz)
+LINK_LOSS_S = 5.0
 #: the telemetry the ground station asks each vehicle for (Hz), as QGroundControl does: the
 #: local position for the mission, the rest for the record and a map display
 STREAM_RATES_HZ = {"LOCAL_POSITION_NED": 4.0, "GLOBAL_POSITION_INT": 2.0, "ATTITUDE": 1.0,
@@ -67,6 +69,9 @@ class StationConfig:
     control_period_s: float = CONTROL_PERIOD_S
     stream_rates_hz: Mapping[str, float] = field(default_factory=lambda: dict(STREAM_RATES_HZ))
     manager: ManagerConfig | None = None
+    #: simulated seconds the UGV may be silent (its link lost) before the mission gives up on
+    #: it: failed, the UAV brought back and landed
+    ugv_gone_s: float = 30.0
 
 
 class MapInbox:
@@ -195,6 +200,13 @@ class Station:
         self._next_tick_s = 0.0
         self._streams: list[tuple[str, Exchange]] = []
         self._landing: Exchange | None = None
+        #: a restarted ground station's take-over (:mod:`gcs.station.recovery`): set before
+        #: the first step, it replaces the mission's start, and nothing is planned before the
+        #: first fused map comes (the UGV goes on with the mission it has); and the vehicles'
+        #: missions it downloads to see what they were doing
+        self.recovered: Recovered | None = None
+        self._downloads: list[tuple[str, Exchange]] = []
+        self._connecting_from_s: float | None = None
 
     # -- before the clock starts ---------------------------------------------------------------
     def prepare(self) -> float:
@@ -240,9 +252,11 @@ class Station:
             self.phase = Phase.DONE
 
     def _connect(self, t_s: float) -> None:
+        if self._connecting_from_s is None:
+            self._connecting_from_s = t_s  # a restarted one connects later than t = 0
         for name, client in self.clients.items():
             if client.state.last_heartbeat_s is None:
-                if t_s >= self.config.connect_timeout_s:
+                if t_s - self._connecting_from_s >= self.config.connect_timeout_s:
                     raise GcsError(f"{name}: no heartbeat within "
                                    f"{self.config.connect_timeout_s:g} s")
                 return
@@ -251,14 +265,38 @@ class Station:
             for message, rate_hz in self.config.stream_rates_hz.items():
                 self._streams.append((name, client.begin_message_interval(message,
                                                                           1.0 / rate_hz)))
-        self.manager.start()
+        if self.recovered is None:
+            self.manager.start()
+        else:
+            self.manager.take_over(t_s, self.recovered)
+            self._downloads = [(n, c.begin_download()) for n, c in self.clients.items()]
         self.phase = Phase.RUNNING
         self._next_tick_s = t_s
 
+    def _tell_downloads(self, t_s: float) -> None:
+        """Each vehicle's mission as a restarted ground station found it, told once it is in."""
+        for name, exchange in [d for d in self._downloads if d[1].finished]:
+            state = self.clients[name].state
+            text = (f"{name}: mission of {len(exchange.result) - 1} items downloaded, at item "
+                    f"{state.mission_seq}" if exchange.ok else
+                    f"{name}: mission not downloaded: {exchange.error}")
+            self.manager.note(t_s, "vehicle" if not exchange.ok else "mission", text,
+                              vehicle=name)
+        self._downloads = [d for d in self._downloads if not d[1].finished]
+
     def _period(self, t_s: float) -> None:
         self._warn_streams()
+        self._tell_downloads(t_s)
         self.follow_links(t_s)
-        if self.ugv_name in self.watch.lost:
+        if self.recovered is not None and self.planner.map_policy is not None and \
+                self.maps.snapshot().version == 0:
+            self.manager.expire_if_late(t_s)  # a mission taken over waits for the fused map
+        elif self.ugv_name in self.watch.lost:
+            silent_s = t_s - (self.clients[self.ugv_name].state.last_heartbeat_s or 0.0)
+            if silent_s > self.config.ugv_gone_s:
+                self.manager.abort(t_s, f"{self.ugv_name}: no heartbeat for "
+                                        f"{self.config.ugv_gone_s:g} s; the mission cannot go "
+                                        "on without it")
             self.manager.expire_if_late(t_s)  # the mission waits for it, up to its limit
         else:
             self.manager.tick(t_s, self.maps.snapshot(), self.tracks.snapshot())

@@ -32,6 +32,12 @@ log = logging.getLogger(__name__)
 #: default, also used for commands)
 RESPONSE_TIMEOUT_S = 1.5
 MAX_RETRIES = 5
+#: resends of a COMMAND_LONG before it fails: a link that loses 30% each way answers a try
+#: half the time, so 10 resends leave about 1 command in 1,600 unanswered
+COMMAND_RETRIES = 10
+#: simulated seconds to wait for the heartbeat to show a change (a mode, arming): six
+#: heartbeats at 1 Hz, all six lost on a link losing 30% about once in 1,400 waits
+HEARTBEAT_WAIT_S = 6.0
 
 
 class VehicleError(Exception):
@@ -155,7 +161,7 @@ class Command(_Retrying):
 
     def __init__(self, command: int, params: Sequence[float] = (), must_accept: bool = True,
                  what: str | None = None, timeout_s: float = RESPONSE_TIMEOUT_S,
-                 retries: int = MAX_RETRIES) -> None:
+                 retries: int = COMMAND_RETRIES) -> None:
         super().__init__(timeout_s, retries)
         self.command = command
         self.params = list(params) + [0.0] * (7 - len(params))

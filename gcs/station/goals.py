@@ -43,6 +43,18 @@ class GoalTracker:
         #: the UGV's position sample of the last period and when it arrived
         self._last_sample: tuple[tuple[float, float], float] | None = None
 
+    def take_over(self, t_s: float, start_s: float,
+                  reached: tuple[tuple[int, float], ...]) -> None:
+        """A mission taken over from a ground station before this one (it restarted): it
+        started at ``start_s`` and had reached the goals ``reached`` ((index, mission time s),
+        in order); told as an event."""
+        self.start_s = start_s
+        self.recorder.record.goals_reached.extend(reached)
+        self.next_goal = len(reached)
+        self.recorder.event(t_s, "resume", f"mission resumed: taken over at goal "
+                                           f"{self.next_goal + 1} of {len(self.setup.goals_m)} "
+                                           f"({len(reached)} reached before)")
+
     def forget_track(self) -> None:
         """Start the stall watch and the goals' crossing afresh (the UGV was out of reach)."""
         self._trail.clear()

@@ -39,11 +39,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gcs.station.exchanges import Exchange
+from gcs.station.freshness import PositionWatch
 from gcs.station.goals import GoalTracker
 from gcs.station.mavclient import ClientGroup, VehicleClient
 from gcs.station.openings import OpeningTracker
 from gcs.station.pursuit import SearchMode, TargetSearch, TrackSnapshot
+from gcs.station.recovery import Recovered
 from gcs.station.scout import Coverage
+from gcs.station.start import MissionError, MissionStart  # noqa: F401 (MissionError: theirs)
 from gcs.station.ugvdriver import UgvDriver
 from gcs.station.watchedrequests import WatchedRequests
 from gcs.planner.planners import Plan, Planner, PlannerSetup, PlanRequest
@@ -59,10 +62,6 @@ class MissionStatus(enum.Enum):
     RUNNING = "running"
     SUCCEEDED = "succeeded"
     FAILED = "failed"
-
-
-class MissionError(Exception):
-    """The mission cannot start or go on (wrong vehicle type, a command refused)."""
 
 
 @dataclass(frozen=True)
@@ -95,6 +94,11 @@ class ManagerConfig:
     #: the UGV is stalled when it moved less than ``stall_distance_m`` in ``stall_window_s``
     stall_window_s: float = 30.0
     stall_distance_m: float = 0.2
+    #: a vehicle's position older than this (simulated s) is stale: no decision is taken on it
+    #: (the UGV's: the mission waits; the UAV's: it is not led), as a ground station on a
+    #: lossy link must not steer by where a vehicle was. LOCAL_POSITION_NED comes at 4 Hz:
+    #: on a link losing 30% each way, eight in a row are lost about once in 15,000
+    stale_telemetry_s: float = 2.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -159,16 +163,6 @@ class MissionRecorder:
         log.info("%7.1f s  %s", t_s, text)
 
 
-def expect_type(client: VehicleClient, mav_type: int, role: str) -> None:
-    """Raise MissionError unless the vehicle of ``client`` is of ``mav_type`` (MAV_TYPE)."""
-    got = client.state.mav_type
-    if got != mav_type:
-        want = mavlink.enums["MAV_TYPE"][mav_type].name
-        have = mavlink.enums["MAV_TYPE"][got].name if got in mavlink.enums["MAV_TYPE"] \
-            else str(got)
-        raise MissionError(f"{role}: vehicle {client.sysid} is {have}, expected {want}")
-
-
 class MissionManager:
     """Runs one mission of ``setup`` with ``planner`` on the UGV (and the UAV, if given)."""
 
@@ -177,18 +171,15 @@ class MissionManager:
                  uav_altitude_m: float = 2.0, time_limit_s: float = math.inf,
                  config: ManagerConfig | None = None,
                  uav_sensor_range_m: float | None = None, ugv_name: str = "ugv") -> None:
-        self.setup = setup
-        self.planner = planner
-        self.origin = origin
-        self.group = group
-        self.ugv = ugv
-        self.uav = uav
-        self.uav_altitude_m = uav_altitude_m
+        self.setup, self.planner, self.origin, self.group = setup, planner, origin, group
+        self.ugv, self.uav, self.uav_altitude_m = ugv, uav, uav_altitude_m
         self.time_limit_s = time_limit_s
         self.config = config or ManagerConfig()
         self.record = MissionRecord()
         #: how the manager and its parts write the record: events appended and logged
         self.recorder = MissionRecorder(self.record)
+        #: whether the vehicles' positions are fresh enough to act on
+        self.positions = PositionWatch(self.config.stale_telemetry_s, self.recorder)
         self.plan: Plan | None = None
         #: the plan whose path ``_path`` is
         self._path_of: Plan | None = None
@@ -202,8 +193,8 @@ class MissionManager:
         #: the ground the UAV's sensor has covered (None: its range not given, no scouting)
         self.uav_coverage = None if uav is None or not uav_sensor_range_m else Coverage(
             setup.size_m, self.config.uav_seen_fraction * uav_sensor_range_m)
-        #: the start's exchanges until the mission has started (None after)
-        self._starting: list[Exchange] | None = None
+        #: the start's exchanges until the mission has started
+        self.starter = MissionStart(ugv, uav, uav_altitude_m)
         #: the end's mode changes (UGV HOLD, UAV RTL), once the mission has ended
         self.end_exchanges: list[tuple[str, Exchange]] = []
         #: the exchanges whose failures are told as events, and the guided targets
@@ -229,28 +220,30 @@ class MissionManager:
     def start(self) -> None:
         """Check the vehicle types; submit the UGV's HOLD and arming and the UAV's take-off to
         its altitude. The mission starts on the first :meth:`tick` that finds them done."""
-        expect_type(self.ugv, mavlink.MAV_TYPE_GROUND_ROVER, "ugv")
-        if self.uav is not None:
-            expect_type(self.uav, mavlink.MAV_TYPE_QUADROTOR, "uav")
-        self._starting = [self.ugv.begin_mode("HOLD"), self.ugv.begin_arm()]
-        if self.uav is not None:
-            self._starting.append(self.uav.begin_take_off(self.uav_altitude_m))
+        self.starter.begin()
+
+    def take_over(self, t_s: float, recovered: Recovered) -> None:
+        """Take over the mission of the ground station before this one (it restarted), as
+        ``recovered`` tells it: nothing started again, the next :meth:`tick` replans from where
+        the UGV is (a mission that had not started starts as usual)."""
+        if recovered.start_s is None:
+            return self.start()
+        self.starter.skip()
+        self.goals.take_over(t_s, recovered.start_s, recovered.goals)
+        self.driver.forget()
+        self._replan_now = True
 
     @property
     def starting(self) -> bool:
         """Whether the start's exchanges are still under way."""
-        return self._starting is not None
+        return self.starter.under_way
 
     def _started(self, t_s: float) -> bool:
         """Whether the mission has started (at ``t_s`` when the start has just ended)."""
-        if self._starting is None:
+        if not self.starter.under_way:
             return True
-        for exchange in self._starting:
-            if exchange.error is not None:
-                raise MissionError(f"mission start: {exchange.error}")
-        if not all(e.ok for e in self._starting):
+        if not self.starter.finished():
             return False
-        self._starting = None
         self.goals.start_s = t_s
         self.recorder.event(t_s, "start", "mission started")
         return True
@@ -304,7 +297,7 @@ class MissionManager:
         if not self._started(t_s):
             return
         self.requests.report_failures(t_s)
-        ugv_xy = self._ugv_xy()
+        ugv_xy = self.positions.ugv_xy(t_s, self.ugv)
         if ugv_xy is None:
             return
         if self.goals.mark(t_s, ugv_xy, self.ugv.pos_time_s):
@@ -324,10 +317,6 @@ class MissionManager:
                 return
         self.driver.drive(t_s, self.plan)
         self._lead_uav(t_s, ugv_xy)
-
-    def _ugv_xy(self) -> tuple[float, float] | None:
-        p = self.ugv.pos_enu_m
-        return None if p is None else (p[0], p[1])
 
     # -- replanning ----------------------------------------------------------------------------
     def _needs_replan(self, t_s: float, ugv_xy: tuple[float, float],
@@ -391,6 +380,8 @@ class MissionManager:
                 t_s - self._last_uav_s < self.config.uav_target_period_s:
             return
         position = self.uav.pos_enu_m
+        if not self.positions.fresh(t_s, self.uav.pos_time_s):
+            return  # where the UAV was is no base for where it should go
         if self.uav_coverage is not None and position is not None:
             self.uav_coverage.see((position[0], position[1]))
         x, y = self.search.uav_point(t_s, self.plan, self.path, ugv_xy, position,

@@ -42,9 +42,9 @@ from vehicles.mavlink import POSITION_ONLY_MASK, VELOCITY_ONLY_MASK, MAVLinkMess
 
 from gcs.station import procedures
 from gcs.station.exchangequeue import ExchangeQueue
-from gcs.station.exchanges import (MAX_RETRIES, RESPONSE_TIMEOUT_S, Command, CommandRefused,
-                                   Exchange, ExchangeStatus, MissionDownload, MissionRefused,
-                                   VehicleError, VehicleTimeout)
+from gcs.station.exchanges import (HEARTBEAT_WAIT_S, MAX_RETRIES, RESPONSE_TIMEOUT_S, Command,
+                                   CommandRefused, Exchange, ExchangeStatus, MissionDownload,
+                                   MissionRefused, VehicleError, VehicleTimeout)
 from gcs.station.link import Link
 from gcs.station.missionitems import MissionItemSpec, waypoints_from_enu
 from gcs.station.telemetry import VehicleState, VehicleTelemetry
@@ -221,15 +221,15 @@ class VehicleClient(WaitingCalls):
         return self.submit(Command(command, params, must_accept, timeout_s=timeout_s,
                                    retries=retries))
 
-    def begin_mode(self, name: str, timeout_s: float = 3.0) -> Exchange:
+    def begin_mode(self, name: str, timeout_s: float = HEARTBEAT_WAIT_S) -> Exchange:
         """Change to the ArduPilot mode ``name`` (e.g. "GUIDED"), until the heartbeat shows
         it; its ``what`` is ``"mode NAME"``."""
         return self.submit(procedures.mode_change(name, timeout_s))
 
-    def begin_arm(self, force: bool = False, timeout_s: float = 3.0) -> Exchange:
+    def begin_arm(self, force: bool = False, timeout_s: float = HEARTBEAT_WAIT_S) -> Exchange:
         return self.submit(procedures.arming(True, force, timeout_s))
 
-    def begin_disarm(self, force: bool = False, timeout_s: float = 3.0) -> Exchange:
+    def begin_disarm(self, force: bool = False, timeout_s: float = HEARTBEAT_WAIT_S) -> Exchange:
         return self.submit(procedures.arming(False, force, timeout_s))
 
     def begin_take_off(self, alt_m: float, timeout_s: float = 30.0,

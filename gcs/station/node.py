@@ -33,7 +33,8 @@ from vehicles.mavlink import MAVLinkMessage
 from vehicles.scenario import load_scenario
 from vehicles.signals import StopFlag, freeze_heap, process_age_s
 from fusion.bus import Bus, BusConfig, BusError, PayloadError
-from fusion.clocks import LockstepClock, ParticipantClock, WallClock
+from fusion.clocks import LockstepClock, ParticipantClock, WallClock, mavlink_stream
+from fusion.history import fetch_history
 from fusion.schemas import EVENTS_KEY, MAP_KEY, PLAN_KEY, ROADMAP_KEY, TRACKS_KEY
 
 from gcs.station.link import EndpointLink
@@ -41,6 +42,7 @@ from gcs.station.manager import MissionError, MissionStatus
 from gcs.station.mavclient import VehicleClient, VehicleError
 from gcs.station.messages import (event_to_json, mavlink_key, mavlink_to_json, plan_to_json,
                           roadmap_to_json)
+from gcs.station.recovery import recovered_from
 from gcs.planner.planners import PlannerKind
 from gcs.station.core import GcsError, Station, StationConfig, vehicle_names
 
@@ -54,12 +56,6 @@ WALL_STEP_S = 0.05
 SLOW_STEP_WALL_S = 0.1
 #: the roadmap is published when its free edges changed, at most this often (simulated s)
 ROADMAP_PERIOD_S = 10.0
-
-
-def mavlink_stream(vehicle: str, direction: str) -> str:
-    """The lockstep stream name of a vehicle's MAVLink link ("up": from the vehicle, "down":
-    to it), as the vehicle process names it."""
-    return f"mavlink/{vehicle}/{direction}"
 
 
 @dataclass(frozen=True)
@@ -78,6 +74,12 @@ class GcsOptions:
     signing_key: bytes | None = None
     #: on the lockstep clock of a run (needs ``bus``), else on the wall clock
     lockstep: bool = False
+    #: on the lockstep clock, the links go through ``coopnav linkproxy`` participants: count
+    #: what they pass on (the ``.../proxied`` streams), not what the vehicles sent
+    linkproxy: bool = False
+    #: on the lockstep clock, a ground station restarted in a run: it rejoins the clock and
+    #: takes the mission over (:mod:`gcs.station.recovery`)
+    rejoin: bool = False
 
 
 class MirroredLink:
@@ -210,7 +212,7 @@ class GroundStation:
         if self.opts.lockstep:
             if self.bus is None:
                 raise GcsError("the lockstep clock needs the zenoh bus (--zenoh-connect)")
-            return LockstepClock(self.bus, CLOCK_NAME)
+            return LockstepClock(self.bus, CLOCK_NAME, self.opts.rejoin)
         endpoints = [link.link.endpoint for link in self.links.values()]
         return WallClock(self.bus, self.opts.speedup, self.opts.epoch_wall_s, WALL_STEP_S,
                          lambda timeout: _any_readable(endpoints, timeout))
@@ -223,6 +225,8 @@ class GroundStation:
         t_s = self.clock.advance(lambda: stop.requested)
         if t_s is None:
             return False
+        if before is None and self.opts.rejoin:
+            self.take_over()
         t_work = round_start_s(self.opts.lockstep, before, t_s)
         if t_work is not None:  # grant 0 only starts the world
             self.t_s = t_work
@@ -239,12 +243,27 @@ class GroundStation:
                               for n, link in self.links.items()})
         return True
 
+    def take_over(self) -> None:
+        """A restarted ground station's first round: what its predecessor's MAVLink links
+        carried is gone (counted as taken), and the mission is taken over from its events,
+        which the run's recorder kept."""
+        counts = self.clock.join_totals if isinstance(self.clock, LockstepClock) else None
+        if counts is None:
+            return
+        for name, link in self.links.items():
+            link.link.endpoint.skip_to(counts.get(mavlink_stream(name, "up",
+                                                                 self.opts.linkproxy), 0))
+        events = [obj for _, obj in fetch_history(self.bus, counts, lambda k: k == EVENTS_KEY)]
+        self.station.recovered = recovered_from(events)
+        log.info("rejoined at t=%.1f s: %d events of the ground station before, %d goals "
+                 "reached", self.clock.now_s, len(events), len(self.station.recovered.goals))
+
     def take_messages(self, stop: StopFlag) -> dict[str, list[MAVLinkMessage]] | None:
         """Each vehicle's messages since the last round (on the lockstep clock exactly those
         it counted as sent in earlier rounds), mirrored onto the bus."""
         out = {}
         for name, link in self.links.items():
-            total = self.clock.expected(mavlink_stream(name, "up")) \
+            total = self.clock.expected(mavlink_stream(name, "up", self.opts.linkproxy)) \
                 if isinstance(self.clock, LockstepClock) else None
             msgs = link.link.endpoint.take(total, lambda: stop.requested)
             if msgs is None:

@@ -16,8 +16,9 @@ from typing import TYPE_CHECKING, Sequence
 
 from vehicles.mavlink import MAVLinkMessage, mavlink, mode_number
 
-from gcs.station.exchanges import (RESPONSE_TIMEOUT_S, Chain, Command, Exchange, MessageWait,
-                                   MissionUpload, Request, StateWait, VehicleError)
+from gcs.station.exchanges import (HEARTBEAT_WAIT_S, RESPONSE_TIMEOUT_S, Chain, Command,
+                                   Exchange, MessageWait, MissionUpload, Request, StateWait,
+                                   VehicleError)
 from gcs.station.missionitems import MissionItemSpec
 
 if TYPE_CHECKING:
@@ -42,7 +43,7 @@ def mode_steps(name: str, timeout_s: float) -> list:
     return [command, shown]
 
 
-def mode_change(name: str, timeout_s: float = 3.0) -> Chain:
+def mode_change(name: str, timeout_s: float = HEARTBEAT_WAIT_S) -> Chain:
     """The change to mode ``name``; its ``what`` is ``"mode NAME"``."""
     return Chain(f"mode {name}", mode_steps(name, timeout_s))
 
@@ -54,7 +55,7 @@ def arm_steps(arm: bool, force: bool, timeout_s: float) -> list:
                       "armed heartbeat" if arm else "disarmed heartbeat")]
 
 
-def arming(arm: bool, force: bool = False, timeout_s: float = 3.0) -> Chain:
+def arming(arm: bool, force: bool = False, timeout_s: float = HEARTBEAT_WAIT_S) -> Chain:
     """Arm (or disarm) until the heartbeat shows it; its ``what`` is ``"arm"``/``"disarm"``."""
     return Chain("arm" if arm else "disarm", arm_steps(arm, force, timeout_s))
 
@@ -69,7 +70,7 @@ def take_off(alt_m: float, timeout_s: float = 30.0, tolerance_m: float = 0.15) -
     """A copter's take-off as a ground station does it: GUIDED, arm, NAV_TAKEOFF, until the
     relative altitude is within ``tolerance_m`` of ``alt_m``."""
     return Chain("take-off", [
-        *mode_steps("GUIDED", 3.0), *arm_steps(True, False, 3.0), takeoff_command(alt_m),
+        *mode_steps("GUIDED", HEARTBEAT_WAIT_S), *arm_steps(True, False, HEARTBEAT_WAIT_S), takeoff_command(alt_m),
         StateWait(lambda s: (s.relative_alt_m or 0.0) > alt_m - tolerance_m, timeout_s,
                   f"take-off to {alt_m:g} m")])
 
@@ -131,7 +132,7 @@ def fly_mission(items: Sequence[MissionItemSpec], vehicle_home_known: bool) -> C
     tolerate = _home_unknown if len(steps) > 1 else None
     steps.append(Command(mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, (1,)))
     steps.append(lambda c: None if c.state.mode == "AUTO" else
-                 Chain("mode AUTO", mode_steps("AUTO", 3.0)))
+                 Chain("mode AUTO", mode_steps("AUTO", HEARTBEAT_WAIT_S)))
     return Chain("path upload", steps, tolerate=tolerate)
 
 

@@ -4,12 +4,15 @@ Owns :class:`VehicleState` (the typed, frozen picture of the vehicle: mode, armi
 mission progress, status texts) and :class:`VehicleTelemetry`, which a
 :class:`~gcs.station.mavclient.VehicleClient` hands every message of its vehicle: it records
 what each message changes, rebuilds the frozen state only when someone reads it, reassembles
-chunked STATUSTEXTs, keeps the latest warning, and calls the listeners with every message.
+chunked STATUSTEXTs, keeps the latest warning, and calls the listeners with every message. A
+message whose values the state cannot hold (a NaN or infinite position: MAVLink floats can
+carry them) changes nothing; it is counted in :attr:`VehicleTelemetry.rejected` and logged.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 from collections import deque
 from dataclasses import dataclass, replace
 from typing import Callable
@@ -68,6 +71,8 @@ class VehicleTelemetry:
         self._texts: deque[tuple[int, str]] = deque(maxlen=50)
         self._chunks: dict[int, list[str]] = {}
         self._listeners: list[Callable[[MAVLinkMessage], None]] = []
+        #: messages whose values the state could not take (see the module docstring)
+        self.rejected = 0
 
     # -- reading ------------------------------------------------------------------------------
     @property
@@ -127,8 +132,11 @@ class VehicleTelemetry:
                         alt_amsl_m=msg.alt * 1e-3, relative_alt_m=msg.relative_alt * 1e-3,
                         heading_deg=None if msg.hdg == 65535 else msg.hdg / 100.0)
         elif kind == "LOCAL_POSITION_NED":
-            self.change(pos_ned_m=(msg.x, msg.y, msg.z), pos_time_s=t_s,
-                        vel_ned_mps=(msg.vx, msg.vy, msg.vz))
+            pos, vel = (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz)
+            if not all(math.isfinite(v) for v in (*pos, *vel)):  # the last good one stays
+                self._reject(msg, kind, f"position {pos} or velocity {vel} not finite")
+                return
+            self.change(pos_ned_m=pos, pos_time_s=t_s, vel_ned_mps=vel)
         elif kind == "MISSION_CURRENT":
             self.change(mission_seq=msg.seq, mission_total=msg.total,
                         mission_state=msg.mission_state)
@@ -145,6 +153,11 @@ class VehicleTelemetry:
                 self._texts.append((msg.severity, text))
                 self.change(statustexts=tuple(self._texts))
                 log.info("vehicle %d: %s", msg.get_srcSystem(), text)
+
+    def _reject(self, msg: MAVLinkMessage, kind: str, why: str) -> None:
+        """Count and log a message the state does not take."""
+        self.rejected += 1
+        log.warning("vehicle %d: %s dropped: %s", msg.get_srcSystem(), kind, why)
 
     def _statustext(self, msg: MAVLinkMessage) -> str | None:
         """The text of a STATUSTEXT, reassembling chunked ones (id != 0); None until complete."""

@@ -19,7 +19,8 @@ from typing import TYPE_CHECKING, Callable, Iterable, Sequence
 from vehicles.mavlink import MAVLinkMessage, mavlink
 
 from gcs.station import procedures
-from gcs.station.exchanges import (MAX_RETRIES, RESPONSE_TIMEOUT_S, Exchange, MissionRefused,
+from gcs.station.exchanges import (HEARTBEAT_WAIT_S, MAX_RETRIES, RESPONSE_TIMEOUT_S, Exchange,
+                                   MissionRefused,
                                    VehicleError, VehicleTimeout)
 
 if TYPE_CHECKING:
@@ -131,15 +132,15 @@ class WaitingCalls:
         """:meth:`command` that raises CommandRefused unless the vehicle accepted."""
         self._wait(lambda: self.begin_command(command, *params))
 
-    def set_mode(self, name: str, timeout_s: float = 3.0) -> "VehicleState":
+    def set_mode(self, name: str, timeout_s: float = HEARTBEAT_WAIT_S) -> "VehicleState":
         self._wait(lambda: self.begin_mode(name, timeout_s))
         return self.state
 
-    def arm(self, force: bool = False, timeout_s: float = 3.0) -> "VehicleState":
+    def arm(self, force: bool = False, timeout_s: float = HEARTBEAT_WAIT_S) -> "VehicleState":
         self._wait(lambda: self.begin_arm(force, timeout_s))
         return self.state
 
-    def disarm(self, force: bool = False, timeout_s: float = 3.0) -> "VehicleState":
+    def disarm(self, force: bool = False, timeout_s: float = HEARTBEAT_WAIT_S) -> "VehicleState":
         self._wait(lambda: self.begin_disarm(force, timeout_s))
         return self.state
 

@@ -1,7 +1,11 @@
 """The system-level subcommands: ``run``, ``demo``, ``bench`` and ``scenarios``.
 
     coopnav run [--scenario paper] [--planner adp|potential|oracle] [--speedup 10|max]
-                [--hold-timeout 60] [--out runs] [--no-uav]
+                [--hold-timeout 60] [--out runs] [--no-uav] [--secure]
+                [--mavlink-loss P] [--mavlink-dup P] [--mavlink-reorder P] [--mavlink-delay MS]
+                [--mavlink-corrupt P] [--mavlink-seed N]
+    coopnav linkproxy --listen CONN --to CONN [--loss P] [--dup P] [--reorder P] [--delay MS]
+                      [--corrupt P] [--seed N] [--clock lockstep --name N --streams UP,DOWN ...]
     coopnav demo [--scenario paper] [--speedup 10] [--out runs]
     coopnav bench sitl [--speedups 1,5,10,...] [--json FILE]
     coopnav bench fusion [--json FILE]
@@ -9,6 +13,8 @@
                            [--seed S] [--jobs 2] [--json FILE]
     coopnav bench system [--speedup 1,10,50,max] [--planner adp] [--json FILE]
     coopnav bench targets [--scenarios targets,random:20] [--seed S] [--jobs 2] [--json FILE]
+    coopnav bench faults [--faults NAMES] [--json FILE]
+    coopnav bench soak [--sim-hours 2] [--json FILE]
     coopnav scenarios list | check FILE...
     coopnav scenarios generate --count N [--seed S] [--family mixed|passage|targets] --out DIR
 """
@@ -21,11 +27,13 @@ from pathlib import Path
 
 from vehicles.cliargs import UsageError, count, positive, speedup, speedups
 from vehicles.scenario import ScenarioError, builtin_scenarios, load_scenario
+from fusion.cli import bus_config, lockstep, zenoh_arguments
 from gcs.station.cli import planner_argument
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
     _add_run(sub)
+    _add_linkproxy(sub)
     p = sub.add_parser("demo", help="fly the obstacle-free demonstration mission with both vehicles")
     p.add_argument("--scenario", default="paper")
     p.add_argument("--speedup", type=positive, default=10.0)
@@ -48,7 +56,99 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
                         "the run fails naming it (60)")
     p.add_argument("--out", type=Path, default=Path("runs"), help="folder for the run (runs)")
     p.add_argument("--no-uav", action="store_true", help="the rover alone")
+    p.add_argument("--secure", action="store_true",
+                   help="MAVLink 2 signing on every vehicle link and zenoh user-password "
+                        "authentication on every session, with a key and credentials made for "
+                        "the run (owner-only files in the run's folder, removed at its end)")
+    _fault_arguments(p, "--mavlink-", "a lockstep coopnav linkproxy in front of each vehicle, "
+                                      "with these faults each way: ")
     p.set_defaults(handler=_run_run, process=False)
+
+
+def probability(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a probability 0..1, got {text!r}") from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a probability 0..1, got {text!r}")
+    return value
+
+
+def milliseconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected milliseconds >= 0, got {text!r}") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"expected milliseconds >= 0, got {text!r}")
+    return value
+
+
+def _fault_arguments(p: argparse.ArgumentParser, prefix: str, what: str) -> None:
+    """The faults of a link: ``PREFIXloss`` and the others (``what`` heads their help)."""
+    p.add_argument(f"{prefix}loss", type=probability, default=0.0, metavar="P",
+                   help=f"{what}the probability that a datagram is lost (0)")
+    p.add_argument(f"{prefix}dup", type=probability, default=0.0, metavar="P",
+                   help="the probability that a datagram arrives twice (0)")
+    p.add_argument(f"{prefix}reorder", type=probability, default=0.0, metavar="P",
+                   help="the probability that a datagram is held back 250 ms, so that later "
+                        "ones overtake it (0)")
+    p.add_argument(f"{prefix}delay", type=milliseconds, default=0.0, metavar="MS",
+                   help="latency added to every datagram, in (simulated) milliseconds (0)")
+    p.add_argument(f"{prefix}corrupt", type=probability, default=0.0, metavar="P",
+                   help="the probability that a bit of a datagram is flipped (0)")
+    p.add_argument(f"{prefix}seed", type=int, default=0, metavar="N",
+                   help="seed of the faults' draws (0): the same seed, the same faults")
+
+
+def _faults(args: argparse.Namespace, prefix: str):
+    from sitl.system.linkfaults import LinkFaults
+
+    get = lambda name: getattr(args, f"{prefix}{name}")  # noqa: E731
+    return LinkFaults(loss=get("loss"), dup=get("dup"), reorder=get("reorder"),
+                      delay_s=get("delay") / 1000.0, corrupt=get("corrupt"))
+
+
+def _add_linkproxy(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("linkproxy", help="a MAVLink datagram proxy with loss, duplication, "
+                                         "reordering, delay and corruption")
+    p.add_argument("--listen", required=True, metavar="CONN",
+                   help="one side: a pymavlink UDP connection string, e.g. "
+                        "udpin:127.0.0.1:14560 (listen, answer the last sender)")
+    p.add_argument("--to", required=True, metavar="CONN",
+                   help="the other side, e.g. udpout:127.0.0.1:14550 (send there)")
+    _fault_arguments(p, "--", "each way: ")
+    p.add_argument("--clock", choices=["wall", "lockstep"], default="wall",
+                   help="wall: delays in wall time (default); lockstep: a participant of "
+                        "coopnav run's lockstep clock, delays in simulated time")
+    p.add_argument("--name", default="linkproxy",
+                   help="on the lockstep clock, the participant's name (linkproxy)")
+    p.add_argument("--streams", default=None, metavar="UP,DOWN",
+                   help="on the lockstep clock, the streams the --listen side and the --to "
+                        "side send on, e.g. mavlink/ugv/up,mavlink/ugv/down; the proxy passes "
+                        "them on as UP/proxied and DOWN/proxied")
+    zenoh_arguments(p)
+    p.set_defaults(handler=_run_linkproxy, process=True, speedup=1.0)
+
+
+def _run_linkproxy(args: argparse.Namespace) -> int:
+    from sitl.system.linkproxy import LinkProxyError, ProxyOptions, run_linkproxy
+
+    on_lockstep = lockstep(args)
+    streams = ("", "")
+    if on_lockstep:
+        parts = tuple(args.streams.split(",")) if args.streams else ()
+        if len(parts) != 2 or not all(parts):
+            raise UsageError("linkproxy --clock lockstep: give --streams UP,DOWN (two stream "
+                             "names separated by a comma)")
+        streams = parts
+    try:
+        return run_linkproxy(ProxyOptions(args.listen, args.to, _faults(args, ""), args.seed,
+                                          on_lockstep, args.name, streams,
+                                          bus_config(args) if on_lockstep else None))
+    except LinkProxyError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def _add_bench(sub: argparse._SubParsersAction) -> None:
@@ -86,6 +186,21 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--seed", type=int, default=0,
                    help="seed of the random:N and passage:N scenarios (0)")
     b.add_argument("--jobs", type=count, default=1, help="worker processes (1)")
+    b.add_argument("--json", type=Path, default=None, help="also write the results as JSON")
+    b = bench.add_parser("faults", help="the paper mission under each fault (lossy links, "
+                                        "killed processes, forged input, an intruder): "
+                                        "expected outcome, outcome, what was lost, recovery")
+    b.add_argument("--faults", default=None, metavar="NAMES",
+                   help="only the faults whose names contain one of these, separated by "
+                        "commas (e.g. loss,killed); default: all")
+    b.add_argument("--out", type=Path, default=Path("runs/bench-faults"))
+    b.add_argument("--json", type=Path, default=None, help="also write the results as JSON")
+    b = bench.add_parser("soak", help="repeated missions at --speedup max for hours of "
+                                      "simulated time: memory, descriptors and threads")
+    b.add_argument("--sim-hours", type=positive, default=2.0,
+                   help="simulated hours of missions in all (2)")
+    b.add_argument("--scenario", default="paper")
+    b.add_argument("--out", type=Path, default=Path("runs/soak"))
     b.add_argument("--json", type=Path, default=None, help="also write the results as JSON")
     b = bench.add_parser("targets", help="the team's search, tracking and pursuit of targets "
                                          "against the UGV alone and a lawnmower sweep")
@@ -125,7 +240,9 @@ def _run_run(args: argparse.Namespace) -> int:
 
     load_scenario(args.scenario)  # refuse a bad file before any process starts
     return run_main(RunOptions(args.scenario, PlannerKind(args.planner), args.speedup, args.out,
-                               with_uav=not args.no_uav, hold_timeout_s=args.hold_timeout))
+                               with_uav=not args.no_uav, hold_timeout_s=args.hold_timeout,
+                               link_faults=_faults(args, "mavlink_"),
+                               link_seed=args.mavlink_seed, secure=args.secure))
 
 
 def _run_demo(args: argparse.Namespace) -> int:
@@ -154,6 +271,14 @@ def _run_bench(args: argparse.Namespace) -> int:
             raise UsageError(str(exc)) from None
     if args.bench == "fusion":
         return bench_fusion(args.json)
+    if args.bench == "faults":
+        from sitl.system.bench_faults import bench_faults
+
+        return bench_faults(args.faults, args.json, args.out)
+    if args.bench == "soak":
+        from sitl.system.soak import run_command
+
+        return run_command(args)
     if args.bench == "system":
         from gcs.planner.planners import PlannerKind
         from sitl.system.bench_system import bench_system

@@ -25,7 +25,8 @@ from typing import Any, Self
 
 from fusion.bus import Bus, BusError
 from fusion.clocks import (DONE_KEYS, GRANT_KEY, READY_KEYS, T_EPS_S, ClockError,
-                           MalformedClockMessage, check_name, parse_done, parse_ready)
+                           MalformedClockMessage, check_name, join_key, parse_done,
+                           parse_ready, trim_key)
 from vehicles.clock import QUANTUM_S, round_time_s
 
 __all__ = ["Barrier", "ClockError", "ClockMaster", "ClockStats", "GrantDelta"]
@@ -125,6 +126,10 @@ class Barrier:
         elif name in self._expected:
             log.debug("clock: ignoring %s from dropped participant %r", what, name)
         return False
+
+    def sent_by(self, name: str) -> dict[str, int]:
+        """The cumulative counts of the streams ``name`` sent on, as its dones gave them."""
+        return dict(self._sent.get(name, {}))
 
     def on_ready(self, name: str, subscribes: Iterable[str] = ()) -> bool:
         """Record that ``name`` is ready (subscribed to ``subscribes``); True if it was not ready
@@ -304,6 +309,36 @@ class Barrier:
         return ClockStats(self._grants, self._granted_s, wall)
 
 
+class Rejoins:
+    """The participants of a :class:`Barrier` being started again (their processes ended):
+    each stays live, so the world holds for it, until the new one has joined and said done."""
+
+    def __init__(self, barrier: Barrier) -> None:
+        self.barrier = barrier
+        self.names: set[str] = set()
+
+    def expect(self, name: str) -> bool:
+        """``name``'s process ended and is being started again; True if it was live after
+        grant 0 (it holds the world: no grant past its last done)."""
+        b = self.barrier
+        if b.granted_s is None or name not in b.live:
+            return False
+        self.names.add(name)
+        return True
+
+    def due(self, name: str) -> bool:
+        """Whether ``name``'s join can go out: it is expected to rejoin, and every other live
+        participant has done the last grant's round, so everything sent before is counted."""
+        b = self.barrier
+        floor = (b.granted_s or 0.0) - T_EPS_S
+        return name in self.names and all(b.done_s.get(n, -math.inf) >= floor
+                                          for n in b.live - self.names)
+
+    def done(self, name: str) -> None:
+        """``name`` said done: if it was rejoining, it has joined."""
+        self.names.discard(name)
+
+
 class ClockMaster:
     """The lockstep clock master of a run on ``bus`` (open, the caller's; see the module
     documentation). ``speedup``: K > 0 or ``math.inf``. Wall times are ``time.monotonic()``.
@@ -324,6 +359,8 @@ class ClockMaster:
         self._closed = False
         self._malformed: dict[str, int] = {}
         self._publish_errors = 0
+        self._rejoins = Rejoins(self._barrier)
+        self._joins_wanted: set[str] = set()  # readies of rejoiners whose join is not out
         self._pacer: threading.Thread | None = None
         bus.subscribe(READY_KEYS, self._on_ready)
         bus.subscribe(DONE_KEYS, self._on_done)
@@ -348,7 +385,10 @@ class ClockMaster:
             if self._closed:
                 return
             barrier = self._barrier
-            if barrier.on_ready(ready.name, ready.subscribes):
+            if ready.name in self._rejoins.names:  # a restarted one: its join, when due
+                self._joins_wanted.add(ready.name)
+                self._send_joins()
+            elif barrier.on_ready(ready.name, ready.subscribes):
                 log.debug("clock: %s ready (subscribes %s); waiting for %s", ready.name,
                           list(ready.subscribes), barrier.held_by())
                 self._try_grant()
@@ -372,6 +412,8 @@ class ClockMaster:
                 log.warning("clock: dropped done on %s: %s", key, exc)
                 return
             if accepted:
+                self._rejoins.done(done.name)
+                self._send_joins()
                 self._try_grant()
 
     # ---------------------------------------------------------------- granting
@@ -383,6 +425,23 @@ class ClockMaster:
         except BusError as exc:
             self._publish_errors += 1
             log.error("clock: cannot publish grant t_s=%s: %s", t_s, exc)
+
+    def _send_joins(self) -> None:
+        """Tell each participant that asked to rejoin, once its join is due, the last grant and
+        every total (lock held); a repeated ready gets it again, until its first done."""
+        barrier = self._barrier
+        for name in sorted(self._joins_wanted):
+            if name not in self._rejoins.names:
+                self._joins_wanted.discard(name)  # it has joined: its done came
+            elif self._rejoins.due(name):
+                self._joins_wanted.discard(name)
+                log.info("clock: %s rejoins at t_s=%s", name, barrier.granted_s)
+                try:
+                    self._bus.publish(join_key(name), {"name": name, "t_s": barrier.granted_s,
+                                                       "totals": barrier.totals})
+                except BusError as exc:
+                    self._publish_errors += 1
+                    log.error("clock: cannot publish the join of %s: %s", name, exc)
 
     def _try_grant(self) -> None:
         """Issue the next grant if the barrier allows it now, else wake the pacer if only the
@@ -429,6 +488,21 @@ class ClockMaster:
                 if not self._closed:
                     self._try_grant()
             return dropped
+
+    def expect_rejoin(self, name: str) -> bool:
+        """``name``'s process ended and is being started again: the world holds for it until
+        the new one (``--rejoin``) has joined and done the round (see :class:`Rejoins`);
+        True if it was live."""
+        with self._cond:
+            if not self._rejoins.expect(name):
+                return False
+            try:  # the others drop what it sent beyond its counts: its last round's words
+                self._bus.publish(trim_key(name), {"name": name, "t_s": self._barrier.granted_s,
+                                                   "totals": self._barrier.sent_by(name)})
+            except BusError as exc:
+                self._publish_errors += 1
+                log.error("clock: cannot publish the trim of %s: %s", name, exc)
+            return True
 
     def held_by(self) -> list[str]:
         """Live participants holding the world (not ready yet, or done behind the last grant)."""

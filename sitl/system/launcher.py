@@ -102,8 +102,9 @@ class ProcessGroup:
 
     def start(self, name: str, argv: list[str], env: dict[str, str] | None = None,
               interactive: bool = False) -> ManagedProcess:
-        """Start a child; its output goes to ``log_dir/NAME.log`` (or, ``interactive``, to
-        pipes the caller reads and writes as text)."""
+        """Start a child; its output goes to ``log_dir/NAME.log`` (``NAME-2.log`` and on for
+        a name started again; or, ``interactive``, to pipes the caller reads and writes as
+        text)."""
         path = None
         session = {"start_new_session": True, "preexec_fn": _die_with_parent}
         if interactive:
@@ -115,6 +116,10 @@ class ProcessGroup:
             if self.log_dir is not None:
                 self.log_dir.mkdir(parents=True, exist_ok=True)
                 path = self.log_dir / f"{name}.log"
+                n = 1
+                while path.exists():  # a child started again keeps the first one's log
+                    n += 1
+                    path = self.log_dir / f"{name}-{n}.log"
                 out = path.open("wb")
             popen = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=out,
                                      stderr=subprocess.STDOUT, env=env, **session)

@@ -28,6 +28,7 @@ from typing import Any, Callable
 from vehicles.scenario import Scenario, VehicleKind, load_scenario, resolve_scenario
 from vehicles.signals import StopFlag
 from fusion.bus import Bus, BusConfig
+from fusion.clocks import mavlink_stream
 from fusion.schemas import EVENTS_KEY
 from vehicles.clock import QUANTUM_S
 
@@ -38,6 +39,8 @@ from gcs.log.replay import measures, path_length_m, plot_at
 from gcs.log.targets import TargetMeasures
 from sitl.system.clockmaster import ClockMaster
 from sitl.system.launcher import ProcessGroup, coopnav_argv, free_port, sitl_argv, wait_for
+from sitl.system.linkfaults import LinkFaults
+from sitl.system.runsecrets import RunSecrets
 
 log = logging.getLogger(__name__)
 
@@ -46,6 +49,11 @@ STARTUP_TIMEOUT_WALL_S = 120.0
 #: wall seconds between progress lines
 PROGRESS_WALL_S = 2.0
 UAV_SYSID, UGV_SYSID = 1, 2
+#: the children started again when they end during a run (each at most MAX_RESTARTS times):
+#: the fusion node, which rejoins the clock and catches up on the scans it missed, and the
+#: ground station, killed (by a signal) before the mission's end, which takes it over
+RESTARTABLE = ("fusion", "gcs")
+MAX_RESTARTS = 3
 
 
 class RunError(Exception):
@@ -64,6 +72,13 @@ class RunOptions:
     progress: Callable[[str], None] | None = print
     #: wall seconds the world may be held by a participant before the run fails
     hold_timeout_s: float = 60.0
+    #: the faults of each vehicle's MAVLink link, each way (any: a lockstep linkproxy in
+    #: front of each vehicle), and the seed of their draws
+    link_faults: LinkFaults = LinkFaults()
+    link_seed: int = 0
+    #: MAVLink 2 signing on every vehicle link and zenoh authentication on every session,
+    #: with a key and credentials made for the run (:mod:`sitl.system.runsecrets`)
+    secure: bool = False
 
 
 @dataclass
@@ -103,6 +118,13 @@ class RunSummary:
     goal_times_s: list[float] = field(default_factory=list)
     #: per target of the scenario, from the log: its detection, measurement and tracking
     targets: tuple[TargetMeasures, ...] = ()
+    #: the vehicles (or their link proxies) that ended during the mission, which went on
+    lost: list[str] = field(default_factory=list)
+    #: the children started again after they ended, once for each time
+    restarts: list[str] = field(default_factory=list)
+    #: signed MAVLink and authenticated zenoh (``--secure``)
+    secure: bool = False
+
     def lines(self) -> list[str]:
         done = f"{self.completion_time_s:.1f} s" if self.completion_time_s is not None else "-"
         verdict = "SUCCEEDED" if self.success else "FAILED"
@@ -123,6 +145,15 @@ class RunSummary:
                                                          for n, c in self.cpu_s.items()))
         if self.crashed:
             out.append(f"  crashed          {', '.join(self.crashed)}")
+        if self.lost:
+            out.append(f"  lost             {', '.join(self.lost)} (ended during the mission, "
+                       "which went on without it)")
+        if self.secure:
+            out.append("  secured          MAVLink 2 signing, zenoh authentication (a key and "
+                       "credentials of the run's, removed)")
+        if self.restarts:
+            out.append("  restarted        " + ", ".join(
+                f"{n} {self.restarts.count(n)}x" for n in dict.fromkeys(self.restarts)))
         if self.held_by:
             out.append(f"  held by          {', '.join(self.held_by)}")
         if self.targets:
@@ -224,6 +255,23 @@ def _tcp_port_open(port: int) -> bool:
         return s.connect_ex(("127.0.0.1", port)) == 0
 
 
+def link_name(vehicle: str) -> str:
+    """The participant name of the link proxy in front of ``vehicle``."""
+    return f"link-{vehicle}"
+
+
+def linkproxy_argv(vehicle: str, listen: str, to: str, faults: LinkFaults, seed: int,
+                   extra: tuple[str, ...]) -> list[str]:
+    """``coopnav linkproxy`` on the lockstep clock between ``vehicle`` (on the ``listen`` side)
+    and the ground station (``to``)."""
+    return coopnav_argv(
+        "linkproxy", "--listen", listen, "--to", to, "--loss", f"{faults.loss:g}",
+        "--dup", f"{faults.dup:g}", "--reorder", f"{faults.reorder:g}",
+        "--delay", f"{faults.delay_s * 1000:g}", "--corrupt", f"{faults.corrupt:g}",
+        "--seed", str(seed), "--name", link_name(vehicle), "--streams",
+        f"{mavlink_stream(vehicle, 'up')},{mavlink_stream(vehicle, 'down')}", *extra)
+
+
 class MissionRun:
     """The children of one run and what the run knows of them."""
 
@@ -239,6 +287,15 @@ class MissionRun:
         self.ugv = scenario.vehicle_of_kind(VehicleKind.ROVER).name
         self.source = str(resolve_scenario(opts.scenario))
         self.cpu_s: dict[str, float] = {}
+        #: each child's command line, for a restart
+        self.argv: dict[str, list[str]] = {}
+        self._ended: set[int] = set()  # the pids of the children seen ended
+        self.secrets = RunSecrets(run_dir) if opts.secure else None
+
+    def bus_config(self) -> BusConfig:
+        """The zenoh session of the run's own (the clock master and the progress)."""
+        credentials = self.secrets.credentials_file if self.secrets else None
+        return BusConfig(connect=(self.endpoint,), credentials=credentials)
 
     def participants(self) -> list[str]:
         """The names of the children on the lockstep clock (every child is one)."""
@@ -247,12 +304,28 @@ class MissionRun:
             names.append("fusion")
         if self.opts.with_uav:
             names.append(self.uav)
-        return names + [self.ugv, "gcs"]
+        names += [self.ugv, "gcs"]
+        if self.opts.link_faults.any:
+            names += [link_name(v) for v in self.vehicles()]
+        return names
+
+    def vehicles(self) -> list[str]:
+        return [self.ugv] + ([self.uav] if self.opts.with_uav else [])
+
+    def vehicle_parts(self) -> list[str]:
+        """The children a vehicle is made of on the run: the vehicle and its link proxy. The
+        mission can go on without them: without the UAV, the UGV alone; without the UGV, the
+        ground station ends it and brings the UAV back."""
+        return [n for v in self.vehicles() for n in (v, link_name(v))]
+
+    def is_uav_part(self, name: str) -> bool:
+        return name in (self.uav, link_name(self.uav))
 
     def start(self) -> None:
         o = self.opts
-        common = ("--clock", "lockstep")
+        common = ("--clock", "lockstep", *(self.secrets.zenoh_args() if self.secrets else ()))
         connect = ("--zenoh-connect", self.endpoint)
+        signed = self.secrets.signing_args() if self.secrets else ()
         self.procs.start("record", coopnav_argv(
             "record", "--out", str(self.log_path), "--scenario", self.source, "--planner",
             o.planner.value, "--zenoh-listen", self.endpoint, *common,
@@ -264,22 +337,28 @@ class MissionRun:
             raise RunError(f"the recorder ended at start; see {self.run_dir / 'record.log'}")
         policy = map_policy_of(o.planner)
         if policy is not None:
-            self.procs.start("fusion", coopnav_argv("fusion", "--policy", policy.value,
+            self.start_child("fusion", coopnav_argv("fusion", "--policy", policy.value,
                                                     *connect, *common))
-        ports = {self.ugv: free_port()}
-        if o.with_uav:
-            ports[self.uav] = free_port()
-        for name, port in ports.items():
+        # each vehicle sends to the ground station's port, or to its proxy's, which sends on
+        ports = {name: free_port() for name in self.vehicles()}
+        proxied = ("--linkproxy",) if o.link_faults.any else ()
+        vehicle_ports = {name: free_port() for name in ports} if proxied else ports
+        for i, name in enumerate(ports if proxied else ()):
+            self.procs.start(link_name(name), linkproxy_argv(
+                name, f"udpin:127.0.0.1:{vehicle_ports[name]}", f"udpout:127.0.0.1:{ports[name]}",
+                o.link_faults, o.link_seed + i, (*connect, *common)))
+        for name, port in vehicle_ports.items():
             kind = VehicleKind.QUADROTOR if name == self.uav else VehicleKind.ROVER
             sysid = UAV_SYSID if name == self.uav else UGV_SYSID
             self.procs.start(name, sitl_argv(kind, self.source, sysid,
                                              f"udpout:127.0.0.1:{port}",
-                                             extra=(*connect, *common)))
+                                             extra=(*connect, *common, *proxied, *signed)))
         vehicles = []
         for name, port in ports.items():
             vehicles += ["--vehicle", f"{name}=udpin:127.0.0.1:{port}"]
-        self.procs.start("gcs", coopnav_argv("gcs", "--scenario", self.source, "--planner",
-                                             o.planner.value, *vehicles, *connect, *common))
+        self.start_child("gcs", coopnav_argv("gcs", "--scenario", self.source, "--planner",
+                                             o.planner.value, *vehicles, *connect, *common,
+                                             *proxied, *signed))
         self.write_pids()
 
     def write_pids(self) -> None:
@@ -288,7 +367,23 @@ class MissionRun:
             "".join(f"{p.name} {p.pid}\n" for p in self.procs.processes))
 
     def child(self, name: str):
-        return next(p for p in self.procs.processes if p.name == name)
+        """The latest process of the child ``name`` (a restarted one's new process)."""
+        return next(p for p in reversed(self.procs.processes) if p.name == name)
+
+    def start_child(self, name: str, argv: list[str]) -> None:
+        self.argv[name] = argv
+        self.procs.start(name, argv)
+
+    def newly_ended(self) -> list:
+        """The children that ended since the last call."""
+        out = [p for p in self.procs.processes if p.pid not in self._ended and not p.alive()]
+        self._ended.update(p.pid for p in out)
+        return out
+
+    def restart(self, name: str) -> None:
+        """Start the child ``name`` again, rejoining the run's clock."""
+        self.procs.start(name, [*self.argv[name], "--rejoin"])
+        self.write_pids()
 
     def sample_cpu(self) -> None:
         """Each live child's CPU seconds so far into ``cpu_s`` (a child that has ended keeps
@@ -314,6 +409,10 @@ class Outcome:
     """How the wait for the ground station ended, besides its end of mission."""
 
     crashed: list[str] = field(default_factory=list)
+    #: the vehicles (or their link proxies) that ended during the mission, which went on
+    lost: list[str] = field(default_factory=list)
+    #: the children started again after they ended, once for each time
+    restarts: list[str] = field(default_factory=list)
     interrupted: bool = False
     held_by: list[str] = field(default_factory=list)
     startup_wall_s: float | None = None
@@ -335,9 +434,11 @@ def run(opts: RunOptions) -> RunSummary:
     cpu0 = time.process_time()
     outcome = Outcome()
     stats = None
+    if mission.secrets is not None:
+        mission.secrets.create()
     with StopFlag() as stop:
         try:
-            with Bus(BusConfig(connect=(mission.endpoint,))) as bus:
+            with Bus(mission.bus_config()) as bus:
                 bus.subscribe(EVENTS_KEY, follower.on_event)
                 bus.subscribe(f"coopnav/truth/{mission.ugv}/pose", follower.on_pose)
                 with ClockMaster(bus, mission.participants(), opts.speedup, QUANTUM_S) as master:
@@ -349,6 +450,8 @@ def run(opts: RunOptions) -> RunSummary:
                     stats = master.stats()
         finally:
             mission.stop()
+            if mission.secrets is not None:
+                mission.secrets.remove()
     wall_s = time.monotonic() - wall0
     gcs_status = mission.child("gcs").popen.returncode if mission.procs.processes else None
     end = follower.end_event()
@@ -356,13 +459,16 @@ def run(opts: RunOptions) -> RunSummary:
     reached = int(data.get("goals_reached", 0) or 0)
     status = str(data.get("status", "failed"))
     crashed, interrupted = outcome.crashed, outcome.interrupted
+    ugv_lost = [n for n in outcome.lost if not mission.is_uav_part(n)]
     reason = (end or {}).get("text") or (
         "interrupted" if interrupted else
         f"{', '.join(crashed)} ended unexpectedly" if crashed else
         f"held by {', '.join(outcome.held_by)} for {opts.hold_timeout_s:g} s"
         if outcome.held_by else "no end of mission from the ground station")
+    if ugv_lost:
+        reason += f" ({', '.join(ugv_lost)} ended unexpectedly)"
     success = status == "succeeded" and follower.collisions == 0 and not crashed and \
-        not interrupted and not outcome.held_by and gcs_status == 0
+        not interrupted and not outcome.held_by and gcs_status == 0 and not ugv_lost
     plot_path = _plot(mission.log_path, run_dir / "run.png")
     targets = _targets(mission.log_path) if scenario.targets else ()
     success = success and all(m.detected and m.ugv_measured for m in targets) and \
@@ -379,7 +485,45 @@ def run(opts: RunOptions) -> RunSummary:
                       crashed, interrupted, dict(mission.cpu_s), outcome.startup_wall_s,
                       outcome.held_by, stats.grants if stats else 0,
                       stats.wall_s if stats else 0.0, time.process_time() - cpu0,
-                      follower.goal_times_s(), targets)
+                      follower.goal_times_s(), targets, outcome.lost, outcome.restarts,
+                      opts.secure)
+
+
+def _follow_ended(mission: MissionRun, master: ClockMaster, outcome: Outcome,
+                  say: Callable[[str], None], mission_ended: Callable[[], bool]) -> bool:
+    """The children that ended since the last look: a fusion node, or a ground station killed
+    before the mission ended, is started again (at most MAX_RESTARTS times each), the world
+    held until it has rejoined and caught up; the others are dropped from the clock: a vehicle
+    (or its link proxy) is lost and the mission goes on, anything else crashed the run. True
+    when the run is over (the ground station ended the mission, or a child crashed)."""
+    crashed = []
+    for proc in mission.newly_ended():
+        name = proc.name
+        killed = proc.popen.returncode is not None and proc.popen.returncode < 0
+        t_s = master.granted_s or 0.0
+        if name == "gcs" and (mission_ended() or not killed):
+            master.drop(name)
+            return True
+        if name in RESTARTABLE and outcome.restarts.count(name) < MAX_RESTARTS and \
+                master.expect_rejoin(name):  # the world holds until the new one joins
+            outcome.restarts.append(name)
+            mission.restart(name)
+            say(f"run: {name} ended unexpectedly at t={t_s:.1f} s; started again "
+                f"({outcome.restarts.count(name)} of {MAX_RESTARTS}); the world holds for it")
+            continue
+        master.drop(name)  # the world goes on without it
+        if name in mission.vehicle_parts():
+            outcome.lost.append(name)
+            say(f"run: {name} ended unexpectedly at t={t_s:.1f} s; "
+                + ("the ground station goes on without the UAV" if mission.is_uav_part(name)
+                   else "the ground station ends the mission"))
+        else:
+            crashed.append(name)
+    if crashed:
+        say(f"run: {', '.join(crashed)} ended unexpectedly; stopping every process "
+            f"(see {mission.run_dir})")
+        outcome.crashed = crashed
+    return bool(crashed)
 
 
 def _wait(mission: MissionRun, master: ClockMaster, follower: Follower, stop: StopFlag,
@@ -399,15 +543,8 @@ def _wait(mission: MissionRun, master: ClockMaster, follower: Follower, stop: St
         if outcome.startup_wall_s is None and master.started:
             outcome.startup_wall_s = time.monotonic() - started
             say(f"run: every process ready in {outcome.startup_wall_s:.1f} s; t = 0")
-        dead = [p.name for p in mission.procs.processes if not p.alive()]
-        for name in dead:
-            master.drop(name)  # the world goes on without it
-        if "gcs" in dead:
-            return outcome
-        if dead:
-            say(f"run: {', '.join(dead)} ended unexpectedly; stopping every process "
-                f"(see {mission.run_dir})")
-            outcome.crashed = dead
+        if _follow_ended(mission, master, outcome, say,
+                         lambda: follower.end_event() is not None):
             return outcome
         if not master.started and time.monotonic() - started > STARTUP_TIMEOUT_WALL_S:
             outcome.held_by = master.held_by()

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import argparse
 
-from vehicles.cliargs import clock_arguments, hex_key, positive, sysid
+from vehicles.cliargs import clock_arguments, positive, signing_arguments, sysid
 from vehicles.scenario import VehicleKind, load_scenario
 from fusion.cli import bus_config, has_endpoint, lockstep, zenoh_arguments
 
@@ -24,9 +24,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                    help="simulated seconds without a GCS heartbeat before the failsafe (5)")
     p.add_argument("--gcs-failsafe", choices=["hold", "rtl"], default="hold",
                    help="quadrotor failsafe action: hold (LOITER, default) or rtl")
-    p.add_argument("--signing-key", type=hex_key, default=None,
-                   help="MAVLink 2 signing key (64 hex digits): refuse unsigned input")
+    signing_arguments(p)
     p.add_argument("--seed", type=int, default=None, help="random seed (default: scenario's)")
+    p.add_argument("--linkproxy", action="store_true",
+                   help="on the lockstep clock: the MAVLink link goes through a lockstep "
+                        "coopnav linkproxy (take what it passes on)")
     zenoh_arguments(p)
     p.set_defaults(handler=_run_sitl, process=True)
 
@@ -41,4 +43,4 @@ def _run_sitl(args: argparse.Namespace) -> int:
         gcs_failsafe_rtl=args.gcs_failsafe == "rtl", epoch_wall_s=args.epoch,
         signing_key=args.signing_key, seed=args.seed,
         bus=bus_config(args) if has_endpoint(args) else None,
-        lockstep=lockstep(args)))
+        lockstep=lockstep(args), linkproxy=args.linkproxy))

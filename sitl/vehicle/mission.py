@@ -4,7 +4,8 @@ Upload, download, clear and set-current of the MISSION type, with item 0 as home
 ArduPilot. An upload is a transaction: the items are checked as they arrive and the stored
 mission is replaced only when the last one is accepted, so a refused or timed-out upload keeps the
 previous mission (and the vehicle says so with MISSION_ACK and STATUSTEXT). Timeouts are in
-simulated seconds: 250 ms for each requested item, 5 retries.
+simulated seconds, ArduPilot's (MissionItemProtocol): an item not come within 1 s is asked
+for again, and an upload silent for 8 s is abandoned.
 
 No I/O: :meth:`MissionServer.handle` and :meth:`MissionServer.tick` take decoded messages and the
 simulated time and return the messages to send.
@@ -19,8 +20,10 @@ from vehicles.frames import enu_to_geodetic, geodetic_to_enu
 from vehicles.mavlink import GLOBAL_FRAMES, MAVLinkMessage, mavlink
 from vehicles.scenario import GeoOrigin, VehicleKind, World
 
-ITEM_TIMEOUT_S = 0.25
-MAX_RETRIES = 5
+#: simulated seconds before a requested item is asked for again, and the requests made again
+#: before the upload is abandoned (ArduPilot: 1 s, and 8 s without an item)
+ITEM_TIMEOUT_S = 1.0
+MAX_RETRIES = 7
 MAX_ITEMS = 700
 #: How far outside the arena a position may resolve and still count as inside: one unit of
 #: 1e-7 degrees is 1.1 cm, so a point on the edge may round to just beyond it.
@@ -81,6 +84,11 @@ def item_from_message(msg: MAVLinkMessage, origin: GeoOrigin, world: World,
     params = (float(msg.param1), float(msg.param2), float(msg.param3), float(msg.param4))
     if not all(math.isfinite(p) or math.isnan(p) for p in params) or not math.isfinite(msg.z):
         raise MissionItemError(mavlink.MAV_MISSION_INVALID, f"Item {msg.seq}: bad value")
+    if not is_int:  # MISSION_ITEM's x and y are floats: NaN or infinite is no place at all
+        for value, result in ((msg.x, mavlink.MAV_MISSION_INVALID_PARAM5_X),
+                              (msg.y, mavlink.MAV_MISSION_INVALID_PARAM6_Y)):
+            if not math.isfinite(value):
+                raise MissionItemError(result, f"Item {msg.seq}: position not finite")
     if frame in GLOBAL_FRAMES:
         x = int(msg.x) if is_int else int(round(float(msg.x) * 1e7))
         y = int(msg.y) if is_int else int(round(float(msg.y) * 1e7))
@@ -171,6 +179,9 @@ class MissionServer:
         self.max_retries = max_retries
         self.items: tuple[MissionItem, ...] = ()  # without home; seq 1..n
         self._upload: _Upload | None = None
+        #: the partner and item count of the last upload accepted: its last item sent again
+        #: (the MISSION_ACK was lost) is answered with the ACK again, as the protocol asks
+        self._accepted: tuple[tuple[int, int], int] | None = None
         self.refused_uploads = 0
 
     @property
@@ -248,10 +259,14 @@ class MissionServer:
             return [_ack(src, mavlink.MAV_MISSION_NO_SPACE)], None, \
                 f"Mission of {count} items refused: at most {MAX_ITEMS}"
         self._upload = _Upload(src, count, [], t_s + self.item_timeout_s)
+        self._accepted = None
         return [self._request(self._upload)], None, None
 
     def _on_item(self, msg: MAVLinkMessage, src: tuple[int, int], t_s: float):
         up = self._upload
+        if up is None and self._accepted == (src, int(msg.seq) + 1) and \
+                getattr(msg, "mission_type", 0) == 0:
+            return [_ack(src, mavlink.MAV_MISSION_ACCEPTED)], None, None  # the ACK was lost
         if up is None or up.partner != src or getattr(msg, "mission_type", 0) != 0:
             return [], None, None  # a late duplicate of a finished upload
         if msg.seq != up.expected:
@@ -272,5 +287,6 @@ class MissionServer:
             up.deadline_s = t_s + self.item_timeout_s
             return [self._request(up)], None, None
         self._upload = None
+        self._accepted = (src, up.count)
         self.items = tuple(up.items[1:])
         return [_ack(src, mavlink.MAV_MISSION_ACCEPTED)], MissionReplaced(self.items), None

@@ -21,7 +21,7 @@ from vehicles.mavlink import AUTOPILOT_COMPONENT, MavlinkEndpoint
 from vehicles.scenario import VehicleKind, load_scenario
 from vehicles.signals import StopFlag, freeze_heap, process_age_s
 from fusion.bus import Bus, BusConfig
-from fusion.clocks import LockstepClock, ParticipantClock, WallClock
+from fusion.clocks import LockstepClock, ParticipantClock, WallClock, mavlink_stream
 from fusion.schemas import (TRUTH_TARGETS_KEY, detections_key, detections_to_json,
                             pose_to_json, scan_to_json, truth_targets_to_json)
 from sitl.vehicle.autopilot import AutopilotConfig
@@ -34,12 +34,6 @@ log = logging.getLogger(__name__)
 MIN_WAKE_WALL_S = 0.002
 #: simulated seconds between true poses on ``coopnav/truth/<vehicle>/pose``
 TRUTH_PERIOD_S = 0.1
-
-
-def mavlink_stream(vehicle: str, direction: str) -> str:
-    """The lockstep stream name of a vehicle's MAVLink link: "up" from the vehicle to the
-    ground station, "down" from the ground station to it."""
-    return f"mavlink/{vehicle}/{direction}"
 
 
 @dataclass(frozen=True)
@@ -58,6 +52,9 @@ class SitlOptions:
     bus: BusConfig | None = None  # zenoh: publish scans and truth when given
     #: on the lockstep clock of a run (needs ``bus``), else on the wall clock
     lockstep: bool = False
+    #: on the lockstep clock, the link goes through a ``coopnav linkproxy`` participant: count
+    #: what it passes on (``mavlink/<vehicle>/down/proxied``), not what the ground station sent
+    linkproxy: bool = False
 
 
 def build_vehicle(opts: SitlOptions) -> SimVehicle:
@@ -86,9 +83,11 @@ def run_sitl(opts: SitlOptions) -> int:
                  "lockstep" if opts.lockstep else f"speedup {opts.speedup:g}",
                  ", publishing on zenoh" if bus else "")
         log.info("%s ready in %.2f s", name, process_age_s())
+        down, up = mavlink_stream(name, "down", opts.linkproxy), mavlink_stream(name, "up")
+        if isinstance(clock, LockstepClock):  # a ground station that ended: its last words
+            clock.on_trim = lambda totals: _trim(link, totals, down)
         clock.ready()
         next_truth_s = next_targets_s = 0.0
-        down, up = mavlink_stream(name, "down"), mavlink_stream(name, "up")
         while not stop.requested:
             before = clock.now_s
             t_s = clock.advance(lambda: stop.requested)
@@ -110,7 +109,16 @@ def run_sitl(opts: SitlOptions) -> int:
         if link.bad_data:
             reasons = ", ".join(f"{r}: {n}" for r, n in sorted(link.bad_reasons.items()))
             log.warning("%s ignored %d bad datagrams (%s)", name, link.bad_data, reasons)
+        if link.peers is not None and link.peers.foreign:
+            log.warning("%s dropped %d datagrams of senders other than its peer",
+                        name, link.peers.foreign)
     return 0
+
+
+def _trim(link: MavlinkEndpoint, totals: dict[str, int], stream: str) -> None:
+    if stream in totals:
+        dropped = link.trim_to(totals[stream])
+        log.info("the ground station ended: %d messages of its last round dropped", dropped)
 
 
 def open_clock(opts: SitlOptions, bus: Bus | None, link: MavlinkEndpoint,

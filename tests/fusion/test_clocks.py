@@ -174,7 +174,7 @@ def test_ready_lists_subscriptions_and_repeats_until_the_first_grant(fake, clock
     assert wait_until(lambda: len(fake.on("coopnav/clock/ready/fusion")) >= 2,
                       timeout_s=20 * READY_REPEAT_WALL_S)
     grant(fake, 0.0)
-    thread = clock._ready_thread
+    thread = clock._repeater._thread
     assert thread is not None
     thread.join(timeout=20)
     assert not thread.is_alive()

@@ -2,7 +2,9 @@
 entering a mode resets), COMMAND_LONG / COMMAND_INT answered with COMMAND_ACK (the reason, as
 STATUSTEXT, before it), arming and disarming, take-off, land, RTL and speed changes. The commands
 of the other parts are handed on: mission start and current item to the mission executor, message
-intervals and requested messages to the streams, DO_REPOSITION to the GUIDED targets.
+intervals and requested messages to the streams, DO_REPOSITION to the GUIDED targets. A command
+whose parameter must be a number and is not (NaN, an infinity: :data:`FINITE_PARAMS`) is
+refused with MAV_RESULT_DENIED.
 
 :class:`Commands` has no state of its own: it changes the autopilot's mode, arming and hold state.
 Every time is simulated seconds.
@@ -10,6 +12,7 @@ Every time is simulated seconds.
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 from vehicles.mavlink import CopterMode, MAVLinkMessage, RoverMode, mavlink
@@ -19,6 +22,25 @@ from sitl.vehicle.autopilot.records import (COPTER_ARMABLE, FORCE_ARM_MAGIC, Nav
 
 if TYPE_CHECKING:
     from sitl.vehicle.autopilot.core import Autopilot
+
+#: The parameters each command needs finite, by index from 0 into (param1..param4, then the
+#: position: param5..param7 of COMMAND_LONG, x * 1e-7, y * 1e-7, z of COMMAND_INT). MAVLink
+#: sends every parameter as a float, the whole-number ones too (which are truncated, as
+#: ArduPilot does); NaN or an infinity where a number is needed is refused with
+#: MAV_RESULT_DENIED (the command is supported but its parameters are invalid) and a STATUSTEXT
+#: naming the parameter, rather than reaching ``int()`` or the vehicle's setpoints.
+FINITE_PARAMS: dict[int, tuple[int, ...]] = {
+    mavlink.MAV_CMD_COMPONENT_ARM_DISARM: (0, 1),
+    mavlink.MAV_CMD_DO_SET_MODE: (1,),
+    mavlink.MAV_CMD_NAV_TAKEOFF: (6,),
+    mavlink.MAV_CMD_MISSION_START: (0,),
+    mavlink.MAV_CMD_DO_SET_MISSION_CURRENT: (0,),
+    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: (0, 1),
+    mavlink.MAV_CMD_GET_MESSAGE_INTERVAL: (0,),
+    mavlink.MAV_CMD_REQUEST_MESSAGE: (0,),
+    mavlink.MAV_CMD_DO_REPOSITION: (4, 5, 6),
+    mavlink.MAV_CMD_DO_CHANGE_SPEED: (1,),
+}
 
 
 class Commands:
@@ -89,6 +111,11 @@ class Commands:
                  nav: NavState) -> tuple[int, list[MAVLinkMessage]]:
         R = mavlink
         ap = self.ap
+        values = (*p, *pos[:3])
+        for i in FINITE_PARAMS.get(cmd, ()):
+            if not math.isfinite(values[i]):
+                return R.MAV_RESULT_DENIED, statustext(
+                    R.MAV_SEVERITY_WARNING, f"Command {cmd}: param{i + 1} not finite")
         if cmd == R.MAV_CMD_COMPONENT_ARM_DISARM:
             return self._arm_disarm(p[0] > 0.5, int(p[1]) == FORCE_ARM_MAGIC, t_s, nav)
         if cmd == R.MAV_CMD_DO_SET_MODE:

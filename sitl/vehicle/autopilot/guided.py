@@ -1,7 +1,9 @@
 """GUIDED targets of the autopilot: SET_POSITION_TARGET_LOCAL_NED (local, offset and body frames),
 SET_POSITION_TARGET_GLOBAL_INT, MAV_CMD_DO_REPOSITION and ArduPilot's "fly to here" MISSION_ITEM
 with current = 2, each a position target inside the arena or a velocity target that expires after
-``velocity_target_timeout_s`` (3 s by default), and the setpoint they make in GUIDED.
+``velocity_target_timeout_s`` (3 s by default), and the setpoint they make in GUIDED. A target
+that is not finite (NaN or infinite: MAVLink floats can carry them) is refused, with a STATUSTEXT
+(or the MISSION_ACK of a "fly to here"), and the one in force kept.
 
 :class:`GuidedTargets` owns the target in force (a :class:`_Guided`). Every time is simulated
 seconds.
@@ -56,21 +58,32 @@ class GuidedTargets:
             up = alt
         if not self.is_copter or (alt == 0 and frame != mavlink.MAV_FRAME_GLOBAL_INT):
             up = nav.pos_enu_m[2] if self.is_copter else 0.0
-        if not self.ap.world.contains(e, n, margin_m=-ARENA_TOLERANCE_M):
+        if not self.ap.world.contains(e, n, margin_m=-ARENA_TOLERANCE_M) or \
+                not math.isfinite(up):  # a NaN latitude or longitude is outside the arena too
             return None
         return e, n, up
 
     def _accept_position(self, target: tuple[float, float, float]) -> list[MAVLinkMessage]:
+        """Track ``target`` if it is a place in the arena (a NaN or infinite coordinate, which
+        a MAVLink float can hold, is refused: it would make the vehicle's state NaN)."""
+        if not all(math.isfinite(v) for v in target):
+            return statustext(mavlink.MAV_SEVERITY_WARNING, "Guided target not finite")
         if not self.ap.world.contains(target[0], target[1], margin_m=-ARENA_TOLERANCE_M):
             return statustext(mavlink.MAV_SEVERITY_WARNING, "Guided target outside arena")
         self.current = _Guided(target_enu_m=target)
         return []
 
-    def _accept_velocity(self, vel: tuple[float, float, float], t_s: float) -> None:
+    def _accept_velocity(self, vel: tuple[float, float, float],
+                         t_s: float) -> list[MAVLinkMessage]:
+        """Track ``vel`` until it expires if it is finite (refused as :meth:`_accept_position`
+        refuses a target that is not)."""
         if not self.is_copter:
             vel = (vel[0], vel[1], 0.0)
+        if not all(math.isfinite(v) for v in vel):
+            return statustext(mavlink.MAV_SEVERITY_WARNING, "Guided velocity not finite")
         self.current = _Guided(vel_enu_mps=vel,
                                vel_expiry_s=t_s + self.ap.config.velocity_target_timeout_s)
+        return []
 
     # -- the messages and the command that set a target ---------------------------------------
     def on_position_target_local(self, msg: MAVLinkMessage, t_s: float,
@@ -103,7 +116,7 @@ class GuidedTargets:
                 target = (target[0], target[1], 0.0)
             return self._accept_position(target)
         if mask & IGNORE_VELOCITY != IGNORE_VELOCITY:
-            self._accept_velocity(to_enu(msg.vx, msg.vy, msg.vz), t_s)
+            return self._accept_velocity(to_enu(msg.vx, msg.vy, msg.vz), t_s)
         return []
 
     def on_position_target_global(self, msg: MAVLinkMessage, t_s: float,
@@ -118,7 +131,7 @@ class GuidedTargets:
                                                      mavlink.MAV_FRAME_GLOBAL_INT) else msg.alt
             return self._accept_position((e, n, up if self.is_copter else 0.0))
         if mask & IGNORE_VELOCITY != IGNORE_VELOCITY:
-            self._accept_velocity(ned_to_enu(msg.vx, msg.vy, msg.vz), t_s)
+            return self._accept_velocity(ned_to_enu(msg.vx, msg.vy, msg.vz), t_s)
         return []
 
     def on_mission_item(self, msg: MAVLinkMessage, t_s: float,
@@ -126,6 +139,9 @@ class GuidedTargets:
         """ArduPilot's "fly to here": a MISSION_ITEM(_INT) with current = 2 in GUIDED."""
         src = (msg.get_srcSystem(), msg.get_srcComponent())
         scale = 1e-7 if msg.get_type() == "MISSION_ITEM_INT" else 1.0
+        if not math.isfinite(msg.z):  # the altitude (param7) a MAVLink float may leave NaN
+            return [mavlink.MAVLink_mission_ack_message(src[0], src[1],
+                                                        mavlink.MAV_MISSION_INVALID_PARAM7)]
         target = None
         if self.allowed(nav):
             target = self._global_target(msg.x * scale, msg.y * scale, msg.z, int(msg.frame), nav)

@@ -208,8 +208,10 @@ class MissionExecutor:
             radius = item.params[1] if item.params[1] > 0 else ap.wp_radius_m
             if math.hypot(tx - x, ty - y) > radius or (self.is_copter and abs(tz - z) > 0.2):
                 return []
-            if self.run.hold_until_s is None:
-                self.run.hold_until_s = t_s + max(item.params[0], 0.0)
+            if self.run.hold_until_s is None:  # param1 NaN (MAVLink's "unset"): no hold;
+                # max(NaN, 0) is NaN, and a NaN hold would never end
+                hold_s = item.params[0] if item.params[0] > 0 else 0.0
+                self.run.hold_until_s = t_s + hold_s
             if t_s >= self.run.hold_until_s:
                 return self._advance(t_s, nav)
             return []

@@ -20,6 +20,9 @@ from vehicles.mavlink import (CopterMode, MAVLinkMessage, RoverMode, mavlink, me
 from vehicles.scenario import GeoOrigin, VehicleSpec
 from sitl.vehicle.autopilot.records import SW_VERSION, AutopilotConfig, NavState
 
+#: the largest int32, MESSAGE_INTERVAL.interval_us's type [us]
+INT32_MAX = 2 ** 31 - 1
+
 #: Streamed messages and their default intervals (simulated seconds; 0 = off).
 DEFAULT_INTERVALS_S: dict[str, float] = {
     "HEARTBEAT": 1.0,
@@ -110,7 +113,8 @@ class Streams:
         if message_name(mid) is None:
             return R.MAV_RESULT_FAILED, []
         iv = self.intervals_s.get(mid)  # MESSAGE_INTERVAL: -1 off, 0 not sent by this vehicle
-        us = 0 if iv is None else (-1 if iv <= 0 else int(iv * 1e6))
+        # an interval longer than MESSAGE_INTERVAL's int32 holds is said as the longest it does
+        us = 0 if iv is None else (-1 if iv <= 0 else min(int(iv * 1e6), INT32_MAX))
         return R.MAV_RESULT_ACCEPTED, [R.MAVLink_message_interval_message(mid, us)]
 
     def on_request_data_stream(self, msg: MAVLinkMessage, t_s: float) -> None:

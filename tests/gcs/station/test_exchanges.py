@@ -6,7 +6,8 @@ from __future__ import annotations
 
 import pytest
 
-from gcs.station.exchanges import CommandRefused, ExchangeStatus, VehicleError, VehicleTimeout
+from gcs.station.exchanges import (COMMAND_RETRIES, CommandRefused, ExchangeStatus, VehicleError,
+                                   VehicleTimeout)
 from gcs.station.mavclient import VehicleClient, waypoints_from_enu
 from sitl.system.harness import Harness
 from vehicles.clock import round_time_s
@@ -73,10 +74,11 @@ def test_a_refused_command_and_one_never_answered_fail_with_their_reason(client)
     client.accept(_ack(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_RESULT_DENIED), 0.1)
     assert isinstance(mode.error, CommandRefused) and "DENIED" in str(mode.error)
     hold = client.begin_mode("HOLD")
-    for k in range(1, 8):
+    tries = COMMAND_RETRIES + 1
+    for k in range(1, tries + 2):
         client.service(1.5 * k + 0.01)
-    assert isinstance(hold.error, VehicleTimeout) and "after 6 tries" in str(hold.error)
-    assert len(_commands(client)) == 1 + 6
+    assert isinstance(hold.error, VehicleTimeout) and f"after {tries} tries" in str(hold.error)
+    assert [m.confirmation for m in _commands(client)[1:]] == list(range(tries))
 
 
 def test_exchanges_run_one_after_another_and_a_cancel_ends_them_all(client):

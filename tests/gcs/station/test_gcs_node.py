@@ -18,7 +18,7 @@ from gcs.planner.targets import ConeCTarget
 from gcs.station.messages import (event_to_json, mavlink_key, mavlink_to_json, plan_to_json,
                           roadmap_to_json)
 from gcs.station.node import MirroredLink, Publisher
-from gcs.station.core import GcsError, LinkWatch, MapInbox, vehicle_names
+from gcs.station.core import LINK_LOSS_S, GcsError, LinkWatch, MapInbox, vehicle_names
 from gcs.planner.planners import Plan
 from gcs.planner.roadmap import Roadmap
 from vehicles.mavlink import mavlink
@@ -137,10 +137,11 @@ def test_a_malformed_map_is_dropped_and_the_last_good_one_kept():
 def test_the_link_watch_reports_each_loss_and_return_once():
     state = SimpleNamespace(last_heartbeat_s=0.0)
     watch = LinkWatch({"ugv": SimpleNamespace(state=state)})
-    assert watch.update(1.0) == []
-    assert watch.update(3.5) == [("ugv", True)] and watch.update(4.0) == []
-    state.last_heartbeat_s = 4.5
-    assert watch.update(4.6) == [("ugv", False)] and watch.lost == set()
+    assert watch.update(1.0) == [] and watch.update(LINK_LOSS_S - 0.1) == []
+    lost_s = LINK_LOSS_S + 0.5
+    assert watch.update(lost_s) == [("ugv", True)] and watch.update(lost_s + 0.5) == []
+    state.last_heartbeat_s = lost_s + 1.0
+    assert watch.update(lost_s + 1.1) == [("ugv", False)] and watch.lost == set()
 
 
 def test_the_vehicles_are_checked_against_the_scenario():

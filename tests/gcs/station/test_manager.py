@@ -309,3 +309,26 @@ def test_the_uav_is_led_on_to_path_it_has_not_seen():
         manager.tick(0.5 * (k + 1), _map(0))
     # it has seen the path 6 m ahead of the UGV: led uav_lead_m ahead again
     assert uav.targets[-1] == pytest.approx((3.0, 1.0, 2.0))
+
+
+def test_no_decision_is_taken_on_a_stale_position():
+    path = [(1.0, 1.0), (9.0, 1.0)]
+    uav, ugv = FakeVehicle(), FakeVehicle()
+    planner = ListPlanner(path, path)
+    manager = MissionManager(SETUP, planner, ORIGIN, None, ugv, uav,
+                             config=ManagerConfig(stale_telemetry_s=2.0))
+    ugv.pos_time_s = uav.pos_time_s = 0.0
+    manager.tick(0.0, _map(0))
+    assert len(planner.requests) == 1 and len(uav.targets) == 1
+    # 2.5 s without a position of either: no replan on the new map, the UAV not led
+    ugv.pos_enu_m = (3.0, 1.5, 0.0)  # as last heard, 0.5 m off the path
+    manager.tick(2.5, _map(1))
+    assert len(planner.requests) == 1 and len(uav.targets) == 1
+    assert [e.text for e in manager.record.events][-1] == \
+        "ugv: position stale; the mission waits"
+    ugv.pos_time_s = uav.pos_time_s = 2.6  # fresh again: the mission goes on from there
+    manager.tick(2.8, _map(1))
+    assert len(planner.requests) == 2 and planner.requests[-1].ugv_xy_m == (3.0, 1.5)
+    assert len(uav.targets) == 2
+    assert [e.text for e in manager.record.events][-1] == \
+        "ugv: position fresh again; the mission goes on"

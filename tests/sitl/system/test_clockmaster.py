@@ -21,7 +21,7 @@ import zenoh
 
 from fusion.bus import Bus, BusConfig
 from fusion.clocks import GRANT_KEY, LockstepClock
-from sitl.system.clockmaster import Barrier, ClockError, ClockMaster
+from sitl.system.clockmaster import Barrier, ClockError, ClockMaster, Rejoins
 from sitl.system.launcher import free_port, wait_for
 
 pytestmark = pytest.mark.timeout(60)
@@ -138,6 +138,27 @@ def test_dropping_the_last_holder_releases_the_world():
     assert not b.on_done("c", 0.1)  # a late done from the dropped one is ignored
     with pytest.raises(ClockError):
         b.drop("nobody")
+
+
+def test_a_restarted_participant_holds_the_world_until_it_has_joined_and_counts_on():
+    b = Barrier(["fusion", "gcs"], math.inf)
+    rejoins = Rejoins(b)
+    assert not rejoins.expect("fusion")  # before grant 0 there is nothing to rejoin
+    ready_all(b)
+    b.on_done("fusion", 0.0, {"coopnav/map/obstacles": 3})
+    b.on_done("gcs", 0.0)
+    assert b.next_grant(0.0) == (0.1, {"coopnav/map/obstacles": 3})
+    assert not rejoins.due("fusion")  # not expected to rejoin
+    assert rejoins.expect("fusion") and not rejoins.expect("nobody")
+    assert not rejoins.due("fusion")  # gcs is still in the round: its messages uncounted
+    b.on_done("gcs", 0.1, {"coopnav/gcs/events": 2})
+    assert b.held_by() == ["fusion"] and b.next_grant(0.0) is None  # the world holds
+    assert rejoins.due("fusion") and b.sent_by("fusion") == {"coopnav/map/obstacles": 3}
+    assert b.totals == {"coopnav/map/obstacles": 3, "coopnav/gcs/events": 2}  # in its join
+    b.on_done("fusion", 0.1, {"coopnav/map/obstacles": 4})  # its predecessor's 3, and one
+    rejoins.done("fusion")
+    assert not rejoins.due("fusion")  # joined
+    assert b.next_grant(0.0) == (0.2, {"coopnav/map/obstacles": 4, "coopnav/gcs/events": 2})
 
 
 def test_dropping_an_unready_participant_lets_grant_0_out():
@@ -328,8 +349,8 @@ class Network:
         self.masters.append(master)
         return master
 
-    def clock(self, name: str) -> LockstepClock:
-        clock = LockstepClock(self.bus(), name)
+    def clock(self, name: str, rejoin: bool = False) -> LockstepClock:
+        clock = LockstepClock(self.bus(), name, rejoin)
         self.clocks.append(clock)
         return clock
 
@@ -502,3 +523,33 @@ def test_paced_run_on_zenoh_follows_the_wall_clock(net):
         assert runner.times == [t_(n) for n in range(11)]
     assert master.wait_granted(t_(11), timeout_wall_s=30)
     assert master.stats().wall_s >= 1.1 / speedup - 1e-3
+
+
+def test_a_restarted_participant_rejoins_skips_what_it_missed_and_counts_on(net):
+    """fusion publishes a message a quantum and gcs handles each; fusion's first clock is
+    closed mid-run (its process ended) and a new one of the same name rejoins: the world
+    holds for it, it takes no grant before its join, and gcs goes on handling its messages,
+    counted on from the first one's, each a quantum after it was sent."""
+    master = net.master(["fusion", "gcs"])
+    got: list[tuple[float, int]] = []
+    gcs = net.clock("gcs")
+    gcs.subscribe("test/fusion/map", lambda key, obj: got.append((gcs.now_s, obj["n"])))
+
+    def publish(clock: LockstepClock, t: float) -> None:
+        clock._bus.publish("test/fusion/map", {"n": round(t * 10)})
+
+    first = net.clock("fusion")
+    Runner(net, gcs, until_s=t_(30)).start()
+    Runner(net, first, until_s=t_(10), step=publish).start().join()
+    first.close()
+    assert wait_until(lambda: master.granted_s == t_(11) and master.held_by() == ["fusion"])
+    assert master.expect_rejoin("fusion")
+    second = net.clock("fusion", rejoin=True)
+    new = Runner(net, second, until_s=t_(30), step=publish).start()
+    new.join()
+    assert new.times[0] == t_(11)  # the world held: it joins at the grant it missed
+    assert wait_until(lambda: len(got) >= 11 + len(new.times) - 1)
+    handled = {n: t for t, n in got}
+    assert sorted(handled) == list(range(30))  # every message once, none lost, none twice
+    assert all(abs(t - (n + 1) * Q) < 1e-6 for n, t in handled.items())
+    assert master.malformed == {}

@@ -145,7 +145,7 @@ def _goal_times(run_dir: Path) -> list[float]:
 def _ours(pid: int) -> bool:
     """Whether ``pid`` is still one of the coopnav children (not a recycled pid)."""
     try:
-        return b"gcs" in Path(f"/proc/{pid}/cmdline").read_bytes()
+        return b"-m\x00sitl\x00" in Path(f"/proc/{pid}/cmdline").read_bytes()
     except OSError:
         return False
 

@@ -7,7 +7,7 @@ import pytest
 from vehicles.frames import enu_to_geodetic
 from vehicles.mavlink import Codec, mavlink
 from vehicles.scenario import VehicleKind
-from sitl.vehicle.mission import MissionServer
+from sitl.vehicle.mission import ITEM_TIMEOUT_S, MAX_RETRIES, MissionServer
 
 GCS = Codec(255, 190)
 
@@ -84,15 +84,28 @@ def test_upload_retries_then_cancels_keeping_mission(server, paper):
                             (0, 0, 0), 0)
     requests, t = 1, 10.0
     while True:
-        t += 0.26
+        t += ITEM_TIMEOUT_S + 0.01
         out, note = server.tick(t)
         if out and out[0].get_type() == "MISSION_ACK":
             break
         assert out[0].get_type() == "MISSION_REQUEST_INT" and out[0].seq == 0
         requests += 1
-    assert requests == 1 + 5
+    assert requests == 1 + MAX_RETRIES
     assert out[0].type == mavlink.MAV_MISSION_OPERATION_CANCELLED and "timed out" in note
     assert server.items == before and not server.uploading
+
+
+def test_the_last_item_sent_again_after_a_lost_ack_is_acked_again_and_changes_nothing(
+        server, paper):
+    ack, replaced, _, _ = upload(server, paper, [(1, 2), (2, 3)])
+    assert ack.type == mavlink.MAV_MISSION_ACCEPTED and replaced is not None
+    items = server.items
+    out, replaced, note = server.handle(item(paper, 2, 2, 3), 5.0, (0.5, 0.5, 0.0), 0)
+    assert [m.get_type() for m in out] == ["MISSION_ACK"]
+    assert out[0].type == mavlink.MAV_MISSION_ACCEPTED and replaced is None
+    assert server.items == items and not server.uploading
+    # an earlier item of it, or the last item of an upload never accepted, gets nothing
+    assert server.handle(item(paper, 1, 1, 2), 5.0, (0.5, 0.5, 0.0), 0)[0] == []
 
 
 def test_duplicate_item_is_asked_again_not_failed(server, paper):

@@ -175,23 +175,29 @@ def test_garbage_datagrams_are_counted_and_ignored(start_vehicle):
     vehicle_addr = next(iter(link.endpoint.conn.clients))
     junk = [b"\x00" * 20, os.urandom(64), b"GET / HTTP/1.1\r\n\r\n",
             bytes([0xFD, 9, 0, 0, 0, 255, 190, 0, 0, 0]) + os.urandom(11)]
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+    peer = link.endpoint.conn.port  # from the ground station's own port: its peer's junk
+    for data in junk:
+        peer.sendto(data, vehicle_addr)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as stranger:  # anyone else's
         for data in junk:
-            s.sendto(data, vehicle_addr)
+            stranger.sendto(data, vehicle_addr)
     ugv.set_message_interval("SYS_STATUS", 0.2)
     ugv.wait_until(lambda st: st.errors_comm >= len(junk), 5.0, "errors_comm count")
     assert ugv.command(mavlink.MAV_CMD_DO_PARACHUTE) == mavlink.MAV_RESULT_UNSUPPORTED
     ugv.arm()
     assert proc.alive()
+    assert proc.stop() == 0
+    text = proc.log_path.read_text()
+    assert f"ugv dropped {len(junk)} datagrams of senders other than its peer" in text, text
 
 
 def test_a_truncated_frame_does_not_swallow_the_next_datagram(start_vehicle):
     proc, link, ugv = start_vehicle(VehicleKind.ROVER, 2)
     ugv.wait_heartbeat(20.0)
     vehicle_addr = next(iter(link.endpoint.conn.clients))
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        # junk that ends with the start of a MAVLink 2 frame header (a 9-byte payload to come)
-        s.sendto(b"\x00" * 8 + bytes([0xFD, 9, 0, 0]), vehicle_addr)
+    # junk from its peer's port that ends with the start of a MAVLink 2 frame header (a 9-byte
+    # payload to come)
+    link.endpoint.conn.port.sendto(b"\x00" * 8 + bytes([0xFD, 9, 0, 0]), vehicle_addr)
     time.sleep(0.2)  # let it arrive, alone, before the command's datagram
     # no retry: the first COMMAND_LONG itself must get through
     assert ugv.command(mavlink.MAV_CMD_DO_PARACHUTE, retries=0) == mavlink.MAV_RESULT_UNSUPPORTED
