@@ -29,11 +29,13 @@ $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 run: $(VENV)/.installed
 	$(BIN)/coopnav run --scenario paper --planner adp --speedup $(SPEEDUP) --out $(OUT)
 
-# The rooms' one-way imports (pyproject's [tool.importlinter]) first, then the suite; pytest exits
-# 5 when it collected no test: that is a failure too.
+# The rooms' one-way imports (pyproject's [tool.importlinter]) first, then the suite in two
+# worker processes, a test file each at a time (most tests wait on processes of their own, so
+# two cores are better used; a file's module-wide runs are made once); pytest exits 5 when it
+# collected no test: that is a failure too.
 test: $(VENV)/.installed-test
 	$(BIN)/lint-imports --no-logo --no-cache
-	$(BIN)/python -m pytest $(PYTEST_ARGS); rc=$$?; \
+	$(BIN)/python -m pytest -n 2 --dist loadfile $(PYTEST_ARGS); rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; exit $$rc
 
 clean:

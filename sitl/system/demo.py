@@ -105,6 +105,10 @@ def run_demo(scenario_name: str, speedup: float, out_dir: Path) -> int:
     return 0 if ok else 1
 
 
+#: wall seconds the vehicle processes may take to start and send their first heartbeat
+STARTUP_WALL_S = 60.0
+
+
 def start_missions(origin: GeoOrigin, uav: VehicleClient, ugv: VehicleClient,
                    waypoints_m, alt_m: float) -> None:
     """Both vehicles flying ``waypoints_m`` in AUTO: upload to each, take the quadrotor off to
@@ -122,7 +126,9 @@ def _fly(scenario: Scenario, clients: dict[str, VehicleClient], group: ClientGro
     uav, ugv = clients["uav"], clients["ugv"]
     n = len(waypoints)
     for c in clients.values():
-        c.wait_heartbeat(timeout_s=30.0)
+        # the vehicles' clock runs from their common epoch while they start: wait for as long
+        # as a process may take to start on a busy machine, in simulated seconds
+        c.wait_heartbeat(timeout_s=STARTUP_WALL_S * c.link.clock.speedup)
     start_missions(scenario.world.origin, uav, ugv, waypoints, alt_m)
     limit_s = scenario.mission.time_limit_s
     next_report = [0.0]

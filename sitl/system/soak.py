@@ -162,9 +162,9 @@ def soak_report(samples: Sequence[MissionSample], wall_s: float = math.nan,
     least of the last ``tail`` missions after the first) grew by more than ``count_limit``."""
     problems: list[str] = []
     if not samples:
-        return SoakReport(0, 0.0, wall_s, (), math.nan, math.nan, math.nan, math.nan, 0.0,
-                          math.nan, {}, {}, {}, 0, 0, 0, 0, 0, 0, 0, 0, 0, False, False,
-                          ("no mission flown",))
+        nan = math.nan
+        return SoakReport(0, 0.0, wall_s, (), nan, nan, nan, nan, 0.0, nan, {}, {}, {},
+                          0, 0, 0, 0, 0, 0, 0, 0, 0, False, False, ("no mission flown",))
     first, last = samples[0], samples[-1]
     ends = samples[1:][-tail:] or [first]
     fds_end = min(s.fds for s in ends)
@@ -196,12 +196,17 @@ def soak_report(samples: Sequence[MissionSample], wall_s: float = math.nan,
         problems.append(f"threads grew from {first.py_threads} Python / {first.os_threads} OS "
                         f"to {py_end} / {os_end} (the least of the last {len(ends)} missions)")
     return SoakReport(
-        len(samples), sum(s.mission_s for s in samples), wall_s, failed, first.rss_mib,
-        last.rss_mib, rss_growth, max(s.rss_mib for s in samples),
-        trend([s.rss_mib for s in samples]),
-        growth(samples[len(samples) // 2].rss_mib, last.rss_mib), child_first, child_last,
-        child_growth, first.fds, last.fds, fds_end, first.py_threads, last.py_threads, py_end,
-        first.os_threads, last.os_threads, os_end, fd_leak, thread_leak, tuple(problems))
+        missions=len(samples), sim_s=sum(s.mission_s for s in samples), wall_s=wall_s,
+        failed=failed, rss_first_mib=first.rss_mib, rss_last_mib=last.rss_mib,
+        rss_growth=rss_growth, rss_max_mib=max(s.rss_mib for s in samples),
+        rss_trend_mib_per_mission=trend([s.rss_mib for s in samples]),
+        rss_growth_second_half=growth(samples[len(samples) // 2].rss_mib, last.rss_mib),
+        child_first_mib=child_first, child_last_mib=child_last, child_growth=child_growth,
+        fds_first=first.fds, fds_last=last.fds, fds_tail_min=fds_end,
+        py_threads_first=first.py_threads, py_threads_last=last.py_threads,
+        py_threads_tail_min=py_end, os_threads_first=first.os_threads,
+        os_threads_last=last.os_threads, os_threads_tail_min=os_end, fd_leak=fd_leak,
+        thread_leak=thread_leak, problems=tuple(problems))
 
 
 def _pct(value: float) -> str:
@@ -247,10 +252,11 @@ def report_lines(samples: Sequence[MissionSample], report: SoakReport) -> list[s
                    f"{s.os_threads:7d} |{' ' * 12}{peaks}")
     out += [f"soak process RSS    {report.rss_first_mib:.1f} MiB after mission 1, "
             f"{report.rss_last_mib:.1f} MiB after mission {report.missions} "
-            f"({_pct(report.rss_growth)}; max {report.rss_max_mib:.1f} MiB, trend "
+            f"({_pct(report.rss_growth)})",
+            f"{'':20s}max {report.rss_max_mib:.1f} MiB; trend "
             f"{report.rss_trend_mib_per_mission:+.3f} MiB per mission; "
             f"{_pct(report.rss_growth_second_half)} from mission "
-            f"{report.missions // 2 + 1} to the last)",
+            f"{report.missions // 2 + 1} to the last",
             _count_line("open fds", report.fds_first, report.fds_last, report.fds_tail_min,
                         report.fd_leak),
             _count_line("threads (Python)", report.py_threads_first, report.py_threads_last,

@@ -396,12 +396,26 @@ def test_children_of_a_run_killed_outright_stop_and_close_the_log(tmp_path):
     assert read_log(run_dir / "run.mcap").complete
 
 
-def test_a_crashed_child_stops_the_others_and_the_run_fails_naming_it(tmp_path):
-    code, stdout, run_dir, left = _disturbed(
-        tmp_path, lambda _, children: os.kill(children["fusion"], signal.SIGKILL))
-    assert code == 1 and "fusion ended unexpectedly" in stdout, stdout
-    assert "crashed          fusion" in stdout
-    assert left == []
+def _kill_fusion_each_time(run: CoopnavRun, children: dict[str, int]) -> None:
+    """SIGKILL the fusion node, and each one started in its place, four times in all."""
+    killed: set[int] = set()
+    deadline = time.monotonic() + DEADLINE_WALL_S
+    while len(killed) < 4 and run.popen.poll() is None and time.monotonic() < deadline:
+        pid = run.pids().get("fusion")  # the latest one
+        if pid is not None and pid not in killed and _ours(pid):
+            os.kill(pid, signal.SIGKILL)
+            killed.add(pid)
+        time.sleep(0.05)  # until the next one is started
+
+
+def test_a_child_that_keeps_crashing_stops_the_others_and_the_run_fails_naming_it(tmp_path):
+    code, stdout, run_dir, _ = _disturbed(tmp_path, _kill_fusion_each_time)
+    assert code == 1 and "started again (3 of 3)" in stdout, stdout
+    assert "run: fusion ended unexpectedly; stopping every process" in stdout
+    assert "crashed          fusion" in stdout and "restarted        fusion 3x" in stdout
+    every = [int(line.split()[1]) for line in (run_dir / "processes.txt").read_text()
+             .splitlines()]
+    assert len(every) == 5 + 3 and not [pid for pid in every if _ours(pid)]
     assert read_log(run_dir / "run.mcap").complete
 
 

@@ -25,6 +25,9 @@ pytestmark = pytest.mark.integration
 
 WAYPOINTS = ((1.0, 2.0), (2.2, 4.5), (3.8, 2.4), (1.5, 2.0))
 SPEEDUP = 10.0
+#: simulated seconds a vehicle may take to start and send its first heartbeat: a minute of wall
+#: time at SPEEDUP (its clock runs from the epoch while the process starts)
+STARTUP_S = 60.0 * SPEEDUP
 
 
 @pytest.fixture
@@ -61,7 +64,7 @@ def test_both_processes_fly_their_missions_and_report_positions(paper, start_veh
         return collect
 
     for c in (uav, ugv):
-        c.wait_heartbeat(20.0)
+        c.wait_heartbeat(STARTUP_S)
         c.add_listener(collector(c.sysid))
         o = c.request_message("GPS_GLOBAL_ORIGIN")
         assert (o.latitude * 1e-7, o.longitude * 1e-7, o.altitude * 1e-3) == pytest.approx(
@@ -110,7 +113,7 @@ def test_other_connection_strings(processes, vehicle_end, gcs_end, kind):
 
 def test_refusals_over_the_wire(paper, start_vehicle):
     proc, _, ugv = start_vehicle(VehicleKind.ROVER, 2)
-    ugv.wait_heartbeat(20.0)
+    ugv.wait_heartbeat(STARTUP_S)
     ugv.upload_mission(waypoints_from_enu(paper.world.origin, WAYPOINTS, 0.0))
     kept = [(i.x, i.y) for i in ugv.download_mission()]
     with pytest.raises(MissionRefused) as info:
@@ -129,7 +132,7 @@ def test_gcs_failsafe_in_processes(paper, start_vehicle):
     _, _, ugv = start_vehicle(VehicleKind.ROVER, 2, speedup=5.0, group=group,
                               extra=("--gcs-timeout", "3"))
     for c in (uav, ugv):
-        c.wait_heartbeat(20.0)
+        c.wait_heartbeat(STARTUP_S)
     start_missions(paper.world.origin, uav, ugv, WAYPOINTS, 2.0)
     group.wait_until(lambda: True, 1.0)
     for c in (uav, ugv):
@@ -171,7 +174,7 @@ def test_pymavlink_mode_mapping_and_flightmode(start_vehicle):
 
 def test_garbage_datagrams_are_counted_and_ignored(start_vehicle):
     proc, link, ugv = start_vehicle(VehicleKind.ROVER, 2)
-    ugv.wait_heartbeat(20.0)
+    ugv.wait_heartbeat(STARTUP_S)
     vehicle_addr = next(iter(link.endpoint.conn.clients))
     junk = [b"\x00" * 20, os.urandom(64), b"GET / HTTP/1.1\r\n\r\n",
             bytes([0xFD, 9, 0, 0, 0, 255, 190, 0, 0, 0]) + os.urandom(11)]
@@ -193,7 +196,7 @@ def test_garbage_datagrams_are_counted_and_ignored(start_vehicle):
 
 def test_a_truncated_frame_does_not_swallow_the_next_datagram(start_vehicle):
     proc, link, ugv = start_vehicle(VehicleKind.ROVER, 2)
-    ugv.wait_heartbeat(20.0)
+    ugv.wait_heartbeat(STARTUP_S)
     vehicle_addr = next(iter(link.endpoint.conn.clients))
     # junk from its peer's port that ends with the start of a MAVLink 2 frame header (a 9-byte
     # payload to come)
@@ -209,7 +212,7 @@ def test_a_truncated_frame_does_not_swallow_the_next_datagram(start_vehicle):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signals_end_the_process_cleanly(start_vehicle, sig):
     proc, _, client = start_vehicle(VehicleKind.ROVER, 2)
-    client.wait_heartbeat(20.0)
+    client.wait_heartbeat(STARTUP_S)
     os.kill(proc.pid, sig)
     assert proc.popen.wait(10) == 0
     log = proc.log_path.read_text()
@@ -220,11 +223,11 @@ def test_signing_refuses_unsigned_commands(start_vehicle):
     key = bytes(range(32))
     _, _, signed = start_vehicle(VehicleKind.ROVER, 2, link_key=key,
                                  extra=("--signing-key", key.hex()))
-    signed.wait_heartbeat(20.0)
+    signed.wait_heartbeat(STARTUP_S)
     assert signed.command(mavlink.MAV_CMD_DO_PARACHUTE) == mavlink.MAV_RESULT_UNSUPPORTED
     signed.arm()
     proc, _, unsigned = start_vehicle(VehicleKind.ROVER, 3, extra=("--signing-key", key.hex()))
-    unsigned.wait_heartbeat(20.0)  # signing authenticates, it does not hide telemetry
+    unsigned.wait_heartbeat(STARTUP_S)  # signing authenticates, it does not hide telemetry
     with pytest.raises(VehicleTimeout):
         unsigned.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, retries=1)
     unsigned.wait_until(lambda st: st.errors_comm >= 2, 10.0, "rejected commands counted")
