@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import logging
 import math
+import multiprocessing
 import socket
 import threading
 import time
@@ -469,8 +470,8 @@ def run(opts: RunOptions) -> RunSummary:
         reason += f" ({', '.join(ugv_lost)} ended unexpectedly)"
     success = status == "succeeded" and follower.collisions == 0 and not crashed and \
         not interrupted and not outcome.held_by and gcs_status == 0 and not ugv_lost
-    plot_path = _plot(mission.log_path, run_dir / "run.png")
-    targets = _targets(mission.log_path) if scenario.targets else ()
+    plot_path, targets = _analysed(mission.log_path, run_dir / "run.png",
+                                   bool(scenario.targets))
     success = success and all(m.detected and m.ugv_measured for m in targets) and \
         len(targets) == len(scenario.targets)
     mission_s = 0.0
@@ -567,22 +568,36 @@ def _wait(mission: MissionRun, master: ClockMaster, follower: Follower, stop: St
         time.sleep(0.05)
 
 
-def _plot(log_path: Path, png: Path) -> Path | None:
-    """The paper's figure drawn from the log (None, with a warning, when it cannot be)."""
+def _analysed(log_path: Path, png: Path, with_targets: bool
+              ) -> tuple[Path | None, tuple[TargetMeasures, ...]]:
+    """The paper's figure drawn from the log, and the per-target measures, made in a process of
+    their own: reading a whole log makes a great many small objects, and the heap of a process
+    that runs mission after mission (a soak, a benchmark) would keep the arenas they leave."""
+    context = multiprocessing.get_context("spawn")
+    with context.Pool(1) as pool:
+        return pool.apply(_analyse, (log_path, png, with_targets))
+
+
+def _analyse(log_path: Path, png: Path, with_targets: bool
+             ) -> tuple[Path | None, tuple[TargetMeasures, ...]]:
+    """The figure (None, with a warning, when it cannot be drawn) and the per-target measures
+    (none, with a warning, when the log cannot be read) of one log, read once."""
     try:
-        return plot_at(read_log(log_path), png)
+        recorded = read_log(log_path)
     except (LogError, OSError, ValueError) as exc:
         log.warning("no plot: %s", exc)
-        return None
-
-
-def _targets(log_path: Path) -> tuple[TargetMeasures, ...]:
-    """The per-target measures of the log (none, with a warning, when it cannot be read)."""
+        return None, ()
     try:
-        return measures(read_log(log_path)).targets
+        plot = plot_at(recorded, png)
+    except (LogError, OSError, ValueError) as exc:
+        log.warning("no plot: %s", exc)
+        plot = None
+    try:
+        targets = measures(recorded).targets if with_targets else ()
     except (LogError, OSError, ValueError) as exc:
         log.warning("no target measures: %s", exc)
-        return ()
+        targets = ()
+    return plot, targets
 
 
 def run_main(opts: RunOptions) -> int:

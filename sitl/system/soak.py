@@ -471,19 +471,9 @@ def write_json(path: Path, samples: Sequence[MissionSample], report: SoakReport)
 # ---------------------------------------------------------------------------------------------
 # the command line (``coopnav bench soak``)
 
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The options of ``coopnav bench soak``."""
-    p.add_argument("--sim-hours", type=float, default=2.0,
-                   help="simulated hours of missions to fly (2)")
-    p.add_argument("--scenario", default="paper", help="the scenario flown (paper)")
-    p.add_argument("--out", type=Path, default=Path("runs/soak"),
-                   help="folder of the runs (runs/soak)")
-    p.add_argument("--json", type=Path, default=None,
-                   help="also write the missions and the verdict as JSON")
-
-
 def run_command(args: argparse.Namespace) -> int:
-    """``coopnav bench soak``: 0 when the soak is ok, 1 otherwise."""
+    """``coopnav bench soak`` (its options in :mod:`sitl.system.cli`): 0 when the soak is ok,
+    1 otherwise."""
     report = soak(args.sim_hours, args.scenario, args.out, args.json,
                   progress=lambda line: print(line, flush=True))
     return 0 if report.ok else 1

@@ -3,7 +3,6 @@ of /proc and of a run's files, and two real missions end to end."""
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
@@ -13,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from sitl.system import soak as soak_mod
-from sitl.system.soak import (COUNT_LEAK_LIMIT, ChildSampler, MissionSample, add_arguments,
+from sitl.system.soak import (COUNT_LEAK_LIMIT, ChildSampler, MissionSample,
                               growth, own_usage, read_processes, report_lines, sample_line,
                               soak, soak_report, status_mib, trend)
 
@@ -211,12 +210,14 @@ def test_the_sampler_reads_only_its_own_children(tmp_path):
 
 
 def test_the_command_line_options():
-    p = argparse.ArgumentParser()
-    add_arguments(p)
-    args = p.parse_args([])
+    from sitl.cli import build_parser
+
+    p = build_parser()
+    args = p.parse_args(["bench", "soak"])
     assert (args.sim_hours, args.scenario, args.out, args.json) == (2.0, "paper",
                                                                   Path("runs/soak"), None)
-    args = p.parse_args(["--sim-hours", "0.5", "--json", "s.json", "--out", "x"])
+    args = p.parse_args(["bench", "soak", "--sim-hours", "0.5", "--json", "s.json", "--out",
+                         "x"])
     assert (args.sim_hours, args.json, args.out) == (0.5, Path("s.json"), Path("x"))
 
 
