@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import math
 from pathlib import Path
+from typing import Any, Callable
 
 from vehicles.secretfiles import SecretFileError, decode_signing_key, read_signing_key_file
 
@@ -19,24 +20,33 @@ class UsageError(Exception):
     """A command-line value that is not what was expected."""
 
 
-def positive(text: str) -> float:
+def _within(text: str, convert: Callable[[str], Any], accept: Callable[[Any], bool],
+            expected: str, not_a: str | None = None) -> Any:
+    """``convert(text)`` if ``accept`` takes it; else the one-line error "expected EXPECTED"
+    (``not_a`` when it does not even convert)."""
     try:
-        value = float(text)
+        value = convert(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected {not_a or expected}, got {text!r}") from None
+    if not accept(value):
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
     return value
+
+
+def positive(text: str) -> float:
+    return _within(text, float, lambda v: v > 0, "a number > 0", "a number")
+
+
+def probability(text: str) -> float:
+    return _within(text, float, lambda v: 0.0 <= v <= 1.0, "a probability 0..1")
+
+
+def milliseconds(text: str) -> float:
+    return _within(text, float, lambda v: math.isfinite(v) and v >= 0, "milliseconds >= 0")
 
 
 def sysid(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer 1..254, got {text!r}") from None
-    if not 1 <= value <= 254:
-        raise argparse.ArgumentTypeError(f"expected an integer 1..254, got {text!r}")
-    return value
+    return _within(text, int, lambda v: 1 <= v <= 254, "an integer 1..254")
 
 
 def hex_key(text: str) -> bytes:
@@ -73,13 +83,7 @@ def signing_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def count(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return value
+    return _within(text, int, lambda v: v >= 1, "an integer >= 1")
 
 
 def speedups(text: str) -> tuple[float, ...]:

@@ -25,7 +25,8 @@ import argparse
 import math
 from pathlib import Path
 
-from vehicles.cliargs import UsageError, count, positive, speedup, speedups
+from vehicles.cliargs import (UsageError, count, milliseconds, positive, probability, speedup,
+                              speedups)
 from vehicles.scenario import ScenarioError, builtin_scenarios, load_scenario
 from fusion.cli import bus_config, lockstep, zenoh_arguments
 from gcs.station.cli import planner_argument
@@ -63,26 +64,6 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     _fault_arguments(p, "--mavlink-", "a lockstep coopnav linkproxy in front of each vehicle, "
                                       "with these faults each way: ")
     p.set_defaults(handler=_run_run, process=False)
-
-
-def probability(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a probability 0..1, got {text!r}") from None
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"expected a probability 0..1, got {text!r}")
-    return value
-
-
-def milliseconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected milliseconds >= 0, got {text!r}") from None
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"expected milliseconds >= 0, got {text!r}")
-    return value
 
 
 def _fault_arguments(p: argparse.ArgumentParser, prefix: str, what: str) -> None:
