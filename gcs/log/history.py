@@ -1,7 +1,9 @@
 """What the recorder keeps for a restarted fusion node: every scan and look for targets so far.
 
-The recorder takes the bus's messages a lockstep round at a time, by key, as the fusion node
-does, so the scans it holds are in the very order the fusion node applied them. A fusion node
+The recorder keeps them as they arrive, each key's in the order its one publisher put them
+(the order the fusion node takes each key's in; the fused map does not depend on the order
+across keys), from the moment they arrive: a restart holds the world in the round it happened
+in, and that round's scans are to be there too. A fusion node
 that restarts mid-run (``coopnav fusion --rejoin``) asks for them on ``coopnav/record/history``
 (a zenoh query; the reply is :func:`history_payload`), applies the first of each key as many
 as its join counted (:func:`fusion.history.take_history`), and so has the map an uninterrupted

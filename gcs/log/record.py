@@ -159,16 +159,12 @@ class Taker:
     """Each bus message into the recording at the recorder's current simulated time; no
     message may cost the log the ones after it."""
 
-    def __init__(self, recording: Recording, flush: Flusher,
-                 history: History | None = None) -> None:
+    def __init__(self, recording: Recording, flush: Flusher) -> None:
         self.recording, self.flush = recording, flush
-        self.history = history
         self.t_s = 0.0
         self.taken = 0
 
     def on_message(self, key: str, obj: dict[str, Any], data: bytes) -> None:
-        if self.history is not None:
-            self.history.add(key, data)
         try:
             self.recording.record(self.t_s, key, obj, data)
         except Exception:
@@ -197,10 +193,14 @@ def run_recorder(opts: RecordOptions) -> int:
         recording = Recording(writer, scenario)
         recording.start(0.0)
         flush = Flusher(writer, opts.flush_period_s)
-        history = History()  # for a fusion node that restarts (coopnav/record/history)
-        taker = Taker(recording, flush, history)
-        clock.subscribe(RECORD_KEY, taker.on_message, with_bytes=True)
+        # for a participant that restarts (coopnav/record/history): kept as they arrive, not a
+        # round later as recorded, so that the scans of the round a restart holds the world in
+        # are there too
+        history = History()
+        bus.subscribe(RECORD_KEY, lambda key, obj, data: history.add(key, data), with_bytes=True)
         bus.queryable(HISTORY_KEY, history.payload)
+        taker = Taker(recording, flush)
+        clock.subscribe(RECORD_KEY, taker.on_message, with_bytes=True)
         freeze_heap()
         log.info("recording %s to %s", RECORD_KEY, opts.out)
         log.info("%s ready in %.2f s", "record", process_age_s())
@@ -216,7 +216,9 @@ def run_recorder(opts: RecordOptions) -> int:
             flush(max(round_start_s(isinstance(clock, LockstepClock), before, t_s) or 0.0, 0.0))
         taker.t_s = max(clock.now_s or 0.0, 0.0)
         clock.drain()  # the last words of the others (a ground station's end, say)
-        bad = sum(bus.malformed.values())
+        # each malformed payload is counted by both subscriptions of coopnav/** (the log's and
+        # the history's)
+        bad = sum(bus.malformed.values()) // 2
     log.info("recorded %d messages (%d Foxglove) to %s; %d malformed payloads dropped",
              writer.messages, recording.converted, opts.out, bad)
     print(f"record: {writer.messages} messages in {opts.out}", flush=True)

@@ -127,6 +127,11 @@ class Barrier:
             log.debug("clock: ignoring %s from dropped participant %r", what, name)
         return False
 
+    def forget_done(self, name: str) -> None:
+        """Take ``name`` as having done nothing of the last grant's round (it is being started
+        again: it holds the world until its new process says done)."""
+        self._done_s.pop(name, None)
+
     def sent_by(self, name: str) -> dict[str, int]:
         """The cumulative counts of the streams ``name`` sent on, as its dones gave them."""
         return dict(self._sent.get(name, {}))
@@ -324,6 +329,7 @@ class Rejoins:
         if b.granted_s is None or name not in b.live:
             return False
         self.names.add(name)
+        b.forget_done(name)  # ended after its done or before: it holds the world either way
         return True
 
     def due(self, name: str) -> bool:
