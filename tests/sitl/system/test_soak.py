@@ -188,8 +188,11 @@ def test_status_fields_and_processes_txt(tmp_path):
 
 
 def test_the_sampler_reads_only_its_own_children(tmp_path):
+    import socket
     import subprocess
     import sys
+
+    from sitl.system.launcher import free_port
 
     child = subprocess.Popen([sys.executable, "-c", "import sys; sys.stdin.read()"],
                              stdin=subprocess.PIPE)
@@ -199,8 +202,9 @@ def test_the_sampler_reads_only_its_own_children(tmp_path):
         sampler = ChildSampler()
         sampler.on_line("mission under way")  # not the first line of a run: nothing yet
         assert sampler.run_dir is None
+        port = free_port(socket.SOCK_STREAM)  # only named in the line: nothing listens
         sampler.on_line(f"run: paper, planner adp, speedup max, processes in {tmp_path}, "
-                        f"zenoh on tcp/127.0.0.1:7447")
+                        f"zenoh on tcp/127.0.0.1:{port}")
         assert sampler.run_dir == tmp_path
         peaks = sampler.stop()
     finally:
