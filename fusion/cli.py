@@ -50,13 +50,19 @@ def lockstep(args: argparse.Namespace) -> bool:
     """``--clock lockstep``, which needs a zenoh endpoint."""
     if args.clock != "lockstep":
         if math.isinf(args.speedup):
-            raise UsageError("--speedup max: only with --clock lockstep (the wall clock needs "
-                             "a number)")
+            raise UsageError(f"--speedup max: only with --clock lockstep (the {args.clock} "
+                             "clock needs a number)")
         return False
     if not has_endpoint(args):
         raise UsageError("--clock lockstep: give --zenoh-connect, --zenoh-listen or "
                          "--zenoh-config (the clock is on zenoh)")
     return True
+
+
+def vehicle_time(args: argparse.Namespace) -> bool:
+    """``--clock vehicle``: simulated time is the vehicles' own."""
+    lockstep(args)  # the checks of the speedup
+    return args.clock == "vehicle"
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -83,4 +89,4 @@ def _run_fusion(args: argparse.Namespace) -> int:
     return run_fusion(FusionOptions(policy=Policy(args.policy), rate_hz=args.rate,
                                     bus=bus_config(args), speedup=args.speedup,
                                     epoch_wall_s=args.epoch, lockstep=lockstep(args),
-                                    rejoin=args.rejoin))
+                                    rejoin=args.rejoin, vehicle_time=vehicle_time(args)))

@@ -98,6 +98,9 @@ __all__ = [
     "proxied_stream",
     "ready_key",
     "trim_key",
+    "VEHICLE_TIME_KEY",
+    "parse_vehicle_time",
+    "vehicle_time_to_json",
 ]
 
 CLOCK_PREFIX = "coopnav/clock/"
@@ -105,6 +108,9 @@ GRANT_KEY = "coopnav/clock/grant"
 READY_KEYS = "coopnav/clock/ready/*"
 TRIM_KEYS = "coopnav/clock/trim/*"
 DONE_KEYS = "coopnav/clock/done/*"
+#: the vehicles' own time (``--clock vehicle``): ``{t_s, vehicle}``, put out by the processes
+#: that hear it over MAVLink (the ground station, ``coopnav sensors``) for those that do not
+VEHICLE_TIME_KEY = "coopnav/clock/vehicle"
 #: wall seconds between repeats of a participant's ready, until it sees its first grant
 READY_REPEAT_WALL_S = 0.5
 #: simulated seconds of tolerance when comparing a done or a grant with another grant
@@ -292,3 +298,20 @@ def parse_join(key: str, obj: Mapping[str, Any]) -> Join:
     name = _payload_name(key, obj)
     return Join(name, check_time(obj.get("t_s"), "t_s"),
                 check_counts(obj.get("totals", {}), "totals"))
+
+
+def vehicle_time_to_json(t_s: float, vehicle: str) -> dict[str, Any]:
+    """A ``coopnav/clock/vehicle`` payload: the time ``t_s`` the vehicle ``vehicle`` said."""
+    return {"t_s": float(t_s), "vehicle": vehicle}
+
+
+def parse_vehicle_time(obj: Mapping[str, Any]) -> tuple[float, str]:
+    """The (t_s, vehicle) of a ``coopnav/clock/vehicle`` payload.
+
+    Raises:
+        MalformedClockMessage: a missing or wrong field.
+    """
+    vehicle = obj.get("vehicle")
+    if not isinstance(vehicle, str) or not vehicle:
+        raise MalformedClockMessage(f"vehicle: expected a vehicle name, got {vehicle!r}")
+    return check_time(obj.get("t_s"), "t_s"), vehicle

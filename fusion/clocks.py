@@ -51,10 +51,12 @@ from fusion.clockproto import (CLOCK_PREFIX, DONE_KEYS, GRANT_KEY, READY_KEYS, T
                                Join, MalformedClockMessage, Ready, check_counts, check_name,
                                check_time, done_key, is_clock_key, join_key, mavlink_stream,
                                parse_done, parse_grant, parse_join, parse_ready, proxied_stream,
-                               ready_key, trim_key)
-from vehicles.clock import SimClock
+                               ready_key, trim_key, VEHICLE_TIME_KEY, parse_vehicle_time,
+                               vehicle_time_to_json)
+from vehicles.clock import SimClock, VehicleTime
 
-__all__ = ["Handler", "LockstepClock", "ParticipantClock", "WallClock"]
+__all__ = ["Handler", "LockstepClock", "ParticipantClock", "VehicleTimeFeed", "WallClock",
+           "vehicle_clock"]
 __all__ += clockproto.__all__  # the wire protocol's names, re-exported (imported above)
 
 log = logging.getLogger(__name__)
@@ -449,18 +451,23 @@ class WallClock:
     seconds after the last time it returned, or earlier when a subscribed message arrives or
     ``wake(timeout_wall_s)`` (called to wait at most ``timeout_wall_s``) returns True.
 
+    With ``source`` (a :class:`~vehicles.clock.VehicleTime`: ``--clock vehicle``) the time is
+    the vehicle's own instead, as its reports arrive; ``speedup`` and ``epoch_wall_s`` are then
+    the source's.
+
     Raises:
         ClockError: ``speedup`` or ``period_s`` is not a finite number > 0.
     """
 
     def __init__(self, bus: Bus | None, speedup: float = 1.0, epoch_wall_s: float | None = None,
-                 period_s: float = 0.02, wake: Callable[[float], bool] | None = None) -> None:
+                 period_s: float = 0.02, wake: Callable[[float], bool] | None = None,
+                 source: VehicleTime | None = None) -> None:
         for what, value in (("speedup", speedup), ("period_s", period_s)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ClockError(f"{what} must be a finite number > 0, not {value!r}")
         self._bus = bus
-        self._sim = SimClock(float(speedup), time.time() if epoch_wall_s is None
-                             else float(epoch_wall_s))
+        self._sim: SimClock | VehicleTime = source if source is not None else SimClock(
+            float(speedup), time.time() if epoch_wall_s is None else float(epoch_wall_s))
         self.period_s = float(period_s)
         self._wake = wake
         self._cond = threading.Condition()
@@ -471,8 +478,8 @@ class WallClock:
         """Exceptions raised by handlers (logged with their traceback; dispatch goes on)."""
 
     @property
-    def sim(self) -> SimClock:
-        """The wall-to-simulated mapping."""
+    def sim(self) -> SimClock | VehicleTime:
+        """The wall-to-simulated mapping (or the vehicle's time)."""
         return self._sim
 
     @property
@@ -582,3 +589,53 @@ class WallClock:
     def __repr__(self) -> str:
         return (f"WallClock(speedup={self._sim.speedup}, period_s={self.period_s}, "
                 f"now_s={self._now_s})")
+
+
+# --------------------------------------------------------------------------- vehicle clock
+
+
+class VehicleTimeFeed:
+    """The vehicles' own time on the bus (``--clock vehicle``): a process that hears the
+    reference vehicle over MAVLink :meth:`hear` s its ``time_boot_ms`` and puts it out on
+    ``coopnav/clock/vehicle`` (at most every ``period_s`` simulated seconds); every process
+    follows what the others put out there. A malformed payload is counted and dropped."""
+
+    def __init__(self, time: VehicleTime, bus: Bus | None, vehicle: str | None = None,
+                 period_s: float = 0.05) -> None:
+        self.time, self._bus, self.vehicle, self.period_s = time, bus, vehicle, period_s
+        self._published_s = -math.inf
+        self.malformed = 0
+        if bus is not None:
+            bus.subscribe(VEHICLE_TIME_KEY, self._on_time)
+
+    def _on_time(self, key: str, obj: dict[str, Any]) -> None:  # a zenoh thread
+        try:
+            t_s, _ = parse_vehicle_time(obj)
+        except MalformedClockMessage as exc:
+            self.malformed += 1
+            log.warning("dropped a vehicle time on %s: %s", key, exc)
+            return
+        self.time.observe(t_s)
+
+    def hear(self, vehicle: str, t_s: float) -> None:
+        """The vehicle ``vehicle`` said its time is ``t_s``: taken (and put out) if it is the
+        reference vehicle."""
+        if vehicle != self.vehicle or not self.time.observe(t_s):
+            return
+        if self._bus is not None and t_s - self._published_s >= self.period_s:
+            self._published_s = t_s
+            try:
+                self._bus.publish(VEHICLE_TIME_KEY, vehicle_time_to_json(t_s, vehicle))
+            except BusError as exc:
+                log.debug("vehicle time not published: %s", exc)
+
+
+def vehicle_clock(bus: Bus | None, speedup: float, period_s: float,
+                  wake: Callable[[float], bool] | None = None,
+                  vehicle: str | None = None) -> tuple[WallClock, VehicleTimeFeed]:
+    """A clock on the vehicles' own time (``--clock vehicle``), and the feed that keeps it:
+    ``vehicle`` is the reference vehicle whose time this process hears (None: it hears none,
+    and follows the bus)."""
+    source = VehicleTime(speedup)
+    feed = VehicleTimeFeed(source, bus, vehicle)
+    return WallClock(bus, speedup, None, period_s, wake, source=source), feed

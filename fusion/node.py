@@ -23,7 +23,7 @@ from typing import Any
 from vehicles.clock import round_start_s
 from vehicles.signals import StopFlag, freeze_heap, process_age_s
 from fusion.bus import Bus, BusConfig
-from fusion.clocks import LockstepClock, ParticipantClock, WallClock
+from fusion.clocks import LockstepClock, ParticipantClock, WallClock, vehicle_clock
 from fusion.fuser import Fuser
 from fusion.history import fetch_history
 from fusion.kernels import warm_up
@@ -52,6 +52,8 @@ class FusionOptions:
     #: on the lockstep clock, a node restarted in a run: it rejoins the clock and catches up
     #: on the scans it missed from the run's recorder (:mod:`fusion.history`)
     rejoin: bool = False
+    #: on the vehicles' own time (``--clock vehicle``), heard on the bus
+    vehicle_time: bool = False
 
 
 class ScanInbox:
@@ -136,6 +138,8 @@ def catch_up(bus: Bus, clock: ParticipantClock, inbox: ScanInbox) -> None:
 def open_clock(opts: FusionOptions, bus: Bus) -> ParticipantClock:
     if opts.lockstep:
         return LockstepClock(bus, CLOCK_NAME, opts.rejoin)
+    if opts.vehicle_time:
+        return vehicle_clock(bus, opts.speedup, WALL_PERIOD_S)[0]
     return WallClock(bus, opts.speedup, opts.epoch_wall_s, WALL_PERIOD_S)
 
 

@@ -106,13 +106,17 @@ def speedup(text: str) -> float:
 
 def clock_arguments(p: argparse.ArgumentParser) -> None:
     """``--clock``, ``--speedup`` and ``--epoch`` of a process that keeps simulated time."""
-    p.add_argument("--clock", choices=["wall", "lockstep"], default="wall",
+    p.add_argument("--clock", choices=["wall", "lockstep", "vehicle"], default="wall",
                    help="wall: simulated time is the wall clock times --speedup from --epoch "
                         "(default, for real vehicles and stock tools); lockstep: a participant "
-                        "of coopnav run's lockstep clock on zenoh (coopnav/clock/**)")
+                        "of coopnav run's lockstep clock on zenoh (coopnav/clock/**); vehicle: "
+                        "the vehicles' own time (the rover's time_boot_ms), heard over MAVLink "
+                        "or on zenoh (coopnav/clock/vehicle), at any speedup and load")
     p.add_argument("--speedup", type=speedup, default=1.0,
                    help="on the wall clock, simulated seconds per wall second (default 1); on "
-                        "the lockstep clock the run's (K or max), for the record")
+                        "the vehicle clock the vehicles' (their time is carried on at it "
+                        "between reports); on the lockstep clock the run's (K or max), for the "
+                        "record")
     p.add_argument("--epoch", type=float, default=None,
                    help="on the wall clock, the wall time (Unix s) of simulated t=0; "
                         "default: now")

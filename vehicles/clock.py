@@ -3,8 +3,10 @@ than the wall clock. Every process of a run is given the same epoch and speedup.
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass, field
+from typing import Callable
 
 
 @dataclass(frozen=True)
@@ -48,3 +50,68 @@ def round_start_s(lockstep: bool, previous_s: float | None, now_s: float) -> flo
     start of the round, the previous grant (None for grant 0, which has no work: it only starts
     the world); on the wall clock, now."""
     return previous_s if lockstep else now_s
+
+
+#: simulated seconds a vehicle's clock is carried on past its latest report (between two reports
+#: it runs at the speedup asked of it; a vehicle that goes silent, or slows under load, holds
+#: the time within this of its last word)
+VEHICLE_LEAD_S = 0.25
+
+
+class VehicleTime:
+    """Simulated time taken from a vehicle's own clock (``--clock vehicle``).
+
+    Each :meth:`observe` is the vehicle's time (its ``time_boot_ms``, in seconds) as it was
+    heard; :meth:`now` is the latest one, carried on at ``speedup`` for at most ``lead_s``
+    simulated seconds, and never less than it returned before. Before the first report the
+    time is 0. ``wall_seconds`` converts as :class:`SimClock` does, so a clock can wait on
+    it the same way. Thread-safe: reports may come on any thread.
+    """
+
+    def __init__(self, speedup: float = 1.0, lead_s: float = VEHICLE_LEAD_S,
+                 wall: Callable[[], float] = time.monotonic) -> None:
+        if not speedup > 0 or speedup == float("inf"):
+            raise ValueError(f"speedup must be a finite number > 0, got {speedup}")
+        self.speedup = float(speedup)
+        self.lead_s = float(lead_s)
+        self._wall = wall
+        self._lock = threading.Lock()
+        self._heard_s: float | None = None
+        self._heard_wall_s = 0.0
+        self._last_s = 0.0
+        #: reports taken, and those older than the latest (ignored)
+        self.reports = 0
+        self.stale = 0
+
+    @property
+    def heard_s(self) -> float | None:
+        """The latest vehicle time heard (None: none yet)."""
+        with self._lock:
+            return self._heard_s
+
+    def observe(self, t_s: float) -> bool:
+        """The vehicle's time ``t_s`` heard now; False (ignored) when not finite or not later
+        than the latest heard."""
+        if not (isinstance(t_s, (int, float)) and t_s == t_s and abs(t_s) < 1e12):
+            return False
+        with self._lock:
+            if self._heard_s is not None and t_s <= self._heard_s:
+                if t_s < self._heard_s:
+                    self.stale += 1
+                return False
+            self._heard_s = float(t_s)
+            self._heard_wall_s = self._wall()
+            self.reports += 1
+            return True
+
+    def now(self) -> float:
+        with self._lock:
+            if self._heard_s is None:
+                return self._last_s
+            ahead = (self._wall() - self._heard_wall_s) * self.speedup
+            t = self._heard_s + min(max(ahead, 0.0), self.lead_s)
+            self._last_s = max(self._last_s, t)
+            return self._last_s
+
+    def wall_seconds(self, sim_s: float) -> float:
+        return sim_s / self.speedup

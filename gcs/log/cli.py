@@ -11,7 +11,7 @@ from pathlib import Path
 
 from vehicles.cliargs import UsageError, clock_arguments, positive
 from vehicles.scenario import load_scenario
-from fusion.cli import bus_config, has_endpoint, lockstep, zenoh_arguments
+from fusion.cli import bus_config, has_endpoint, lockstep, vehicle_time, zenoh_arguments
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -50,7 +50,8 @@ def _run_record(args: argparse.Namespace) -> int:
         raise UsageError(f"--out {args.out}: expected a file name ending in .mcap")
     return run_recorder(RecordOptions(args.out, bus_config(args), args.speedup, args.epoch,
                                       args.scenario, args.planner, args.seed,
-                                      lockstep=lockstep(args)))
+                                      lockstep=lockstep(args),
+                                      vehicle_time=vehicle_time(args)))
 
 
 def _run_replay(args: argparse.Namespace) -> int:

@@ -25,7 +25,7 @@ from vehicles.scenario import Scenario, load_scenario, resolve_scenario
 from vehicles.clock import round_start_s
 from vehicles.signals import StopFlag, freeze_heap, process_age_s
 from fusion.bus import Bus, BusConfig, PayloadError, encode_payload
-from fusion.clocks import LockstepClock, ParticipantClock, WallClock
+from fusion.clocks import LockstepClock, ParticipantClock, WallClock, vehicle_clock
 
 from gcs.log import foxglove
 from gcs.log.history import HISTORY_KEY, History
@@ -53,6 +53,8 @@ class RecordOptions:
     flush_period_s: float = 0.25
     #: on the lockstep clock of a run, else on the wall clock
     lockstep: bool = False
+    #: on the vehicles' own time (``--clock vehicle``), heard on the bus
+    vehicle_time: bool = False
 
 #: the participant's name on the lockstep clock
 CLOCK_NAME = "record"
@@ -177,6 +179,8 @@ class Taker:
 def open_clock(opts: RecordOptions, bus: Bus) -> ParticipantClock:
     if opts.lockstep:
         return LockstepClock(bus, CLOCK_NAME)
+    if opts.vehicle_time:
+        return vehicle_clock(bus, opts.speedup, opts.flush_period_s / 2)[0]
     return WallClock(bus, opts.speedup, opts.epoch_wall_s, opts.flush_period_s / 2)
 
 

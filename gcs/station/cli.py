@@ -10,7 +10,7 @@ import logging
 
 from vehicles.cliargs import UsageError, clock_arguments, positive, signing_arguments
 from vehicles.scenario import load_scenario
-from fusion.cli import bus_config, has_endpoint, lockstep, zenoh_arguments
+from fusion.cli import bus_config, has_endpoint, lockstep, vehicle_time, zenoh_arguments
 
 log = logging.getLogger("coopnav")
 
@@ -45,7 +45,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                    help="on the lockstep clock: the MAVLink links go through lockstep "
                         "coopnav linkproxy processes (take what they pass on)")
     p.add_argument("--connect-timeout", type=positive, default=60.0,
-                   help="simulated seconds to wait for each vehicle's heartbeat (60)")
+                   help="simulated seconds to wait for each vehicle's link and heartbeat: a "
+                        "vehicle still starting is tried again until then (60)")
+    p.add_argument("--ready-timeout", type=positive, default=120.0,
+                   help="simulated seconds for every vehicle to be ready to fly (GPS fix, EKF, "
+                        "home, pre-arm checks, its parameters set) and armed; a refused arming "
+                        "is tried again until then (120)")
     signing_arguments(p)
     zenoh_arguments(p)
     p.set_defaults(handler=_run_gcs, process=True)
@@ -65,4 +70,6 @@ def _run_gcs(args: argparse.Namespace) -> int:
     return run_gcs(GcsOptions(args.scenario, vehicles, PlannerKind(args.planner),
                               bus_config(args), args.speedup, args.epoch, args.connect_timeout,
                               signing_key=args.signing_key, lockstep=lockstep(args),
-                              linkproxy=args.linkproxy, rejoin=args.rejoin))
+                              linkproxy=args.linkproxy, rejoin=args.rejoin,
+                              vehicle_time=vehicle_time(args),
+                              ready_timeout_s=args.ready_timeout))

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import enum
 import logging
+import math
 import threading
 import time
 from dataclasses import dataclass, field
@@ -22,7 +23,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from vehicles.mavlink import MAVLinkMessage
+from vehicles.mavlink import MAVLinkMessage, mavlink
 from vehicles.scenario import Scenario, VehicleKind
 from fusion.schemas import SchemaError, map_from_json, tracks_from_json
 
@@ -31,6 +32,7 @@ from gcs.station.link import Link
 from gcs.station.manager import ManagerConfig, MapSnapshot, MissionManager
 from gcs.station.mavclient import ClientGroup, VehicleClient
 from gcs.station.pursuit import TrackSnapshot
+from gcs.station.readiness import Preparation
 from gcs.station.recovery import Recovered
 from gcs.planner.planners import (OraclePlanner, PlannerKind, PlannerSetup, PlanRequest, make_planner,
                          warm_up as warm_up_planner)
@@ -45,7 +47,8 @@ LINK_LOSS_S = 5.0
 #: the telemetry the ground station asks each vehicle for (Hz), as QGroundControl does: the
 #: local position for the mission, the rest for the record and a map display
 STREAM_RATES_HZ = {"LOCAL_POSITION_NED": 4.0, "GLOBAL_POSITION_INT": 2.0, "ATTITUDE": 1.0,
-                   "VFR_HUD": 1.0, "GPS_RAW_INT": 1.0, "SYS_STATUS": 1.0}
+                   "VFR_HUD": 1.0, "GPS_RAW_INT": 1.0, "SYS_STATUS": 1.0,
+                   "EKF_STATUS_REPORT": 1.0, "SYSTEM_TIME": 10.0}
 
 
 class GcsError(Exception):
@@ -54,6 +57,7 @@ class GcsError(Exception):
 
 class Phase(enum.Enum):
     CONNECTING = "connecting"
+    PREPARING = "preparing"
     RUNNING = "running"
     ENDING = "ending"
     LANDING = "landing"
@@ -72,6 +76,9 @@ class StationConfig:
     #: simulated seconds the UGV may be silent (its link lost) before the mission gives up on
     #: it: failed, the UAV brought back and landed
     ugv_gone_s: float = 30.0
+    #: simulated seconds from the first heartbeats for every vehicle to be ready to fly (GPS
+    #: fix, EKF, home, pre-arm checks, parameters) and armed
+    ready_timeout_s: float = 120.0
 
 
 class MapInbox:
@@ -187,7 +194,8 @@ class Station:
         #: the clients in a fixed order (the UGV first): their messages are taken in it
         self.clients: dict[str, VehicleClient] = {}
         for name in [self.ugv_name] + ([self.uav_name] if self.uav_name else []):
-            self.clients[name] = VehicleClient(links[name], group=self.group)
+            self.clients[name] = VehicleClient(links[name], group=self.group,
+                                               arena_origin=scenario.world.origin)
         uav_spec = scenario.vehicles[self.uav_name] if self.uav_name else None
         self.manager = MissionManager(
             self.setup, self.planner, scenario.world.origin, self.group,
@@ -207,6 +215,9 @@ class Station:
         self.recovered: Recovered | None = None
         self._downloads: list[tuple[str, Exchange]] = []
         self._connecting_from_s: float | None = None
+        #: each vehicle made ready for the mission, and until when it may take (simulated s)
+        self.preparations: dict[str, Preparation] = {}
+        self.ready_deadline_s = math.inf
 
     # -- before the clock starts ---------------------------------------------------------------
     def prepare(self) -> float:
@@ -237,6 +248,9 @@ class Station:
             client.service(t_s)
         if self.phase is Phase.CONNECTING:
             self._connect(t_s)
+        if self.phase is Phase.PREPARING and t_s >= self._next_tick_s - 1e-9:
+            self._next_tick_s += self.config.control_period_s
+            self._prepare(t_s)
         if self.phase is Phase.RUNNING and t_s >= self._next_tick_s - 1e-9:
             self._next_tick_s += self.config.control_period_s
             self._period(t_s)
@@ -265,7 +279,29 @@ class Station:
             for message, rate_hz in self.config.stream_rates_hz.items():
                 self._streams.append((name, client.begin_message_interval(message,
                                                                           1.0 / rate_hz)))
+            self.preparations[name] = Preparation(
+                name, client, self.scenario.vehicles[name], self.scenario, self.manager.note,
+                only_frames=self.recovered is not None)
+        self.ready_deadline_s = t_s + self.config.ready_timeout_s
+        self.phase = Phase.PREPARING
+        self._next_tick_s = t_s
+
+    def _prepare(self, t_s: float) -> None:
+        """Each vehicle readied (:mod:`gcs.station.readiness`); the mission started once all
+        are, or the preparation failed past the ready timeout."""
+        self._warn_streams()
+        ready = [p.step(t_s) for p in self.preparations.values()]
+        if not all(ready):
+            if t_s > self.ready_deadline_s:
+                late = [p for p in self.preparations.values() if p.missing()]
+                p = late[0] if late else next(iter(self.preparations.values()))
+                said = p.client.last_warning()
+                raise GcsError(f"{p.name}: not ready within {self.config.ready_timeout_s:g} s: "
+                               f"waiting for {', '.join(p.missing()) or 'its checks'}"
+                               + (f" (it said: {said})" if said else ""))
+            return
         if self.recovered is None:
+            self.manager.starter.retry_until_s = self.ready_deadline_s
             self.manager.start()
         else:
             self.manager.take_over(t_s, self.recovered)
@@ -286,6 +322,8 @@ class Station:
 
     def _period(self, t_s: float) -> None:
         self._warn_streams()
+        for preparation in self.preparations.values():  # the vehicles' warnings, as events
+            preparation.tell_texts(t_s, mavlink.MAV_SEVERITY_WARNING)
         self._tell_downloads(t_s)
         self.follow_links(t_s)
         if self.recovered is not None and self.planner.map_policy is not None and \

@@ -242,7 +242,7 @@ class MissionManager:
         """Whether the mission has started (at ``t_s`` when the start has just ended)."""
         if not self.starter.under_way:
             return True
-        if not self.starter.finished():
+        if not self.starter.finished(t_s):
             return False
         self.goals.start_s = t_s
         self.recorder.event(t_s, "start", "mission started")

@@ -39,6 +39,7 @@ from typing import Callable, Sequence
 
 from vehicles.frames import enu_to_ned
 from vehicles.mavlink import POSITION_ONLY_MASK, VELOCITY_ONLY_MASK, MAVLinkMessage, mavlink
+from vehicles.scenario import GeoOrigin
 
 from gcs.station import procedures
 from gcs.station.exchangequeue import ExchangeQueue
@@ -111,7 +112,8 @@ class VehicleClient(WaitingCalls):
 
     def __init__(self, link: Link, sysid: int | None = None,
                  heartbeat_period_s: float = HEARTBEAT_PERIOD_S,
-                 send_heartbeat: bool = True, group: "ClientGroup | None" = None) -> None:
+                 send_heartbeat: bool = True, group: "ClientGroup | None" = None,
+                 arena_origin: GeoOrigin | None = None) -> None:
         self.link = link
         self.group = group
         if group is not None:
@@ -124,7 +126,7 @@ class VehicleClient(WaitingCalls):
         self.t_s = 0.0
         self._next_heartbeat_s = -math.inf
         #: the vehicle's state, from its telemetry
-        self.telemetry = VehicleTelemetry(sysid, self.target_component)
+        self.telemetry = VehicleTelemetry(sysid, self.target_component, arena_origin)
         #: the exchanges submitted, the running one first
         self.exchanges = ExchangeQueue(self)
 
@@ -271,9 +273,11 @@ class VehicleClient(WaitingCalls):
 
     # -- guided targets (MAVLink gives no answer to them) -------------------------------------
     def set_position_target_enu(self, x_m: float, y_m: float, z_m: float = 0.0) -> None:
-        """SET_POSITION_TARGET_LOCAL_NED with a position (local ENU converted to NED); the
-        vehicle must be in GUIDED."""
-        n, e, d = enu_to_ned(x_m, y_m, z_m)
+        """SET_POSITION_TARGET_LOCAL_NED with a position in the arena's ENU frame, converted to
+        the vehicle's local NED frame (which starts at its own origin); the vehicle must be in
+        GUIDED."""
+        ox, oy, oz = self.state.origin_enu_m
+        n, e, d = enu_to_ned(x_m - ox, y_m - oy, z_m - oz)
         self.link.send(mavlink.MAVLink_set_position_target_local_ned_message(
             self._boot_ms(), self.target_sysid(), self.target_component,
             mavlink.MAV_FRAME_LOCAL_NED, POSITION_ONLY_MASK, n, e, d, 0.0, 0.0, 0.0, 0.0, 0.0,

@@ -29,11 +29,12 @@ from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
 from vehicles.clock import round_start_s
-from vehicles.mavlink import MAVLinkMessage
+from vehicles.mavlink import MAVLinkMessage, MavlinkConnectionError
 from vehicles.scenario import load_scenario
 from vehicles.signals import StopFlag, freeze_heap, process_age_s
 from fusion.bus import Bus, BusConfig, BusError, PayloadError
-from fusion.clocks import LockstepClock, ParticipantClock, WallClock, mavlink_stream
+from fusion.clocks import (LockstepClock, ParticipantClock, VehicleTimeFeed, WallClock,
+                           mavlink_stream, vehicle_clock)
 from fusion.history import fetch_history
 from fusion.schemas import EVENTS_KEY, MAP_KEY, PLAN_KEY, ROADMAP_KEY, TRACKS_KEY
 
@@ -80,6 +81,11 @@ class GcsOptions:
     #: on the lockstep clock, a ground station restarted in a run: it rejoins the clock and
     #: takes the mission over (:mod:`gcs.station.recovery`)
     rejoin: bool = False
+    #: on the vehicles' own time (``--clock vehicle``): the rover's, heard over MAVLink and put
+    #: out on the bus for the processes that do not hear it
+    vehicle_time: bool = False
+    #: simulated seconds for every vehicle to be ready to fly and armed
+    ready_timeout_s: float = 120.0
 
 
 class MirroredLink:
@@ -197,10 +203,14 @@ class GroundStation:
         self.publisher = Publisher(self.bus, lambda: self.t_s)
         self.links: dict[str, MirroredLink] = {}
         for name, connection in opts.vehicles.items():
-            link = stack.enter_context(EndpointLink(connection, signing_key=opts.signing_key))
+            link = stack.enter_context(open_link(name, connection, opts))
             self.links[name] = MirroredLink(link, self.publisher.mirror_for(name))
         self.station = Station(scenario, opts.planner, self.links,
-                               StationConfig(opts.connect_timeout_s, opts.land_timeout_s))
+                               StationConfig(opts.connect_timeout_s, opts.land_timeout_s,
+                                             ready_timeout_s=opts.ready_timeout_s))
+        #: the vehicles' own time, on ``--clock vehicle`` (None: another clock)
+        self.vehicle_time: VehicleTimeFeed | None = None
+        self._opened_wall_s = time.monotonic()
         for name, client in self.station.clients.items():
             self.links[name].client = client
         self.news = News(self.station, self.publisher)
@@ -214,8 +224,12 @@ class GroundStation:
                 raise GcsError("the lockstep clock needs the zenoh bus (--zenoh-connect)")
             return LockstepClock(self.bus, CLOCK_NAME, self.opts.rejoin)
         endpoints = [link.link.endpoint for link in self.links.values()]
-        return WallClock(self.bus, self.opts.speedup, self.opts.epoch_wall_s, WALL_STEP_S,
-                         lambda timeout: _any_readable(endpoints, timeout))
+        wake = lambda timeout: _any_readable(endpoints, timeout)  # noqa: E731
+        if self.opts.vehicle_time:
+            clock, self.vehicle_time = vehicle_clock(self.bus, self.opts.speedup, WALL_STEP_S,
+                                                     wake, self.station.ugv_name)
+            return clock
+        return WallClock(self.bus, self.opts.speedup, self.opts.epoch_wall_s, WALL_STEP_S, wake)
 
     # -- the recipe of a round -----------------------------------------------------------------
     def round(self, stop: StopFlag) -> bool:
@@ -225,6 +239,7 @@ class GroundStation:
         t_s = self.clock.advance(lambda: stop.requested)
         if t_s is None:
             return False
+        self.check_vehicle_time()
         if before is None and self.opts.rejoin:
             self.take_over()
         t_work = round_start_s(self.opts.lockstep, before, t_s)
@@ -270,14 +285,54 @@ class GroundStation:
                 return None
             for msg in msgs:
                 link.received(msg)
+                if self.vehicle_time is not None and hasattr(msg, "time_boot_ms"):
+                    self.vehicle_time.hear(name, msg.time_boot_ms * 1e-3)
             out[name] = msgs
         return out
+
+    def check_vehicle_time(self) -> None:
+        """On the vehicles' own time, the rover must say its time within the connect timeout
+        (the time stands still until it does)."""
+        feed = self.vehicle_time
+        if feed is None or feed.time.heard_s is not None:
+            return
+        waited_s = (time.monotonic() - self._opened_wall_s) * self.opts.speedup
+        if waited_s > self.opts.connect_timeout_s:
+            raise GcsError(f"{feed.vehicle}: no time heard (SYSTEM_TIME, time_boot_ms) within "
+                           f"{self.opts.connect_timeout_s:g} s")
 
     def finish(self, reason: str) -> None:
         """End the mission now if it still runs (UGV HOLD, UAV RTL: sent at once) and tell."""
         if self.station.manager.running:
             self.station.abandon(reason)
         self.news.publish(self.station.t_s)
+
+
+#: wall seconds between tries to open a vehicle's link that could not be opened
+OPEN_RETRY_WALL_S = 0.5
+
+
+def open_link(name: str, connection: str, opts: GcsOptions) -> EndpointLink:
+    """The link to the vehicle ``name``, tried again while it cannot be opened (a vehicle that
+    is still starting refuses its TCP connection), up to the connect timeout.
+
+    Raises:
+        GcsError: it could not be opened in time.
+    """
+    deadline = time.monotonic() + opts.connect_timeout_s / \
+        (opts.speedup if math.isfinite(opts.speedup) else 1.0)
+    told = False
+    while True:
+        try:
+            return EndpointLink(connection, signing_key=opts.signing_key)
+        except MavlinkConnectionError as exc:
+            if time.monotonic() >= deadline:
+                raise GcsError(f"{name}: {exc} (tried for {opts.connect_timeout_s:g} s)") \
+                    from None
+            if not told:
+                log.info("%s: %s; trying again until it can be reached", name, exc)
+                told = True
+            time.sleep(OPEN_RETRY_WALL_S)
 
 
 def _any_readable(endpoints, timeout_s: float) -> bool:

@@ -9,12 +9,17 @@ A restarted ground station skips it: the vehicles are under way already
 
 from __future__ import annotations
 
+from typing import Callable
+
 from vehicles.mavlink import mavlink
 
-from gcs.station.exchanges import Exchange
+from gcs.station.exchanges import CommandRefused, Exchange, VehicleError
 from gcs.station.mavclient import VehicleClient
 
-__all__ = ["MissionError", "MissionStart", "expect_type"]
+__all__ = ["ARM_RETRY_S", "MissionError", "MissionStart", "expect_type"]
+
+#: simulated seconds between a refused arming (or take-off) and the next try
+ARM_RETRY_S = 1.0
 
 
 class MissionError(Exception):
@@ -32,21 +37,34 @@ def expect_type(client: VehicleClient, mav_type: int, role: str) -> None:
 
 
 class MissionStart:
-    """The start's exchanges of ``ugv`` and ``uav`` (None: none) until they are done."""
+    """The start's exchanges of ``ugv`` and ``uav`` (None: none) until they are done.
 
-    def __init__(self, ugv: VehicleClient, uav: VehicleClient | None, uav_altitude_m: float
-                 ) -> None:
+    A vehicle that refuses to arm (ArduPilot does until its pre-arm checks pass: ``Arm: Need
+    Alt Estimate``, ``AHRS: waiting for home``) is asked again every ARM_RETRY_S until
+    ``retry_until_s``; the failure past it names the vehicle's last reason."""
+
+    def __init__(self, ugv: VehicleClient, uav: VehicleClient | None, uav_altitude_m: float,
+                 retry_until_s: float = 0.0) -> None:
         self.ugv, self.uav, self.uav_altitude_m = ugv, uav, uav_altitude_m
+        #: simulated time until which a refused arming is asked again
+        self.retry_until_s = retry_until_s
         self._exchanges: list[Exchange] | None = None
+        #: each exchange's vehicle and how to submit it again
+        self._parts: list[tuple[VehicleClient, Callable[[], Exchange]]] = []
+        self._again_at_s: dict[int, float] = {}
+        #: the refusals asked again so far: (vehicle's client, the error)
+        self.refusals: list[tuple[VehicleClient, VehicleError]] = []
 
     def begin(self) -> None:
         """Check the vehicle types; submit the UGV's HOLD and arming and the UAV's take-off."""
         expect_type(self.ugv, mavlink.MAV_TYPE_GROUND_ROVER, "ugv")
         if self.uav is not None:
             expect_type(self.uav, mavlink.MAV_TYPE_QUADROTOR, "uav")
-        self._exchanges = [self.ugv.begin_mode("HOLD"), self.ugv.begin_arm()]
-        if self.uav is not None:
-            self._exchanges.append(self.uav.begin_take_off(self.uav_altitude_m))
+        ugv, uav = self.ugv, self.uav
+        self._parts = [(ugv, lambda: ugv.begin_mode("HOLD")), (ugv, ugv.begin_arm)]
+        if uav is not None:
+            self._parts.append((uav, lambda: uav.begin_take_off(self.uav_altitude_m)))
+        self._exchanges = [submit() for _, submit in self._parts]
 
     def skip(self) -> None:
         """A mission taken over: the UGV checked, nothing submitted."""
@@ -58,18 +76,35 @@ class MissionStart:
         """Whether the start's exchanges are still under way."""
         return self._exchanges is not None
 
-    def finished(self) -> bool:
-        """Whether the start has ended now (True once, when its exchanges are all done).
+    def finished(self, t_s: float = 0.0) -> bool:
+        """Whether the start has ended now (True once, when its exchanges are all done); a
+        refused arming is submitted again ARM_RETRY_S later, up to ``retry_until_s``.
 
         Raises:
-            MissionError: one of them failed.
+            MissionError: one of them failed (and is not to be asked again).
         """
         if self._exchanges is None:
             return False
-        for exchange in self._exchanges:
-            if exchange.error is not None:
-                raise MissionError(f"mission start: {exchange.error}")
+        for i, exchange in enumerate(self._exchanges):
+            if exchange.error is None:
+                continue
+            client, submit = self._parts[i]
+            if not _refused(exchange.error) or t_s + ARM_RETRY_S > self.retry_until_s:
+                said = client.last_warning()
+                told = not said or said in str(exchange.error)
+                raise MissionError(f"mission start: {exchange.error}"
+                                   + ("" if told else f" (vehicle {client.sysid} said: {said})"))
+            again = self._again_at_s.setdefault(i, t_s + ARM_RETRY_S)
+            if t_s + 1e-9 >= again:
+                self.refusals.append((client, exchange.error))
+                del self._again_at_s[i]
+                self._exchanges[i] = submit()
         if not all(e.ok for e in self._exchanges):
             return False
         self._exchanges = None
         return True
+
+
+def _refused(error: VehicleError) -> bool:
+    """A command the vehicle refused (not yet ready), rather than one it never answered."""
+    return isinstance(error, CommandRefused)

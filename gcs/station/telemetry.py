@@ -17,8 +17,9 @@ from collections import deque
 from dataclasses import dataclass, replace
 from typing import Callable
 
-from vehicles.frames import ned_to_enu
+from vehicles.frames import geodetic_to_enu, ned_to_enu
 from vehicles.mavlink import MAVLinkMessage, mavlink, mode_name
+from vehicles.scenario import GeoOrigin
 
 __all__ = ["VehicleState", "VehicleTelemetry"]
 
@@ -53,19 +54,49 @@ class VehicleState:
     reached: tuple[int, ...] = ()
     errors_comm: int = 0
     statustexts: tuple[tuple[int, str], ...] = ()
+    #: the status texts heard in all (``statustexts`` keeps the latest 50)
+    statustext_count: int = 0
+    #: HEARTBEAT.autopilot (MAV_AUTOPILOT)
+    autopilot: int = 0
+    #: GPS_RAW_INT.fix_type (GPS_FIX_TYPE; None: no GPS_RAW_INT yet)
+    gps_fix_type: int | None = None
+    #: EKF_STATUS_REPORT.flags (EKF_STATUS_FLAGS; None: no report yet)
+    ekf_flags: int | None = None
+    #: the pre-arm checks pass (SYS_STATUS, MAV_SYS_STATUS_PREARM_CHECK); None: not reported
+    prearm_ok: bool | None = None
+    #: the vehicle's EKF origin, the origin of its local frame (GPS_GLOBAL_ORIGIN: lat, lon
+    #: degrees, altitude m AMSL); None: not heard yet
+    origin: tuple[float, float, float] | None = None
+    #: where that origin lies in the arena's ENU frame (m), when the arena is known
+    origin_enu_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     @property
     def pos_enu_m(self) -> tuple[float, float, float] | None:
-        return None if self.pos_ned_m is None else ned_to_enu(*self.pos_ned_m)
+        """The position in the arena's ENU frame: the local NED position moved by the
+        vehicle's origin (an ArduPilot's local frame starts where it got its first fix)."""
+        return None if self.pos_ned_m is None else local_to_arena(self.pos_ned_m,
+                                                                  self.origin_enu_m)
+
+
+def local_to_arena(pos_ned_m: tuple[float, float, float],
+                   origin_enu_m: tuple[float, float, float]) -> tuple[float, float, float]:
+    """A vehicle's local NED position (m) as ENU in the arena's frame, its local origin at
+    ``origin_enu_m``."""
+    e, n, u = ned_to_enu(*pos_ned_m)
+    return e + origin_enu_m[0], n + origin_enu_m[1], u + origin_enu_m[2]
 
 
 class VehicleTelemetry:
     """The state of one vehicle as its messages tell it (see the module docstring); the
     client hands it only the messages of its vehicle, after locking onto it."""
 
-    def __init__(self, sysid: int | None, autopilot_component: int) -> None:
+    def __init__(self, sysid: int | None, autopilot_component: int,
+                 arena_origin: GeoOrigin | None = None) -> None:
         #: the component whose heartbeat is the vehicle's (another one's says nothing of it)
         self.autopilot_component = autopilot_component
+        #: the geodetic point of the arena's (0, 0): the vehicle's local positions are moved
+        #: from its own origin to it (None: the vehicle's local frame is the arena's)
+        self.arena_origin = arena_origin
         self._state = VehicleState(sysid=sysid or 0)
         self._changes: dict[str, object] = {}  # not yet in _state; see state
         self._texts: deque[tuple[int, str]] = deque(maxlen=50)
@@ -87,7 +118,8 @@ class VehicleTelemetry:
         """``state.pos_enu_m`` without rebuilding the state: a ground-station loop reads the
         position every period, the rest of the state far less often."""
         ned = self._changes.get("pos_ned_m", self._state.pos_ned_m)
-        return None if ned is None else ned_to_enu(*ned)
+        return None if ned is None else local_to_arena(
+            ned, self._changes.get("origin_enu_m", self._state.origin_enu_m))
 
     @property
     def pos_time_s(self) -> float | None:
@@ -124,7 +156,7 @@ class VehicleTelemetry:
                     msg.get_srcComponent() != self.autopilot_component:
                 return
             armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-            self.change(mav_type=msg.type, custom_mode=msg.custom_mode,
+            self.change(mav_type=msg.type, autopilot=msg.autopilot, custom_mode=msg.custom_mode,
                         mode=mode_name(msg.type, msg.custom_mode), armed=armed,
                         system_status=msg.system_status, last_heartbeat_s=t_s)
         elif kind == "GLOBAL_POSITION_INT":
@@ -146,12 +178,28 @@ class VehicleTelemetry:
         elif kind == "HOME_POSITION":
             self.change(home=(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3))
         elif kind == "SYS_STATUS":
-            self.change(errors_comm=msg.errors_comm)
+            bit = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+            prearm = bool(msg.onboard_control_sensors_health & bit) \
+                if msg.onboard_control_sensors_present & bit else None
+            self.change(errors_comm=msg.errors_comm, prearm_ok=prearm)
+        elif kind == "GPS_RAW_INT":
+            self.change(gps_fix_type=msg.fix_type)
+        elif kind == "EKF_STATUS_REPORT":
+            self.change(ekf_flags=msg.flags)
+        elif kind == "GPS_GLOBAL_ORIGIN":
+            origin = (msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
+            if not (abs(origin[0]) <= 90.0 and abs(origin[1]) <= 180.0):
+                self._reject(msg, kind, f"origin {origin} is not on the Earth")
+                return
+            offset = (0.0, 0.0, 0.0) if self.arena_origin is None else \
+                geodetic_to_enu(self.arena_origin, *origin)
+            self.change(origin=origin, origin_enu_m=offset)
         elif kind == "STATUSTEXT":
             text = self._statustext(msg)
             if text is not None:
                 self._texts.append((msg.severity, text))
-                self.change(statustexts=tuple(self._texts))
+                count = self._changes.get("statustext_count", self._state.statustext_count)
+                self.change(statustexts=tuple(self._texts), statustext_count=count + 1)
                 log.info("vehicle %d: %s", msg.get_srcSystem(), text)
 
     def _reject(self, msg: MAVLinkMessage, kind: str, why: str) -> None:

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import argparse
 
-from vehicles.cliargs import clock_arguments, positive, signing_arguments, sysid
+from vehicles.cliargs import UsageError, clock_arguments, positive, signing_arguments, sysid
 from vehicles.scenario import VehicleKind, load_scenario
 from fusion.cli import bus_config, has_endpoint, lockstep, zenoh_arguments
 
@@ -26,6 +26,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                    help="quadrotor failsafe action: hold (LOITER, default) or rtl")
     signing_arguments(p)
     p.add_argument("--seed", type=int, default=None, help="random seed (default: scenario's)")
+    p.add_argument("--origin-at-start", action="store_true",
+                   help="the local frame (LOCAL_POSITION_NED, GPS_GLOBAL_ORIGIN, local GUIDED "
+                        "targets) starts at the vehicle's start, as ArduPilot's EKF origin "
+                        "does where it got its first fix (default: the arena's corner)")
     p.add_argument("--linkproxy", action="store_true",
                    help="on the lockstep clock: the MAVLink link goes through a lockstep "
                         "coopnav linkproxy (take what it passes on)")
@@ -37,10 +41,14 @@ def _run_sitl(args: argparse.Namespace) -> int:
     from sitl.vehicle.process import SitlOptions, run_sitl
 
     load_scenario(args.scenario)  # refuse a bad file before any socket opens
+    if args.clock == "vehicle":
+        raise UsageError("--clock vehicle: a simulated vehicle keeps the time itself (use "
+                         "--clock wall or lockstep)")
     return run_sitl(SitlOptions(
         kind=VehicleKind(args.vehicle), scenario=args.scenario, sysid=args.sysid,
         mavlink=args.mavlink, speedup=args.speedup, gcs_timeout_s=args.gcs_timeout,
         gcs_failsafe_rtl=args.gcs_failsafe == "rtl", epoch_wall_s=args.epoch,
         signing_key=args.signing_key, seed=args.seed,
         bus=bus_config(args) if has_endpoint(args) else None,
-        lockstep=lockstep(args), linkproxy=args.linkproxy))
+        lockstep=lockstep(args), linkproxy=args.linkproxy,
+        origin_at_start=args.origin_at_start))

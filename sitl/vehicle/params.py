@@ -29,11 +29,16 @@ COPTER_PARAMS = (
     ParamSpec("WPNAV_RADIUS", 5, 1000),         # cm
     ParamSpec("RTL_ALT", 30, 30000),            # cm
     ParamSpec("DISARM_DELAY", 0, 127, integer=True),  # s, 0 = never
+    ParamSpec("WPNAV_SPEED", 10, 2000),         # cm/s: AUTO's and GUIDED's speed
 )
 ROVER_PARAMS = (
     ParamSpec("SYSID_THISMAV", 1, 254, writable=False, integer=True),
     ParamSpec("FS_GCS_TIMEOUT", 2, 120),        # s
     ParamSpec("WP_RADIUS", 0.05, 100),          # m
+    ParamSpec("WP_SPEED", 0, 100),              # m/s: AUTO's speed (0: CRUISE_SPEED)
+    ParamSpec("CRUISE_SPEED", 0, 100),          # m/s
+    ParamSpec("WP_PIVOT_ANGLE", 0, 360),        # deg: turn in place past this heading error
+    ParamSpec("WP_PIVOT_RATE", 0, 360),         # deg/s: yaw rate turning in place
 )
 
 

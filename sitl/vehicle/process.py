@@ -55,13 +55,17 @@ class SitlOptions:
     #: on the lockstep clock, the link goes through a ``coopnav linkproxy`` participant: count
     #: what it passes on (``mavlink/<vehicle>/down/proxied``), not what the ground station sent
     linkproxy: bool = False
+    #: the local frame starts at the vehicle's start (ArduPilot's EKF origin), not the arena's
+    #: corner
+    origin_at_start: bool = False
 
 
 def build_vehicle(opts: SitlOptions) -> SimVehicle:
     scenario = load_scenario(opts.scenario)
     spec = scenario.vehicle_of_kind(opts.kind)
     config = AutopilotConfig(sysid=opts.sysid, gcs_timeout_s=opts.gcs_timeout_s,
-                             gcs_failsafe_rtl=opts.gcs_failsafe_rtl)
+                             gcs_failsafe_rtl=opts.gcs_failsafe_rtl,
+                             origin_at_start=opts.origin_at_start)
     seed = scenario.mission.seed if opts.seed is None else opts.seed
     return SimVehicle(spec, scenario, config, vehicle_rng(seed, opts.sysid), opts.dt_s,
                       sensing=opts.bus is not None, targets=TargetTruth.of(scenario, seed),

@@ -134,6 +134,8 @@ class SimVehicle:
                                                   max_yaw_rate_radps=spec.max_yaw_rate_radps
                                                   or math.radians(90.0))
             self.state = rover.RoverState(x, y, spec.start_yaw_rad)
+            self._rover_params_key: tuple[float, float] | None = None
+            self._rover_params = self.rover_params
             self.sensor = RangeSensor(spec.sensor)
             self.sensor_name = FORWARD_RANGE
             self.target_sensor = spec.sensor
@@ -262,13 +264,25 @@ class SimVehicle:
         return quadrotor.QuadrotorCommand((0.0, 0.0, descend))
 
     def _rover_command(self, sp: Setpoint, s: rover.RoverState) -> rover.RoverCommand:
-        p = self.rover_params
+        p = self._rover_params_now()
         if sp.kind is SetpointKind.POSITION:
             arrive = 0.5 * self.autopilot.wp_radius_m
             return rover.waypoint_follower(s, sp.target_enu_m[:2], p, arrive, sp.speed_mps)
         if sp.kind is SetpointKind.VELOCITY:
             return rover.velocity_follower(s, sp.vel_enu_mps[:2], p)
         return rover.STOP
+
+    def _rover_params_now(self) -> rover.RoverParams:
+        """The rover's controller limits as its autopilot's parameters now set them: it turns
+        in place past WP_PIVOT_ANGLE, at WP_PIVOT_RATE at the most."""
+        ap = self.autopilot
+        key = (ap.pivot_angle_rad, ap.pivot_rate_radps)
+        if key != self._rover_params_key:
+            base = self.rover_params
+            self._rover_params_key = key
+            self._rover_params = replace(base, turn_in_place_rad=key[0],
+                                         max_yaw_rate_radps=min(base.max_yaw_rate_radps, key[1]))
+        return self._rover_params
 
     def _constrain(self, s):
         """The arena is a fence for both vehicles."""

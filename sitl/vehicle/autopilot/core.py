@@ -33,6 +33,9 @@ from sitl.vehicle.autopilot.records import (IDLE, AutopilotConfig, NavState, Set
                                             SetpointKind, _Counters, note_statustext, statustext)
 from sitl.vehicle.autopilot.streams import Streams
 
+#: the rover's WP_PIVOT_ANGLE before a ground station sets it (deg): its follower's own
+DEFAULT_PIVOT_ANGLE_DEG = 40.0
+
 
 class _PartAttribute:
     """An attribute of the autopilot that one of its parts keeps, read and written through (so
@@ -70,12 +73,18 @@ class Autopilot:
         self.mode = CopterMode.STABILIZE if self.is_copter else RoverMode.MANUAL
         self.armed = False
         self.home_enu_m = home_enu_m or (spec.start_m[0], spec.start_m[1], 0.0)
+        #: where the local frame's origin is in the arena (m ENU)
+        self.local_origin_enu_m = self.home_enu_m if config.origin_at_start else (0.0, 0.0, 0.0)
         self.mission = MissionServer(spec.kind, world, self.origin)
         rtl_alt_m = config.rtl_alt_m or spec.altitude_m or 1.0
+        yaw_rate_deg = math.degrees(spec.max_yaw_rate_radps or math.radians(90.0))
         self.params = ParamServer(spec.kind, {
             "SYSID_THISMAV": config.sysid, "FS_GCS_TIMEOUT": config.gcs_timeout_s,
             "WPNAV_RADIUS": config.wp_radius_m * 100.0, "WP_RADIUS": config.wp_radius_m,
-            "RTL_ALT": rtl_alt_m * 100.0, "DISARM_DELAY": config.disarm_delay_s})
+            "RTL_ALT": rtl_alt_m * 100.0, "DISARM_DELAY": config.disarm_delay_s,
+            "WPNAV_SPEED": spec.max_speed_mps * 100.0, "WP_SPEED": spec.max_speed_mps,
+            "CRUISE_SPEED": spec.max_speed_mps, "WP_PIVOT_ANGLE": DEFAULT_PIVOT_ANGLE_DEG,
+            "WP_PIVOT_RATE": yaw_rate_deg})
         self.hold_enu_m: tuple[float, float, float] | None = None
         self.taking_off_to_m: float | None = None
         self.speed_override_mps: float | None = None
@@ -121,6 +130,29 @@ class Autopilot:
     @property
     def wp_radius_m(self) -> float:
         return self.params["WPNAV_RADIUS"] / 100.0 if self.is_copter else self.params["WP_RADIUS"]
+
+    @property
+    def cruise_speed_mps(self) -> float:
+        """The speed of AUTO and GUIDED (a DO_CHANGE_SPEED overrides it): Copter's
+        WPNAV_SPEED; Rover's WP_SPEED, or CRUISE_SPEED where WP_SPEED is 0 (as on ArduPilot)."""
+        if self.is_copter:
+            return self.params["WPNAV_SPEED"] / 100.0
+        return self.params["WP_SPEED"] or self.params["CRUISE_SPEED"]
+
+    @property
+    def speed_mps(self) -> float:
+        """The speed asked of the vehicle now: a DO_CHANGE_SPEED's, else the cruise speed."""
+        return self.speed_override_mps or self.cruise_speed_mps
+
+    @property
+    def pivot_angle_rad(self) -> float:
+        """Rover: the heading error past which it turns in place (WP_PIVOT_ANGLE)."""
+        return math.radians(self.params["WP_PIVOT_ANGLE"]) if not self.is_copter else math.pi
+
+    @property
+    def pivot_rate_radps(self) -> float:
+        """Rover: the yaw rate it turns in place at, at the most (WP_PIVOT_RATE)."""
+        return math.radians(self.params["WP_PIVOT_RATE"]) if not self.is_copter else math.inf
 
     @property
     def disarm_delay_s(self) -> float:

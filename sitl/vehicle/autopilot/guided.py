@@ -109,9 +109,9 @@ class GuidedTargets:
             dx, dy, dz = to_enu(msg.x, msg.y, msg.z)
             if offset:
                 x, y, z = nav.pos_enu_m
-                target = (x + dx, y + dy, z + dz)
-            else:
-                target = (dx, dy, dz)
+            else:  # the local frame's origin
+                x, y, z = self.ap.local_origin_enu_m
+            target = (x + dx, y + dy, z + dz)
             if not self.is_copter:
                 target = (target[0], target[1], 0.0)
             return self._accept_position(target)
@@ -177,6 +177,5 @@ class GuidedTargets:
             self.current = _Guided()
             ap.hold_enu_m = nav.pos_enu_m
         if g.target_enu_m is not None:
-            return ap.setpoint_of(SetpointKind.POSITION, g.target_enu_m,
-                                  speed_mps=ap.speed_override_mps)
+            return ap.setpoint_of(SetpointKind.POSITION, g.target_enu_m, speed_mps=ap.speed_mps)
         return ap.hold_setpoint(nav)

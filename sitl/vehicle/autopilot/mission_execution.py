@@ -164,7 +164,7 @@ class MissionExecutor:
             return ap.hold_setpoint(nav)
         cmd = item.command
         R = mavlink
-        speed = ap.speed_override_mps
+        speed = ap.speed_mps
         if cmd == R.MAV_CMD_NAV_TAKEOFF:
             x, y, _ = self.run.item_start_pos or nav.pos_enu_m
             alt = item.z if item.z > 0 else (ap.spec.altitude_m or 1.0)

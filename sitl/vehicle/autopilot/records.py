@@ -58,6 +58,10 @@ class AutopilotConfig:
     disarm_delay_s: float = 10.0
     rtl_alt_m: float | None = None
     velocity_target_timeout_s: float = VELOCITY_TARGET_TIMEOUT_S
+    #: the local frame (LOCAL_POSITION_NED, GPS_GLOBAL_ORIGIN, local GUIDED targets) starts at
+    #: the vehicle's start, as ArduPilot's EKF origin does where it got its first fix; else at
+    #: the arena's corner
+    origin_at_start: bool = False
 
 
 COPTER_ARMABLE = {CopterMode.STABILIZE, CopterMode.GUIDED, CopterMode.LOITER, CopterMode.BRAKE}

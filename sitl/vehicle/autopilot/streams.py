@@ -60,7 +60,14 @@ _BUILDERS: dict[int, str] = {
     mavlink.MAVLINK_MSG_ID_HOME_POSITION: "home_position",
     mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: "gps_global_origin",
     mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION: "autopilot_version",
+    mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT: "ekf_status_report",
+    mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: "system_time",
 }
+#: EKF_STATUS_REPORT.flags of a healthy EKF using its GPS (what ArduPilot's says once it flies)
+EKF_HEALTHY_FLAGS = (mavlink.EKF_ATTITUDE | mavlink.EKF_VELOCITY_HORIZ |
+                     mavlink.EKF_VELOCITY_VERT | mavlink.EKF_POS_HORIZ_REL |
+                     mavlink.EKF_POS_HORIZ_ABS | mavlink.EKF_POS_VERT_ABS |
+                     mavlink.EKF_PRED_POS_HORIZ_REL | mavlink.EKF_PRED_POS_HORIZ_ABS)
 
 
 class AutopilotView(Protocol):
@@ -71,6 +78,7 @@ class AutopilotView(Protocol):
     origin: GeoOrigin
     mav_type: int
     home_enu_m: tuple[float, float, float]
+    local_origin_enu_m: tuple[float, float, float]
     mode: CopterMode | RoverMode
     mode_name: str
     armed: bool
@@ -187,7 +195,7 @@ class Streams:
     def _msg_sys_status(self, t_s: float, nav: NavState) -> MAVLinkMessage:
         R = mavlink
         sensors = R.MAV_SYS_STATUS_SENSOR_GPS | R.MAV_SYS_STATUS_SENSOR_3D_GYRO | \
-            R.MAV_SYS_STATUS_AHRS
+            R.MAV_SYS_STATUS_AHRS | R.MAV_SYS_STATUS_PREARM_CHECK
         errors = min(self.ap.bad_input_count, 0xFFFF)
         return R.MAVLink_sys_status_message(sensors, sensors, sensors, 0, 0xFFFF, -1, -1, 0,
                                             errors, 0, 0, 0, 0)
@@ -205,8 +213,14 @@ class Streams:
             int(round(alt * 1000)), int(round(rel * 1000)), int(round(vn * 100)),
             int(round(ve * 100)), int(round(vd * 100)), hdg)
 
+    def _local_enu_m(self, pos_enu_m: tuple[float, float, float]
+                     ) -> tuple[float, float, float]:
+        """A position of the arena in the local frame (which starts at the local origin)."""
+        ox, oy, oz = self.ap.local_origin_enu_m
+        return pos_enu_m[0] - ox, pos_enu_m[1] - oy, pos_enu_m[2] - oz
+
     def _msg_local_position_ned(self, t_s: float, nav: NavState) -> MAVLinkMessage:
-        n, e, d = enu_to_ned(*nav.pos_enu_m)
+        n, e, d = enu_to_ned(*self._local_enu_m(nav.pos_enu_m))
         vn, ve, vd = enu_to_ned(*nav.vel_enu_mps)
         return mavlink.MAVLink_local_position_ned_message(self._time_boot_ms(t_s), n, e, d,
                                                           vn, ve, vd)
@@ -238,16 +252,23 @@ class Streams:
     def _msg_home_position(self, t_s: float, nav: NavState) -> MAVLinkMessage:
         home_enu_m = self.ap.home_enu_m
         lat, lon, alt = enu_to_geodetic(self.ap.origin, *home_enu_m)
-        n, e, d = enu_to_ned(*home_enu_m)
+        n, e, d = enu_to_ned(*self._local_enu_m(home_enu_m))
         return mavlink.MAVLink_home_position_message(
             int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)), n, e, d,
             [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(t_s * 1e6))
 
     def _msg_gps_global_origin(self, t_s: float, nav: NavState) -> MAVLinkMessage:
-        o = self.ap.origin
+        lat, lon, alt = enu_to_geodetic(self.ap.origin, *self.ap.local_origin_enu_m)
         return mavlink.MAVLink_gps_global_origin_message(
-            int(round(o.lat_deg * 1e7)), int(round(o.lon_deg * 1e7)), int(round(o.alt_m * 1000)),
+            int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)),
             int(t_s * 1e6))
+
+    def _msg_ekf_status_report(self, t_s: float, nav: NavState) -> MAVLinkMessage:
+        return mavlink.MAVLink_ekf_status_report_message(EKF_HEALTHY_FLAGS, 0.01, 0.01, 0.01,
+                                                         0.0, 0.0, 0.0)
+
+    def _msg_system_time(self, t_s: float, nav: NavState) -> MAVLinkMessage:
+        return mavlink.MAVLink_system_time_message(0, self._time_boot_ms(t_s))
 
     def _msg_autopilot_version(self, t_s: float, nav: NavState) -> MAVLinkMessage:
         R = mavlink

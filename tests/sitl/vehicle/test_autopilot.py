@@ -262,8 +262,10 @@ def test_parameters_list_read_and_set(harness, clients):
     ugv.add_listener(lambda m: m.get_type() == "PARAM_VALUE" and values.append(m))
     harness.link("ugv").send(mavlink.MAVLink_param_request_list_message(2, 1))
     ugv.poll(0.5)
-    assert {v.param_id for v in values} == {"SYSID_THISMAV", "FS_GCS_TIMEOUT", "WP_RADIUS"}
-    assert all(v.param_count == 3 for v in values)
+    assert {v.param_id for v in values} == {"SYSID_THISMAV", "FS_GCS_TIMEOUT", "WP_RADIUS",
+                                            "WP_SPEED", "CRUISE_SPEED", "WP_PIVOT_ANGLE",
+                                            "WP_PIVOT_RATE"}
+    assert all(v.param_count == 7 for v in values)
     assert uav.get_param("SYSID_THISMAV") == 1.0
     assert uav.get_param("WPNAV_RADIUS") == pytest.approx(10.0)  # cm, as on ArduPilot Copter
     with pytest.raises(VehicleError, match="SYSID_THISMAV stays 1"):
