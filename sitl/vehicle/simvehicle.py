@@ -12,25 +12,23 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from functools import partial
 
 import numpy as np
 
 from vehicles import quadrotor, rover
-from vehicles.detection import TargetScan, detect
+from vehicles.detection import TargetScan
 from vehicles.frames import clamp
 from vehicles.geometry import ROUNDING_SLACK_M, DiskGeometry, ObstacleField
-from vehicles.sensors import (DOWNWARD_FOOTPRINT, FORWARD_RANGE, Boundaries, FootprintSensor,
-                              RangeSensor, Scan, cast_rays)
+from vehicles.sensors import Scan
 from vehicles.mavlink import MAVLinkMessage
 from vehicles.scenario import Scenario, VehicleKind, VehicleSpec
 from sitl.vehicle.autopilot import Autopilot, AutopilotConfig, NavState, Setpoint, SetpointKind
+from sitl.vehicle.sensing import (CONTACT_CLEAR_M, Sensing, detect_rng,  # noqa: F401
+                                  sight_blocked, vehicle_rng)
 from sitl.vehicle.targets import TargetTruth
 
 DEFAULT_DT_S = 0.02
 LAND_SPEED_MPS = 0.4
-#: A contact ends once the rover is this much farther than its radius from the obstacle.
-CONTACT_CLEAR_M = 0.01
 
 
 @dataclass(frozen=True)
@@ -58,32 +56,6 @@ class FreeDisk:
             < self.radius_m - ROUNDING_SLACK_M
 
 
-def vehicle_rng(seed: int, sysid: int) -> np.random.Generator:
-    """The random numbers of the vehicle of ``sysid`` in a mission of ``seed``: the same in the
-    harness and in a vehicle process, so that both fly the same."""
-    return np.random.default_rng([seed, sysid])
-
-
-def detect_rng(seed: int, sysid: int) -> np.random.Generator:
-    """The random numbers of the target detections of the vehicle of ``sysid`` in a mission of
-    ``seed``: a stream apart from :func:`vehicle_rng`, the same in the harness and a process."""
-    return np.random.default_rng([seed, sysid, 0x7A46])
-
-
-def sight_blocked(boundaries: Boundaries, origin_m: tuple[float, float],
-                  points_m: np.ndarray) -> np.ndarray:
-    """Which sight lines from ``origin_m`` to ``points_m`` (K, 2) an obstacle boundary crosses
-    before the point: a ray cast to each (:func:`~vehicles.sensors.cast_rays`) hits nearer than
-    the point; bool (K,). The ground sensor's occlusion of targets."""
-    pts = np.asarray(points_m, dtype=float).reshape(-1, 2)
-    if not len(pts):
-        return np.zeros(0, dtype=bool)
-    dx, dy = pts[:, 0] - origin_m[0], pts[:, 1] - origin_m[1]
-    dist = np.hypot(dx, dy)
-    ranges, _ = cast_rays(origin_m, np.arctan2(dy, dx), float(dist.max()), boundaries)
-    return ranges < dist
-
-
 class SimVehicle:
     """A vehicle of the scenario with its autopilot; ``t_s`` is its simulated time."""
 
@@ -109,26 +81,17 @@ class SimVehicle:
         self._arena_m = scenario.world.size_m
         self._nav: NavState | None = None
         self._nav_of: object = None  # the state self._nav was computed from
-        self.boundaries = Boundaries.from_obstacles(scenario.obstacles)
-        self.scan_period_s = 1.0 / spec.sensor.rate_hz
-        self.next_scan_s = self.scan_period_s
-        self.scan_seq = 0
-        self.scans: list[Scan] = []  # taken by the owner with take_scans()
+        #: the vehicle's simulated sensors (:mod:`sitl.vehicle.sensing`)
+        self.sensors = Sensing(spec, scenario, rng, targets, detect_rng)
+        self.boundaries = self.sensors.boundaries
         self.sensing = sensing  # off: no scans are made (nobody would read them)
         self.targets = targets  # the true targets, looked for at every scan (None: none)
         self.detect_rng = detect_rng
-        self.target_scan_seq = 0
-        self.target_scans: list[TargetScan] = []  # taken by the owner with take_target_scans()
         x, y = spec.start_m
         if spec.kind is VehicleKind.QUADROTOR:
             self.quad_params = quadrotor.QuadrotorParams(max_speed_mps=spec.max_speed_mps)
             self.state: quadrotor.QuadrotorState | rover.RoverState = quadrotor.QuadrotorState(
                 (x, y, 0.0), yaw_rad=spec.start_yaw_rad)
-            self.sensor: RangeSensor | FootprintSensor = FootprintSensor(spec.sensor,
-                                                                         self.boundaries)
-            self.sensor_name = DOWNWARD_FOOTPRINT
-            # the downward footprint is a full circle, for targets as for obstacles
-            self.target_sensor = replace(spec.sensor, fov_rad=2.0 * math.pi)
         else:
             self.rover_params = rover.RoverParams(max_speed_mps=spec.max_speed_mps,
                                                   max_yaw_rate_radps=spec.max_yaw_rate_radps
@@ -136,9 +99,6 @@ class SimVehicle:
             self.state = rover.RoverState(x, y, spec.start_yaw_rad)
             self._rover_params_key: tuple[float, float] | None = None
             self._rover_params = self.rover_params
-            self.sensor = RangeSensor(spec.sensor)
-            self.sensor_name = FORWARD_RANGE
-            self.target_sensor = spec.sensor
 
     @property
     def is_copter(self) -> bool:
@@ -187,53 +147,26 @@ class SimVehicle:
         out = [] if at_rest else self._check_collision(before, nav)
         out += self.autopilot.update(self.t_s, nav)
         out += self.autopilot.telemetry(self.t_s, nav)
-        if self.sensing and self.t_s + 1e-9 >= self.next_scan_s:
-            self.next_scan_s += self.scan_period_s
-            self.scans.append(self.scan(nav))
-            if self.targets is not None:
-                self.target_scans.append(self.target_scan(nav))
+        if self.sensing and self.sensors.due(self.t_s):
+            self.sensors.sense(self.t_s, _pose(nav))
         return out
 
     def scan(self, nav: NavState) -> Scan:
         """One reading of the vehicle's sensor at its current pose."""
-        x, y, z = nav.pos_enu_m
-        if isinstance(self.sensor, RangeSensor):
-            reading = self.sensor.measure(x, y, nav.yaw_rad, self.boundaries, self.rng)
-        else:
-            reading = self.sensor.measure(x, y, nav.yaw_rad, self.rng)
-        self.scan_seq += 1
-        view = (self.spec.sensor.range_m, self.spec.sensor.fov_rad) \
-            if isinstance(self.sensor, RangeSensor) else None
-        return Scan(self.spec.name, self.sensor_name, self.scan_seq, round(self.t_s, 6),
-                    (x, y, z, nav.yaw_rad), self.spec.sensor.sigma_m, reading.points_m, view)
+        return self.sensors.scan(self.t_s, _pose(nav))
 
     def take_scans(self) -> list[Scan]:
         """The scans made since the last call, oldest first."""
-        out, self.scans = self.scans, []
-        return out
+        return self.sensors.take_scans()
 
     def target_scan(self, nav: NavState) -> TargetScan:
-        """One look of the vehicle's sensor for the targets at its current pose and time: the
-        rover's forward sector with obstacles in the way occluding, the quadrotor's downward
-        footprint (a full circle, nothing in the way). Draws from ``detect_rng`` only; made
-        with no detection too (the look says where the targets were not)."""
-        if self.targets is None or self.detect_rng is None:
-            raise ValueError(f"{self.spec.name} has no targets to look for")
-        x, y, z = nav.pos_enu_m
-        centres_m, _ = self.targets.state_at(self.t_s)
-        occluded = None if self._copter else partial(sight_blocked, self.boundaries)
-        points, truth = detect((x, y, nav.yaw_rad), self.target_sensor, centres_m,
-                               self.targets.radii_m, self.detect_rng, occluded)
-        self.target_scan_seq += 1
-        sensor = self.target_sensor
-        return TargetScan(self.spec.name, self.sensor_name, self.target_scan_seq,
-                          round(self.t_s, 6), (x, y, z, nav.yaw_rad), sensor.sigma_m,
-                          (sensor.range_m, sensor.fov_rad), points, truth)
+        """One look of the vehicle's sensor for the targets at its current pose and time
+        (:meth:`sitl.vehicle.sensing.Sensing.target_scan`)."""
+        return self.sensors.target_scan(self.t_s, _pose(nav))
 
     def take_target_scans(self) -> list[TargetScan]:
         """The target scans made since the last call, oldest first."""
-        out, self.target_scans = self.target_scans, []
-        return out
+        return self.sensors.take_target_scans()
 
     def _at_rest(self) -> bool:
         s = self.state
@@ -332,6 +265,12 @@ class SimVehicle:
             return True
         self.free_disk = FreeDisk(x_m, y_m, self.obstacles.clearance_bound_m(x_m, y_m))
         return self.free_disk.holds(x_m, y_m, reach)
+
+
+def _pose(nav: NavState) -> tuple[float, float, float, float]:
+    """(x, y, z, yaw_rad) of a navigation state."""
+    x, y, z = nav.pos_enu_m
+    return x, y, z, nav.yaw_rad
 
 
 def _nav_state(s: quadrotor.QuadrotorState | rover.RoverState) -> NavState:
