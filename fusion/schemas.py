@@ -107,6 +107,10 @@ POSE_SCHEMA: dict[str, Any] = {
         "vehicle": {"type": "string", "minLength": 1},
         "stamp_s": _NUMBER, "x_m": _NUMBER, "y_m": _NUMBER, "z_m": _NUMBER, "yaw_rad": _NUMBER,
         "collisions": {"type": "integer", "minimum": 0, "description": "collisions so far"},
+        "source": {"type": "string", "description": "where the pose comes from, when not a "
+                                                    "coopnav SITL vehicle: simstate (ArduPilot "
+                                                    "SITL's simulator) or reports (the "
+                                                    "vehicle's own)"},
     },
 }
 
@@ -482,10 +486,13 @@ def _look_numbers(kind: str, obj: dict[str, Any]
 
 
 def pose_to_json(vehicle: str, stamp_s: float, pose: tuple[float, float, float, float],
-                 collisions: int) -> dict[str, Any]:
+                 collisions: int, source: str | None = None) -> dict[str, Any]:
     x, y, z, yaw = (float(v) for v in pose)
-    return {"vehicle": vehicle, "stamp_s": float(stamp_s), "x_m": x, "y_m": y, "z_m": z,
-            "yaw_rad": yaw, "collisions": int(collisions)}
+    out = {"vehicle": vehicle, "stamp_s": float(stamp_s), "x_m": x, "y_m": y, "z_m": z,
+           "yaw_rad": yaw, "collisions": int(collisions)}
+    if source is not None:
+        out["source"] = source
+    return out
 
 
 def map_to_json(stamp_s: float, policy: str, scans_applied: int, points_applied: int,

@@ -6,6 +6,7 @@ defines.
     coopnav gcs ...        the ground-control mission planner     (gcs.station.cli)
     coopnav record ...     the MCAP recorder                      (gcs.log.cli)
     coopnav replay ...     measures, figure, tables, playback     (gcs.log.cli)
+    coopnav sensors ...    simulated sensors of other vehicles    (sitl.sensors.cli)
     coopnav run | demo | bench | scenarios ...                   (sitl.system.cli)
 
 A user error (bad argument, bad scenario, a connection that cannot open, a vehicle that refuses)
@@ -26,11 +27,12 @@ from fusion import cli as fusion_cli
 from fusion.bus import BusError
 from gcs.log import cli as log_cli
 from gcs.station import cli as station_cli
+from sitl.sensors import cli as sensors_cli
 from sitl.system import cli as system_cli
 from sitl.vehicle import cli as vehicle_cli
 
 #: Each package's shell, in the order its subcommands are listed.
-SHELLS = (vehicle_cli, fusion_cli, station_cli, log_cli, system_cli)
+SHELLS = (vehicle_cli, sensors_cli, fusion_cli, station_cli, log_cli, system_cli)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -57,9 +59,12 @@ def _command_errors() -> tuple[type[Exception], ...]:
     from gcs.planner.planners import PlanError
     from gcs.station.core import GcsError
     from gcs.station.mavclient import VehicleError
+    from sitl.sensors.process import SensorsError
+    from sitl.system.ardupilot import ArdupilotError
     from sitl.system.run import RunError
 
-    return (LogError, GcsError, PlanError, RunError, VehicleError)
+    return (ArdupilotError, LogError, GcsError, PlanError, RunError, SensorsError,
+            VehicleError)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

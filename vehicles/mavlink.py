@@ -386,6 +386,19 @@ def _signature_before_timestamp(mav: "mavlink.MAVLink") -> Callable[[bytearray, 
     return check
 
 
+def any_readable(endpoints: "list[MavlinkEndpoint]", timeout_s: float) -> bool:
+    """Wait up to ``timeout_s`` wall seconds for input on any of ``endpoints``."""
+    import select
+
+    fds = [fd for e in endpoints if (fd := getattr(e.conn, "fd", None)) is not None]
+    if not fds:
+        return False
+    try:
+        return bool(select.select(fds, [], [], max(timeout_s, 0.0))[0])
+    except (OSError, ValueError):
+        return False
+
+
 class MavlinkConnectionError(OSError):
     """A connection string that could not be opened."""
 

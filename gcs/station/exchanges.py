@@ -359,8 +359,9 @@ class MissionUpload(_Retrying):
                                           f"vehicle asked for item {msg.seq} of "
                                           f"{len(self.items)}"))
             return
-        self._last = client.mission_item_message(msg.seq, self.items[msg.seq],
-                                                 kind == "MISSION_REQUEST_INT")
+        # MISSION_ITEM_INT whichever request asked (as the MAVLink mission protocol wants of a
+        # ground station): MISSION_ITEM's float latitude is 0.4 m coarse here
+        self._last = client.mission_item_message(msg.seq, self.items[msg.seq], True)
         self.request(client, self._last, t_s)
         self._sent_last_item = msg.seq == len(self.items) - 1
 

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
 from vehicles.clock import round_start_s
-from vehicles.mavlink import MAVLinkMessage, MavlinkConnectionError
+from vehicles.mavlink import MAVLinkMessage, MavlinkConnectionError, any_readable
 from vehicles.scenario import load_scenario
 from vehicles.signals import StopFlag, freeze_heap, process_age_s
 from fusion.bus import Bus, BusConfig, BusError, PayloadError
@@ -224,7 +224,7 @@ class GroundStation:
                 raise GcsError("the lockstep clock needs the zenoh bus (--zenoh-connect)")
             return LockstepClock(self.bus, CLOCK_NAME, self.opts.rejoin)
         endpoints = [link.link.endpoint for link in self.links.values()]
-        wake = lambda timeout: _any_readable(endpoints, timeout)  # noqa: E731
+        wake = lambda timeout: any_readable(endpoints, timeout)  # noqa: E731
         if self.opts.vehicle_time:
             clock, self.vehicle_time = vehicle_clock(self.bus, self.opts.speedup, WALL_STEP_S,
                                                      wake, self.station.ugv_name)
@@ -333,18 +333,6 @@ def open_link(name: str, connection: str, opts: GcsOptions) -> EndpointLink:
                 log.info("%s: %s; trying again until it can be reached", name, exc)
                 told = True
             time.sleep(OPEN_RETRY_WALL_S)
-
-
-def _any_readable(endpoints, timeout_s: float) -> bool:
-    import select
-
-    fds = [fd for e in endpoints if (fd := getattr(e.conn, "fd", None)) is not None]
-    if not fds:
-        return False
-    try:
-        return bool(select.select(fds, [], [], max(timeout_s, 0.0))[0])
-    except (OSError, ValueError):
-        return False
 
 
 def run_gcs(opts: GcsOptions) -> int:

@@ -71,10 +71,11 @@ def _rover(spec: VehicleSpec, scenario: Scenario) -> tuple[ParamSetting, ...]:
     speed = spec.max_speed_mps
     yaw_rate_deg = math.degrees(spec.max_yaw_rate_radps or math.radians(90.0))
     radius = min(ROVER_WP_RADIUS_M, 0.5 * scenario.mission.goal_tolerance_m)
+    # CRUISE_SPEED and CRUISE_THROTTLE are left alone: they are the throttle's calibration (the
+    # throttle that gives that speed), not a limit; set to the scenario's speed, the throttle's
+    # feed-forward asks 12 times too much and the rover surges to 1.2 m/s at each leg's start
     return (
-        ParamSetting("WP_SPEED", speed, "m/s: the scenario's speed limit, in AUTO"),
-        ParamSetting("CRUISE_SPEED", speed, "m/s: the speed of GUIDED and the fallback of "
-                                            "WP_SPEED"),
+        ParamSetting("WP_SPEED", speed, "m/s: the scenario's speed limit, in AUTO and GUIDED"),
         ParamSetting("WP_RADIUS", radius, "m: a waypoint counts as reached this close (within "
                                           "half the goal tolerance)"),
         ParamSetting("WP_PIVOT_ANGLE", ROVER_PIVOT_ANGLE_DEG,

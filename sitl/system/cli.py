@@ -61,6 +61,13 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
                    help="MAVLink 2 signing on every vehicle link and zenoh user-password "
                         "authentication on every session, with a key and credentials made for "
                         "the run (owner-only files in the run's folder, removed at its end)")
+    p.add_argument("--autopilot", choices=["coopnav", "ardupilot"], default="coopnav",
+                   help="the vehicles: coopnav's own SITL on the lockstep clock (default), or "
+                        "ArduPilot's own Copter and Rover SITL with coopnav sensors, every "
+                        "process on the vehicles' clock (docs/ardupilot.md)")
+    p.add_argument("--ardupilot", type=Path, default=None, metavar="DIR",
+                   help="with --autopilot ardupilot: the folder of ArduPilot's SITL (bin/ and "
+                        "params/; default: $COOPNAV_ARDUPILOT)")
     _fault_arguments(p, "--mavlink-", "a lockstep coopnav linkproxy in front of each vehicle, "
                                       "with these faults each way: ")
     p.set_defaults(handler=_run_run, process=False)
@@ -223,7 +230,8 @@ def _run_run(args: argparse.Namespace) -> int:
     return run_main(RunOptions(args.scenario, PlannerKind(args.planner), args.speedup, args.out,
                                with_uav=not args.no_uav, hold_timeout_s=args.hold_timeout,
                                link_faults=_faults(args, "mavlink_"),
-                               link_seed=args.mavlink_seed, secure=args.secure))
+                               link_seed=args.mavlink_seed, secure=args.secure,
+                               autopilot=args.autopilot, ardupilot_dir=args.ardupilot))
 
 
 def _run_demo(args: argparse.Namespace) -> int:

@@ -101,12 +101,12 @@ class ProcessGroup:
     processes: list[ManagedProcess] = field(default_factory=list)
 
     def start(self, name: str, argv: list[str], env: dict[str, str] | None = None,
-              interactive: bool = False) -> ManagedProcess:
+              interactive: bool = False, cwd: Path | None = None) -> ManagedProcess:
         """Start a child; its output goes to ``log_dir/NAME.log`` (``NAME-2.log`` and on for
         a name started again; or, ``interactive``, to pipes the caller reads and writes as
         text)."""
         path = None
-        session = {"start_new_session": True, "preexec_fn": _die_with_parent}
+        session = {"start_new_session": True, "preexec_fn": _die_with_parent, "cwd": cwd}
         if interactive:
             popen = subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                      stderr=subprocess.STDOUT, env=env, text=True, bufsize=1,

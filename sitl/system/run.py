@@ -80,6 +80,11 @@ class RunOptions:
     #: MAVLink 2 signing on every vehicle link and zenoh authentication on every session,
     #: with a key and credentials made for the run (:mod:`sitl.system.runsecrets`)
     secure: bool = False
+    #: the vehicles: coopnav's own SITL ("coopnav") or ArduPilot's ("ardupilot",
+    #: :mod:`sitl.system.ardupilot_run`), whose folder is ``ardupilot_dir`` (None:
+    #: ``$COOPNAV_ARDUPILOT``)
+    autopilot: str = "coopnav"
+    ardupilot_dir: Path | None = None
 
 
 @dataclass
@@ -419,15 +424,22 @@ class Outcome:
     startup_wall_s: float | None = None
 
 
-def run(opts: RunOptions) -> RunSummary:
-    """Fly one mission with real processes; returns its summary (see :class:`RunSummary`)."""
-    scenario = load_scenario(opts.scenario)
+def run_folder(opts: RunOptions, scenario: Scenario) -> Path:
+    """A new folder for the run: ``OUT/SCENARIO-PLANNER-STAMP`` (``-2`` and on, if taken)."""
     stamp = time.strftime("%Y%m%d-%H%M%S")
-    run_dir = opts.out / f"{scenario.name}-{opts.planner.value}-{stamp}"
+    kind = "" if opts.autopilot == "coopnav" else f"-{opts.autopilot}"
+    run_dir = opts.out / f"{scenario.name}-{opts.planner.value}{kind}-{stamp}"
     suffix = 1
     while run_dir.exists():
         suffix += 1
-        run_dir = opts.out / f"{scenario.name}-{opts.planner.value}-{stamp}-{suffix}"
+        run_dir = opts.out / f"{scenario.name}-{opts.planner.value}{kind}-{stamp}-{suffix}"
+    return run_dir
+
+
+def run(opts: RunOptions) -> RunSummary:
+    """Fly one mission with real processes; returns its summary (see :class:`RunSummary`)."""
+    scenario = load_scenario(opts.scenario)
+    run_dir = run_folder(opts, scenario)
     say = opts.progress or (lambda line: None)
     mission = MissionRun(opts, scenario, run_dir)
     follower = Follower(mission.ugv)
@@ -601,7 +613,12 @@ def _analyse(log_path: Path, png: Path, with_targets: bool
 
 
 def run_main(opts: RunOptions) -> int:
-    summary = run(opts)
+    if opts.autopilot == "ardupilot":
+        from sitl.system.ardupilot_run import run_ardupilot
+
+        summary = run_ardupilot(opts)
+    else:
+        summary = run(opts)
     for line in summary.lines():
         print(line, flush=True)
     if summary.interrupted:

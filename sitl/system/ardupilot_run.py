@@ -1,0 +1,204 @@
+"""``coopnav run --autopilot ardupilot``: the mission flown by ArduPilot's own Copter and Rover.
+
+Starts ArduCopter and the skid-steer ArduRover SITL (:mod:`sitl.system.ardupilot`: home at each
+vehicle's start, every port free, a working folder each inside the run's folder, where their
+own logs stay), then ``coopnav sensors`` (their simulated sensors, from ArduPilot's simulator
+truth), the recorder, the fusion node and the ground station, every one on ``--clock vehicle``:
+simulated time is the rover's own, so every timeout holds however fast ArduPilot actually runs
+on a busy machine. Progress, summary, exit status, Ctrl-C, the log and its figure are those of
+every run (:mod:`sitl.system.run`); the log holds the ArduPilot MAVLink traffic both ways (the
+ground station's mirror).
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+import time
+from pathlib import Path
+from typing import Callable
+
+from vehicles.scenario import Scenario, VehicleKind, load_scenario, resolve_scenario
+from vehicles.signals import StopFlag
+from fusion.bus import Bus, BusConfig
+from fusion.schemas import EVENTS_KEY
+from gcs.log.record import speedup_text
+from gcs.planner.planners import map_policy_of
+from sitl.system.ardupilot import (ArdupilotError, ArdupilotVehicle, ardupilot_argv,
+                                   find_ardupilot)
+from sitl.system.launcher import ProcessGroup, coopnav_argv, free_port, wait_for
+from sitl.system.run import (PROGRESS_WALL_S, UAV_SYSID, UGV_SYSID, Follower, RunError,
+                             RunOptions, RunSummary, _analysed, _tcp_port_open, run_folder)
+
+#: wall seconds an ArduPilot may take to say its first word (its heartbeat reaches the
+#: ground station; a binary that cannot start ends at once)
+ARDUPILOT_START_WALL_S = 30.0
+
+
+class ArdupilotRun:
+    """The children of one ArduPilot run."""
+
+    def __init__(self, opts: RunOptions, scenario: Scenario, run_dir: Path) -> None:
+        self.opts, self.scenario, self.run_dir = opts, scenario, run_dir
+        self.folder = find_ardupilot(opts.ardupilot_dir)
+        self.log_path = run_dir / "run.mcap"
+        self.procs = ProcessGroup(log_dir=run_dir)
+        self.zenoh_port = free_port(socket.SOCK_STREAM)
+        self.endpoint = f"tcp/127.0.0.1:{self.zenoh_port}"
+        self.ugv = scenario.vehicle_of_kind(VehicleKind.ROVER).name
+        self.uav = scenario.vehicle_of_kind(VehicleKind.QUADROTOR).name
+        self.source = str(resolve_scenario(opts.scenario))
+        names = [self.ugv] + ([self.uav] if opts.with_uav else [])
+        self.vehicles = [ArdupilotVehicle(
+            n, scenario.vehicles[n].kind, UAV_SYSID if n == self.uav else UGV_SYSID,
+            free_port(), free_port(), run_dir / f"ardupilot-{n}") for n in names]
+        self.cpu_s: dict[str, float] = {}
+
+    def start(self) -> None:
+        o = self.opts
+        clock = ("--clock", "vehicle", "--speedup", speedup_text(o.speedup))
+        connect = ("--zenoh-connect", self.endpoint)
+        self.procs.start("record", coopnav_argv(
+            "record", "--out", str(self.log_path), "--scenario", self.source, "--planner",
+            o.planner.value, "--zenoh-listen", self.endpoint, *clock))
+        if not wait_for(lambda: _tcp_port_open(self.zenoh_port) or
+                        not self.procs.processes[0].alive(), 30.0):
+            raise RunError("the recorder did not open its zenoh port within 30 s")
+        policy = map_policy_of(o.planner)
+        if policy is not None:
+            self.procs.start("fusion", coopnav_argv("fusion", "--policy", policy.value,
+                                                    *connect, *clock))
+        sensors = []
+        for v in self.vehicles:
+            sensors += ["--vehicle", f"{v.name}=udpin:127.0.0.1:{v.sensors_port}"]
+        self.procs.start("sensors", coopnav_argv("sensors", "--scenario", self.source,
+                                                 *sensors, *connect, *clock))
+        for v in self.vehicles:
+            v.workdir.mkdir(parents=True, exist_ok=True)
+            argv = ardupilot_argv(self.folder, v, self.scenario, o.speedup)
+            proc = self.procs.start(f"ardupilot-{v.name}", argv, cwd=v.workdir)
+            if not wait_for(lambda: not proc.alive(), 0.5):
+                continue
+            raise ArdupilotError(f"ArduPilot SITL for {v.name} ended at start (exit "
+                                 f"{proc.popen.returncode}); see {proc.log_path}")
+        gcs = []
+        for v in self.vehicles:
+            gcs += ["--vehicle", f"{v.name}=udpin:127.0.0.1:{v.gcs_port}"]
+        self.procs.start("gcs", coopnav_argv("gcs", "--scenario", self.source, "--planner",
+                                             o.planner.value, *gcs, *connect, *clock))
+        (self.run_dir / "processes.txt").write_text(
+            "".join(f"{p.name} {p.pid}\n" for p in self.procs.processes))
+
+    def child(self, name: str):
+        return next(p for p in reversed(self.procs.processes) if p.name == name)
+
+    def sample_cpu(self) -> None:
+        for proc in self.procs.processes:
+            if proc.alive():
+                cpu = proc.cpu_seconds()
+                if math.isfinite(cpu):
+                    self.cpu_s[proc.name] = cpu
+
+    def stop(self) -> None:
+        """Everyone but the recorder first, then the recorder, which closes the log."""
+        self.sample_cpu()
+        for proc in reversed(self.procs.processes):
+            if proc.name != "record":
+                proc.stop()
+        if self.procs.processes:
+            self.child("record").stop(timeout_s=15.0)
+
+
+def lockstep_only(opts: RunOptions) -> list[str]:
+    """The options given that only the lockstep clock serves, a line each."""
+    out = []
+    if opts.link_faults.any:
+        out.append("--mavlink-loss/-dup/-reorder/-delay/-corrupt: the faulty links are "
+                   "lockstep participants; ignored with --autopilot ardupilot")
+    if opts.hold_timeout_s != RunOptions.hold_timeout_s:
+        out.append("--hold-timeout: only the lockstep clock holds the world; ignored with "
+                   "--autopilot ardupilot")
+    return out
+
+
+def run_ardupilot(opts: RunOptions) -> RunSummary:
+    """Fly one mission with ArduPilot's SITL; returns its summary."""
+    if math.isinf(opts.speedup):
+        raise RunError("--speedup max: ArduPilot's SITL needs a number (--speedup K)")
+    if opts.secure:
+        raise RunError("--secure is not yet served with --autopilot ardupilot")
+    scenario = load_scenario(opts.scenario)
+    say = opts.progress or (lambda line: None)
+    for line in lockstep_only(opts):
+        say(f"run: {line}")
+    run_dir = run_folder(opts, scenario)
+    mission = ArdupilotRun(opts, scenario, run_dir)
+    follower = Follower(mission.ugv)
+    wall0 = time.monotonic()
+    cpu0 = time.process_time()
+    interrupted = False
+    crashed: list[str] = []
+    with StopFlag() as stop:
+        try:
+            with Bus(BusConfig(connect=(mission.endpoint,))) as bus:
+                bus.subscribe(EVENTS_KEY, follower.on_event)
+                bus.subscribe(f"coopnav/truth/{mission.ugv}/pose", follower.on_pose)
+                mission.start()
+                say(f"run: {scenario.name}, planner {opts.planner.value}, ArduPilot SITL at "
+                    f"speedup {speedup_text(opts.speedup)}, processes in {run_dir}, zenoh on "
+                    f"{mission.endpoint}")
+                interrupted, crashed = _wait(mission, follower, stop, say, len(scenario.goals))
+        finally:
+            mission.stop()
+    wall_s = time.monotonic() - wall0
+    gcs_status = mission.child("gcs").popen.returncode
+    end = follower.end_event()
+    data = (end or {}).get("data", {})
+    status = str(data.get("status", "failed"))
+    reason = (end or {}).get("text") or ("interrupted" if interrupted else
+                                         f"{', '.join(crashed)} ended unexpectedly" if crashed
+                                         else "no end of mission from the ground station")
+    success = status == "succeeded" and follower.collisions == 0 and not crashed and \
+        not interrupted and gcs_status == 0
+    plot_path, targets = _analysed(mission.log_path, run_dir / "run.png",
+                                   bool(scenario.targets))
+    success = success and all(m.detected and m.ugv_measured for m in targets) and \
+        len(targets) == len(scenario.targets)
+    mission_s = 0.0
+    if follower.started_s is not None and follower.ended_s is not None:
+        mission_s = follower.ended_s - follower.started_s
+    completion = data.get("completion_time_s")
+    return RunSummary(scenario.name, opts.planner.value, success, status, reason,
+                      len(scenario.goals), int(data.get("goals_reached", 0) or 0),
+                      float(completion) if completion is not None else None,
+                      follower.collisions, follower.path_length_m(), mission_s, wall_s,
+                      follower.achieved_realtime_factor(), mission.log_path, plot_path,
+                      crashed, interrupted, dict(mission.cpu_s), None, [], 0, 0.0,
+                      time.process_time() - cpu0, follower.goal_times_s(), targets)
+
+
+def _wait(mission: ArdupilotRun, follower: Follower, stop: StopFlag,
+          say: Callable[[str], None], goals: int) -> tuple[bool, list[str]]:
+    """Until the ground station ends, a child crashes, or Ctrl-C: (interrupted, crashed)."""
+    next_line = time.monotonic() + PROGRESS_WALL_S
+    last = ""
+    while True:
+        if stop.requested:
+            say("run: interrupted; stopping every process")
+            return True, []
+        ended = [p for p in mission.procs.processes if not p.alive()]
+        if any(p.name == "gcs" for p in ended):
+            return False, []
+        if ended:
+            names = [p.name for p in ended]
+            say(f"run: {', '.join(names)} ended unexpectedly; stopping every process (see "
+                f"{mission.run_dir})")
+            return False, names
+        if time.monotonic() >= next_line:
+            mission.sample_cpu()
+            line = follower.progress(goals)
+            if line != last:
+                say(line)
+                last = line
+            next_line += PROGRESS_WALL_S
+        time.sleep(0.05)
