@@ -33,6 +33,11 @@ run: $(VENV)/.installed
 # worker processes, a test file each at a time (most tests wait on processes of their own, so
 # two cores are better used; a file's module-wide runs are made once); pytest exits 5 when it
 # collected no test: that is a failure too.
+# ArduPilot's own SITL for the tests that fly it: $(COOPNAV_ARDUPILOT), else ../shared/ardupilot
+# where it exists (those tests are skipped, saying so, without one)
+COOPNAV_ARDUPILOT ?= $(if $(wildcard ../shared/ardupilot/bin/arducopter),$(abspath ../shared/ardupilot),)
+export COOPNAV_ARDUPILOT
+
 test: $(VENV)/.installed-test
 	$(BIN)/lint-imports --no-logo --no-cache
 	$(BIN)/python -m pytest -n 2 --dist loadfile $(PYTEST_ARGS); rc=$$?; \

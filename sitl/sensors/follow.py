@@ -44,8 +44,11 @@ class FollowedVehicle:
     """The pose of one vehicle from its messages (see the module docstring); ``arena`` is the
     scenario's geodetic origin."""
 
-    def __init__(self, name: str, arena: GeoOrigin) -> None:
+    def __init__(self, name: str, arena: GeoOrigin, ground: bool = False) -> None:
         self.name, self.arena = name, arena
+        #: a ground vehicle's height is 0 whatever it reports (ArduRover SITL's relative
+        #: altitude is its home's altitude above the sea: its home is set at 0 m)
+        self.ground = ground
         self.pose: TimedPose | None = None
         self._simstate_s = -math.inf
         self._yaw_rad: float | None = None
@@ -63,7 +66,7 @@ class FollowedVehicle:
                 self._yaw_rad = heading_to_yaw_enu(msg.yaw)
             return None
         if kind == "GLOBAL_POSITION_INT":
-            self._alt_m = msg.relative_alt * 1e-3
+            self._alt_m = 0.0 if self.ground else msg.relative_alt * 1e-3
             if t_s - self._simstate_s <= SIMSTATE_STALE_S:
                 return None
             yaw = self._yaw_rad if self._yaw_rad is not None else (

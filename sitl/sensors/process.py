@@ -82,7 +82,8 @@ class SensedVehicle:
     def __init__(self, name: str, client: VehicleClient, scenario: Scenario, seed: int) -> None:
         self.name, self.client, self.scenario, self.seed = name, client, scenario, seed
         self.spec = scenario.vehicles[name]
-        self.follow = FollowedVehicle(name, scenario.world.origin)
+        self.follow = FollowedVehicle(name, scenario.world.origin,
+                                      ground=self.spec.kind is VehicleKind.ROVER)
         self.sensing: Sensing | None = None
         self.targets: TargetTruth | None = None
         self.contacts = ContactWatch(ObstacleField(scenario.obstacles), self.spec.radius_m)

@@ -494,3 +494,20 @@ def test_wall_clock_dispatches_bus_messages_on_the_caller_thread():
         assert rec.calls == [("coopnav/test/a", {"i": 1})]
         assert rec.threads == {threading.get_ident()}
         assert raw == [b'{"i":1}']
+
+
+def test_the_vehicles_time_is_its_latest_report_carried_on_a_little_at_the_speedup():
+    from vehicles.clock import VehicleTime
+
+    wall = [100.0]
+    vt = VehicleTime(speedup=5.0, lead_s=0.25, wall=lambda: wall[0])
+    assert vt.now() == 0.0 and vt.heard_s is None
+    assert vt.observe(20.0)
+    wall[0] += 0.02  # 0.1 simulated s at 5x
+    assert vt.now() == pytest.approx(20.1)
+    wall[0] += 10.0  # the vehicle went silent (or slowed): the time holds within the lead
+    assert vt.now() == pytest.approx(20.25)
+    assert not vt.observe(19.0) and vt.stale == 1  # an older report is not taken
+    assert vt.now() == pytest.approx(20.25)  # and the time never goes back
+    assert vt.observe(21.0) and vt.now() == pytest.approx(21.0)
+    assert not vt.observe(float("nan"))
