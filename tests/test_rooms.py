@@ -36,7 +36,8 @@ def test_every_subcommand_comes_from_the_shell_of_the_package_that_owns_it() -> 
     owners = {"sitl": "sitl.vehicle.cli", "fusion": "fusion.cli", "gcs": "gcs.station.cli",
               "record": "gcs.log.cli", "replay": "gcs.log.cli", "run": "sitl.system.cli",
               "demo": "sitl.system.cli", "bench": "sitl.system.cli",
-              "scenarios": "sitl.system.cli", "linkproxy": "sitl.system.cli"}
+              "scenarios": "sitl.system.cli", "linkproxy": "sitl.system.cli",
+              "sensors": "sitl.sensors.cli"}
     parser = build_parser()
     commands = next(a for a in parser._actions if a.dest == "command").choices
     assert set(commands) == set(owners)

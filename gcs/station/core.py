@@ -46,9 +46,9 @@ CONTROL_PERIOD_S = 0.2
 LINK_LOSS_S = 5.0
 #: the telemetry the ground station asks each vehicle for (Hz), as QGroundControl does: the
 #: local position for the mission, the rest for the record and a map display
-STREAM_RATES_HZ = {"LOCAL_POSITION_NED": 4.0, "GLOBAL_POSITION_INT": 4.0, "ATTITUDE": 1.0,
+STREAM_RATES_HZ = {"LOCAL_POSITION_NED": 4.0, "GLOBAL_POSITION_INT": 2.0, "ATTITUDE": 1.0,
                    "VFR_HUD": 1.0, "GPS_RAW_INT": 1.0, "SYS_STATUS": 1.0,
-                   "EKF_STATUS_REPORT": 1.0, "SYSTEM_TIME": 10.0}
+                   "EKF_STATUS_REPORT": 1.0, "SYSTEM_TIME": 1.0}
 
 
 class GcsError(Exception):

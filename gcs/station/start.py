@@ -62,8 +62,13 @@ class MissionStart:
             expect_type(self.uav, mavlink.MAV_TYPE_QUADROTOR, "uav")
         ugv, uav = self.ugv, self.uav
         self._parts = [(ugv, lambda: ugv.begin_mode("HOLD")), (ugv, ugv.begin_arm)]
+        #: what each part has done when the vehicle shows it (a refusal of a request whose
+        #: effect is there already, its first answer lost, is no failure)
+        self._shown = [lambda s: s.mode == "HOLD", lambda s: s.armed]
         if uav is not None:
             self._parts.append((uav, lambda: uav.begin_take_off(self.uav_altitude_m)))
+            self._shown.append(lambda s: s.armed and (s.relative_alt_m or 0.0)
+                               > self.uav_altitude_m - 0.15)
         self._exchanges = [submit() for _, submit in self._parts]
 
     def skip(self) -> None:
@@ -89,6 +94,11 @@ class MissionStart:
             if exchange.error is None:
                 continue
             client, submit = self._parts[i]
+            if _refused(exchange.error) and self._shown[i](client.state):
+                done = Exchange()
+                done.succeed(t_s)
+                self._exchanges[i] = done
+                continue
             if not _refused(exchange.error) or t_s + ARM_RETRY_S > self.retry_until_s:
                 said = client.last_warning()
                 told = not said or said in str(exchange.error)

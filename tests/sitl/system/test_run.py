@@ -198,7 +198,10 @@ def test_the_log_holds_both_directions_of_mavlink_scans_map_plans_events_and_tru
         assert topics.get(f"coopnav/truth/{vehicle}/pose", 0) > 100
     assert topics.get("coopnav/map/obstacles", 0) > 10 and topics.get("coopnav/gcs/plan", 0) > 5
     kinds = [m.data["kind"] for m in log.on("coopnav/gcs/events")]
-    assert kinds[0] == "start" and kinds.count("goal") == 4 and "end" in kinds
+    # the vehicles readied first (what each waits for, its parameters, ready), then the start
+    before = kinds[:kinds.index("start")]
+    assert set(before) <= {"waiting", "param", "ready", "statustext"} and "ready" in before
+    assert kinds.count("goal") == 4 and "end" in kinds
     # the channels carry their schemas, the Foxglove ones by Foxglove's names
     schema = {m.topic: m.schema_name for m in log.messages}
     assert schema["coopnav/gcs/plan"] == "coopnav.Plan"
