@@ -4,9 +4,9 @@ link tried again until it opens."""
 
 from __future__ import annotations
 
+import logging
 import socket
 import threading
-import time
 from dataclasses import replace
 
 import pytest
@@ -183,29 +183,46 @@ def test_a_refused_arming_is_asked_again_until_the_ready_timeout():
 
 
 def test_a_link_that_refuses_at_first_is_tried_again_until_it_opens():
+    """A vehicle still booting refuses its TCP connection: the vehicle starts listening only
+    once the ground station has said it tries again (pymavlink alone had given up by then)."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    listening = threading.Event()
+    retrying = threading.Event()
 
-    def listen_later() -> None:
-        time.sleep(8.0)  # a vehicle still booting: nothing listens yet (pymavlink alone
-        # gives up after six tries a second apart)
-        server = socket.socket()
-        server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    class Said(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            if "trying again" in record.getMessage():
+                retrying.set()
+
+    said, logger = Said(), logging.getLogger("gcs.station.node")
+    level = logger.level
+    logger.setLevel(logging.INFO)
+    logger.addHandler(said)
+    server = socket.socket()
+    server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    accepted = threading.Event()
+
+    def vehicle() -> None:  # listens once the ground station retries, then takes it in
+        if not retrying.wait(60.0):
+            return
         server.bind(("127.0.0.1", port))
         server.listen(1)
-        listening.set()
         conn, _ = server.accept()
+        accepted.set()
         conn.close()
-        server.close()
 
-    thread = threading.Thread(target=listen_later, daemon=True)
+    thread = threading.Thread(target=vehicle, daemon=True)
     thread.start()
     opts = GcsOptions("paper", {"ugv": f"tcp:127.0.0.1:{port}"}, connect_timeout_s=60.0)
-    link = open_link("ugv", f"tcp:127.0.0.1:{port}", opts)
     try:
-        assert listening.is_set()
-    finally:
+        link = open_link("ugv", f"tcp:127.0.0.1:{port}", opts)
         link.close()
-        thread.join(10.0)
+        assert retrying.is_set()
+        assert accepted.wait(30.0)
+    finally:
+        logger.removeHandler(said)
+        logger.setLevel(level)
+        retrying.set()
+        thread.join(30.0)
+        server.close()
