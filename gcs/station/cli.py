@@ -23,6 +23,22 @@ def vehicle_connection(text: str) -> tuple[str, str]:
     return name, connection
 
 
+def vehicle_arguments(p: argparse.ArgumentParser, what: str) -> None:
+    """``--vehicle NAME=CONNECTION``, repeatable; ``what`` ends its help."""
+    p.add_argument("--vehicle", type=vehicle_connection, action="append", required=True,
+                   metavar="NAME=CONNECTION",
+                   help="a vehicle of the scenario and its pymavlink connection string, e.g. "
+                        f"ugv=udpin:0.0.0.0:14551 (repeatable{what})")
+
+
+def vehicles_of(args: argparse.Namespace) -> dict[str, str]:
+    """The ``--vehicle`` options as name -> connection; each vehicle once."""
+    vehicles = dict(args.vehicle)
+    if len(vehicles) != len(args.vehicle):
+        raise UsageError("--vehicle: each vehicle once")
+    return vehicles
+
+
 def planner_argument(p: argparse.ArgumentParser, default: str = "adp") -> None:
     p.add_argument("--planner", choices=["adp", "potential", "oracle"], default=default,
                    help=f"the UGV's planner ({default})")
@@ -32,10 +48,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("gcs", help="the ground-control mission planner (MAVLink + zenoh)")
     p.add_argument("--scenario", required=True,
                    help="scenario file or built-in name: the arena, goals and known obstacles")
-    p.add_argument("--vehicle", type=vehicle_connection, action="append", required=True,
-                   metavar="NAME=CONNECTION",
-                   help="a vehicle of the scenario and its pymavlink connection string, e.g. "
-                        "ugv=udpin:0.0.0.0:14551 (repeatable; the rover is required)")
+    vehicle_arguments(p, "; the rover is required")
     planner_argument(p)
     clock_arguments(p)
     p.add_argument("--rejoin", action="store_true",
@@ -61,9 +74,7 @@ def _run_gcs(args: argparse.Namespace) -> int:
     from gcs.planner.planners import PlannerKind
 
     load_scenario(args.scenario)
-    vehicles = dict(args.vehicle)
-    if len(vehicles) != len(args.vehicle):
-        raise UsageError("--vehicle: each vehicle once")
+    vehicles = vehicles_of(args)
     if not has_endpoint(args):
         log.warning("gcs: no zenoh endpoint given: the fused map reaches it only from peers "
                     "that find it")

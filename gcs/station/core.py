@@ -45,8 +45,10 @@ CONTROL_PERIOD_S = 0.2
 #: vehicles' own GCS failsafe, ArduPilot's FS_GCS_TIMEOUT default: five heartbeats at 1 Hz)
 LINK_LOSS_S = 5.0
 #: the telemetry the ground station asks each vehicle for (Hz), as QGroundControl does: the
-#: local position for the mission, the rest for the record and a map display
-STREAM_RATES_HZ = {"LOCAL_POSITION_NED": 4.0, "GLOBAL_POSITION_INT": 2.0, "ATTITUDE": 1.0,
+#: local position for the mission, the global one as often (so the log's global track holds
+#: every position the mission acted on), the rest for the record, the readiness and the
+#: vehicle's clock
+STREAM_RATES_HZ = {"LOCAL_POSITION_NED": 4.0, "GLOBAL_POSITION_INT": 4.0, "ATTITUDE": 1.0,
                    "VFR_HUD": 1.0, "GPS_RAW_INT": 1.0, "SYS_STATUS": 1.0,
                    "EKF_STATUS_REPORT": 1.0, "SYSTEM_TIME": 1.0}
 

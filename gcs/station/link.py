@@ -7,11 +7,19 @@ harness provides one with the same methods that steps the simulation while it wa
 
 from __future__ import annotations
 
+import logging
+import time
 from collections import deque
 from typing import Protocol
 
 from vehicles.clock import SimClock
-from vehicles.mavlink import GCS_COMPONENT, GCS_SYSID, MAVLinkMessage, MavlinkEndpoint
+from vehicles.mavlink import (GCS_COMPONENT, GCS_SYSID, MAVLinkMessage, MavlinkConnectionError,
+                              MavlinkEndpoint)
+
+log = logging.getLogger(__name__)
+
+#: wall seconds between tries to open a link that could not be opened
+OPEN_RETRY_WALL_S = 0.5
 
 
 class Link(Protocol):
@@ -65,3 +73,27 @@ class EndpointLink:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def open_link_retrying(name: str, connection: str, timeout_wall_s: float,
+                       signing_key: bytes | None = None,
+                       source_component: int = GCS_COMPONENT) -> EndpointLink:
+    """The link to the vehicle ``name``, tried again while it cannot be opened (a vehicle that
+    is still starting refuses its TCP connection) for up to ``timeout_wall_s``.
+
+    Raises:
+        MavlinkConnectionError: it could not be opened in time (the last reason).
+    """
+    deadline = time.monotonic() + timeout_wall_s
+    told = False
+    while True:
+        try:
+            return EndpointLink(connection, signing_key=signing_key,
+                                source_component=source_component)
+        except MavlinkConnectionError as exc:
+            if time.monotonic() >= deadline:
+                raise
+            if not told:
+                log.info("%s: %s; trying again until it can be reached", name, exc)
+                told = True
+            time.sleep(OPEN_RETRY_WALL_S)

@@ -276,7 +276,7 @@ class VehicleClient(WaitingCalls):
         """SET_POSITION_TARGET_LOCAL_NED with a position in the arena's ENU frame, converted to
         the vehicle's local NED frame (which starts at its own origin); the vehicle must be in
         GUIDED."""
-        ox, oy, oz = self.state.origin_enu_m
+        ox, oy, oz = self.telemetry.origin_enu_m
         n, e, d = enu_to_ned(x_m - ox, y_m - oy, z_m - oz)
         self.link.send(mavlink.MAVLink_set_position_target_local_ned_message(
             self._boot_ms(), self.target_sysid(), self.target_component,

@@ -38,7 +38,7 @@ from fusion.clocks import (LockstepClock, ParticipantClock, VehicleTimeFeed, Wal
 from fusion.history import fetch_history
 from fusion.schemas import EVENTS_KEY, MAP_KEY, PLAN_KEY, ROADMAP_KEY, TRACKS_KEY
 
-from gcs.station.link import EndpointLink
+from gcs.station.link import EndpointLink, open_link_retrying
 from gcs.station.manager import MissionError, MissionStatus
 from gcs.station.mavclient import VehicleClient, VehicleError
 from gcs.station.messages import (event_to_json, mavlink_key, mavlink_to_json, plan_to_json,
@@ -308,31 +308,19 @@ class GroundStation:
         self.news.publish(self.station.t_s)
 
 
-#: wall seconds between tries to open a vehicle's link that could not be opened
-OPEN_RETRY_WALL_S = 0.5
-
-
 def open_link(name: str, connection: str, opts: GcsOptions) -> EndpointLink:
-    """The link to the vehicle ``name``, tried again while it cannot be opened (a vehicle that
-    is still starting refuses its TCP connection), up to the connect timeout.
+    """The link to the vehicle ``name``, tried again while it cannot be opened, up to the
+    connect timeout (:func:`~gcs.station.link.open_link_retrying`).
 
     Raises:
         GcsError: it could not be opened in time.
     """
-    deadline = time.monotonic() + opts.connect_timeout_s / \
-        (opts.speedup if math.isfinite(opts.speedup) else 1.0)
-    told = False
-    while True:
-        try:
-            return EndpointLink(connection, signing_key=opts.signing_key)
-        except MavlinkConnectionError as exc:
-            if time.monotonic() >= deadline:
-                raise GcsError(f"{name}: {exc} (tried for {opts.connect_timeout_s:g} s)") \
-                    from None
-            if not told:
-                log.info("%s: %s; trying again until it can be reached", name, exc)
-                told = True
-            time.sleep(OPEN_RETRY_WALL_S)
+    speedup = opts.speedup if math.isfinite(opts.speedup) else 1.0
+    try:
+        return open_link_retrying(name, connection, opts.connect_timeout_s / speedup,
+                                  opts.signing_key)
+    except MavlinkConnectionError as exc:
+        raise GcsError(f"{name}: {exc} (tried for {opts.connect_timeout_s:g} s)") from None
 
 
 def run_gcs(opts: GcsOptions) -> int:

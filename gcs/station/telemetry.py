@@ -122,6 +122,11 @@ class VehicleTelemetry:
             ned, self._changes.get("origin_enu_m", self._state.origin_enu_m))
 
     @property
+    def origin_enu_m(self) -> tuple[float, float, float]:
+        """``state.origin_enu_m``, cheaply (as :attr:`pos_enu_m`)."""
+        return self._changes.get("origin_enu_m", self._state.origin_enu_m)
+
+    @property
     def pos_time_s(self) -> float | None:
         """``state.pos_time_s``, cheaply (as :attr:`pos_enu_m`)."""
         return self._changes.get("pos_time_s", self._state.pos_time_s)

@@ -11,7 +11,7 @@ import argparse
 from vehicles.cliargs import UsageError, clock_arguments, positive, signing_arguments
 from vehicles.scenario import load_scenario
 from fusion.cli import bus_config, vehicle_time, zenoh_arguments
-from gcs.station.cli import vehicle_connection
+from gcs.station.cli import vehicle_arguments, vehicles_of
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -20,10 +20,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scenario", required=True,
                    help="scenario file or built-in name: the true obstacles and targets, the "
                         "vehicles' sensors")
-    p.add_argument("--vehicle", type=vehicle_connection, action="append", required=True,
-                   metavar="NAME=CONNECTION",
-                   help="a vehicle of the scenario and a pymavlink connection of its own, e.g. "
-                        "ugv=udpin:127.0.0.1:14561 (repeatable)")
+    vehicle_arguments(p, "; a connection of its own, not the ground station's")
     p.add_argument("--seed", type=int, default=None,
                    help="the sensors' random seed (default: the scenario's)")
     p.add_argument("--connect-timeout", type=positive, default=60.0,
@@ -38,9 +35,7 @@ def _run_sensors(args: argparse.Namespace) -> int:
     from sitl.sensors.process import SensorsOptions, run_sensors
 
     load_scenario(args.scenario)
-    vehicles = dict(args.vehicle)
-    if len(vehicles) != len(args.vehicle):
-        raise UsageError("--vehicle: each vehicle once")
+    vehicles = vehicles_of(args)
     if args.clock == "lockstep":
         raise UsageError("--clock lockstep: coopnav sensors follows vehicles on their own "
                          "clock (use --clock vehicle or wall)")

@@ -20,7 +20,6 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
-import time
 from dataclasses import dataclass
 from typing import Mapping
 
@@ -32,7 +31,7 @@ from fusion.bus import Bus, BusConfig, BusError, PayloadError
 from fusion.clocks import ParticipantClock, VehicleTimeFeed, WallClock, vehicle_clock
 from fusion.schemas import (TRUTH_TARGETS_KEY, detections_key, detections_to_json, pose_to_json,
                             scan_to_json, truth_targets_to_json)
-from gcs.station.link import EndpointLink
+from gcs.station.link import EndpointLink, open_link_retrying
 from gcs.station.mavclient import VehicleClient
 from sitl.sensors.follow import FollowedVehicle, PoseSource, TimedPose
 from sitl.vehicle.sensing import ContactWatch, Sensing, detect_rng, vehicle_rng
@@ -51,8 +50,6 @@ ROUND_PERIOD_S = 0.02
 STREAMS_AGAIN_S = 5.0
 #: a pose older than this (simulated s) is not sensed from
 POSE_STALE_S = 1.0
-#: wall seconds between tries to open a link that could not be opened
-OPEN_RETRY_WALL_S = 0.5
 
 
 class SensorsError(Exception):
@@ -153,15 +150,13 @@ class SensorsNode:
         self.failures = 0
 
     def _open(self, name: str, connection: str) -> EndpointLink:
-        deadline = time.monotonic() + self.opts.connect_timeout_s / self.opts.speedup
-        while True:
-            try:
-                return EndpointLink(connection, signing_key=self.opts.signing_key,
-                                    source_component=mavlink.MAV_COMP_ID_ONBOARD_COMPUTER)
-            except MavlinkConnectionError as exc:
-                if time.monotonic() >= deadline:
-                    raise SensorsError(f"{name}: {exc}") from None
-                time.sleep(OPEN_RETRY_WALL_S)
+        try:
+            return open_link_retrying(name, connection,
+                                      self.opts.connect_timeout_s / self.opts.speedup,
+                                      self.opts.signing_key,
+                                      mavlink.MAV_COMP_ID_ONBOARD_COMPUTER)
+        except MavlinkConnectionError as exc:
+            raise SensorsError(f"{name}: {exc}") from None
 
     def _open_clock(self) -> ParticipantClock:
         endpoints = [link.endpoint for link in self.links.values()]

@@ -27,15 +27,17 @@ from gcs.planner.planners import map_policy_of
 from sitl.system.ardupilot import (ArdupilotError, ArdupilotVehicle, ardupilot_argv,
                                    find_ardupilot)
 from sitl.system.launcher import ProcessGroup, coopnav_argv, free_port, wait_for
-from sitl.system.run import (PROGRESS_WALL_S, UAV_SYSID, UGV_SYSID, Follower, RunError,
-                             RunOptions, RunSummary, _analysed, _tcp_port_open, run_folder)
+from sitl.system.run import (PROGRESS_WALL_S, UAV_SYSID, UGV_SYSID, Follower, Outcome,
+                             RunChildren, RunError, RunOptions, RunSummary, _tcp_port_open,
+                             run_folder,
+                             summarise)
 
 #: wall seconds an ArduPilot may take to say its first word (its heartbeat reaches the
 #: ground station; a binary that cannot start ends at once)
 ARDUPILOT_START_WALL_S = 30.0
 
 
-class ArdupilotRun:
+class ArdupilotRun(RunChildren):
     """The children of one ArduPilot run."""
 
     def __init__(self, opts: RunOptions, scenario: Scenario, run_dir: Path) -> None:
@@ -89,25 +91,6 @@ class ArdupilotRun:
         (self.run_dir / "processes.txt").write_text(
             "".join(f"{p.name} {p.pid}\n" for p in self.procs.processes))
 
-    def child(self, name: str):
-        return next(p for p in reversed(self.procs.processes) if p.name == name)
-
-    def sample_cpu(self) -> None:
-        for proc in self.procs.processes:
-            if proc.alive():
-                cpu = proc.cpu_seconds()
-                if math.isfinite(cpu):
-                    self.cpu_s[proc.name] = cpu
-
-    def stop(self) -> None:
-        """Everyone but the recorder first, then the recorder, which closes the log."""
-        self.sample_cpu()
-        for proc in reversed(self.procs.processes):
-            if proc.name != "record":
-                proc.stop()
-        if self.procs.processes:
-            self.child("record").stop(timeout_s=15.0)
-
 
 def lockstep_only(opts: RunOptions) -> list[str]:
     """The options given that only the lockstep clock serves, a line each."""
@@ -150,31 +133,10 @@ def run_ardupilot(opts: RunOptions) -> RunSummary:
                 interrupted, crashed = _wait(mission, follower, stop, say, len(scenario.goals))
         finally:
             mission.stop()
-    wall_s = time.monotonic() - wall0
     gcs_status = mission.child("gcs").popen.returncode
-    end = follower.end_event()
-    data = (end or {}).get("data", {})
-    status = str(data.get("status", "failed"))
-    reason = (end or {}).get("text") or ("interrupted" if interrupted else
-                                         f"{', '.join(crashed)} ended unexpectedly" if crashed
-                                         else "no end of mission from the ground station")
-    success = status == "succeeded" and follower.collisions == 0 and not crashed and \
-        not interrupted and gcs_status == 0
-    plot_path, targets = _analysed(mission.log_path, run_dir / "run.png",
-                                   bool(scenario.targets))
-    success = success and all(m.detected and m.ugv_measured for m in targets) and \
-        len(targets) == len(scenario.targets)
-    mission_s = 0.0
-    if follower.started_s is not None and follower.ended_s is not None:
-        mission_s = follower.ended_s - follower.started_s
-    completion = data.get("completion_time_s")
-    return RunSummary(scenario.name, opts.planner.value, success, status, reason,
-                      len(scenario.goals), int(data.get("goals_reached", 0) or 0),
-                      float(completion) if completion is not None else None,
-                      follower.collisions, follower.path_length_m(), mission_s, wall_s,
-                      follower.achieved_realtime_factor(), mission.log_path, plot_path,
-                      crashed, interrupted, dict(mission.cpu_s), None, [], 0, 0.0,
-                      time.process_time() - cpu0, follower.goal_times_s(), targets)
+    return summarise(opts, scenario, follower, mission.log_path, gcs_status,
+                     Outcome(crashed=crashed, interrupted=interrupted), [],
+                     time.monotonic() - wall0, dict(mission.cpu_s), time.process_time() - cpu0)
 
 
 def _wait(mission: ArdupilotRun, follower: Follower, stop: StopFlag,

@@ -261,6 +261,36 @@ def _tcp_port_open(port: int) -> bool:
         return s.connect_ex(("127.0.0.1", port)) == 0
 
 
+class RunChildren:
+    """The children of a run (``procs``) and their CPU seconds (``cpu_s``)."""
+
+    procs: ProcessGroup
+    cpu_s: dict[str, float]
+
+    def child(self, name: str):
+        """The latest process of the child ``name`` (a restarted one's new process)."""
+        return next(p for p in reversed(self.procs.processes) if p.name == name)
+
+    def sample_cpu(self) -> None:
+        """Each live child's CPU seconds so far into ``cpu_s`` (a child that has ended keeps
+        its last sample)."""
+        for proc in self.procs.processes:
+            if proc.alive():
+                cpu = proc.cpu_seconds()
+                if math.isfinite(cpu):
+                    self.cpu_s[proc.name] = cpu
+
+    def stop(self) -> None:
+        """Everyone but the recorder first (so it records their last words), then the
+        recorder, which closes the log."""
+        self.sample_cpu()
+        for proc in reversed(self.procs.processes):
+            if proc.name != "record":
+                proc.stop()
+        if any(p.name == "record" for p in self.procs.processes):
+            self.child("record").stop(timeout_s=15.0)
+
+
 def link_name(vehicle: str) -> str:
     """The participant name of the link proxy in front of ``vehicle``."""
     return f"link-{vehicle}"
@@ -278,7 +308,7 @@ def linkproxy_argv(vehicle: str, listen: str, to: str, faults: LinkFaults, seed:
         f"{mavlink_stream(vehicle, 'up')},{mavlink_stream(vehicle, 'down')}", *extra)
 
 
-class MissionRun:
+class MissionRun(RunChildren):
     """The children of one run and what the run knows of them."""
 
     def __init__(self, opts: RunOptions, scenario: Scenario, run_dir: Path) -> None:
@@ -372,10 +402,6 @@ class MissionRun:
         (self.run_dir / "processes.txt").write_text(
             "".join(f"{p.name} {p.pid}\n" for p in self.procs.processes))
 
-    def child(self, name: str):
-        """The latest process of the child ``name`` (a restarted one's new process)."""
-        return next(p for p in reversed(self.procs.processes) if p.name == name)
-
     def start_child(self, name: str, argv: list[str]) -> None:
         self.argv[name] = argv
         self.procs.start(name, argv)
@@ -390,25 +416,6 @@ class MissionRun:
         """Start the child ``name`` again, rejoining the run's clock."""
         self.procs.start(name, [*self.argv[name], "--rejoin"])
         self.write_pids()
-
-    def sample_cpu(self) -> None:
-        """Each live child's CPU seconds so far into ``cpu_s`` (a child that has ended keeps
-        its last sample)."""
-        for proc in self.procs.processes:
-            if proc.alive():
-                cpu = proc.cpu_seconds()
-                if math.isfinite(cpu):
-                    self.cpu_s[proc.name] = cpu
-
-    def stop(self) -> None:
-        """Everyone but the recorder first (so it records their last words), then the
-        recorder, which closes the log."""
-        self.sample_cpu()
-        for proc in reversed(self.procs.processes):
-            if proc.name != "record":
-                proc.stop()
-        self.child("record").stop(timeout_s=15.0)
-
 
 @dataclass
 class Outcome:
@@ -465,14 +472,25 @@ def run(opts: RunOptions) -> RunSummary:
             mission.stop()
             if mission.secrets is not None:
                 mission.secrets.remove()
-    wall_s = time.monotonic() - wall0
     gcs_status = mission.child("gcs").popen.returncode if mission.procs.processes else None
+    ugv_lost = [n for n in outcome.lost if not mission.is_uav_part(n)]
+    return summarise(opts, scenario, follower, mission.log_path, gcs_status, outcome, ugv_lost,
+                     time.monotonic() - wall0, dict(mission.cpu_s),
+                     time.process_time() - cpu0, stats)
+
+
+def summarise(opts: RunOptions, scenario: Scenario, follower: Follower, log_path: Path,
+              gcs_status: int | None, outcome: Outcome, ugv_lost: list[str], wall_s: float,
+              cpu_s: dict[str, float], master_cpu_s: float, stats=None) -> RunSummary:
+    """The summary of a run that has ended: the ground station's end of mission as the
+    ``follower`` heard it, what the run saw of its children (``outcome``; ``ugv_lost``: the
+    rover's parts among them), the log's figure and target measures, the clock's ``stats``
+    (None: no lockstep clock)."""
     end = follower.end_event()
     data = (end or {}).get("data", {})
     reached = int(data.get("goals_reached", 0) or 0)
     status = str(data.get("status", "failed"))
     crashed, interrupted = outcome.crashed, outcome.interrupted
-    ugv_lost = [n for n in outcome.lost if not mission.is_uav_part(n)]
     reason = (end or {}).get("text") or (
         "interrupted" if interrupted else
         f"{', '.join(crashed)} ended unexpectedly" if crashed else
@@ -482,8 +500,7 @@ def run(opts: RunOptions) -> RunSummary:
         reason += f" ({', '.join(ugv_lost)} ended unexpectedly)"
     success = status == "succeeded" and follower.collisions == 0 and not crashed and \
         not interrupted and not outcome.held_by and gcs_status == 0 and not ugv_lost
-    plot_path, targets = _analysed(mission.log_path, run_dir / "run.png",
-                                   bool(scenario.targets))
+    plot_path, targets = _analysed(log_path, log_path.parent / "run.png", bool(scenario.targets))
     success = success and all(m.detected and m.ugv_measured for m in targets) and \
         len(targets) == len(scenario.targets)
     mission_s = 0.0
@@ -494,10 +511,10 @@ def run(opts: RunOptions) -> RunSummary:
                       len(scenario.goals), reached,
                       float(completion) if completion is not None else None,
                       follower.collisions, follower.path_length_m(), mission_s, wall_s,
-                      follower.achieved_realtime_factor(), mission.log_path, plot_path,
-                      crashed, interrupted, dict(mission.cpu_s), outcome.startup_wall_s,
+                      follower.achieved_realtime_factor(), log_path, plot_path,
+                      crashed, interrupted, cpu_s, outcome.startup_wall_s,
                       outcome.held_by, stats.grants if stats else 0,
-                      stats.wall_s if stats else 0.0, time.process_time() - cpu0,
+                      stats.wall_s if stats else 0.0, master_cpu_s,
                       follower.goal_times_s(), targets, outcome.lost, outcome.restarts,
                       opts.secure)
 

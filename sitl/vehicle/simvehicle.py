@@ -63,8 +63,6 @@ class SimVehicle:
                  rng: np.random.Generator, dt_s: float = DEFAULT_DT_S,
                  sensing: bool = True, *, targets: TargetTruth | None = None,
                  detect_rng: np.random.Generator | None = None) -> None:
-        if targets is not None and detect_rng is None:
-            raise ValueError("a vehicle among targets needs its detect_rng")
         self.spec = spec
         self.scenario = scenario
         self.dt_s = dt_s

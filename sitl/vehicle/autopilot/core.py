@@ -221,10 +221,11 @@ class Autopilot:
                     vel_enu_mps: tuple[float, float, float] | None = None,
                     speed_mps: float | None = None) -> Setpoint:
         """The setpoint of these values: the previous one again when they are the very same
-        objects, as they are for as long as a target holds (many steps)."""
+        objects (and the same speed), as they are for as long as a target holds (many
+        steps)."""
         last = self._last_setpoint
         if last.kind is not kind or last.target_enu_m is not target_enu_m \
-                or last.vel_enu_mps is not vel_enu_mps or last.speed_mps is not speed_mps:
+                or last.vel_enu_mps is not vel_enu_mps or last.speed_mps != speed_mps:
             last = self._last_setpoint = Setpoint(kind, target_enu_m, vel_enu_mps, speed_mps)
         return last
 

@@ -195,7 +195,7 @@ def test_a_link_that_refuses_at_first_is_tried_again_until_it_opens():
             if "trying again" in record.getMessage():
                 retrying.set()
 
-    said, logger = Said(), logging.getLogger("gcs.station.node")
+    said, logger = Said(), logging.getLogger("gcs.station.link")
     level = logger.level
     logger.setLevel(logging.INFO)
     logger.addHandler(said)
