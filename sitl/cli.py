@@ -59,12 +59,13 @@ def _command_errors() -> tuple[type[Exception], ...]:
     from gcs.planner.planners import PlanError
     from gcs.station.core import GcsError
     from gcs.station.mavclient import VehicleError
+    from gcs.station.signing import SigningError
     from sitl.sensors.process import SensorsError
     from sitl.system.ardupilot import ArdupilotError
     from sitl.system.run import RunError
 
     return (ArdupilotError, LogError, GcsError, PlanError, RunError, SensorsError,
-            VehicleError)
+            SigningError, VehicleError)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

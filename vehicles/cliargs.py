@@ -37,6 +37,11 @@ def positive(text: str) -> float:
     return _within(text, float, lambda v: v > 0, "a number > 0", "a number")
 
 
+def nonnegative(text: str) -> float:
+    return _within(text, float, lambda v: math.isfinite(v) and v >= 0, "a number >= 0",
+                   "a number")
+
+
 def probability(text: str) -> float:
     return _within(text, float, lambda v: 0.0 <= v <= 1.0, "a probability 0..1")
 

@@ -8,7 +8,8 @@ from __future__ import annotations
 import argparse
 import logging
 
-from vehicles.cliargs import UsageError, clock_arguments, positive, signing_arguments
+from vehicles.cliargs import (UsageError, clock_arguments, nonnegative, positive,
+                              signing_arguments)
 from vehicles.scenario import load_scenario
 from fusion.cli import bus_config, has_endpoint, lockstep, vehicle_time, zenoh_arguments
 
@@ -64,6 +65,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                    help="simulated seconds for every vehicle to be ready to fly (GPS fix, EKF, "
                         "home, pre-arm checks, its parameters set) and armed; a refused arming "
                         "is tried again until then (120)")
+    p.add_argument("--tracking-margin", type=nonnegative, default=0.0, metavar="M",
+                   help="metres of clearance the planner keeps beyond the rover's radius for "
+                        "how closely it keeps to its path: 0 for coopnav's own SITL (default), "
+                        "0.2 for ArduPilot's skid-steer rover at 0.25 m/s (docs/ardupilot.md)")
     signing_arguments(p)
     zenoh_arguments(p)
     p.set_defaults(handler=_run_gcs, process=True)
@@ -83,4 +88,5 @@ def _run_gcs(args: argparse.Namespace) -> int:
                               signing_key=args.signing_key, lockstep=lockstep(args),
                               linkproxy=args.linkproxy, rejoin=args.rejoin,
                               vehicle_time=vehicle_time(args),
-                              ready_timeout_s=args.ready_timeout))
+                              ready_timeout_s=args.ready_timeout,
+                              tracking_margin_m=args.tracking_margin))

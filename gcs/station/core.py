@@ -18,7 +18,7 @@ import logging
 import math
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -81,6 +81,9 @@ class StationConfig:
     #: simulated seconds from the first heartbeats for every vehicle to be ready to fly (GPS
     #: fix, EKF, home, pre-arm checks, parameters) and armed
     ready_timeout_s: float = 120.0
+    #: the clearance the planner keeps beyond the rover's radius for its path tracking (m;
+    #: ArduPilot's skid-steer rover strays up to 0.17 m from a long leg at 0.25 m/s)
+    tracking_margin_m: float = 0.0
 
 
 class MapInbox:
@@ -173,10 +176,16 @@ def vehicle_names(scenario: Scenario, vehicles: Sequence[str]) -> tuple[str, str
     return ugv, uav if uav in vehicles else None
 
 
-def build_planner(kind: PlannerKind, scenario: Scenario, ugv: str):
+def build_planner(kind: PlannerKind, scenario: Scenario, ugv: str,
+                  tracking_margin_m: float = 0.0):
+    """The planner of ``kind`` for the rover ``ugv``, which it plans for as a disk
+    ``tracking_margin_m`` wider than the scenario's (a vehicle that keeps less closely to its
+    path than coopnav's own)."""
     setup = PlannerSetup.from_scenario(scenario, ugv)
-    if kind is PlannerKind.ORACLE:
-        return setup, OraclePlanner.for_scenario(scenario)  # the truth, by definition
+    if tracking_margin_m:
+        setup = replace(setup, radius_m=setup.radius_m + tracking_margin_m)
+    if kind is PlannerKind.ORACLE:  # the truth, by definition
+        return setup, OraclePlanner(setup, scenario.obstacles, scenario.vehicles[ugv].start_m)
     return setup, make_planner(kind, setup)
 
 
@@ -189,7 +198,8 @@ class Station:
         self.planner_kind = planner
         self.config = config or StationConfig()
         self.ugv_name, self.uav_name = vehicle_names(scenario, list(links))
-        self.setup, self.planner = build_planner(planner, scenario, self.ugv_name)
+        self.setup, self.planner = build_planner(planner, scenario, self.ugv_name,
+                                                 self.config.tracking_margin_m)
         self.maps = MapInbox()
         self.tracks = TrackInbox()
         self.group = ClientGroup()

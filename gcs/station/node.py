@@ -86,6 +86,8 @@ class GcsOptions:
     vehicle_time: bool = False
     #: simulated seconds for every vehicle to be ready to fly and armed
     ready_timeout_s: float = 120.0
+    #: the clearance the planner keeps beyond the rover's radius for its tracking (m)
+    tracking_margin_m: float = 0.0
 
 
 class MirroredLink:
@@ -207,7 +209,8 @@ class GroundStation:
             self.links[name] = MirroredLink(link, self.publisher.mirror_for(name))
         self.station = Station(scenario, opts.planner, self.links,
                                StationConfig(opts.connect_timeout_s, opts.land_timeout_s,
-                                             ready_timeout_s=opts.ready_timeout_s))
+                                             ready_timeout_s=opts.ready_timeout_s,
+                                             tracking_margin_m=opts.tracking_margin_m))
         #: the vehicles' own time, on ``--clock vehicle`` (None: another clock)
         self.vehicle_time: VehicleTimeFeed | None = None
         self._opened_wall_s = time.monotonic()

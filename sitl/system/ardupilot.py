@@ -136,5 +136,8 @@ def ardupilot_argv(folder: ArdupilotDir, vehicle: ArdupilotVehicle, scenario: Sc
             "--rc-in-port", str(free_port()), "--sim-port-in", str(free_port()),
             "--sim-port-out", str(free_port()),
             "--home", home_of(scenario, spec), "-w", "--sysid", str(vehicle.sysid),
+            # SERIAL0, ArduPilot's first MAVLink channel, takes unsigned input even once it
+            # signs (a USB port on a board): it goes to the ground station, whose port only
+            # its socket (connected to it) can reach; SERIAL2's TCP listener is closed
             "--serial0", f"udpclient:127.0.0.1:{vehicle.gcs_port}",
-            "--serial1", f"udpclient:127.0.0.1:{vehicle.sensors_port}"]
+            "--serial1", f"udpclient:127.0.0.1:{vehicle.sensors_port}", "--serial2", "none"]

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Callable
 
 from vehicles.scenario import Scenario, VehicleKind, load_scenario, resolve_scenario
+from vehicles.secretfiles import read_signing_key_file
 from vehicles.signals import StopFlag
 from fusion.bus import Bus, BusConfig
 from fusion.schemas import EVENTS_KEY
@@ -26,14 +27,19 @@ from gcs.log.record import speedup_text
 from gcs.planner.planners import map_policy_of
 from sitl.system.ardupilot import (ArdupilotError, ArdupilotVehicle, ardupilot_argv,
                                    find_ardupilot)
+from gcs.station.signing import setup_signing
 from sitl.system.launcher import ProcessGroup, coopnav_argv, free_port, wait_for
+from sitl.system.runsecrets import RunSecrets
 from sitl.system.run import (PROGRESS_WALL_S, UAV_SYSID, UGV_SYSID, Follower, Outcome,
                              RunChildren, RunError, RunOptions, RunSummary, _tcp_port_open,
                              run_folder,
                              summarise)
 
-#: wall seconds an ArduPilot may take to say its first word (its heartbeat reaches the
-#: ground station; a binary that cannot start ends at once)
+#: the clearance the planner keeps beyond the radius of ArduPilot's skid-steer rover (m): at
+#: 0.25 m/s it strays up to 0.17 m from a long leg, a heading bias its steering does not take out
+ROVER_TRACKING_MARGIN_M = 0.2
+#: wall seconds an ArduPilot may take to say its first word, with --secure (its heartbeat,
+#: before the key is sent)
 ARDUPILOT_START_WALL_S = 30.0
 
 
@@ -55,10 +61,14 @@ class ArdupilotRun(RunChildren):
             n, scenario.vehicles[n].kind, UAV_SYSID if n == self.uav else UGV_SYSID,
             free_port(), free_port(), run_dir / f"ardupilot-{n}") for n in names]
         self.cpu_s: dict[str, float] = {}
+        self.secrets = RunSecrets(run_dir) if opts.secure else None
 
     def start(self) -> None:
         o = self.opts
-        clock = ("--clock", "vehicle", "--speedup", speedup_text(o.speedup))
+        secrets = self.secrets
+        clock = ("--clock", "vehicle", "--speedup", speedup_text(o.speedup),
+                 *(secrets.zenoh_args() if secrets else ()))
+        signed = secrets.signing_args() if secrets else ()
         connect = ("--zenoh-connect", self.endpoint)
         self.procs.start("record", coopnav_argv(
             "record", "--out", str(self.log_path), "--scenario", self.source, "--planner",
@@ -70,24 +80,25 @@ class ArdupilotRun(RunChildren):
         if policy is not None:
             self.procs.start("fusion", coopnav_argv("fusion", "--policy", policy.value,
                                                     *connect, *clock))
-        sensors = []
-        for v in self.vehicles:
-            sensors += ["--vehicle", f"{v.name}=udpin:127.0.0.1:{v.sensors_port}"]
-        self.procs.start("sensors", coopnav_argv("sensors", "--scenario", self.source,
-                                                 *sensors, *connect, *clock))
         for v in self.vehicles:
             v.workdir.mkdir(parents=True, exist_ok=True)
             argv = ardupilot_argv(self.folder, v, self.scenario, o.speedup)
-            proc = self.procs.start(f"ardupilot-{v.name}", argv, cwd=v.workdir)
-            if not wait_for(lambda: not proc.alive(), 0.5):
-                continue
-            raise ArdupilotError(f"ArduPilot SITL for {v.name} ended at start (exit "
-                                 f"{proc.popen.returncode}); see {proc.log_path}")
-        gcs = []
+            self.procs.start(f"ardupilot-{v.name}", argv, cwd=v.workdir)
+        if secrets is not None:  # the key in each vehicle before anyone else talks to it
+            key = read_signing_key_file(secrets.key_file)
+            for v in self.vehicles:
+                setup_signing(f"udpin:127.0.0.1:{v.gcs_port}", key, v.sysid,
+                              f"udpin:127.0.0.1:{v.sensors_port}", ARDUPILOT_START_WALL_S,
+                              v.name)
+        sensors, gcs = [], []
         for v in self.vehicles:
+            sensors += ["--vehicle", f"{v.name}=udpin:127.0.0.1:{v.sensors_port}"]
             gcs += ["--vehicle", f"{v.name}=udpin:127.0.0.1:{v.gcs_port}"]
-        self.procs.start("gcs", coopnav_argv("gcs", "--scenario", self.source, "--planner",
-                                             o.planner.value, *gcs, *connect, *clock))
+        self.procs.start("sensors", coopnav_argv("sensors", "--scenario", self.source,
+                                                 *sensors, *connect, *clock, *signed))
+        self.procs.start("gcs", coopnav_argv(
+            "gcs", "--scenario", self.source, "--planner", o.planner.value, *gcs,
+            "--tracking-margin", f"{ROVER_TRACKING_MARGIN_M:g}", *connect, *clock, *signed))
         (self.run_dir / "processes.txt").write_text(
             "".join(f"{p.name} {p.pid}\n" for p in self.procs.processes))
 
@@ -108,8 +119,6 @@ def run_ardupilot(opts: RunOptions) -> RunSummary:
     """Fly one mission with ArduPilot's SITL; returns its summary."""
     if math.isinf(opts.speedup):
         raise RunError("--speedup max: ArduPilot's SITL needs a number (--speedup K)")
-    if opts.secure:
-        raise RunError("--secure is not yet served with --autopilot ardupilot")
     scenario = load_scenario(opts.scenario)
     say = opts.progress or (lambda line: None)
     for line in lockstep_only(opts):
@@ -121,18 +130,27 @@ def run_ardupilot(opts: RunOptions) -> RunSummary:
     cpu0 = time.process_time()
     interrupted = False
     crashed: list[str] = []
+    if mission.secrets is not None:
+        mission.secrets.create()
+    credentials = mission.secrets.credentials_file if mission.secrets else None
     with StopFlag() as stop:
         try:
-            with Bus(BusConfig(connect=(mission.endpoint,))) as bus:
+            with Bus(BusConfig(connect=(mission.endpoint,), credentials=credentials)) as bus:
                 bus.subscribe(EVENTS_KEY, follower.on_event)
                 bus.subscribe(f"coopnav/truth/{mission.ugv}/pose", follower.on_pose)
                 mission.start()
+                if mission.secrets is not None:
+                    names = ", ".join(v.name for v in mission.vehicles)
+                    say(f"run: MAVLink 2 signing set up on {names} (SETUP_SIGNING; unsigned "
+                        "requests to them go unanswered)")
                 say(f"run: {scenario.name}, planner {opts.planner.value}, ArduPilot SITL at "
                     f"speedup {speedup_text(opts.speedup)}, processes in {run_dir}, zenoh on "
                     f"{mission.endpoint}")
                 interrupted, crashed = _wait(mission, follower, stop, say, len(scenario.goals))
         finally:
             mission.stop()
+            if mission.secrets is not None:
+                mission.secrets.remove()
     gcs_status = mission.child("gcs").popen.returncode
     return summarise(opts, scenario, follower, mission.log_path, gcs_status,
                      Outcome(crashed=crashed, interrupted=interrupted), [],
@@ -153,6 +171,10 @@ def _wait(mission: ArdupilotRun, follower: Follower, stop: StopFlag,
             return False, []
         if ended:
             names = [p.name for p in ended]
+            for p in ended:
+                if p.name.startswith("ardupilot-"):
+                    say(f"run: ArduPilot SITL {p.name} ended (exit {p.popen.returncode}); "
+                        f"see {p.log_path}")
             say(f"run: {', '.join(names)} ended unexpectedly; stopping every process (see "
                 f"{mission.run_dir})")
             return False, names

@@ -226,3 +226,20 @@ def test_a_link_that_refuses_at_first_is_tried_again_until_it_opens():
         retrying.set()
         thread.join(30.0)
         server.close()
+
+
+def test_the_planner_keeps_the_tracking_margin_of_a_vehicle_that_strays(paper):
+    """--tracking-margin: the rover planned for as a wider disk, its path that much farther
+    from every true obstacle (here the oracle's, which keeps 0.05 m beyond the disk)."""
+    from shapely.geometry import LineString
+
+    from gcs.station.core import build_planner
+
+    def clearance(margin_m: float) -> float:
+        setup, oracle = build_planner(PlannerKind.ORACLE, paper, "ugv", margin_m)
+        assert setup.radius_m == pytest.approx(paper.vehicles["ugv"].radius_m + margin_m)
+        path = LineString([tuple(p) for p in oracle.path_m])
+        return min(path.distance(ob.polygon()) for ob in paper.obstacles)
+
+    assert clearance(0.0) < 0.15 + 0.05 + 0.02
+    assert clearance(0.2) >= 0.15 + 0.2 + 0.05 - 0.01

@@ -55,12 +55,16 @@ def _check_log(log_path: Path, vehicle: str = "ugv") -> None:
 
 
 def test_coopnav_run_flies_the_mission_with_ardupilots_copter_and_rover(ardupilot, tmp_path):
+    """Signed and authenticated (--secure): the key set up on both vehicles with SETUP_SIGNING,
+    which then leave unsigned requests unanswered (the run checks it before the mission)."""
     out = subprocess.run(coopnav_argv("run", "--autopilot", "ardupilot", "--ardupilot",
                                       str(ardupilot.root), "--scenario", SHORT, "--planner",
-                                      "adp", "--speedup", SPEEDUP, "--out", str(tmp_path)),
+                                      "adp", "--speedup", SPEEDUP, "--out", str(tmp_path),
+                                      "--secure"),
                          capture_output=True, text=True, timeout=240)
     assert out.returncode == 0, out.stdout + out.stderr
     assert "mission SUCCEEDED" in out.stdout and "collisions       0" in out.stdout
+    assert "signing set up on ugv, uav" in out.stdout and "secured" in out.stdout
     run_dir = next(tmp_path.glob("ardupilot_short-adp-ardupilot-*"))
     assert (run_dir / "ardupilot-ugv" / "logs").is_dir()  # ArduPilot's own logs kept
     _check_log(run_dir / "run.mcap")
