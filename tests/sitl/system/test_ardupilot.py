@@ -112,3 +112,16 @@ def test_vehicles_started_by_hand_fly_with_sensors_fusion_record_and_gcs(ardupil
     assert origin["longitude"] * 1e-7 == pytest.approx(lon, abs=2e-6)
     assert abs(origin["latitude"] * 1e-7 - scenario.world.origin.lat_deg) > 5e-6  # ...not (0, 0)
     assert log.on("coopnav/ugv/obstacles") and log.on("coopnav/map/obstacles")
+
+
+@pytest.mark.parametrize("args, said", [
+    (("--ardupilot", "/nonexistent"), "/nonexistent/bin/arducopter is missing"),
+    (("--speedup", "max"), "needs a number"),
+])
+def test_an_ardupilot_run_that_cannot_be_made_says_why_in_one_line(tmp_path, args, said):
+    env = {**os.environ, ARDUPILOT_ENV: "/nonexistent"}
+    out = subprocess.run(coopnav_argv("run", "--autopilot", "ardupilot", "--out", str(tmp_path),
+                                      *args), capture_output=True, text=True, timeout=60,
+                         env=env)
+    assert out.returncode == 2 and said in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1 and not any(tmp_path.iterdir())
