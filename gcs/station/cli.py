@@ -68,7 +68,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tracking-margin", type=nonnegative, default=0.0, metavar="M",
                    help="metres of clearance the planner keeps beyond the rover's radius for "
                         "how closely it keeps to its path: 0 for coopnav's own SITL (default), "
-                        "0.2 for ArduPilot's skid-steer rover at 0.25 m/s (docs/ardupilot.md)")
+                        "0.1 for ArduPilot's skid-steer rover (docs/ardupilot.md)")
     signing_arguments(p)
     zenoh_arguments(p)
     p.set_defaults(handler=_run_gcs, process=True)

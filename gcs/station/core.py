@@ -82,7 +82,7 @@ class StationConfig:
     #: fix, EKF, home, pre-arm checks, parameters) and armed
     ready_timeout_s: float = 120.0
     #: the clearance the planner keeps beyond the rover's radius for its path tracking (m;
-    #: ArduPilot's skid-steer rover strays up to 0.17 m from a long leg at 0.25 m/s)
+    #: ArduPilot's skid-steer rover strays up to 0.06 m from a leg, with the table's gain)
     tracking_margin_m: float = 0.0
 
 

@@ -29,6 +29,10 @@ ROVER_WP_RADIUS_M = 0.1
 #: the heading error beyond which a skid-steer rover turns in place (deg): it keeps to the
 #: planned path at corners instead of cutting them on an arc
 ROVER_PIVOT_ANGLE_DEG = 30.0
+#: the rover's position controller's gain (1/s: m/s of speed per m off the path): ArduPilot's
+#: default leaves its skid-steer rover 0.16 m off a 3 m leg at 0.25 m/s (a steady heading bias
+#: the gain is too low to take out at that speed); 2 brings it to 0.06 m, at the same speed
+ROVER_POS_P = 2.0
 #: the copter's waypoint radius (cm; ArduPilot's least is 5)
 COPTER_WP_RADIUS_CM = 10.0
 
@@ -83,6 +87,8 @@ def _rover(spec: VehicleSpec, scenario: Scenario) -> tuple[ParamSetting, ...]:
                      "path are kept, not cut on an arc"),
         ParamSetting("WP_PIVOT_RATE", yaw_rate_deg, "deg/s: the scenario's yaw-rate limit, "
                                                     "turning in place"),
+        ParamSetting("PSC_POS_P", ROVER_POS_P, "1/s: the position controller's gain, so the "
+                                               "rover keeps to its legs at a walking pace"),
     )
 
 

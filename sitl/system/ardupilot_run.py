@@ -35,9 +35,9 @@ from sitl.system.run import (PROGRESS_WALL_S, UAV_SYSID, UGV_SYSID, Follower, Ou
                              run_folder,
                              summarise)
 
-#: the clearance the planner keeps beyond the radius of ArduPilot's skid-steer rover (m): at
-#: 0.25 m/s it strays up to 0.17 m from a long leg, a heading bias its steering does not take out
-ROVER_TRACKING_MARGIN_M = 0.2
+#: the clearance the planner keeps beyond the radius of ArduPilot's skid-steer rover (m): with
+#: the table's PSC_POS_P it strays up to 0.06 m from a 3 m leg at 0.25 m/s
+ROVER_TRACKING_MARGIN_M = 0.1
 #: wall seconds an ArduPilot may take to say its first word, with --secure (its heartbeat,
 #: before the key is sent)
 ARDUPILOT_START_WALL_S = 30.0

@@ -39,6 +39,7 @@ ROVER_PARAMS = (
     ParamSpec("CRUISE_SPEED", 0, 100),          # m/s
     ParamSpec("WP_PIVOT_ANGLE", 0, 360),        # deg: turn in place past this heading error
     ParamSpec("WP_PIVOT_RATE", 0, 360),         # deg/s: yaw rate turning in place
+    ParamSpec("PSC_POS_P", 0.1, 10),            # 1/s: m/s of speed per m from the target
 )
 
 

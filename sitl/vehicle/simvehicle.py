@@ -95,7 +95,7 @@ class SimVehicle:
                                                   max_yaw_rate_radps=spec.max_yaw_rate_radps
                                                   or math.radians(90.0))
             self.state = rover.RoverState(x, y, spec.start_yaw_rad)
-            self._rover_params_key: tuple[float, float] | None = None
+            self._rover_params_key: tuple[float, float, float] | None = None
             self._rover_params = self.rover_params
 
     @property
@@ -205,14 +205,16 @@ class SimVehicle:
 
     def _rover_params_now(self) -> rover.RoverParams:
         """The rover's controller limits as its autopilot's parameters now set them: it turns
-        in place past WP_PIVOT_ANGLE, at WP_PIVOT_RATE at the most."""
+        in place past WP_PIVOT_ANGLE, at WP_PIVOT_RATE at the most, and closes on a target at
+        PSC_POS_P m/s per m."""
         ap = self.autopilot
-        key = (ap.pivot_angle_rad, ap.pivot_rate_radps)
+        key = (ap.pivot_angle_rad, ap.pivot_rate_radps, ap.pos_p_per_s)
         if key != self._rover_params_key:
             base = self.rover_params
             self._rover_params_key = key
             self._rover_params = replace(base, turn_in_place_rad=key[0],
-                                         max_yaw_rate_radps=min(base.max_yaw_rate_radps, key[1]))
+                                         max_yaw_rate_radps=min(base.max_yaw_rate_radps, key[1]),
+                                         kp_speed_per_s=key[2])
         return self._rover_params
 
     def _constrain(self, s):

@@ -35,6 +35,8 @@ from sitl.vehicle.autopilot.streams import Streams
 
 #: the rover's WP_PIVOT_ANGLE before a ground station sets it (deg): its follower's own
 DEFAULT_PIVOT_ANGLE_DEG = 40.0
+#: the rover's PSC_POS_P before a ground station sets it (1/s): its follower's own gain
+DEFAULT_POS_P = 1.0
 
 
 class _PartAttribute:
@@ -84,7 +86,7 @@ class Autopilot:
             "RTL_ALT": rtl_alt_m * 100.0, "DISARM_DELAY": config.disarm_delay_s,
             "WPNAV_SPEED": spec.max_speed_mps * 100.0, "WP_SPEED": spec.max_speed_mps,
             "CRUISE_SPEED": spec.max_speed_mps, "WP_PIVOT_ANGLE": DEFAULT_PIVOT_ANGLE_DEG,
-            "WP_PIVOT_RATE": yaw_rate_deg})
+            "WP_PIVOT_RATE": yaw_rate_deg, "PSC_POS_P": DEFAULT_POS_P})
         self.hold_enu_m: tuple[float, float, float] | None = None
         self.taking_off_to_m: float | None = None
         self.speed_override_mps: float | None = None
@@ -153,6 +155,11 @@ class Autopilot:
     def pivot_rate_radps(self) -> float:
         """Rover: the yaw rate it turns in place at, at the most (WP_PIVOT_RATE)."""
         return math.radians(self.params["WP_PIVOT_RATE"]) if not self.is_copter else math.inf
+
+    @property
+    def pos_p_per_s(self) -> float:
+        """Rover: the position gain, m/s of speed per m from the target (PSC_POS_P)."""
+        return self.params["PSC_POS_P"] if not self.is_copter else DEFAULT_POS_P
 
     @property
     def disarm_delay_s(self) -> float:

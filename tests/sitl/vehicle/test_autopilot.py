@@ -264,8 +264,8 @@ def test_parameters_list_read_and_set(harness, clients):
     ugv.poll(0.5)
     assert {v.param_id for v in values} == {"SYSID_THISMAV", "FS_GCS_TIMEOUT", "WP_RADIUS",
                                             "WP_SPEED", "CRUISE_SPEED", "WP_PIVOT_ANGLE",
-                                            "WP_PIVOT_RATE"}
-    assert all(v.param_count == 7 for v in values)
+                                            "WP_PIVOT_RATE", "PSC_POS_P"}
+    assert all(v.param_count == 8 for v in values)
     assert uav.get_param("SYSID_THISMAV") == 1.0
     assert uav.get_param("WPNAV_RADIUS") == pytest.approx(10.0)  # cm, as on ArduPilot Copter
     with pytest.raises(VehicleError, match="SYSID_THISMAV stays 1"):
