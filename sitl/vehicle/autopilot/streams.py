@@ -33,8 +33,9 @@ DEFAULT_INTERVALS_S: dict[str, float] = {
     "LOCAL_POSITION_NED": 0.25,
     "ATTITUDE": 0.25,
     "VFR_HUD": 0.5,
-    "HOME_POSITION": 0.0,
-    "GPS_GLOBAL_ORIGIN": 0.0,
+    "HOME_POSITION": 5.0,
+    "GPS_GLOBAL_ORIGIN": 5.0,
+    "EKF_STATUS_REPORT": 1.0,
 }
 
 #: REQUEST_DATA_STREAM groups, as ArduPilot maps them.

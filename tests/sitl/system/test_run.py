@@ -431,7 +431,7 @@ def test_a_passage_mission_flies_through_the_opening_its_test_decisions_confirm(
                            "passage", "--count", "15", "--seed", "0", "--out", str(folder)],
                           capture_output=True, text=True, timeout=DEADLINE_WALL_S)
     assert made.returncode == 0, made.stderr
-    scenario = folder / "passage-0-014.toml"
+    scenario = folder / "passage-0-004.toml"
     run = CoopnavRun(tmp_path / "run", "--scenario", str(scenario), "--planner", "adp",
                      "--speedup", "max")
     try:
