@@ -13,21 +13,28 @@ $(BIN)/python:
 
 # the compiled kernels (fused map, C-space checks, roadmap search) are built once here, not by
 # the first process that needs them
-WARM_UP := $(BIN)/python -c "import fusion.kernels, gcs.planner.planners; \
+WARM_UP := @echo "coopnav: compiling the numba kernels once (about 20 s)" && \
+	$(BIN)/python -c "import fusion.kernels, gcs.planner.planners; \
 	fusion.kernels.warm_up(); gcs.planner.planners.warm_up()"
+# how to reach the coopnav command once the target is done
+AT_HAND := @echo "coopnav is in $(VENV)/bin: run '. $(VENV)/bin/activate' (or $(BIN)/coopnav ...)"
+
+# setuptools' notes on editable installs (a UserWarning each) are not for a user of coopnav
+PIP_INSTALL := PYTHONWARNINGS=ignore::UserWarning $(BIN)/python -m pip install --quiet
 
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e .
+	$(PIP_INSTALL) -e .
 	$(WARM_UP)
 	touch $@
 
 $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(PIP_INSTALL) -e '.[test]'
 	$(WARM_UP)
 	touch $@ $(VENV)/.installed
 
 run: $(VENV)/.installed
 	$(BIN)/coopnav run --scenario paper --planner adp --speedup $(SPEEDUP) --out $(OUT)
+	$(AT_HAND)
 
 # The rooms' one-way imports (pyproject's [tool.importlinter]) first, then the suite in two
 # worker processes, a test file each at a time (most tests wait on processes of their own, so
@@ -41,7 +48,9 @@ export COOPNAV_ARDUPILOT
 test: $(VENV)/.installed-test
 	$(BIN)/lint-imports --no-logo --no-cache
 	$(BIN)/python -m pytest -n 2 --dist loadfile $(PYTEST_ARGS); rc=$$?; \
-	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; exit $$rc
+	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; \
+	echo "coopnav is in $(VENV)/bin: run '. $(VENV)/bin/activate' (or $(BIN)/coopnav ...)"; \
+	exit $$rc
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

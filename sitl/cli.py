@@ -40,10 +40,21 @@ def build_parser() -> argparse.ArgumentParser:
         prog="coopnav", description="Cooperative UAV-UGV navigation in software-in-the-loop.")
     parser.add_argument("-v", "--verbose", action="count", default=0,
                         help="more log output (-vv for debug)")
+    parser.add_argument("--version", action="version", version=f"coopnav {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for shell in SHELLS:
         shell.add_commands(sub)
     return parser
+
+
+def _version() -> str:
+    """The installed coopnav's version ("unknown" when run from a tree not installed)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("coopnav")
+    except PackageNotFoundError:
+        return "unknown"
 
 
 def _configure_logging(verbosity: int, process: bool) -> None:

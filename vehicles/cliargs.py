@@ -106,7 +106,10 @@ def speedups(text: str) -> tuple[float, ...]:
 
 def speedup(text: str) -> float:
     """A speedup > 0, or "max" (as fast as every process of the run can go)."""
-    return math.inf if text.strip().lower() == "max" else positive(text)
+    if text.strip().lower() == "max":
+        return math.inf
+    return _within(text, float, lambda v: math.isfinite(v) and v > 0, "a number > 0 or max",
+                   "a number or max")
 
 
 def clock_arguments(p: argparse.ArgumentParser) -> None:

@@ -211,7 +211,7 @@ def parse_scenario(text: str, source: str = "<scenario>") -> Scenario:
     try:
         doc = tomllib.loads(text)
     except ValueError as exc:  # TOMLDecodeError, or an integer of more digits than int() reads
-        raise ScenarioError(source, "toml", f"valid TOML ({exc})") from None
+        raise ScenarioError(source, "toml", f"valid TOML, which this is not: {exc}") from None
     return _Reader(source).scenario(doc)
 
 

@@ -668,6 +668,9 @@ def run_replay(opts: ReplayOptions, out: Callable[[str], Any] = print) -> int:
     write CSV and publish as asked, printing where each went. Returns 0, also for a log cut
     short (which the measures report)."""
     run_log = read_log(opts.log)
+    if opts.at_s is not None and not 0.0 <= opts.at_s <= run_log.end_s:
+        raise LogError(f"--at {opts.at_s:g}: expected a simulated time within the log, 0 to "
+                       f"{run_log.end_s:.1f} s")
     try:
         out(format_measures(measures(run_log)))
     except LogError as exc:  # a log recorded without its scenario: tables and playback only

@@ -447,6 +447,17 @@ def test_run_replay_reports_and_writes_what_was_asked(mission, tmp_path):
     assert (tmp_path / "tables" / "coopnav__gcs__plan.csv").is_file()
 
 
+@pytest.mark.parametrize("at_s", [-5.0, 1e4])
+def test_run_replay_refuses_a_time_outside_the_log_naming_its_span(mission, tmp_path, at_s):
+    from gcs.log.mcaplog import LogError
+
+    run_log, _ = mission
+    with pytest.raises(LogError, match=rf"--at {at_s:g}: expected a simulated time within "
+                                       rf"the log, 0 to {run_log.end_s:.1f} s"):
+        run_replay(ReplayOptions(log=run_log.path, plot=tmp_path / "f.png", at_s=at_s))
+    assert not (tmp_path / "f.png").exists()
+
+
 def test_run_replay_propagates_a_log_error(tmp_path):
     from gcs.log.mcaplog import LogError
 

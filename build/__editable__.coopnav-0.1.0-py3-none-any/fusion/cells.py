@@ -1,0 +1,1 @@
+/work/main/fusion/cells.py

@@ -1,0 +1,1 @@
+/work/main/gcs/__init__.py

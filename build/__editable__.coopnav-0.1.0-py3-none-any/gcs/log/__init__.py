@@ -1,0 +1,1 @@
+/work/main/gcs/log/__init__.py

@@ -1,0 +1,1 @@
+/work/main/gcs/planner/decisions.py

@@ -1,0 +1,1 @@
+/work/main/gcs/station/__init__.py

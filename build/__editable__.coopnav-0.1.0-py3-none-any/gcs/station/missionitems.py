@@ -1,0 +1,1 @@
+/work/main/gcs/station/missionitems.py

@@ -1,0 +1,1 @@
+/work/main/sitl/__init__.py

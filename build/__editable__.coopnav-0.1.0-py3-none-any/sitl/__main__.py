@@ -1,0 +1,1 @@
+/work/main/sitl/__main__.py

@@ -1,0 +1,1 @@
+/work/main/sitl/scenarios/__init__.py

@@ -1,0 +1,1 @@
+/work/main/sitl/sensors/__init__.py

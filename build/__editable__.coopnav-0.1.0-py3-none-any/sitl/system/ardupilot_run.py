@@ -1,0 +1,1 @@
+/work/main/sitl/system/ardupilot_run.py

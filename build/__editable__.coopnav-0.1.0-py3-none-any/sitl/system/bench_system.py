@@ -1,0 +1,1 @@
+/work/main/sitl/system/bench_system.py

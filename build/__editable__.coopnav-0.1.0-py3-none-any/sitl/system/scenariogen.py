@@ -1,0 +1,1 @@
+/work/main/sitl/system/scenariogen.py

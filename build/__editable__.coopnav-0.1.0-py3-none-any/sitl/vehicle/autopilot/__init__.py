@@ -1,0 +1,1 @@
+/work/main/sitl/vehicle/autopilot/__init__.py

@@ -1,0 +1,1 @@
+/work/main/sitl/vehicle/autopilot/core.py

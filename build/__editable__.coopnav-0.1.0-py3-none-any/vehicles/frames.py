@@ -1,0 +1,1 @@
+/work/main/vehicles/frames.py
