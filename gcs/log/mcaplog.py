@@ -265,8 +265,8 @@ def read_log(path: Path | str) -> RunLog:
         reason = type(exc).__name__ if not str(exc) else str(exc)
         end = messages[-1].log_time_s if messages else 0.0
         if isinstance(exc, (EndOfFile, struct.error, EOFError)):
-            problem = (f"the log ends early ({reason}): its writer did not finish it; read up "
-                       f"to t = {end:.1f} s")
+            log.debug("%s ends early: %s", path, reason)
+            problem = f"the log ends early: its writer did not finish it; read up to t = {end:.1f} s"
         else:  # bytes that are there but wrong
             problem = (f"the log is damaged ({reason}); read up to t = {end:.1f} s, where the "
                        f"damage begins")

@@ -115,6 +115,8 @@ class RunMeasures:
     targets: tuple[TargetMeasures, ...] = ()
     #: target messages (looks, tracks, truth) left out as malformed (each logged)
     target_messages_skipped: int = 0
+    #: the ground station said the mission started (a "start" event)
+    started: bool = True
 
     def count(self, kind: str) -> int:
         """How many of ``openings`` are of ``kind``."""
@@ -338,7 +340,7 @@ def measures(run_log: RunLog) -> RunMeasures:
         gcs_completion_time_s=_optional_float(data.get("completion_time_s")),
         end_s=end_s, complete=run_log.complete, problem=run_log.problem,
         openings=_openings(run_log), targets=targets,
-        target_messages_skipped=targets_skipped)
+        target_messages_skipped=targets_skipped, started=bool(starts))
 
 
 def _fmt(value: float | None, unit: str, digits: int = 2) -> str:
@@ -348,10 +350,13 @@ def _fmt(value: float | None, unit: str, digits: int = 2) -> str:
 def format_measures(m: RunMeasures) -> str:
     """A short table of ``m``, one measure a line; an incomplete log is said first."""
     lines = []
-    if not m.complete:
-        what = "log damaged" if m.problem.startswith("the log is damaged") else "log cut short"
-        lines.append(f"{what}: read up to t = {m.end_s:.1f} s, the measures cover only that")
-        lines.append(f"  ({m.problem or 'its writer did not finish it'})")
+    if not m.complete:  # one line, with the one time the measures read up to
+        if m.problem.startswith("the log is damaged"):
+            lines.append(f"log damaged: read up to t = {m.end_s:.1f} s, where the damage begins; "
+                         "the measures cover only that")
+        else:
+            lines.append(f"log cut short: its writer did not finish it; read up to t = "
+                         f"{m.end_s:.1f} s, the measures cover only that")
     goal_times = ", ".join(f"{t:.1f}" for t in m.goal_times_s) or "-"
     rows = [
         ("success", "yes" if m.success else "no"),
@@ -364,7 +369,8 @@ def format_measures(m: RunMeasures) -> str:
         ("path length", _fmt(m.path_length_m, "m", 2)),
         ("map error (rms)", _fmt(m.map_rms_m, "m", 3)),
         ("map features", "-" if m.map_features is None else str(m.map_features)),
-        ("mission span", f"{m.start_s:.1f} s to {m.end_s:.1f} s"),
+        ("mission span", f"{m.start_s:.1f} s to {m.end_s:.1f} s" if m.started
+         else "- (the mission did not start)"),
     ]
     if m.gcs_status is None:
         rows.append(("ground station", "no end event"))

@@ -257,6 +257,18 @@ def test_a_log_cut_short_is_measured_up_to_where_it_ends(tmp_path):
     first = format_measures(m).splitlines()[0]
     assert first.startswith("log cut short")
     assert f"t = {m.end_s:.1f} s" in format_measures(m)
+    # one line says how far it reads, with no exception's name in it
+    assert sum("read up to" in line for line in format_measures(m).splitlines()) == 1
+    assert "(" not in first and "Error" not in first and "EndOfFile" not in first
+
+
+def test_a_log_cut_before_the_mission_started_gives_it_no_span(mission, tmp_path):
+    run_log, _ = mission
+    cut = tmp_path / "early.mcap"
+    cut.write_bytes(run_log.path.read_bytes()[:3000])
+    m = measures(read_log(cut))
+    assert not m.started
+    assert "mission span      - (the mission did not start)" in format_measures(m)
 
 
 def test_a_log_without_targets_has_no_target_measures(mission):
