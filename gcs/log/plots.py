@@ -28,7 +28,7 @@ def draw_arena(ax, scenario: Scenario, obstacle_zorder: int = 3) -> None:
         ax.fill(xs, ys, color="black", zorder=obstacle_zorder)
     for i, g in enumerate(scenario.goals, start=1):
         ax.plot(*g.position_m, marker="*", color="gold", markersize=14, markeredgecolor="k",
-                zorder=6)
+                zorder=6, linestyle="none", label="goals, in order" if i == 1 else None)
         ax.annotate(str(i), g.position_m, textcoords="offset points", xytext=(6, 6))
 
 

@@ -548,10 +548,12 @@ def plot_at(run_log: RunLog, path: Path, at_s: float | None = None,
             colour = _colour(scenario, vehicle)
             if spec.kind is VehicleKind.ROVER:
                 wedge = FieldOfView.from_sensor(spec.sensor).polygon(x, y, yaw)
-                ax.fill(*wedge.exterior.xy, color=colour, alpha=0.25, linewidth=0, zorder=3)
+                ax.fill(*wedge.exterior.xy, color=colour, alpha=0.25, linewidth=0, zorder=3,
+                        label=f"{vehicle}'s sensor view")
             else:
                 ax.add_patch(plt.Circle((x, y), spec.sensor.range_m, color=colour, alpha=0.12,
-                                        linewidth=0, zorder=3))
+                                        linewidth=0, zorder=3,
+                                        label=f"{vehicle}'s sensor footprint"))
             ax.plot(x, y, "o", color=colour, markersize=5, zorder=5)
         if scene.plan_path is not None and len(scene.plan_path) > 1:
             p = scene.plan_path

@@ -36,9 +36,13 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     _add_run(sub)
     _add_linkproxy(sub)
     p = sub.add_parser("demo", help="fly the obstacle-free demonstration mission with both vehicles")
-    p.add_argument("--scenario", default="paper")
-    p.add_argument("--speedup", type=positive, default=10.0)
-    p.add_argument("--out", type=Path, default=Path("runs"), help="folder for the log and plot")
+    p.add_argument("--scenario", default="paper",
+                   help="scenario file or built-in name whose arena and vehicles fly (paper); "
+                        "the demo's own waypoints, not the scenario's goals")
+    p.add_argument("--speedup", type=positive, default=10.0,
+                   help="simulated seconds per wall second of both vehicles (10)")
+    p.add_argument("--out", type=Path, default=Path("runs"),
+                   help="folder for the demo's telemetry.jsonl and tracks.png (runs)")
     p.set_defaults(handler=_run_demo, process=False)
     _add_bench(sub)
     _add_scenarios(sub)
