@@ -318,7 +318,7 @@ def measures(run_log: RunLog) -> RunMeasures:
     uav_poses = _truth_poses(run_log, uav.name) if uav is not None else []
     uav_collisions = _max_collisions(uav_poses) if uav_poses else None
     targets, targets_skipped = _target_measures(run_log, ugv.name, start_s, end_s)
-    # with targets, also every one detected and measured by the UGV (docs/departures.md)
+    # with targets, also every one detected and measured by the UGV (docs/design-notes.md)
     targets_met = not scenario.targets or (
         len(targets) == len(scenario.targets) and
         all(t.detected and t.ugv_measured for t in targets))
