@@ -13,7 +13,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from vehicles.scenario import Scenario  # noqa: E402
+from vehicles.geometry import FieldOfView  # noqa: E402
+from vehicles.scenario import Scenario, VehicleKind  # noqa: E402
 
 VEHICLE_COLOURS = {"uav": "magenta", "ugv": "tab:blue"}
 #: the targets' true paths; the fused tracks, by track id (cycled)
@@ -66,6 +67,27 @@ def draw_targets(ax, truth_paths_m: Sequence[np.ndarray],
         outline = np.asarray(outline, dtype=float).reshape(-1, 2)
         ax.plot(outline[:, 0], outline[:, 1], "-", color=track_colour(track_id),
                 linewidth=0.8, zorder=6)
+
+
+def draw_sensor_views(ax, scenario: Scenario,
+                      poses: Mapping[str, tuple[float, float, float]],
+                      colours: Mapping[str, str]) -> None:
+    """Each vehicle at its pose (x, y, yaw_rad) with what its sensor covers there: the rover's
+    forward wedge, the copter's footprint disc."""
+    for vehicle, (x, y, yaw) in poses.items():
+        spec = scenario.vehicles.get(vehicle)
+        if spec is None:
+            continue
+        colour = colours[vehicle]
+        if spec.kind is VehicleKind.ROVER:
+            wedge = FieldOfView.from_sensor(spec.sensor).polygon(x, y, yaw)
+            ax.fill(*wedge.exterior.xy, color=colour, alpha=0.25, linewidth=0, zorder=3,
+                    label=f"{vehicle}'s sensor view")
+        else:
+            ax.add_patch(plt.Circle((x, y), spec.sensor.range_m, color=colour, alpha=0.12,
+                                    linewidth=0, zorder=3,
+                                    label=f"{vehicle}'s sensor footprint"))
+        ax.plot(x, y, "o", color=colour, markersize=5, zorder=5)
 
 
 def finish_axes(ax, scenario: Scenario, title: str) -> None:

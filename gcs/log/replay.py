@@ -40,11 +40,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from fusion.schemas import EVENTS_KEY, MAP_KEY, PLAN_KEY, SchemaError, kind_of_key  # noqa: E402
-from vehicles.geometry import FieldOfView, ObstacleField, disk_entry_time  # noqa: E402
+from vehicles.geometry import ObstacleField, disk_entry_time  # noqa: E402
 from vehicles.scenario import Scenario, ScenarioError, VehicleKind, VehicleSpec  # noqa: E402
 
 from gcs.log.mcaplog import LogError, LogMessage, RunLog, read_log  # noqa: E402
-from gcs.log.plots import VEHICLE_COLOURS, draw_arena, draw_targets, finish_axes  # noqa: E402
+from gcs.log.plots import (VEHICLE_COLOURS, draw_arena, draw_sensor_views,  # noqa: E402
+                           draw_targets, finish_axes)
 from gcs.log.targets import (LOOKS_PATTERN, TRACKS_KEY, TRUTH_TARGETS_KEY,  # noqa: E402
                              TargetMeasures, TrackFrame, TruthSample,
                              TruthSeries, ellipse_m, look_from_json, target_measures,
@@ -541,20 +542,8 @@ def plot_at(run_log: RunLog, path: Path, at_s: float | None = None,
             if len(track):
                 ax.plot(track[:, 0], track[:, 1], ":", color=_colour(scenario, vehicle),
                         linewidth=2, zorder=4, label=f"{vehicle} path")
-        for vehicle, (x, y, yaw) in scene.poses.items():
-            spec = scenario.vehicles.get(vehicle)
-            if spec is None:
-                continue
-            colour = _colour(scenario, vehicle)
-            if spec.kind is VehicleKind.ROVER:
-                wedge = FieldOfView.from_sensor(spec.sensor).polygon(x, y, yaw)
-                ax.fill(*wedge.exterior.xy, color=colour, alpha=0.25, linewidth=0, zorder=3,
-                        label=f"{vehicle}'s sensor view")
-            else:
-                ax.add_patch(plt.Circle((x, y), spec.sensor.range_m, color=colour, alpha=0.12,
-                                        linewidth=0, zorder=3,
-                                        label=f"{vehicle}'s sensor footprint"))
-            ax.plot(x, y, "o", color=colour, markersize=5, zorder=5)
+        draw_sensor_views(ax, scenario, scene.poses,
+                          {v: _colour(scenario, v) for v in scene.poses})
         if scene.plan_path is not None and len(scene.plan_path) > 1:
             p = scene.plan_path
             ax.plot(p[:, 0], p[:, 1], "--", color="tab:green", linewidth=0.8, zorder=4,
