@@ -1,1 +1,0 @@
-/work/main/fusion/__init__.py

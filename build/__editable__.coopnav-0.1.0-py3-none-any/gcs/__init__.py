@@ -1,1 +1,0 @@
-/work/main/gcs/__init__.py

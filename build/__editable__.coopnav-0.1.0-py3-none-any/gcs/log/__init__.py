@@ -1,1 +1,0 @@
-/work/main/gcs/log/__init__.py

@@ -1,1 +1,0 @@
-/work/main/gcs/log/foxglove.py

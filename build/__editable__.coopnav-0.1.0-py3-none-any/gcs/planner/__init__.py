@@ -1,1 +1,0 @@
-/work/main/gcs/planner/__init__.py

@@ -1,1 +1,0 @@
-/work/main/gcs/planner/potential.py

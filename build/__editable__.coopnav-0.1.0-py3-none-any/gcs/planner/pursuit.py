@@ -1,1 +1,0 @@
-/work/main/gcs/planner/pursuit.py

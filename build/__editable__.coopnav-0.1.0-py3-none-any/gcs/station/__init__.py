@@ -1,1 +1,0 @@
-/work/main/gcs/station/__init__.py

@@ -1,1 +1,0 @@
-/work/main/gcs/station/cli.py

@@ -1,1 +1,0 @@
-/work/main/gcs/station/vehicleparams.py

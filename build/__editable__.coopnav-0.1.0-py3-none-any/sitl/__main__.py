@@ -1,1 +1,0 @@
-/work/main/sitl/__main__.py

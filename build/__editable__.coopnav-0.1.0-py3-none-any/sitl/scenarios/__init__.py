@@ -1,1 +1,0 @@
-/work/main/sitl/scenarios/__init__.py

@@ -1,1 +1,0 @@
-/work/main/sitl/sensors/__init__.py

@@ -1,1 +1,0 @@
-/work/main/sitl/system/__init__.py

@@ -1,1 +1,0 @@
-/work/main/sitl/system/scenariogen.py

@@ -1,1 +1,0 @@
-/work/main/sitl/vehicle/mission.py

@@ -1,1 +1,0 @@
-/work/main/vehicles/__init__.py

@@ -1,1 +1,0 @@
-/work/main/vehicles/geometry.py

@@ -1,1 +1,0 @@
-/work/main/vehicles/scenario.py
