@@ -3,6 +3,7 @@ than the wall clock. Every process of a run is given the same epoch and speedup.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from dataclasses import dataclass, field
@@ -43,6 +44,27 @@ def round_time_s(index: int, quantum_s: float = QUANTUM_S) -> float:
     """Simulated time at the end of round ``index``: computed, not summed, and rounded to the
     nanosecond, so that the clock master, every process and the harness agree to the bit."""
     return round(index * quantum_s, 9)
+
+
+def reached_by_s(t_s: float, quantum_s: float = QUANTUM_S) -> float:
+    """``t_s`` rounded up to the round: the end of the round in which a moment between two
+    samples fell, the first time at which the state shows it (a goal crossed at t = 59.72 s is
+    reached by t = 59.8 s, and the scene at 59.8 s shows the vehicle inside the goal). This is
+    how every goal time is shown, so that a time read anywhere can be looked up anywhere."""
+    # the 1e-6 keeps a time already on a round's end (59.8 computed as 59.8000000001) on it
+    return round_time_s(math.ceil(t_s / quantum_s - 1e-6), quantum_s)
+
+
+def goal_times_text(times_s) -> str:
+    """Goal times as every output shows them: ``27.5, 59.8 s`` (each :func:`reached_by_s`),
+    ``-`` for none."""
+    shown = [f"{reached_by_s(t):.1f}" for t in times_s]
+    return f"{', '.join(shown)} s" if shown else "-"
+
+
+def completion_text(mission_s: float, start_s: float) -> str:
+    """A mission-relative time said as one: ``97.1 s after the start at t = 9.5 s``."""
+    return f"{mission_s:.1f} s after the start at t = {start_s:.1f} s"
 
 
 def round_start_s(lockstep: bool, previous_s: float | None, now_s: float) -> float | None:

@@ -40,15 +40,17 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from fusion.schemas import EVENTS_KEY, MAP_KEY, PLAN_KEY, SchemaError, kind_of_key  # noqa: E402
+from vehicles.clock import completion_text, goal_times_text  # noqa: E402
 from vehicles.geometry import ObstacleField, disk_entry_time  # noqa: E402
 from vehicles.scenario import Scenario, ScenarioError, VehicleKind, VehicleSpec  # noqa: E402
 
 from gcs.log.mcaplog import LogError, LogMessage, RunLog, read_log  # noqa: E402
-from gcs.log.plots import (VEHICLE_COLOURS, draw_arena, draw_sensor_views,  # noqa: E402
-                           draw_targets, finish_axes)
+from gcs.log.plots import (FIGURE_SIZE_IN, VEHICLE_COLOURS, draw_arena, draw_sensor_views,  # noqa: E402
+                           draw_stall, draw_targets, finish_axes)
 from gcs.log.targets import (LOOKS_PATTERN, TRACKS_KEY, TRUTH_TARGETS_KEY,  # noqa: E402
                              TargetMeasures, TrackFrame, TruthSample,
-                             TruthSeries, ellipse_m, look_from_json, target_measures,
+                             TruthSeries, ellipse_m, look_from_json, sure_tracks,
+                             target_measures, target_number,
                              track_frame_from_json, truth_sample_from_json, truth_series)
 
 if TYPE_CHECKING:
@@ -71,14 +73,15 @@ _KIND_COLOURS = {VehicleKind.QUADROTOR: VEHICLE_COLOURS["uav"],
 class RunMeasures:
     """The measures of one run (DESIGN section 7), from the truth channels of its log.
 
-    Times named ``*_s`` without "mission" are simulated stamps since the run's start;
-    ``goal_times_s`` and ``completion_time_s`` are mission times (stamp - ``start_s``).
-    Measures the log holds no data for are None."""
+    Times named ``*_s`` are simulated seconds since t = 0, the start of the run's clock, but
+    ``completion_time_s`` and ``gcs_completion_time_s``, which are mission times (seconds
+    after ``start_s``), and the per-target measures (:class:`TargetMeasures`, mission times
+    too). Measures the log holds no data for are None."""
 
     #: stamp of the first "start" event (else of the first UGV truth pose; 0 with neither)
     start_s: float
-    #: mission time of each goal reached, in the order they were reached (goal order when the
-    #: scenario's goals are ordered)
+    #: when each goal was reached (t, by the truth), in the order they were reached (goal order
+    #: when the scenario's goals are ordered)
     goal_times_s: tuple[float, ...]
     goals: int
     goals_reached: int
@@ -118,6 +121,11 @@ class RunMeasures:
     target_messages_skipped: int = 0
     #: the ground station said the mission started (a "start" event)
     started: bool = True
+    #: when the ground station counted each goal reached (t, from its "goal" events, in
+    #: their order); () for a log without them
+    gcs_goal_times_s: tuple[float, ...] = ()
+    #: the stall the ground station ended the mission on: where the UGV was (None: no stall)
+    stalled_at_m: tuple[float, float] | None = None
 
     def count(self, kind: str) -> int:
         """How many of ``openings`` are of ``kind``."""
@@ -174,9 +182,9 @@ def path_length_m(xy_m: np.ndarray) -> float:
 
 def _goal_times(poses: list[dict[str, Any]], scenario: Scenario, start_s: float
                 ) -> tuple[float, ...]:
-    """Mission time of each goal reached: when the track, straight between the two poses
-    about it, crossed into the goal's tolerance (the ground station times its goals alike,
-    between its position samples)."""
+    """When each goal was reached (t): when the track, straight between the two poses about
+    it, crossed into the goal's tolerance, at ``start_s`` or later (the ground station times
+    its goals alike, between its position samples)."""
     goals = [tuple(float(v) for v in g.position_m) for g in scenario.goals]
     tol = scenario.mission.goal_tolerance_m
     ordered = scenario.mission.ordered_goals
@@ -196,11 +204,35 @@ def _goal_times(poses: list[dict[str, Any]], scenario: Scenario, start_s: float
                 crossed = t if last is None else disk_entry_time(last[0], last[1], xy, t,
                                                                  goals[k], tol)
                 pending.remove(k)
-                times.append(max(crossed, start_s) - start_s)
+                times.append(max(crossed, start_s))
                 if ordered:
                     break  # the next goal counts from the next pose on
         last = (xy, t)
     return tuple(times)
+
+
+def _gcs_goal_times(run_log: RunLog, start_s: float) -> tuple[float, ...]:
+    """When the ground station counted each goal (t): its goal events' ``reached_t_s``, else
+    (a log of an older station) their mission time after ``start_s``."""
+    out = []
+    for e in _events(run_log, "goal"):
+        data = e.get("data") if isinstance(e.get("data"), dict) else {}
+        t = _optional_float(data.get("reached_t_s"))
+        mission = _optional_float(data.get("mission_time_s"))
+        if t is None and mission is not None:
+            t = start_s + mission
+        if t is not None and math.isfinite(t):
+            out.append(t)
+    return tuple(out)
+
+
+def _point(value: Any) -> tuple[float, float] | None:
+    """An (x, y) from a payload's two-number list, else None."""
+    try:
+        x, y = (float(v) for v in value)
+    except (TypeError, ValueError):
+        return None
+    return (x, y) if math.isfinite(x) and math.isfinite(y) else None
 
 
 def _map_error(run_log: RunLog, field_: ObstacleField) -> tuple[float | None, int | None]:
@@ -303,7 +335,7 @@ def measures(run_log: RunLog) -> RunMeasures:
     span = [d for d in poses if start_s <= float(d["stamp_s"]) <= end_s]
     goal_times = _goal_times(span, scenario, start_s)
     n_goals = len(scenario.goals)
-    completion = goal_times[-1] if n_goals and len(goal_times) == n_goals else None
+    completion = goal_times[-1] - start_s if n_goals and len(goal_times) == n_goals else None
 
     obstacles = ObstacleField(scenario.obstacles)
     if span:
@@ -341,7 +373,9 @@ def measures(run_log: RunLog) -> RunMeasures:
         gcs_completion_time_s=_optional_float(data.get("completion_time_s")),
         end_s=end_s, complete=run_log.complete, problem=run_log.problem,
         openings=_openings(run_log), targets=targets,
-        target_messages_skipped=targets_skipped, started=bool(starts))
+        target_messages_skipped=targets_skipped, started=bool(starts),
+        gcs_goal_times_s=_gcs_goal_times(run_log, start_s),
+        stalled_at_m=_point(data.get("stalled_at_m")))
 
 
 def _fmt(value: float | None, unit: str, digits: int = 2) -> str:
@@ -358,59 +392,72 @@ def format_measures(m: RunMeasures) -> str:
         else:
             lines.append(f"log cut short: its writer did not finish it; read up to t = "
                          f"{m.end_s:.1f} s, the measures cover only that")
-    goal_times = ", ".join(f"{t:.1f}" for t in m.goal_times_s) or "-"
+    # the goal times as the ground station counted them (what its events and gcs.log say),
+    # the truth's beside them where they read differently; the truth's alone without events
+    shown = goal_times_text(m.gcs_goal_times_s or m.goal_times_s)
+    truth = goal_times_text(m.goal_times_s)
     rows = [
         ("success", "yes" if m.success else "no"),
         ("goals reached", f"{m.goals_reached} of {m.goals}"),
-        ("goal times", f"{goal_times} s" if m.goal_times_s else "-"),
-        ("completion time", _fmt(m.completion_time_s, "s", 1)),
+        ("goal times (t)", shown),
+    ]
+    if m.gcs_goal_times_s and truth != shown:
+        rows.append(("  by the truth", truth))
+    rows += [
+        ("completion time", "-" if m.completion_time_s is None
+         else completion_text(m.completion_time_s, m.start_s)),
         ("collisions (ugv)", str(m.collisions)),
         ("collisions (uav)", "-" if m.uav_collisions is None else str(m.uav_collisions)),
         ("min clearance", _fmt(m.min_clearance_m, "m", 3)),
         ("path length", _fmt(m.path_length_m, "m", 2)),
         ("map error (rms)", _fmt(m.map_rms_m, "m", 3)),
         ("map features", "-" if m.map_features is None else str(m.map_features)),
-        ("mission span", f"{m.start_s:.1f} s to {m.end_s:.1f} s" if m.started
+        ("mission span", f"t = {m.start_s:.1f} s to {m.end_s:.1f} s" if m.started
          else "- (the mission did not start)"),
     ]
     if m.gcs_status is None:
         rows.append(("ground station", "no end event"))
     else:
-        done = "" if m.gcs_completion_time_s is None else f", {m.gcs_completion_time_s:.1f} s"
+        done = "" if m.gcs_completion_time_s is None else \
+            f" in {m.gcs_completion_time_s:.1f} s of mission"
         goals = "?" if m.gcs_goals_reached is None else str(m.gcs_goals_reached)
         rows.append(("ground station", f"{m.gcs_status} ({goals} goals{done}): "
                                        f"{m.gcs_reason or ''}".rstrip(": ")))
     if m.openings:
         rows.append(("test decisions", f"{m.count('test')}: openings confirmed "
                                        f"{m.count('opening')}, abandoned {m.count('abandoned')}"))
+    if m.stalled_at_m is not None:
+        rows.append(("stalled at", f"({m.stalled_at_m[0]:.2f}, {m.stalled_at_m[1]:.2f})"))
     if m.target_messages_skipped:
         rows.append(("target messages", f"{m.target_messages_skipped} malformed, skipped"))
     width = max(len(name) for name, _ in rows)
     lines.extend(f"{name:<{width}}  {value}" for name, value in rows)
     lines.extend(f"  {stamp:7.1f} s  {text}" for stamp, _, text in m.openings)
     if m.targets:
-        lines.extend(_target_table(m.targets))
+        lines.extend(_target_table(m.targets, m.start_s))
     return "\n".join(lines)
 
 
 #: the per-target table's columns: heading, width
-_TARGET_COLUMNS = (("target", 6), ("first detection (s)", 19), ("UGV measured (s)", 16),
-                   ("tracked (%)", 11), ("track RMS (m)", 13))
+_TARGET_COLUMNS = (("target", 6), ("first detection (t)", 19), ("UGV measured (t)", 16),
+                   ("tracked (%)", 11), ("track RMS (m)", 13), ("tracks", 6))
 
 
-def _target_table(targets: Sequence[TargetMeasures]) -> list[str]:
-    """The line "targets: N detected of M, K measured by the UGV" and a row per target (mission
-    times, "-" where there is none)."""
+def _target_table(targets: Sequence[TargetMeasures], start_s: float) -> list[str]:
+    """The line "targets: N detected of M, K measured by the UGV" and a row per target: its
+    number (the figure's), the times (t), and the fused tracks that followed it (the ids the
+    ground station's events name); "-" where there is none."""
     detected = sum(t.detected for t in targets)
     measured = sum(t.ugv_measured for t in targets)
     lines = [f"targets: {detected} detected of {len(targets)}, {measured} measured by the UGV",
              "  ".join(f"{name:>{w}}" for name, w in _TARGET_COLUMNS)]
     for t in targets:
-        cells = (str(t.index),
-                 "-" if t.first_detection_s is None else f"{t.first_detection_s:.1f}",
-                 "-" if t.ugv_measured_s is None else f"{t.ugv_measured_s:.1f}",
+        cells = (str(target_number(t.index)),
+                 "-" if t.first_detection_s is None else f"{start_s + t.first_detection_s:.1f}",
+                 "-" if t.ugv_measured_s is None else f"{start_s + t.ugv_measured_s:.1f}",
                  f"{100.0 * t.tracked_fraction:.1f}",
-                 "-" if t.track_rmse_m is None else f"{t.track_rmse_m:.3f}")
+                 "-" if t.track_rmse_m is None else f"{t.track_rmse_m:.3f}",
+                 " ".join(str(i) for i in t.track_ids) or "-")
         lines.append("  ".join(f"{c:>{w}}" for c, (_, w) in zip(cells, _TARGET_COLUMNS)))
     return lines
 
@@ -425,7 +472,10 @@ class Scene:
     (x_m, y_m, yaw_rad), and the latest plan's path ((N, 2), None without a plan). With
     targets: each target's true positions up to then (``target_paths``, one (K, 2) array per
     target in index order), each fused track's positions up to then (``track_positions``,
-    track id -> (N, 2)) and the latest track message (``last_tracks``)."""
+    track id -> (N, 2)), the latest track message (``last_tracks``) and the 2-sigma outlines
+    of its tracks that still know where their target is (``ellipses``, track id -> (M, 2)),
+    the targets' numbers (``target_numbers``, as replay's table has them). No plan once the
+    mission has ended; ``stalled_at_m`` where the rover stalled if the mission ended on it."""
 
     t_s: float
     scan_points: Mapping[str, np.ndarray]
@@ -438,6 +488,9 @@ class Scene:
     track_positions: Mapping[int, np.ndarray] = field(
         default_factory=lambda: MappingProxyType({}))
     last_tracks: TrackFrame | None = None
+    ellipses: Mapping[int, np.ndarray] = field(default_factory=lambda: MappingProxyType({}))
+    target_numbers: tuple[int, ...] = ()
+    stalled_at_m: tuple[float, float] | None = None
 
 
 def _points(value: Any) -> np.ndarray:
@@ -455,6 +508,7 @@ def scene_at(run_log: RunLog, t_s: float | None = None) -> Scene:
     tracks: dict[str, list[tuple[float, float]]] = {}
     poses: dict[str, tuple[float, float, float]] = {}
     plan: LogMessage | None = None
+    end: dict[str, Any] | None = None
     samples: list[TruthSample] = []
     frames: list[TrackFrame] = []
     for m in run_log.messages:
@@ -484,6 +538,12 @@ def scene_at(run_log: RunLog, t_s: float | None = None) -> Scene:
             poses[vehicle] = (x, y, yaw)
         elif m.topic == PLAN_KEY:
             plan = m
+        elif m.topic == EVENTS_KEY and m.data.get("kind") == "end" and end is None:
+            end = m.data
+    planner = "" if plan is None else str(plan.data.get("planner", ""))
+    if end is not None:  # nothing is left to fly
+        plan = None
+    end_data = end.get("data") if end is not None and isinstance(end.get("data"), dict) else {}
     truth, _ = truth_series(samples)
     positions: dict[int, list[np.ndarray]] = {}
     for frame in frames:
@@ -496,11 +556,21 @@ def scene_at(run_log: RunLog, t_s: float | None = None) -> Scene:
         poses=poses,
         plan_path=None if plan is None else _points(plan.data.get("path", [])),
         plan_stamp_s=None if plan is None else _optional_float(plan.data.get("stamp_s")),
-        planner="" if plan is None else str(plan.data.get("planner", "")),
+        planner=planner,
         target_paths=_target_paths(truth),
         track_positions=MappingProxyType({i: np.asarray(p).reshape(-1, 2)
                                           for i, p in positions.items()}),
-        last_tracks=frames[-1] if frames else None)
+        last_tracks=frames[-1] if frames else None,
+        ellipses=MappingProxyType(_sure_ellipses(frames[-1]) if frames else {}),
+        target_numbers=() if truth is None else tuple(target_number(i) for i in truth.indices),
+        stalled_at_m=_point(end_data.get("stalled_at_m")))
+
+
+def _sure_ellipses(frame: TrackFrame) -> dict[int, np.ndarray]:
+    """The 2-sigma outlines of the tracks of ``frame`` that know where their target is (a
+    coasting track's would cover much of the arena, and says nothing)."""
+    return {int(i): ellipse_m(xy, cov) for i, xy, cov, sure in
+            zip(frame.ids, frame.xy_m, frame.cov_m2, sure_tracks(frame)) if sure}
 
 
 def _target_paths(truth: TruthSeries | None) -> tuple[np.ndarray, ...]:
@@ -527,7 +597,7 @@ def plot_at(run_log: RunLog, path: Path, at_s: float | None = None,
     scene = scene_at(run_log, at_s)
     if scene_out is not None:
         scene_out.append(scene)
-    fig, ax = plt.subplots(figsize=(6, 6), dpi=110)
+    fig, ax = plt.subplots(figsize=FIGURE_SIZE_IN, dpi=110)
     try:
         draw_arena(ax, scenario)
         for vehicle, pts in scene.scan_points.items():
@@ -537,26 +607,27 @@ def plot_at(run_log: RunLog, path: Path, at_s: float | None = None,
                 coarse = spec is not None and spec.kind is VehicleKind.QUADROTOR
                 ax.scatter(pts[:, 0], pts[:, 1], s=1 if coarse else 4,
                            color=_colour(scenario, vehicle), alpha=0.25 if coarse else 0.8,
-                           linewidths=0, zorder=2 if coarse else 4, label=f"{vehicle} scans")
+                           linewidths=0, zorder=2 if coarse else 4,
+                           label=f"{vehicle}'s obstacle points")
         for vehicle, track in scene.tracks.items():
             if len(track):
                 ax.plot(track[:, 0], track[:, 1], ":", color=_colour(scenario, vehicle),
-                        linewidth=2, zorder=4, label=f"{vehicle} path")
+                        linewidth=2, zorder=4, label=f"{vehicle}'s path")
         draw_sensor_views(ax, scenario, scene.poses,
                           {v: _colour(scenario, v) for v in scene.poses})
         if scene.plan_path is not None and len(scene.plan_path) > 1:
             p = scene.plan_path
             ax.plot(p[:, 0], p[:, 1], "--", color="tab:green", linewidth=0.8, zorder=4,
-                    label="plan")
-        last = scene.last_tracks
-        ellipses = {} if last is None else {
-            int(i): ellipse_m(xy, cov) for i, xy, cov in zip(last.ids, last.xy_m, last.cov_m2)}
-        draw_targets(ax, scene.target_paths, scene.track_positions, ellipses)
+                    label="the plan at the figure's time")
+        draw_targets(ax, scene.target_paths, scene.track_positions, scene.ellipses,
+                     scene.target_numbers)
+        if scene.stalled_at_m is not None:
+            draw_stall(ax, scene.stalled_at_m)
         planner = run_log.run.get("planner") or scene.planner or "?"
         finish_axes(ax, scenario, f"{scenario.name}, planner {planner}, t = {scene.t_s:.1f} s")
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path)
+        fig.savefig(path, bbox_inches="tight")
     finally:
         plt.close(fig)
     return path

@@ -135,6 +135,9 @@ class TargetMeasures:
     tracked_fraction: float
     #: RMS distance of the tracking track to it over those frames (None: never tracked)
     track_rmse_m: float | None
+    #: the ids of the fused tracks that tracked it (the ids the ground station's events name),
+    #: in the order they first did
+    track_ids: tuple[int, ...] = ()
 
     @property
     def detected(self) -> bool:
@@ -161,6 +164,22 @@ def _mahalanobis2(truth_xy_m: np.ndarray, frame: TrackFrame) -> np.ndarray:
     # d^2 = e^T P^-1 e, with P^-1 = [[d, -b], [-b, a]] / det for P = [[a, b], [b, d]]
     d2 = (d * e[..., 0] ** 2 - 2.0 * b * e[..., 0] * e[..., 1] + a * e[..., 1] ** 2) / safe
     return np.where(ok[None, :], d2, np.inf)
+
+
+def target_number(index: int) -> int:
+    """The number a target goes by in every output (replay's table, the figure): its index in
+    the truth messages, counted from 1 as the goals are."""
+    return int(index) + 1
+
+
+def sure_tracks(frame: TrackFrame) -> np.ndarray:
+    """(N,) bool: the tracks of ``frame`` that know their target's position, their largest
+    position standard deviation TRACK_SIGMA_MAX_M or less (a coasting track's grows past it)."""
+    if len(frame.ids) == 0:
+        return np.zeros(0, dtype=bool)
+    # sigma_max^2 = the largest eigenvalue of the symmetric part of P
+    return np.linalg.eigvalsh(0.5 * (frame.cov_m2 + np.swapaxes(frame.cov_m2, 1, 2))
+                              )[:, -1] <= TRACK_SIGMA_MAX_M ** 2
 
 
 def target_measures(truth: TruthSeries, looks: Sequence[TargetScan],
@@ -207,15 +226,13 @@ def target_measures(truth: TruthSeries, looks: Sequence[TargetScan],
     in_span = [f for f in frames if start_s <= f.stamp_s <= end_s]
     tracked = np.zeros(n, dtype=int)
     sq_err = np.zeros(n)
+    ids: list[list[int]] = [[] for _ in range(n)]
     for frame in in_span:
         if len(frame.ids) == 0:
             continue
         xy = truth.at(frame.stamp_s)
         d2 = _mahalanobis2(xy, frame)                                        # (T, N)
-        # only tracks whose largest position standard deviation is TRACK_SIGMA_MAX_M or less
-        sure = np.linalg.eigvalsh(0.5 * (frame.cov_m2 + np.swapaxes(frame.cov_m2, 1, 2))
-                                  )[:, -1] <= TRACK_SIGMA_MAX_M ** 2
-        d2 = np.where(sure[None, :], d2, np.inf)
+        d2 = np.where(sure_tracks(frame)[None, :], d2, np.inf)
         nearest = np.argmin(d2, axis=1)                                      # (T,)
         near_d2 = d2[np.arange(n), nearest]
         # tracked: min_j (x_l - m_j)^T P_j^-1 (x_l - m_j) <= 3^2
@@ -223,12 +240,17 @@ def target_measures(truth: TruthSeries, looks: Sequence[TargetScan],
         err = np.hypot(*(xy - frame.xy_m[nearest]).T)                        # (T,)
         tracked += ok
         sq_err += np.where(ok, err ** 2, 0.0)
+        for i in np.flatnonzero(ok):
+            track_id = int(frame.ids[nearest[i]])
+            if track_id not in ids[i]:
+                ids[i].append(track_id)
     total = len(in_span)
     return tuple(TargetMeasures(
         index=truth.indices[i], first_detection_s=first[i], ugv_measured_s=measured[i],
         tracked_fraction=float(tracked[i]) / total if total else 0.0,
         # RMS = sqrt(sum_k |x_l(t_k) - m(t_k)|^2 / K_tracked)
-        track_rmse_m=math.sqrt(sq_err[i] / tracked[i]) if tracked[i] else None)
+        track_rmse_m=math.sqrt(sq_err[i] / tracked[i]) if tracked[i] else None,
+        track_ids=tuple(ids[i]))
         for i in range(n))
 
 
@@ -316,5 +338,5 @@ def truth_series(samples: Sequence[TruthSample]) -> tuple[TruthSeries | None, in
 __all__ = ["DETECTION_SIGMAS", "LOOKS_PATTERN", "TRACKS_KEY", "TRACK_GATE_SIGMAS",
            "TRACK_SIGMA_MAX_M", "TRUTH_TARGETS_KEY", "TargetMeasures", "TrackFrame",
            "TruthSample", "TruthSeries", "ellipse_m", "look_from_json", "summary",
-           "target_measures", "track_frame_from_json", "truth_sample_from_json",
+           "sure_tracks", "target_measures", "target_number", "track_frame_from_json", "truth_sample_from_json",
            "truth_series"]

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from gcs.planner.planners import PlannerSetup
+from vehicles.clock import reached_by_s
 from vehicles.geometry import disk_entry_time
 
 if TYPE_CHECKING:
@@ -78,8 +79,10 @@ class GoalTracker:
             self.recorder.record.goals_reached.append((self.next_goal,
                                                        reached_t - self.start_s))
             self.recorder.event(t_s, "goal", f"goal {self.next_goal + 1} reached at "
+                                             f"t = {reached_by_s(reached_t):.1f} s, at "
                                              f"({ugv_xy[0]:.2f}, {ugv_xy[1]:.2f})",
-                                goal=self.next_goal + 1, mission_time_s=reached_t - self.start_s,
+                                goal=self.next_goal + 1, reached_t_s=reached_t,
+                                mission_time_s=reached_t - self.start_s,
                                 x_m=ugv_xy[0], y_m=ugv_xy[1])
             self.next_goal += 1
             reached = True

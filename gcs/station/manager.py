@@ -400,6 +400,7 @@ class MissionManager:
         self.recorder.event(t_s, "end", reason, status=status.value,
                             goals_reached=len(record.goals_reached), goals=len(self.setup.goals_m),
                             completion_time_s=record.completion_time_s,
+                            start_s=self.goals.start_s,
                             stalled_at_m=list(record.stalled_at_m) if record.stalled_at_m
                             else None)
         # each vehicle on its own: a rover out of reach must not keep the copter in the air;

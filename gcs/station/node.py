@@ -28,7 +28,7 @@ import time
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
-from vehicles.clock import round_start_s
+from vehicles.clock import completion_text, round_start_s
 from vehicles.mavlink import MAVLinkMessage, MavlinkConnectionError, any_readable
 from vehicles.scenario import load_scenario
 from vehicles.signals import StopFlag, freeze_heap, process_age_s
@@ -353,8 +353,9 @@ def run_gcs(opts: GcsOptions) -> int:
         record = gs.station.manager.record
         print(f"gcs: {record.reason}; {len(record.goals_reached)}/"
               f"{len(gs.station.scenario.goals)} goals"
-              + (f" in {record.completion_time_s:.1f} s" if record.completion_time_s else ""),
-              flush=True)
+              + (", completed " + completion_text(record.completion_time_s,
+                                                      gs.station.manager.goals.start_s)
+                 if record.completion_time_s is not None else ""), flush=True)
     if interrupted:
         return 130
     return 0 if record.status is MissionStatus.SUCCEEDED else 1

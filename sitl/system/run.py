@@ -31,7 +31,7 @@ from vehicles.signals import StopFlag
 from fusion.bus import Bus, BusConfig
 from fusion.clocks import mavlink_stream
 from fusion.schemas import EVENTS_KEY
-from vehicles.clock import QUANTUM_S
+from vehicles.clock import QUANTUM_S, completion_text, goal_times_text
 
 from gcs.log.mcaplog import LogError, read_log
 from gcs.log.record import speedup_text
@@ -120,7 +120,7 @@ class RunSummary:
     clock_wall_s: float = 0.0
     #: CPU seconds of this process (the clock master and the progress) over the run
     master_cpu_s: float = 0.0
-    #: mission time of each goal reached (simulated s from the mission's start), in order
+    #: when each goal was reached (t, as the ground station's goal events say), in order
     goal_times_s: list[float] = field(default_factory=list)
     #: per target of the scenario, from the log: its detection, measurement and tracking
     targets: tuple[TargetMeasures, ...] = ()
@@ -130,16 +130,26 @@ class RunSummary:
     restarts: list[str] = field(default_factory=list)
     #: signed MAVLink and authenticated zenoh (``--secure``)
     secure: bool = False
+    #: when the mission started (t; None: it never did)
+    start_s: float | None = None
+
+    def _span(self) -> str:
+        if self.start_s is None:
+            return "did not start"
+        return f"t = {self.start_s:.1f} s to {self.start_s + self.mission_s:.1f} s " \
+               f"({self.mission_s:.1f} s simulated)"
 
     def lines(self) -> list[str]:
-        done = f"{self.completion_time_s:.1f} s" if self.completion_time_s is not None else "-"
+        done = completion_text(self.completion_time_s, self.start_s or 0.0) \
+            if self.completion_time_s is not None else "-"
         verdict = "SUCCEEDED" if self.success else "FAILED"
         out = [f"mission {verdict}: {self.reason}",
                f"  goals reached    {self.goals_reached}/{self.goals}",
+               f"  goal times (t)   {goal_times_text(self.goal_times_s)}",
                f"  completion time  {done}",
                f"  collisions       {self.collisions}",
                f"  path length      {self.path_length_m:.2f} m",
-               f"  mission          {self.mission_s:.1f} s simulated, real-time factor "
+               f"  mission          {self._span()}, real-time factor "
                f"{self.realtime_factor:.1f}x ({self.wall_s:.1f} s wall in all)"]
         if self.startup_wall_s is not None:
             out.append(f"  start-up         {self.startup_wall_s:.1f} s wall, before t = 0")
@@ -227,11 +237,11 @@ class Follower:
         return path_length_m([(x, y) for _, x, y in track])
 
     def goal_times_s(self) -> list[float]:
-        """The mission time of each goal reached, from the ground station's goal events."""
+        """When each goal was reached (t), from the ground station's goal events."""
         with self.lock:
-            return [float(e["data"]["mission_time_s"]) for e in self.events
+            return [float(e["data"]["reached_t_s"]) for e in self.events
                     if e.get("kind") == "goal" and isinstance(e.get("data"), dict)
-                    and isinstance(e["data"].get("mission_time_s"), (int, float))]
+                    and isinstance(e["data"].get("reached_t_s"), (int, float))]
 
     def end_event(self) -> dict[str, Any] | None:
         with self.lock:
@@ -516,7 +526,7 @@ def summarise(opts: RunOptions, scenario: Scenario, follower: Follower, log_path
                       outcome.held_by, stats.grants if stats else 0,
                       stats.wall_s if stats else 0.0, master_cpu_s,
                       follower.goal_times_s(), targets, outcome.lost, outcome.restarts,
-                      opts.secure)
+                      opts.secure, follower.started_s)
 
 
 def _follow_ended(mission: MissionRun, master: ClockMaster, outcome: Outcome,

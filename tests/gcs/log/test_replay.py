@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -192,10 +193,10 @@ def test_measures_of_a_clean_mission(mission):
     assert m.goals == 4 and m.goals_reached == 4
     assert len(m.goal_times_s) == 4
     for got, want in zip(m.goal_times_s, facts["goal_times"]):
-        # the crossing lies between the first pose inside and the one before it (0.1 s)
-        assert want - 0.1 - 1e-9 <= got <= want + 1e-9
+        # the crossing (t) lies between the first pose inside and the one before it (0.1 s)
+        assert START_S + want - 0.1 - 1e-9 <= got <= START_S + want + 1e-9
     # reached before arriving, by the tolerance: about 0.8 s before at 0.25 m/s
-    assert m.goal_times_s[-1] < facts["length"] / SPEED
+    assert m.goal_times_s[-1] < START_S + facts["length"] / SPEED
     assert m.completion_time_s == pytest.approx(facts["goal_times"][-1], abs=0.1)
     assert m.path_length_m == pytest.approx(facts["length"], abs=0.05)
     assert m.collisions == 0 and m.uav_collisions == 0
@@ -299,14 +300,18 @@ def test_target_measures_of_a_log_with_targets(tmp_path):
     assert (t1.tracked_fraction, t1.track_rmse_m) == (0.0, None)
     text = format_measures(m)
     assert "targets: 1 detected of 2, 1 measured by the UGV" in text
-    header = next(line for line in text.splitlines() if "first detection (s)" in line)
-    for column in ("target", "UGV measured (s)", "tracked (%)", "track RMS (m)"):
+    header = next(line for line in text.splitlines() if "first detection (t)" in line)
+    for column in ("target", "UGV measured (t)", "tracked (%)", "track RMS (m)", "tracks"):
         assert column in header
+    # numbered from 1 (as the figure has them), times in t, and the track that followed it
+    # (the id the ground station's events name)
+    assert t0.track_ids == (3,) and t1.track_ids == ()
     row0 = text.splitlines()[text.splitlines().index(header) + 1].split()
-    assert row0 == ["0", f"{t0.first_detection_s:.1f}", f"{t0.ugv_measured_s:.1f}",
-                    f"{100 * t0.tracked_fraction:.1f}", f"{t0.track_rmse_m:.3f}"]
+    assert row0 == ["1", f"{START_S + t0.first_detection_s:.1f}",
+                    f"{START_S + t0.ugv_measured_s:.1f}",
+                    f"{100 * t0.tracked_fraction:.1f}", f"{t0.track_rmse_m:.3f}", "3"]
     row1 = text.splitlines()[text.splitlines().index(header) + 2].split()
-    assert row1 == ["1", "-", "-", "0.0", "-"]
+    assert row1 == ["2", "-", "-", "0.0", "-", "-"]
 
 
 def test_malformed_target_messages_are_counted_and_skipped(tmp_path):
@@ -348,8 +353,9 @@ def test_plot_writes_a_png_and_draws_fewer_points_earlier(mission, tmp_path):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     end, early = scenes
     assert sum(map(len, early.scan_points.values())) < sum(map(len, end.scan_points.values()))
-    assert end.plan_path is not None and len(end.plan_path) == len(ROUTE)
-    assert end.planner == "adp"
+    # once the mission has ended nothing is left to fly: no plan drawn (nor in the legend)
+    assert early.plan_path is not None and len(early.plan_path) == len(ROUTE)
+    assert end.plan_path is None and end.planner == "adp"
 
 
 def test_a_log_with_targets_renders_their_paths_and_tracks(tmp_path):
@@ -367,6 +373,71 @@ def test_a_log_with_targets_renders_their_paths_and_tracks(tmp_path):
     assert scene.last_tracks is not None and scene.last_tracks.ids.tolist() == [3]
     early = scene_at(run_log, START_S + 1.0)            # before the track was born
     assert early.track_positions == {} and len(early.target_paths[0]) == 11
+
+
+def _small_log(path: Path, goal_events: list[dict], end_data: dict, tracks: list[dict]) -> None:
+    """A short log: the start at START_S, ten rover poses up x = 0.5, the goal events given,
+    one track frame and the end event with ``end_data``."""
+    with LogWriter(path, {"scenario": "paper", "planner": "adp"},
+                   resolve_scenario("paper").read_text()) as w:
+        _write(w, "coopnav/gcs/events", START_S, _event(START_S, "start", "mission started"))
+        for k in range(10):
+            t = START_S + 0.1 * k
+            _write(w, "coopnav/truth/ugv/pose", t, pose_to_json("ugv", t, (0.5, 0.5 + 0.1 * k,
+                                                                          0.0, 1.57), 0))
+        for e in goal_events:
+            _write(w, "coopnav/gcs/events", e["stamp_s"], e)
+        t = START_S + 1.0
+        _write(w, "coopnav/truth/targets", t, {"stamp_s": t, "targets": [
+            {"index": i, "x_m": 5.0 + i, "y_m": 5.0, "vx_mps": 0.0, "vy_mps": 0.0,
+             "radius_m": 0.1} for i in range(2)]})
+        _write(w, "coopnav/map/targets", t, {"stamp_s": t, "scans_applied": 1,
+                                              "detections_applied": 1, "malformed": 0,
+                                              "tracks": tracks})
+        _write(w, "coopnav/gcs/events", t + 0.1,
+               _event(t + 0.1, "end", "stalled", status="failed", goals_reached=0, goals=4,
+                      completion_time_s=None, **end_data))
+
+
+def _track(track_id: int, xy: tuple[float, float], var_m2: float) -> dict:
+    return {"id": track_id, "x_m": xy[0], "y_m": xy[1], "vx_mps": 0.0, "vy_mps": 0.0,
+            "cov": (np.eye(4) * var_m2).tolist(), "hits": 5, "first_seen_s": 1.0,
+            "last_seen_s": 2.0, "sources": ["uav"]}
+
+
+def test_the_figure_marks_a_stall_numbers_targets_and_leaves_out_a_lost_tracks_ellipse(
+        tmp_path):
+    # track 3 knows its target to 0.1 m; track 4 has coasted to a 2 m standard deviation
+    _small_log(tmp_path / "run.mcap", [], {"stalled_at_m": [0.5, 1.4]},
+               [_track(3, (5.0, 5.0), 0.01), _track(4, (6.0, 5.0), 4.0)])
+    run_log = read_log(tmp_path / "run.mcap")
+    scenes: list[Scene] = []
+    plot_at(run_log, tmp_path / "fig.png", scene_out=scenes)
+    scene, = scenes
+    assert set(scene.last_tracks.ids.tolist()) == {3, 4}
+    assert set(scene.ellipses) == {3}                   # the lost track's is not drawn
+    assert scene.target_numbers == (1, 2)               # as replay's table numbers them
+    assert scene.stalled_at_m == pytest.approx((0.5, 1.4))
+    m = measures(run_log)
+    assert m.stalled_at_m == pytest.approx((0.5, 1.4))
+    assert re.search(r"^stalled at +\(0.50, 1.40\)$", format_measures(m), re.M)
+    assert [t.index + 1 for t in m.targets] == [1, 2]
+
+
+def test_goal_times_are_shown_from_t_0_as_the_ground_station_counted_them(tmp_path):
+    # the rover crosses into goal 1's tolerance (a stand-in goal at its own track) ... the
+    # station's goal events say when it counted each, t from the clock's start
+    events = [_event(START_S + 0.5, "goal", "goal 1 reached at t = 1.3 s, at (0.50, 0.80)",
+                     goal=1, reached_t_s=START_S + 0.25, mission_time_s=0.25),
+              _event(START_S + 0.7, "goal", "goal 2 reached at t = 1.6 s, at (0.50, 1.10)",
+                     goal=2, mission_time_s=0.52)]    # an older station's: mission time only
+    _small_log(tmp_path / "run.mcap", events, {}, [])
+    m = measures(read_log(tmp_path / "run.mcap"))
+    assert m.gcs_goal_times_s == pytest.approx((START_S + 0.25, START_S + 0.52))
+    text = format_measures(m)
+    # each rounded up to the round (0.1 s): the first time the state shows the goal reached
+    assert "goal times (t)    1.3, 1.6 s" in text
+    assert "mission span      t = 1.0 s to 2.1 s" in text
 
 
 # ------------------------------------------------------------------------------ CSV
