@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 SPEEDUP ?= 10
 OUT    ?= runs
 
-.PHONY: run test clean
+.PHONY: run test docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -51,6 +51,11 @@ test: $(VENV)/.installed-test
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; \
 	echo "coopnav is in $(VENV)/bin: run '. $(VENV)/bin/activate' (or $(BIN)/coopnav ...)"; \
 	exit $$rc
+
+# the mission outputs quoted in README.md and docs/, and their figures, from real runs
+# (docs/regenerate.py); the benchmark tables keep the command, date and machine they came from
+docs: $(VENV)/.installed
+	$(BIN)/python docs/regenerate.py
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

@@ -1,7 +1,7 @@
 """The ``coopnav record`` and ``coopnav replay`` subcommands.
 
     coopnav record --out FILE.mcap [--scenario FILE|NAME] --zenoh-listen|--zenoh-connect ...
-    coopnav replay LOG.mcap [--plot FILE.png [--at T]] [--csv DIR] [--publish --zenoh-...]
+    coopnav replay LOG.mcap [LOG.mcap ...] [--plot FILE.png [--at T]] [--csv DIR] [--publish --zenoh-...]
 """
 
 from __future__ import annotations
@@ -27,7 +27,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("replay", help="measures, figure and tables of a recorded run; or play "
                                       "it back onto zenoh")
-    p.add_argument("log", type=Path, help="the .mcap log")
+    p.add_argument("log", type=Path, nargs="+",
+                   help="the .mcap log; several (runs/*/run.mcap) are read in turn, each "
+                        "one's figure and tables named after its run's folder")
     p.add_argument("--plot", type=Path, default=None, help="draw the paper's figure to FILE.png")
     p.add_argument("--at", type=float, default=None, metavar="T",
                    help="simulated time of the figure (default: the end)")
@@ -61,5 +63,19 @@ def _run_replay(args: argparse.Namespace) -> int:
         raise UsageError("--at: only with --plot")
     if args.publish and not has_endpoint(args):
         raise UsageError("--publish: give --zenoh-connect or --zenoh-listen")
-    return run_replay(ReplayOptions(args.log, args.plot, args.at, args.csv, args.publish,
-                                    args.speedup, bus_config(args) if args.publish else None))
+    logs: list[Path] = args.log
+    if args.publish and len(logs) > 1:
+        raise UsageError(f"--publish: one log at a time ({len(logs)} given)")
+    if len(logs) == 1:
+        return run_replay(ReplayOptions(logs[0], args.plot, args.at, args.csv, args.publish,
+                                        args.speedup, bus_config(args) if args.publish else None))
+    code = 0
+    for i, log in enumerate(logs):
+        # each run's own figure and tables: F-<run folder>.png, DIR/<run folder>/
+        name = log.resolve().parent.name
+        plot = args.plot.with_name(f"{args.plot.stem}-{name}{args.plot.suffix}") \
+            if args.plot is not None else None
+        print(f"{'' if i == 0 else chr(10)}== {log}")
+        code = max(code, run_replay(ReplayOptions(log, plot, args.at,
+                                                  args.csv / name if args.csv else None)))
+    return code

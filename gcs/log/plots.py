@@ -132,11 +132,10 @@ def finish_axes(ax, scenario: Scenario, title: str) -> None:
     ax.grid(alpha=0.3)
 
 
-def plot_run(scenario: Scenario, tracks_m: Mapping[str, np.ndarray], path: Path,
-             waypoints_m: Sequence[tuple[float, float]] = (), title: str = "") -> Path:
-    """Write a PNG of the arena with ``tracks_m`` (name -> (N, 2) array of x, y)."""
-    fig, ax = plt.subplots(figsize=FIGURE_SIZE_IN, dpi=110)
-    # the waypoints flown, not the scenario's goals (which this mission does not fly)
+def draw_route(ax, scenario: Scenario, tracks_m: Mapping[str, np.ndarray],
+               waypoints_m: Sequence[tuple[float, float]] = ()) -> None:
+    """The arena with ``tracks_m`` (name -> (N, 2) array of x, y) and, where given, the
+    waypoints they flew in place of the scenario's goals (which such a flight does not fly)."""
     draw_arena(ax, scenario, goals=not waypoints_m)
     if waypoints_m:
         draw_numbered(ax, waypoints_m, "waypoints, numbered in order", marker="X",
@@ -146,8 +145,17 @@ def plot_run(scenario: Scenario, tracks_m: Mapping[str, np.ndarray], path: Path,
         if len(track):
             ax.plot(track[:, 0], track[:, 1], ":", color=VEHICLE_COLOURS.get(name, None),
                     linewidth=2, label=f"{name}'s path")
-    finish_axes(ax, scenario, title or scenario.name)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, bbox_inches="tight")
-    plt.close(fig)
+
+
+def plot_run(scenario: Scenario, tracks_m: Mapping[str, np.ndarray], path: Path,
+             waypoints_m: Sequence[tuple[float, float]] = (), title: str = "") -> Path:
+    """Write a PNG of :func:`draw_route` to ``path`` and return it."""
+    fig, ax = plt.subplots(figsize=FIGURE_SIZE_IN, dpi=110)
+    try:
+        draw_route(ax, scenario, tracks_m, waypoints_m)
+        finish_axes(ax, scenario, title or scenario.name)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, bbox_inches="tight")
+    finally:
+        plt.close(fig)
     return path

@@ -35,7 +35,12 @@ from gcs.station.cli import planner_argument
 def add_commands(sub: argparse._SubParsersAction) -> None:
     _add_run(sub)
     _add_linkproxy(sub)
-    p = sub.add_parser("demo", help="fly the obstacle-free demonstration mission with both vehicles")
+    p = sub.add_parser("demo", help="fly the obstacle-free demonstration mission with both vehicles",
+                       description="Start both SITL vehicles on free loopback ports and fly them "
+                       "as a ground station would: upload a short obstacle-free route to each, "
+                       "arm, take the quadrotor off, fly both in AUTO, land the quadrotor (RTL) "
+                       "and hold the rover. Writes the telemetry received and a figure of both "
+                       "tracks over the route's waypoints (docs/demo.md).")
     p.add_argument("--scenario", default="paper",
                    help="scenario file or built-in name whose arena and vehicles fly (paper); "
                         "the demo's own waypoints, not the scenario's goals")

@@ -652,3 +652,20 @@ def test_an_unwritable_figure_is_one_line(tmp_path):
                            "/proc/no/such/dir/f.png"], capture_output=True, text=True, timeout=60)
     assert done.returncode == 2 and "Traceback" not in done.stderr
     assert done.stderr.strip().startswith("coopnav: error: /proc/no")
+
+
+def test_several_logs_are_read_in_turn_each_figure_named_after_its_run(tmp_path, capsys):
+    from sitl.cli import main
+
+    logs = []
+    for name in ("paper-adp-1", "paper-adp-2"):
+        (tmp_path / name).mkdir()
+        make_log(tmp_path / name / "run.mcap")
+        logs.append(str(tmp_path / name / "run.mcap"))
+    assert main(["replay", *logs, "--plot", str(tmp_path / "g.png"), "--at", "5"]) == 0
+    out = capsys.readouterr().out
+    assert out.count("== ") == 2 and out.count("goals reached     4 of 4") == 2
+    for name in ("paper-adp-1", "paper-adp-2"):
+        assert (tmp_path / f"g-{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(["replay", *logs, "--publish", "--zenoh-connect", "tcp/127.0.0.1:9"]) == 2
+    assert "--publish: one log at a time (2 given)" in capsys.readouterr().err

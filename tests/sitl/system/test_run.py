@@ -8,6 +8,7 @@ Nothing here waits a fixed wall time for something to happen: a test follows the
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import signal
@@ -21,7 +22,7 @@ import pytest
 
 from fusion.bus import Bus, BusConfig
 from gcs.log.mcaplog import read_log
-from gcs.log.replay import measures
+from gcs.log.replay import Scene, measures, plot_at
 from sitl.system.missionsim import run_mission
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(600)]
@@ -238,6 +239,77 @@ def test_replay_draws_the_papers_figure(adp_run, tmp_path):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert (tmp_path / "csv" / "coopnav__gcs__plan.csv").is_file()
     assert "goals" in done.stdout
+
+
+#: the repository's front page and reference, whose quoted outputs ``make docs`` regenerates
+REPO = Path(__file__).resolve().parents[3]
+#: the summary's lines that are simulated, so the same in every run of the mission
+SIMULATED_LINES = ("mission ", "  goals reached", "  goal times (t)", "  completion time",
+                   "  collisions", "  path length")
+
+
+def _replay(log: Path, *args: str) -> str:
+    done = subprocess.run([sys.executable, "-m", "sitl", "replay", str(log), *args],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr
+    return done.stdout
+
+
+def _quoted(page: Path, name: str) -> str:
+    """The output quoted in ``page`` between its ``make docs: name`` markers."""
+    found = re.search(rf"<!-- make docs: {name} -->\n```\n(.*?)```\n<!-- /make docs -->",
+                      page.read_text(), re.S)
+    assert found, f"{page.name} quotes no {name}"
+    return found.group(1)
+
+
+def _goal_times_line(text: str) -> list[str]:
+    found = re.search(r"^\s*goal times \(t\)\s+(.+) s$", text, re.M)
+    assert found, text
+    return found.group(1).split(", ")
+
+
+def test_the_summary_gcs_log_events_and_replay_give_the_same_goal_times(adp_run):
+    _, stdout, run_dir = adp_run
+    summary = _goal_times_line(stdout)
+    reached = re.compile(r"goal (\d) reached at t = ([\d.]+) s")
+    gcs_log = [t for _, t in reached.findall((run_dir / "gcs.log").read_text())]
+    events = [reached.search(m.data["text"]).group(2) for m in
+              read_log(run_dir / "run.mcap").on("coopnav/gcs/events") if m.data["kind"] == "goal"]
+    replay = _goal_times_line(_replay(run_dir / "run.mcap"))
+    assert len(summary) == 4
+    assert summary == gcs_log == events == replay
+
+
+def test_replay_at_goal_2s_printed_time_draws_the_rover_inside_goal_2(adp_run, tmp_path, paper):
+    _, _, run_dir = adp_run
+    at = _goal_times_line(_replay(run_dir / "run.mcap"))[1]
+    out = _replay(run_dir / "run.mcap", "--plot", str(tmp_path / "g2.png"), "--at", at)
+    assert f"figure at t = {at} s: " in out and (tmp_path / "g2.png").stat().st_size > 0
+    # the positions the figure draws at that time (the same function draws the PNG)
+    scenes: list[Scene] = []
+    plot_at(read_log(run_dir / "run.mcap"), tmp_path / "again.png", float(at), scenes)
+    x, y, _ = scenes[0].poses["ugv"]
+    gx, gy = paper.goals[1].position_m
+    assert math.hypot(x - gx, y - gy) <= paper.mission.goal_tolerance_m, (x, y, at)
+
+
+def test_the_pages_quote_what_the_paper_mission_prints(adp_run):
+    _, stdout, run_dir = adp_run
+    ran = [line for line in stdout.splitlines() if line.startswith(SIMULATED_LINES)]
+    assert len(ran) == len(SIMULATED_LINES), stdout
+    for page in (REPO / "README.md", REPO / "docs" / "run.md"):
+        quoted = [line for line in _quoted(page, "paper-run").splitlines()
+                  if line.startswith(SIMULATED_LINES)]
+        assert quoted == ran, f"{page.name} is stale: run make docs"
+    # the README's figure at goal 2 asks for goal 2's time as the summary gives it
+    at = re.search(r"--plot g2.png --at ([\d.]+)", (REPO / "README.md").read_text()).group(1)
+    assert at == _goal_times_line(stdout)[1]
+    # replay's output is simulated throughout
+    replayed = _replay(run_dir / "run.mcap").splitlines()
+    quoted = _quoted(REPO / "docs" / "replay.md", "paper-replay").splitlines()
+    assert quoted[0].startswith("$ coopnav replay ")
+    assert quoted[1:] == replayed, "docs/replay.md is stale: run make docs"
 
 
 def test_the_processes_fly_the_in_process_harness_mission_to_the_millisecond(adp_run, paper):
