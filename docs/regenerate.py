@@ -83,19 +83,23 @@ def make_outputs(work: Path, figures: Path) -> dict[str, Output]:
     outputs["paper-run"] = run
     log = printed_path(run, "log")
     shutil.copy(work / printed_path(run, "plot"), figures / "paper-adp.png")
+    # shown as a reader types it, for whatever run folder theirs is
+    shown = "runs/paper-adp-*/run.mcap"
     replay = coopnav(work, "replay", log)
-    outputs["paper-replay"] = Output(replay.command, replay.text, show_command=True)
+    outputs["paper-replay"] = Output(("coopnav", "replay", shown), replay.text,
+                                     show_command=True)
     at = goal_time(replay, 2)
     goal2 = coopnav(work, "replay", log, "--plot", "g2.png", "--at", at)
-    outputs["paper-replay-at-goal-2"] = Output(goal2.command, goal2.text.splitlines()[-1],
-                                               show_command=True)
+    outputs["paper-replay-at-goal-2"] = Output(
+        ("coopnav", "replay", shown, "--plot", "g2.png", "--at", at),
+        goal2.text.splitlines()[-1], show_command=True)
     shutil.copy(work / "g2.png", figures / "paper-adp-goal-2.png")
 
     targets = coopnav(work, "run", "--scenario", "targets", "--speedup", "max", "--out", "runs")
     outputs["targets-run"] = Output(targets.command, targets.text, show_command=True)
     shutil.copy(work / printed_path(targets, "plot"), figures / "targets-adp.png")
     outputs["targets-replay"] = Output(
-        ("coopnav", "replay", printed_path(targets, "log")),
+        ("coopnav", "replay", "runs/targets-adp-*/run.mcap"),
         coopnav(work, "replay", printed_path(targets, "log")).text, show_command=True)
 
     demo = coopnav(work, "demo", "--speedup", "10", "--out", "runs")
