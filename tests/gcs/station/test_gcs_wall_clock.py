@@ -46,7 +46,7 @@ def test_the_ground_station_flies_wall_clock_vehicles_and_stops_them_on_ctrl_c(p
         "--vehicle", f"uav=udpin:127.0.0.1:{ports['uav']}"))
     log = gcs.log_path
     _wait_for_line(log, r"mission started", gcs)
-    _wait_for_line(log, r"goal 1 reached at \(", gcs)
+    _wait_for_line(log, r"goal 1 reached at t = ", gcs)
     gcs.popen.send_signal(signal.SIGINT)
     assert gcs.popen.wait(60) == 130
     text = log.read_text()

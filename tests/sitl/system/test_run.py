@@ -560,5 +560,6 @@ def test_a_targets_mission_detects_tracks_and_measures_every_target(tmp_path):
                             capture_output=True, text=True, timeout=DEADLINE_WALL_S)
     assert replay.returncode == 0, replay.stderr
     assert "targets: 3 detected of 3, 3 measured by the UGV" in replay.stdout
-    assert re.search(r"^\s+2\s+\d+\.\d\s+\d+\.\d\s+\d+\.\d\s+0\.\d{3}$", replay.stdout, re.M), \
-        replay.stdout
+    # target 2's row: its times (t), tracked share, track RMS and the tracks that followed it
+    assert re.search(r"^\s+2\s+\d+\.\d\s+\d+\.\d\s+\d+\.\d\s+0\.\d{3}\s+\d+( \d+)*$",
+                     replay.stdout, re.M), replay.stdout
