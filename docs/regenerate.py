@@ -95,6 +95,11 @@ def make_outputs(work: Path, figures: Path) -> dict[str, Output]:
         goal2.text.splitlines()[-1], show_command=True)
     shutil.copy(work / "g2.png", figures / "paper-adp-goal-2.png")
 
+    # the paper's Fig. 3: the potential-field rover stalls in the C-shape's cup (exit 1)
+    stall = coopnav(work, "run", "--scenario", "paper", "--planner", "potential", "--speedup",
+                    "max", "--out", "runs", ok_codes=(1,))
+    shutil.copy(work / printed_path(stall, "plot"), figures / "paper-potential.png")
+
     targets = coopnav(work, "run", "--scenario", "targets", "--speedup", "max", "--out", "runs")
     outputs["targets-run"] = Output(targets.command, targets.text, show_command=True)
     shutil.copy(work / printed_path(targets, "plot"), figures / "targets-adp.png")
@@ -138,8 +143,8 @@ def main(argv: list[str] | None = None) -> int:
     except DocsError as exc:
         print(f"docs: {exc}", file=sys.stderr)
         return 1
-    print("docs: figures in docs/ (paper-adp.png, paper-adp-goal-2.png, targets-adp.png, "
-          "demo.png)")
+    print("docs: figures in docs/ (paper-adp.png, paper-adp-goal-2.png, paper-potential.png, "
+          "targets-adp.png, demo.png)")
     return 0
 
 
