@@ -71,6 +71,7 @@ from __future__ import annotations
 import json
 import logging
 import threading
+import time
 from collections.abc import Callable
 from types import TracebackType
 from typing import Any, Self
@@ -178,6 +179,10 @@ MAX_PUBLISHERS = 1024
 #: default for data): on the lockstep clock a message counted as sent must arrive, or its
 #: receiver would hold the world; a slow subscriber slows its publishers instead
 CONGESTION = zenoh.CongestionControl.BLOCK
+
+
+#: how often :meth:`Bus.wait_for_subscriber` looks again (wall s)
+MATCHING_POLL_WALL_S = 0.01
 
 
 class _SessionPut:
@@ -334,6 +339,27 @@ class Bus:
                     congestion_control=CONGESTION)
                 self._publishers[key] = publisher
             return publisher
+
+    def wait_for_subscriber(self, key: str, timeout_wall_s: float) -> bool:
+        """Wait until some session subscribes to ``key`` (zenoh's matching status of this
+        bus's publisher on it), at most ``timeout_wall_s``; whether one does. What is put on a
+        key before anyone subscribes to it is lost, as zenoh keeps nothing."""
+        publisher = self._publisher(key)
+        own = isinstance(publisher, _SessionPut)  # beyond MAX_PUBLISHERS: one just to watch
+        deadline = time.monotonic() + timeout_wall_s
+        try:
+            if own:
+                publisher = self.session.declare_publisher(key)
+            while not publisher.matching_status.matching:
+                if time.monotonic() >= deadline:
+                    return False
+                time.sleep(MATCHING_POLL_WALL_S)
+            return True
+        except zenoh.ZError as exc:
+            raise BusError(f"cannot watch {key!r}: {_zenoh_reason(exc)}") from exc
+        finally:
+            if own and not isinstance(publisher, _SessionPut):
+                publisher.undeclare()
 
     def subscribe(self, key_expr: str, callback: MessageCallback, with_bytes: bool = False
                   ) -> None:

@@ -515,9 +515,9 @@ def publish_log(run_log: RunLog, bus: Publisher, speedup: float = 1.0,
 
 # ============================================================================ entry point
 
-#: wall seconds between opening the bus and the first message played back, so the sessions it
-#: connects to have declared their subscriptions to it (zenoh drops what nobody subscribes to)
-PUBLISH_SETTLE_WALL_S = 1.0
+#: at most this long (wall s) the playback waits for a session to subscribe to its first
+#: message's key before it starts (zenoh drops what nobody subscribes to)
+PUBLISH_SUBSCRIBER_WALL_S = 10.0
 
 
 @dataclass(frozen=True)
@@ -557,7 +557,11 @@ def run_replay(opts: ReplayOptions, out: Callable[[str], Any] = print) -> int:
         from fusion.bus import Bus, BusConfig
 
         with Bus(opts.bus or BusConfig()) as bus:
-            time.sleep(PUBLISH_SETTLE_WALL_S)  # the peers' subscriptions reach this session
+            first = next((m.topic for m in run_log.messages if m.topic.startswith(BUS_PREFIX)),
+                         None)
+            if first is not None and not bus.wait_for_subscriber(first, PUBLISH_SUBSCRIBER_WALL_S):
+                out(f"replay: nobody subscribes to {first} after "
+                    f"{PUBLISH_SUBSCRIBER_WALL_S:g} s; playing back all the same")
             n = publish_log(run_log, bus, opts.speedup)
         out(f"published {n} messages at speedup {opts.speedup:g}")
     return 0

@@ -65,14 +65,10 @@ class Inbox:
             return list(self._messages)
 
 
-def wait_routed(bus: Bus, key: str, timeout_s: float = 5.0) -> None:
+def wait_routed(bus: Bus, key: str, timeout_s: float = 20.0) -> None:
     """Wait until ``bus`` knows of a subscriber matching ``key``."""
-    publisher = bus.session.declare_publisher(key)
-    try:
-        assert wait_until(lambda: publisher.matching_status.matching, timeout_s), \
-            f"no subscriber matching {key} reached the publisher in {timeout_s} s"
-    finally:
-        publisher.undeclare()
+    assert bus.wait_for_subscriber(key, timeout_s), \
+        f"no subscriber matching {key} reached the publisher in {timeout_s} s"
 
 
 @pytest.fixture
@@ -351,3 +347,14 @@ def test_interpreter_exits_after_close():
                             capture_output=True, text=True, timeout=20)
     assert result.returncode == 0, result.stdout + result.stderr
     assert result.stdout.strip() == "closed"
+
+
+def test_a_bus_waits_for_a_subscriber_of_a_key_and_says_when_there_is_none(pair):
+    a, b = pair
+    # nobody subscribes to it: no, once the time is up
+    assert not b.wait_for_subscriber("coopnav/nobody/listens", 0.2)
+    inbox = Inbox()
+    a.subscribe("coopnav/uav/*", inbox)
+    assert b.wait_for_subscriber("coopnav/uav/obstacles", 20.0)
+    b.publish("coopnav/uav/obstacles", {"seq": 1})
+    assert inbox.wait_for(1)[0][1] == {"seq": 1}

@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
-import os
 import signal
 import threading
-import time
 
 import pytest
 
 from vehicles.signals import StopFlag, StopRequested
+
+
+def _to_this_thread(sig: int) -> None:
+    """Send ``sig`` to this (the main) thread: its handler has run when this returns (a signal
+    to the process could go to any of its threads, zenoh's among them, and be handled later)."""
+    signal.pthread_kill(threading.get_ident(), sig)
 
 
 def test_a_signal_sets_the_flag_and_later_ones_cannot_cut_the_shutdown_short():
@@ -19,11 +23,9 @@ def test_a_signal_sets_the_flag_and_later_ones_cannot_cut_the_shutdown_short():
     assert signal.getsignal(signal.SIGTERM) is before  # no stop: the old handler is back
     try:
         with StopFlag() as stop:
-            os.kill(os.getpid(), signal.SIGTERM)
-            time.sleep(0.01)
+            _to_this_thread(signal.SIGTERM)
             assert stop.requested
-        os.kill(os.getpid(), signal.SIGTERM)  # a second one while closing: only the flag
-        time.sleep(0.01)
+        _to_this_thread(signal.SIGTERM)  # a second one while closing: only the flag
     finally:
         signal.signal(signal.SIGTERM, before)
 
@@ -32,7 +34,7 @@ def test_a_signal_ends_a_wait_that_is_interrupting_and_only_that():
     with StopFlag() as stop:
         with pytest.raises(StopRequested, match="SIGINT"):
             with stop.interrupting():
-                os.kill(os.getpid(), signal.SIGINT)
+                _to_this_thread(signal.SIGINT)
                 threading.Event().wait(60.0)  # a wait nothing ends but the signal
         assert stop.requested
         with pytest.raises(StopRequested):  # asked already: the next wait does not start
@@ -41,6 +43,5 @@ def test_a_signal_ends_a_wait_that_is_interrupting_and_only_that():
     with StopFlag() as stop:
         with stop.interrupting():
             pass
-        os.kill(os.getpid(), signal.SIGINT)  # outside: just the flag
-        time.sleep(0.01)
+        _to_this_thread(signal.SIGINT)  # outside: just the flag
         assert stop.requested

@@ -11,13 +11,18 @@ import time
 import numpy as np
 import pytest
 
-from fusion.bus import Bus, BusConfig, encode_payload
+from fusion.bus import Bus, BusConfig, encode_payload, query
+from fusion.history import HISTORY_KEY
 from fusion.obstacle_map import Feature
 from fusion.schemas import map_to_json, pose_to_json
 from gcs.log.mcaplog import LogWriter, read_log
 from gcs.log.record import Recording
 from sitl.system.launcher import coopnav_argv, free_port
 from vehicles.scenario import load_scenario, resolve_scenario
+
+
+def output_so_far(proc: subprocess.Popen) -> str:
+    return "the recorder did not subscribe" if proc.poll() is None else proc.communicate()[0]
 
 
 def _pose(t_s: float, vehicle: str = "ugv") -> dict:
@@ -68,13 +73,17 @@ def test_coopnav_record_writes_what_is_published_and_closes_the_log_on_sigterm(t
                     break
             time.sleep(0.1)
         with Bus(BusConfig(connect=(endpoint,))) as bus:
-            time.sleep(0.5)  # the recorder's subscription reaches this peer
+            # the recorder subscribes to everything: once it is seen on one key, on all
+            assert bus.wait_for_subscriber("coopnav/truth/ugv/pose", 120.0), output_so_far(proc)
             for k in range(20):
                 bus.publish("coopnav/truth/ugv/pose", _pose(0.1 * k))
-                time.sleep(0.01)
             bus.session.put("coopnav/gcs/events", b"\xff not json")
             bus.publish("coopnav/ugv/targets", {"anything": [1, 2]})
-            time.sleep(0.5)
+            # the last message (a look, which the recorder's history keeps) has arrived, and
+            # with it the ones before it on this session's one link
+            deadline = time.monotonic() + 120.0
+            while b'"anything"' not in b"".join(query(bus, HISTORY_KEY)):
+                assert time.monotonic() < deadline, "the recorder never got the messages"
         proc.send_signal(signal.SIGTERM)
         output, _ = proc.communicate(timeout=20)
     finally:

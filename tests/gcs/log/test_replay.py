@@ -568,6 +568,10 @@ def test_run_replay_publishes_on_the_configured_bus(mission, monkeypatch):
         def __exit__(self, *exc) -> None:
             self.closed = True
 
+        def wait_for_subscriber(self, key: str, timeout_wall_s: float) -> bool:
+            self.awaited = key
+            return True
+
     monkeypatch.setattr(fusion.bus, "Bus", RecordingBus)
     config = fusion.bus.BusConfig(connect=("tcp/127.0.0.1:9",))
     lines: list[str] = []
@@ -575,6 +579,7 @@ def test_run_replay_publishes_on_the_configured_bus(mission, monkeypatch):
                       out=lines.append) == 0
     (bus,) = opened
     assert bus.config is config and bus.closed
+    assert bus.awaited == run_log.messages[0].topic  # a listener first, then the playback
     n = sum(1 for m in run_log.messages if m.topic.startswith("coopnav/"))
     assert len(bus.published) == n
     assert f"published {n} messages" in lines[-1]
@@ -610,19 +615,13 @@ def test_publish_log_over_zenoh(tmp_path):
     with Bus(BusConfig(listen=(endpoint,))) as sub, \
             Bus(BusConfig(connect=(endpoint,), listen=("tcp/127.0.0.1:0",))) as pub:
         sub.subscribe("coopnav/**", on_message)
-        publisher = pub.session.declare_publisher("coopnav/gcs/events")
-        try:
-            deadline = time.monotonic() + 5.0
-            while not publisher.matching_status.matching and time.monotonic() < deadline:
-                time.sleep(0.02)
-            assert publisher.matching_status.matching, "the sessions did not connect"
-        finally:
-            publisher.undeclare()
+        assert pub.wait_for_subscriber("coopnav/gcs/events", 60.0), "the sessions did not connect"
         t0 = time.monotonic()
         n = publish_log(run_log, pub, speedup=10.0)
-        assert 0.19 <= time.monotonic() - t0 < 5.0  # 1.9 simulated seconds at speedup 10
+        # paced: 1.9 simulated seconds at speedup 10 take at least 0.19 s (a busy machine, more)
+        assert time.monotonic() - t0 >= 0.19
         with cond:
-            assert cond.wait_for(lambda: len(got) >= n, 5.0), f"got {len(got)} of {n}"
+            assert cond.wait_for(lambda: len(got) >= n, 60.0), f"got {len(got)} of {n}"
     assert n == 21
     assert [k for k, _ in got] == [m.topic for m in run_log.messages if m.topic != "/foxglove/log"]
     assert got[-1][1]["kind"] == "start"

@@ -22,6 +22,8 @@ from sitl.system.launcher import free_port, sitl_argv
 pytestmark = pytest.mark.integration
 
 SPEEDUP = 4.0  # MAVProxy's heartbeat is 1 Hz wall: below the 5 s simulated GCS failsafe
+#: how long (wall s) MAVProxy may take to print what a step is to make it print, on a busy machine
+DEADLINE_S = 120.0
 MAVPROXY = os.path.join(os.path.dirname(sys.executable), "mavproxy.py")
 
 
@@ -72,6 +74,18 @@ class Console:
                              "\n".join(self.seen[-30:]))
 
 
+def _wait_for_altitude(mp: Console, alt_m: float) -> None:
+    """Ask MAVProxy for the latest GLOBAL_POSITION_INT (``status``) until the vehicle is
+    ``alt_m`` above home."""
+    deadline = time.monotonic() + DEADLINE_S
+    while time.monotonic() < deadline:
+        mp.send("status GLOBAL_POSITION_INT")
+        line = mp.expect(r"GLOBAL_POSITION_INT \{.*relative_alt : -?\d+", DEADLINE_S)
+        if int(re.search(r"relative_alt : (-?\d+)", line).group(1)) >= alt_m * 1000.0:
+            return
+    raise AssertionError(f"the vehicle did not climb to {alt_m} m")
+
+
 @pytest.mark.parametrize("kind", [VehicleKind.ROVER, VehicleKind.QUADROTOR])
 def test_mavproxy_flies_a_mission(paper, processes, tmp_path, kind):
     port = free_port()
@@ -83,28 +97,28 @@ def test_mavproxy_flies_a_mission(paper, processes, tmp_path, kind):
     mp = Console(processes.start("mavproxy", [
         sys.executable, MAVPROXY, f"--master=udpin:127.0.0.1:{port}", "--no-state",
         "--default-modules=wp,mode,arm,cmdlong,misc"], interactive=True))
-    mp.expect(r"Detected vehicle 1:1", 30)
-    mp.expect(r"Mode (MANUAL|STABILIZE)", 10)
+    mp.expect(r"Detected vehicle 1:1", DEADLINE_S)
+    mp.expect(r"Mode (MANUAL|STABILIZE)", DEADLINE_S)
     mp.send(f"wp load {wp}")
-    mp.expect(r"Sent all 4 waypoints", 15)
-    mp.expect(r"MISSION_ACK: TYPE_MISSION: ACCEPTED", 10)
+    mp.expect(r"Sent all 4 waypoints", DEADLINE_S)
+    mp.expect(r"MISSION_ACK: TYPE_MISSION: ACCEPTED", DEADLINE_S)
     if kind is VehicleKind.QUADROTOR:
         mp.send("mode GUIDED")
-        mp.expect(r"DO_SET_MODE: ACCEPTED", 10)
+        mp.expect(r"DO_SET_MODE: ACCEPTED", DEADLINE_S)
     mp.send("arm throttle")
-    mp.expect(r"COMPONENT_ARM_DISARM: ACCEPTED", 10)
-    mp.expect(r"^ARMED", 10)
+    mp.expect(r"COMPONENT_ARM_DISARM: ACCEPTED", DEADLINE_S)
+    mp.expect(r"^ARMED", DEADLINE_S)
     if kind is VehicleKind.QUADROTOR:
         mp.send(f"takeoff {spec.altitude_m}")
-        mp.expect(r"NAV_TAKEOFF: ACCEPTED", 10)
-        time.sleep(spec.altitude_m / 0.5 / SPEEDUP + 1.0)  # climb at 0.5 m/s
+        mp.expect(r"NAV_TAKEOFF: ACCEPTED", DEADLINE_S)
+        _wait_for_altitude(mp, spec.altitude_m - 0.15)
     mp.send("mode AUTO")
-    mp.expect(r"DO_SET_MODE: ACCEPTED", 10)
+    mp.expect(r"DO_SET_MODE: ACCEPTED", DEADLINE_S)
     for seq in (1, 2, 3):
-        mp.expect(rf"AP: Reached command #{seq}", 60)
-    mp.expect(r"AP: Mission complete", 10)
+        mp.expect(rf"AP: Reached command #{seq}", DEADLINE_S)
+    mp.expect(r"AP: Mission complete", DEADLINE_S)
     if kind is VehicleKind.QUADROTOR:
         mp.send("mode RTL")
-        mp.expect(r"DISARMED", 60)
+        mp.expect(r"DISARMED", DEADLINE_S)
     mp.proc.popen.stdin.close()  # end of input: MAVProxy exits as it does at a terminal's EOF
     mp.proc.popen.wait(10)

@@ -200,12 +200,14 @@ def test_a_truncated_frame_does_not_swallow_the_next_datagram(start_vehicle):
     vehicle_addr = next(iter(link.endpoint.conn.clients))
     # junk from its peer's port that ends with the start of a MAVLink 2 frame header (a 9-byte
     # payload to come)
-    link.endpoint.conn.port.sendto(b"\x00" * 8 + bytes([0xFD, 9, 0, 0]), vehicle_addr)
-    time.sleep(0.2)  # let it arrive, alone, before the command's datagram
-    # no retry: the first COMMAND_LONG itself must get through
-    assert ugv.command(mavlink.MAV_CMD_DO_PARACHUTE, retries=0) == mavlink.MAV_RESULT_UNSUPPORTED
     ugv.set_message_interval("SYS_STATUS", 0.2)
-    ugv.wait_until(lambda st: st.errors_comm >= 1, 5.0, "errors_comm count")
+    link.endpoint.conn.port.sendto(b"\x00" * 8 + bytes([0xFD, 9, 0, 0]), vehicle_addr)
+    # it arrived, alone, and was counted (the truncated frame dropped at its datagram's end)
+    # before the command's datagram is sent
+    ugv.wait_until(lambda st: st.errors_comm >= 1, STARTUP_S, "errors_comm count")
+    # no retry: the first COMMAND_LONG itself must get through (as long as a busy machine takes)
+    assert ugv.command(mavlink.MAV_CMD_DO_PARACHUTE, timeout_s=STARTUP_S,
+                       retries=0) == mavlink.MAV_RESULT_UNSUPPORTED
     assert proc.alive()
 
 
