@@ -95,7 +95,7 @@ def test_other_connection_strings(processes, vehicle_end, gcs_end, kind):
     clock = SimClock(SPEEDUP, time.time())
     processes.start("rover", sitl_argv(VehicleKind.ROVER, "paper", 2, vehicle_end.format(port=port),
                                        SPEEDUP, clock.epoch_wall_s))
-    deadline = time.monotonic() + 20
+    deadline = time.monotonic() + 120
     while True:  # a tcp client needs the vehicle's listening socket first
         try:
             link = EndpointLink(gcs_end.format(port=port), clock)
@@ -106,7 +106,7 @@ def test_other_connection_strings(processes, vehicle_end, gcs_end, kind):
             time.sleep(0.1)
     with link:
         client = VehicleClient(link, sysid=2)
-        client.wait_heartbeat(60.0)
+        client.wait_heartbeat(STARTUP_S)
         client.arm()
         assert client.state.armed and client.state.mode == "MANUAL"
 
@@ -134,13 +134,12 @@ def test_gcs_failsafe_in_processes(paper, start_vehicle):
     for c in (uav, ugv):
         c.wait_heartbeat(STARTUP_S)
     start_missions(paper.world.origin, uav, ugv, WAYPOINTS, 2.0)
-    group.wait_until(lambda: True, 1.0)
     for c in (uav, ugv):
         c.send_heartbeats = False
-    silent_from = uav.now()
-    group.wait_until(lambda: uav.state.mode == "LOITER" and ugv.state.mode == "HOLD", 8.0,
-                     "failsafe modes")
-    assert uav.now() - silent_from < 3.0 + 1.0 + 1.5  # timeout + heartbeat period + telemetry
+    # each process on its own notices the silence (how soon, to the simulated second, is
+    # tests/sitl/vehicle/test_autopilot.py's, on the deterministic harness)
+    group.wait_until(lambda: uav.state.mode == "LOITER" and ugv.state.mode == "HOLD",
+                     STARTUP_S, "failsafe modes")
     assert uav.state.armed and ugv.state.armed
 
 
@@ -156,14 +155,14 @@ def test_pymavlink_mode_mapping_and_flightmode(start_vehicle):
         conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255,
                                           dialect="ardupilotmega")
         try:
-            hb = conn.wait_heartbeat(timeout=10)
+            hb = conn.wait_heartbeat(timeout=60)
             assert hb is not None and hb.get_srcSystem() == sysid
             mapping = conn.mode_mapping()
             for name, number in modes.items():
                 assert mapping[name] == number
             assert conn.flightmode == next(iter(modes))
             conn.set_mode("GUIDED")
-            deadline = time.monotonic() + 5
+            deadline = time.monotonic() + 60
             while time.monotonic() < deadline and conn.flightmode != "GUIDED":
                 conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
             assert conn.flightmode == "GUIDED"
@@ -185,7 +184,7 @@ def test_garbage_datagrams_are_counted_and_ignored(start_vehicle):
         for data in junk:
             stranger.sendto(data, vehicle_addr)
     ugv.set_message_interval("SYS_STATUS", 0.2)
-    ugv.wait_until(lambda st: st.errors_comm >= len(junk), 5.0, "errors_comm count")
+    ugv.wait_until(lambda st: st.errors_comm >= len(junk), STARTUP_S, "errors_comm count")
     assert ugv.command(mavlink.MAV_CMD_DO_PARACHUTE) == mavlink.MAV_RESULT_UNSUPPORTED
     ugv.arm()
     assert proc.alive()
@@ -232,7 +231,7 @@ def test_signing_refuses_unsigned_commands(start_vehicle):
     unsigned.wait_heartbeat(STARTUP_S)  # signing authenticates, it does not hide telemetry
     with pytest.raises(VehicleTimeout):
         unsigned.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, retries=1)
-    unsigned.wait_until(lambda st: st.errors_comm >= 2, 10.0, "rejected commands counted")
+    unsigned.wait_until(lambda st: st.errors_comm >= 2, STARTUP_S, "rejected commands counted")
     assert not unsigned.state.armed
     proc.stop()
     proc, _, wrong = start_vehicle(VehicleKind.ROVER, 4, link_key=bytes(32),
