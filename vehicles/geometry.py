@@ -282,3 +282,9 @@ class ObstacleField:
             if math.hypot(cx - x_m, cy - y_m) - r < radius_m:
                 hits.append(i)
         return tuple(sorted(hits))
+
+
+def path_length_m(xy_m) -> float:
+    """The length of a track (N, 2) of positions in time order: sum |p_k+1 - p_k|."""
+    xy = np.asarray(xy_m, dtype=float).reshape(-1, 2)
+    return float(np.hypot(*np.diff(xy, axis=0).T).sum()) if len(xy) > 1 else 0.0

@@ -35,7 +35,7 @@ import numpy as np
 
 from fusion.schemas import EVENTS_KEY, MAP_KEY, SchemaError
 from vehicles.clock import completion_text, goal_times_text
-from vehicles.geometry import ObstacleField, disk_entry_time
+from vehicles.geometry import ObstacleField, disk_entry_time, path_length_m
 from vehicles.scenario import Scenario, ScenarioError, VehicleKind, VehicleSpec
 
 from gcs.log.mcaplog import LogError, LogMessage, RunLog, read_log
@@ -159,12 +159,6 @@ def _max_collisions(poses: list[dict[str, Any]]) -> int:
     skipped)."""
     counts = [d.get("collisions") for d in poses]
     return max((c for c in counts if isinstance(c, int) and not isinstance(c, bool)), default=0)
-
-
-def path_length_m(xy_m: np.ndarray) -> float:
-    """The length of a track (N, 2) of positions in time order: sum |p_k+1 - p_k|."""
-    xy = np.asarray(xy_m, dtype=float).reshape(-1, 2)
-    return float(np.hypot(*np.diff(xy, axis=0).T).sum()) if len(xy) > 1 else 0.0
 
 
 def _goal_times(poses: list[dict[str, Any]], scenario: Scenario, start_s: float

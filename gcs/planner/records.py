@@ -5,13 +5,13 @@ be built. The planners themselves are in :mod:`gcs.planner.planners`, which re-e
 
 from __future__ import annotations
 
-import enum
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from gcs.planner.cspace import DiskCTarget
+from gcs.planner.kinds import PlannerKind
 from gcs.planner.roadmap import polyline_length_m
 from gcs.planner.targets import ConeCTarget, TargetMotion, TrackEstimate
 from vehicles.scenario import Obstacle, Scenario, SensorSpec
@@ -20,12 +20,6 @@ if TYPE_CHECKING:
     from gcs.planner.decisions import TestDecision
 
 __all__ = ["Plan", "PlanError", "PlanRequest", "PlannerKind", "PlannerSetup"]
-
-
-class PlannerKind(enum.Enum):
-    ADP = "adp"
-    POTENTIAL = "potential"
-    ORACLE = "oracle"
 
 
 class PlanError(ValueError):

@@ -232,7 +232,7 @@ def _add_scenarios(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_run(args: argparse.Namespace) -> int:
-    from gcs.planner.planners import PlannerKind
+    from gcs.planner.kinds import PlannerKind
     from sitl.system.run import RunOptions, run_main
 
     load_scenario(args.scenario)  # refuse a bad file before any process starts
@@ -278,7 +278,7 @@ def _run_bench(args: argparse.Namespace) -> int:
 
         return run_command(args)
     if args.bench == "system":
-        from gcs.planner.planners import PlannerKind
+        from gcs.planner.kinds import PlannerKind
         from sitl.system.bench_system import bench_system
 
         load_scenario(args.scenario)

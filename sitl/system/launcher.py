@@ -79,18 +79,20 @@ class ManagedProcess:
             return float("nan")
         return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
-    def stop(self, timeout_s: float = 5.0) -> int | None:
-        """SIGTERM, then SIGKILL after ``timeout_s``; returns the exit status."""
+    def terminate(self) -> None:
+        """SIGTERM, and SIGCONT after it: a stopped process (SIGSTOP, a debugger's) handles
+        the SIGTERM once continued, as a shell's ``kill`` of a stopped job has it."""
         if self.popen.poll() is None:
             try:
                 os.kill(self.pid, signal.SIGTERM)
-                self.popen.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                os.kill(self.pid, signal.SIGKILL)
-                self.popen.wait(timeout_s)
+                os.kill(self.pid, signal.SIGCONT)
             except ProcessLookupError:
                 pass
-        return self.popen.returncode
+
+    def stop(self, timeout_s: float = 5.0) -> int | None:
+        """SIGTERM (:meth:`terminate`), then SIGKILL after ``timeout_s``; returns the exit
+        status."""
+        return stop_together([self], timeout_s)[0]
 
 
 @dataclass
@@ -134,14 +136,32 @@ class ProcessGroup:
         return [p for p in self.processes if not p.alive()]
 
     def stop_all(self, timeout_s: float = 5.0) -> None:
-        for proc in reversed(self.processes):
-            proc.stop(timeout_s)
+        stop_together(list(reversed(self.processes)), timeout_s)
 
     def __enter__(self) -> "ProcessGroup":
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.stop_all()
+
+
+def stop_together(procs: list[ManagedProcess], timeout_s: float = 5.0) -> list[int | None]:
+    """SIGTERM to each of ``procs`` at once (:meth:`ManagedProcess.terminate`), then wait for
+    them all; SIGKILL to those still there after ``timeout_s``. Their exit statuses, in order:
+    they shut down side by side, not one after another."""
+    for proc in procs:
+        proc.terminate()
+    deadline = time.monotonic() + timeout_s
+    for proc in procs:
+        try:
+            proc.popen.wait(max(deadline - time.monotonic(), 0.0))
+        except subprocess.TimeoutExpired:
+            try:
+                os.kill(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            proc.popen.wait(timeout_s)
+    return [proc.popen.returncode for proc in procs]
 
 
 def wait_for(condition, timeout_s: float, period_s: float = 0.05) -> bool:

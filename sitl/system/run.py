@@ -35,11 +35,12 @@ from vehicles.clock import QUANTUM_S, completion_text, goal_times_text
 
 from gcs.log.mcaplog import LogError, read_log
 from gcs.log.record import speedup_text
-from gcs.planner.planners import PlannerKind, map_policy_of
-from gcs.log.replay import measures, path_length_m, plot_at
+from gcs.planner.kinds import PlannerKind, map_policy_name
+from vehicles.geometry import path_length_m
 from gcs.log.targets import TargetMeasures
 from sitl.system.clockmaster import ClockMaster
-from sitl.system.launcher import ProcessGroup, coopnav_argv, free_port, sitl_argv, wait_for
+from sitl.system.launcher import (ProcessGroup, coopnav_argv, free_port, sitl_argv, stop_together,
+                                  wait_for)
 from sitl.system.linkfaults import LinkFaults
 from sitl.system.runsecrets import RunSecrets
 
@@ -294,9 +295,7 @@ class RunChildren:
         """Everyone but the recorder first (so it records their last words), then the
         recorder, which closes the log."""
         self.sample_cpu()
-        for proc in reversed(self.procs.processes):
-            if proc.name != "record":
-                proc.stop()
+        stop_together([p for p in reversed(self.procs.processes) if p.name != "record"])
         if any(p.name == "record" for p in self.procs.processes):
             self.child("record").stop(timeout_s=15.0)
 
@@ -346,7 +345,7 @@ class MissionRun(RunChildren):
     def participants(self) -> list[str]:
         """The names of the children on the lockstep clock (every child is one)."""
         names = ["record"]
-        if map_policy_of(self.opts.planner) is not None:
+        if map_policy_name(self.opts.planner) is not None:
             names.append("fusion")
         if self.opts.with_uav:
             names.append(self.uav)
@@ -381,9 +380,9 @@ class MissionRun(RunChildren):
             raise RunError("the recorder did not open its zenoh port within 30 s")
         if not self.procs.processes[0].alive():
             raise RunError(f"the recorder ended at start; see {self.run_dir / 'record.log'}")
-        policy = map_policy_of(o.planner)
+        policy = map_policy_name(o.planner)
         if policy is not None:
-            self.start_child("fusion", coopnav_argv("fusion", "--policy", policy.value,
+            self.start_child("fusion", coopnav_argv("fusion", "--policy", policy,
                                                     *connect, *common))
         # each vehicle sends to the ground station's port, or to its proxy's, which sends on
         ports = {name: free_port() for name in self.vehicles()}
@@ -621,6 +620,8 @@ def _analyse(log_path: Path, png: Path, with_targets: bool
              ) -> tuple[Path | None, tuple[TargetMeasures, ...]]:
     """The figure (None, with a warning, when it cannot be drawn) and the per-target measures
     (none, with a warning, when the log cannot be read) of one log, read once."""
+    from gcs.log.replay import measures, plot_at  # matplotlib's, for this process alone
+
     try:
         recorded = read_log(log_path)
     except (LogError, OSError, ValueError) as exc:

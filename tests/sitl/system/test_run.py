@@ -38,6 +38,11 @@ SAME_S = 0.2
 STOP_WALL_S = 3.0
 #: a generous wall deadline for anything a run is to show (a busy 2-core machine is slow)
 DEADLINE_WALL_S = 240.0
+#: the short scenarios made for these tests (tests/sitl/system/scenarios): a test of the run's
+#: machinery flies the smallest mission that shows what it checks; the paper's mission is flown
+#: once, by ``adp_run``
+SCENARIOS = Path(__file__).resolve().parent / "scenarios"
+SHORT = str(SCENARIOS / "short.toml")
 
 
 class CoopnavRun:
@@ -158,6 +163,17 @@ def _summary(stdout: str) -> dict[str, str]:
         if m:
             found[key] = m.group(1).strip()
     return found
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    """The short mission at --speedup max: the reference of the disturbed runs."""
+    run = CoopnavRun(tmp_path_factory.mktemp("short"), "--scenario", SHORT, "--speedup", "max")
+    try:
+        code = run.wait(DEADLINE_WALL_S)
+        yield code, run.stdout, run.run_dir()
+    finally:
+        run.close()
 
 
 @pytest.fixture(scope="module")
@@ -319,8 +335,9 @@ def test_the_processes_fly_the_in_process_harness_mission_to_the_millisecond(adp
 
 
 def test_the_potential_field_ugv_stalls_and_the_run_says_where(tmp_path):
-    run = CoopnavRun(tmp_path, "--scenario", "paper", "--planner", "potential", "--speedup",
-                     "max")
+    # the paper's Fig. 3 in little (the paper's own is the harness's and bench planners' test)
+    run = CoopnavRun(tmp_path, "--scenario", str(SCENARIOS / "short_cup.toml"), "--planner",
+                     "potential", "--speedup", "max")
     try:
         code = run.wait(DEADLINE_WALL_S)
         stdout = run.stdout
@@ -331,9 +348,9 @@ def test_the_potential_field_ugv_stalls_and_the_run_says_where(tmp_path):
 
 
 def _disturbed_after_goal_1(tmp_path, name: str, disturb) -> tuple[int, str, Path]:
-    """A paced run on ``paper``: ``disturb(pid of child name)`` once goal 1 is reached; its exit
+    """A paced run of the short mission: ``disturb(pid of child name)`` once goal 1 is reached; its exit
     status, output and folder."""
-    run = CoopnavRun(tmp_path, "--scenario", "paper", "--speedup", f"{SPEEDUP:g}")
+    run = CoopnavRun(tmp_path, "--scenario", SHORT, "--speedup", f"{SPEEDUP:g}")
     watch = None
     try:
         watch = Watch(run.endpoint())
@@ -357,19 +374,20 @@ def _stopped_for_3_wall_s(pid: int) -> None:
 
 @pytest.mark.parametrize("stopped", ["gcs", "ugv"])
 def test_a_process_stopped_for_a_while_holds_the_world_and_the_mission_flies_the_same(
-        adp_run, tmp_path, stopped):
+        short_run, tmp_path, stopped):
     code, stdout, run_dir = _disturbed_after_goal_1(tmp_path, stopped, _stopped_for_3_wall_s)
-    assert code == 0 and "goals reached    4/4" in stdout, stdout
+    assert code == 0 and "goals reached    2/2" in stdout, stdout
     kinds = [m.data["kind"] for m in read_log(run_dir / "run.mcap").on("coopnav/gcs/events")]
     assert "link_lost" not in kinds, kinds
-    reference = _goal_times(adp_run[2])  # the same mission at --speedup max
+    assert short_run[0] == 0, short_run[1]
+    reference = _goal_times(short_run[2])  # the same mission at --speedup max
     times = _goal_times(run_dir)
-    assert len(times) == len(reference) == 4
+    assert len(times) == len(reference) == 2
     assert max(abs(a - b) for a, b in zip(times, reference)) <= SAME_S, (times, reference)
 
 
 def test_a_world_held_longer_than_the_hold_timeout_fails_the_run_naming_who_holds_it(tmp_path):
-    run = CoopnavRun(tmp_path, "--scenario", "paper", "--speedup", "max", "--hold-timeout", "2")
+    run = CoopnavRun(tmp_path, "--scenario", SHORT, "--speedup", "max", "--hold-timeout", "2")
     watch = None
     pid = None
     try:
@@ -391,7 +409,7 @@ def test_a_world_held_longer_than_the_hold_timeout_fails_the_run_naming_who_hold
 
 
 def test_a_recorder_killed_with_sigkill_leaves_a_log_readable_to_its_last_second(tmp_path):
-    run = CoopnavRun(tmp_path, "--scenario", "paper", "--planner", "adp", "--speedup",
+    run = CoopnavRun(tmp_path, "--scenario", SHORT, "--planner", "adp", "--speedup",
                      f"{SPEEDUP:g}")
     watch = None
     try:
@@ -418,9 +436,9 @@ def test_a_recorder_killed_with_sigkill_leaves_a_log_readable_to_its_last_second
 
 
 def _disturbed(tmp_path, disturb) -> tuple[int, str, Path, list[str]]:
-    """A run on ``paper``, ``disturb(run, children)`` once the mission is under way: its exit
+    """A run of the short mission, ``disturb(run, children)`` once it is under way: its exit
     status, output and folder and the children still alive when it had exited."""
-    run = CoopnavRun(tmp_path, "--scenario", "paper", "--speedup", f"{SPEEDUP:g}")
+    run = CoopnavRun(tmp_path, "--scenario", SHORT, "--speedup", f"{SPEEDUP:g}")
     watch = None
     try:
         watch = Watch(run.endpoint())
@@ -450,7 +468,7 @@ def test_ctrl_c_stops_every_process_and_still_closes_the_log(tmp_path):
 
 
 def test_children_of_a_run_killed_outright_stop_and_close_the_log(tmp_path):
-    run = CoopnavRun(tmp_path, "--scenario", "paper", "--speedup", f"{SPEEDUP:g}")
+    run = CoopnavRun(tmp_path, "--scenario", SHORT, "--speedup", f"{SPEEDUP:g}")
     watch = None
     try:
         watch = Watch(run.endpoint())
@@ -495,15 +513,10 @@ def test_a_child_that_keeps_crashing_stops_the_others_and_the_run_fails_naming_i
 
 
 def test_a_passage_mission_flies_through_the_opening_its_test_decisions_confirm(tmp_path):
-    # a generated passage scenario (coopnav scenarios generate --family passage) whose opening
-    # the UAV's features close: the planner sends the UGV to look, and the opening confirmed
-    # is the way the rover goes
-    folder = tmp_path / "passage"
-    made = subprocess.run([sys.executable, "-m", "sitl", "scenarios", "generate", "--family",
-                           "passage", "--count", "15", "--seed", "0", "--out", str(folder)],
-                          capture_output=True, text=True, timeout=DEADLINE_WALL_S)
-    assert made.returncode == 0, made.stderr
-    scenario = folder / "passage-0-004.toml"
+    # a wall whose one opening the UAV's features close: the planner sends the UGV to look,
+    # and the opening confirmed is the way the rover goes (the passage family's figures over
+    # 50 generated scenarios are coopnav bench planners --scenarios passage:50's)
+    scenario = SCENARIOS / "short_passage.toml"
     run = CoopnavRun(tmp_path / "run", "--scenario", str(scenario), "--planner", "adp",
                      "--speedup", "max")
     try:
@@ -528,11 +541,12 @@ def test_a_passage_mission_flies_through_the_opening_its_test_decisions_confirm(
 
 
 def test_a_targets_mission_detects_tracks_and_measures_every_target(tmp_path):
-    """``coopnav run --scenario targets --speedup max``: the team finds the two moving targets
-    and the stationary one, the UGV's sensor meets each, and the log holds the truth, every
-    look and the tracks, from which replay prints the per-target measures."""
-    run = CoopnavRun(tmp_path / "run", "--scenario", "targets", "--planner", "adp",
-                     "--speedup", "max")
+    """``coopnav run`` on a short targets mission at --speedup max: the team finds the moving
+    target and the stationary one, the UGV's sensor meets each, and the log holds the truth,
+    every look and the tracks, from which replay prints the per-target measures (the shipped
+    ``targets`` scenario is bench targets' and make docs')."""
+    run = CoopnavRun(tmp_path / "run", "--scenario", str(SCENARIOS / "short_targets.toml"),
+                     "--planner", "adp", "--speedup", "max")
     try:
         code = run.wait(DEADLINE_WALL_S)
         stdout, run_dir = run.stdout, run.run_dir()
@@ -540,7 +554,7 @@ def test_a_targets_mission_detects_tracks_and_measures_every_target(tmp_path):
         run.close()
     assert code == 0, stdout
     assert "mission SUCCEEDED: all goals reached and every target measured" in stdout
-    assert re.search(r"targets\s+3/3 detected, 3/3 measured by the UGV", stdout), stdout
+    assert re.search(r"targets\s+2/2 detected, 2/2 measured by the UGV", stdout), stdout
     log = read_log(run_dir / "run.mcap")
     topics = log.topics()
     assert topics.get("coopnav/truth/targets", 0) > 100
@@ -551,15 +565,15 @@ def test_a_targets_mission_detects_tracks_and_measures_every_target(tmp_path):
     assert schema["coopnav/map/targets"] == "coopnav.TargetTracks"
     assert schema["/foxglove/targets/tracks"] == "foxglove.SceneUpdate"
     kinds = [m.data["kind"] for m in log.on("coopnav/gcs/events")]
-    assert kinds.count("target_measured") >= 3 and "pursuit" in kinds
+    assert kinds.count("target_measured") >= 2 and "pursuit" in kinds
     m = measures(log)
-    assert len(m.targets) == 3 and all(t.detected and t.ugv_measured for t in m.targets)
+    assert len(m.targets) == 2 and all(t.detected and t.ugv_measured for t in m.targets)
     assert m.success  # every goal, every target detected and measured, no collision
     assert all(t.track_rmse_m is not None and t.track_rmse_m < 0.5 for t in m.targets)
     replay = subprocess.run([sys.executable, "-m", "sitl", "replay", str(run_dir / "run.mcap")],
                             capture_output=True, text=True, timeout=DEADLINE_WALL_S)
     assert replay.returncode == 0, replay.stderr
-    assert "targets: 3 detected of 3, 3 measured by the UGV" in replay.stdout
+    assert "targets: 2 detected of 2, 2 measured by the UGV" in replay.stdout
     # target 2's row: its times (t), tracked share, track RMS and the tracks that followed it
     assert re.search(r"^\s+2\s+\d+\.\d\s+\d+\.\d\s+\d+\.\d\s+0\.\d{3}\s+\d+( \d+)*$",
                      replay.stdout, re.M), replay.stdout
