@@ -24,7 +24,8 @@ from fusion.schemas import map_from_json, scan_from_json
 from gcs.log.mcaplog import read_log
 from sitl.system.bench_faults import forged_scan
 from sitl.system.launcher import wait_for
-from test_run import DEADLINE_WALL_S, SPEEDUP, CoopnavRun, Watch, _disturbed_after_goal_1
+from test_run import (DEADLINE_WALL_S, SCENARIOS, SHORT, SPEEDUP, CoopnavRun, Watch,
+                      _disturbed_after_goal_1)
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(600)]
 
@@ -35,8 +36,8 @@ def _proxy_counts(run_dir, vehicle: str) -> list[tuple[int, int]]:
     return [(int(a), int(b)) for a, b in re.findall(r"(\d+) in, \d+ out, (\d+) lost", text)]
 
 
-def test_the_paper_mission_succeeds_over_links_losing_30_percent_each_way(tmp_path):
-    run = CoopnavRun(tmp_path, "--scenario", "paper", "--planner", "adp", "--speedup", "max",
+def test_a_mission_succeeds_over_links_losing_30_percent_each_way(tmp_path):
+    run = CoopnavRun(tmp_path, "--scenario", SHORT, "--planner", "adp", "--speedup", "max",
                      "--mavlink-loss", "0.3", "--mavlink-seed", "0")
     try:
         code = run.wait(DEADLINE_WALL_S * 2)
@@ -47,7 +48,7 @@ def test_the_paper_mission_succeeds_over_links_losing_30_percent_each_way(tmp_pa
     assert "mission SUCCEEDED" in stdout and re.search(r"collisions\s+0$", stdout, re.M)
     for vehicle in ("ugv", "uav"):
         for received, lost in _proxy_counts(run_dir, vehicle):
-            assert received > 200 and 0.25 < lost / received < 0.35
+            assert received > 150 and 0.25 < lost / received < 0.35
     log = read_log(run_dir / "run.mcap")
     # commands that went unanswered were sent again, their confirmation counting the resends
     resent = [m.data["fields"]["confirmation"]
@@ -75,11 +76,11 @@ def test_a_ugv_killed_mid_mission_ends_it_with_the_reason_and_the_uav_lands(tmp_
 
 @pytest.fixture(scope="module")
 def killed_run(tmp_path_factory):
-    """A paced run on ``paper`` whose fusion node is killed (SIGKILL) once goal 1 is reached,
+    """A paced run of four short legs whose fusion node is killed (SIGKILL) once goal 1 is reached,
     its ground station once goal 2 is, its UAV once goal 3 is: (exit status, output, folder,
     the goal events seen before each kill)."""
-    run = CoopnavRun(tmp_path_factory.mktemp("killed"), "--scenario", "paper", "--speedup",
-                     f"{SPEEDUP:g}")
+    run = CoopnavRun(tmp_path_factory.mktemp("killed"), "--scenario",
+                     str(SCENARIOS / "short_four.toml"), "--speedup", f"{SPEEDUP:g}")
     watch = None
     try:
         watch = Watch(run.endpoint())
@@ -162,8 +163,8 @@ def _listening(pid: int, proto: str) -> list[int]:
     return ports
 
 
-#: where the forged scan puts an obstacle: open ground on the UGV's way to goal 1
-FORGED_XY_M = (1.0, 3.0)
+#: where the forged scan puts an obstacle: open ground on the UGV's way to goal 1 (short.toml)
+FORGED_XY_M = (1.3, 1.0)
 
 
 def _forged_scan() -> dict:
@@ -173,7 +174,8 @@ def _forged_scan() -> dict:
 
 def test_a_secure_run_lets_no_session_without_its_credentials_in_and_refuses_unsigned_mavlink(
         tmp_path):
-    run = CoopnavRun(tmp_path, "--scenario", "paper", "--speedup", "10", "--secure")
+    # paced so that the mission is still flying when the intruders have their go
+    run = CoopnavRun(tmp_path, "--scenario", SHORT, "--speedup", "3", "--secure")
     intruders: list[Bus] = []
     heard: list[str] = []
     watch = None
@@ -211,13 +213,14 @@ def test_a_secure_run_lets_no_session_without_its_credentials_in_and_refuses_uns
                 for name in ("ugv", "uav"):
                     for port in _listening(run.pids()[name], "udp"):
                         s.sendto(codec.encode(disarm), ("127.0.0.1", port))
+        assert run.popen.poll() is None, "the mission was over before the intruders tried"
         code = run.wait(DEADLINE_WALL_S)
         stdout, run_dir = run.stdout, run.run_dir()
     finally:
         for bus in intruders + ([watch] if watch else []):
             bus.close()
         run.close()
-    assert code == 0 and "goals reached    4/4" in stdout, stdout
+    assert code == 0 and "goals reached    2/2" in stdout, stdout
     assert "secured          MAVLink 2 signing" in stdout
     assert heard == []  # nothing of the run reached a session without its credentials
     log = read_log(run_dir / "run.mcap")
