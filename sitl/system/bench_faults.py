@@ -204,15 +204,15 @@ def recovery_wall_s(run_dir: Path, killed_wall: float | None, name: str) -> floa
     return None
 
 
-def run_case(case: FaultCase, out: Path, progress: Callable[[str], None] | None = None
-             ) -> FaultRow:
+def run_case(case: FaultCase, out: Path, progress: Callable[[str], None] | None = None,
+             scenario: str = "paper") -> FaultRow:
     disturbance = Disturbance(case.disturb)
 
     def say(line: str) -> None:
         disturbance.progress(line)
         if progress is not None:
             progress(line)
-    opts = replace(RunOptions(scenario="paper", planner=PlannerKind.ADP, speedup=math.inf,
+    opts = replace(RunOptions(scenario=scenario, planner=PlannerKind.ADP, speedup=math.inf,
                               out=out, progress=say), **case.options)
     summary = run(opts)
     disturbance.join()
@@ -240,16 +240,16 @@ def print_table(rows: Sequence[FaultRow], out: TextIO = sys.stdout) -> None:
 
 
 def bench_faults(names: str | None = None, json_path: Path | None = None,
-                 out: Path = Path("runs/bench-faults")) -> int:
-    """Run the cases (all, or those whose names contain one of the comma-separated ``names``),
-    print the table, write ``{"faults": [rows]}`` to ``json_path``; 0 when every row is as
-    expected."""
+                 out: Path = Path("runs/bench-faults"), scenario: str = "paper") -> int:
+    """Run the cases (all, or those whose names contain one of the comma-separated ``names``)
+    on ``scenario``, print the table, write ``{"faults": [rows]}`` to ``json_path``; 0 when
+    every row is as expected."""
     wanted = [n.strip().lower() for n in names.split(",")] if names else None
     cases = [c for c in CASES if wanted is None or any(w in c.name.lower() for w in wanted)]
     rows = []
     for case in cases:
         print(f"bench faults: {case.name} ...", flush=True)
-        rows.append(run_case(case, out))
+        rows.append(run_case(case, out, scenario=scenario))
     print_table(rows)
     if json_path is not None:
         json_path.write_text(json.dumps({"faults": [asdict(r) for r in rows]}, indent=1))

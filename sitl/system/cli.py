@@ -190,6 +190,9 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--faults", default=None, metavar="NAMES",
                    help="only the faults whose names contain one of these, separated by "
                         "commas (e.g. loss,killed); default: all")
+    b.add_argument("--scenario", default="paper",
+                   help="scenario file or built-in name the cases fly (paper; the cases' "
+                        "disturbances come at its goals 1 to 3)")
     b.add_argument("--out", type=Path, default=Path("runs/bench-faults"))
     b.add_argument("--json", type=Path, default=None, help="also write the results as JSON")
     b = bench.add_parser("soak", help="repeated missions at --speedup max for hours of "
@@ -272,7 +275,8 @@ def _run_bench(args: argparse.Namespace) -> int:
     if args.bench == "faults":
         from sitl.system.bench_faults import bench_faults
 
-        return bench_faults(args.faults, args.json, args.out)
+        load_scenario(args.scenario)
+        return bench_faults(args.faults, args.json, args.out, args.scenario)
     if args.bench == "soak":
         from sitl.system.soak import run_command
 

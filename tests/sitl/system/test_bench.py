@@ -16,6 +16,7 @@ from fusion.obstacle_map import MapConfig
 from sitl.system.bench import truth_association
 from sitl.system.bench_planners import bench_planners, resolve_scenarios
 from sitl.system.launcher import coopnav_argv
+from short_missions import SHORT, SHORT_TARGETS
 from sitl.system.scenariogen import scenario_toml
 from vehicles.geometry import ObstacleField
 from vehicles.scenario import RectangleObstacle, load_scenario, parse_scenario
@@ -163,12 +164,13 @@ def test_bench_planners_skips_a_scenario_the_oracle_cannot_solve_and_flies_the_r
 @pytest.mark.integration
 def test_bench_system_runs_the_multi_process_mission_at_each_speedup(tmp_path):
     out = tmp_path / "system.json"
-    result = subprocess.run(coopnav_argv("bench", "system", "--speedup", "20", "--out",
-                                         str(tmp_path / "runs"), "--json", str(out)),
+    result = subprocess.run(coopnav_argv("bench", "system", "--speedup", "20", "--scenario",
+                                         SHORT, "--out", str(tmp_path / "runs"), "--json",
+                                         str(out)),
                             capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     run, = json.loads(out.read_text())["runs"]
-    assert run["speedup"] == "20" and run["goals"] == 4 and run["goal_times_s"]
+    assert run["speedup"] == "20" and run["goals"] == 2 and run["goal_times_s"]
     assert run["realtime_factor"] > 1.0 and Path(run["log"]).is_file()
     assert set(run["cpu_share"]) == {"record", "fusion", "uav", "ugv", "gcs"}
     assert "achieved" in result.stdout and " 20x" in result.stdout
@@ -197,7 +199,9 @@ def test_feature_bias_measures_depth_inside_against_k_sigma():
 @pytest.mark.integration
 def test_bench_targets_prints_the_team_against_both_baselines_and_writes_json(tmp_path):
     out = tmp_path / "targets.json"
-    result = subprocess.run(coopnav_argv("bench", "targets", "--scenarios", "targets",
+    # a short targets mission (the shipped targets scenario's figures are the benchmark's own:
+    # coopnav bench targets --scenarios targets,random:20, docs/benchmarks.md)
+    result = subprocess.run(coopnav_argv("bench", "targets", "--scenarios", SHORT_TARGETS,
                                          "--json", str(out)),
                             capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr
@@ -209,12 +213,12 @@ def test_bench_targets_prints_the_team_against_both_baselines_and_writes_json(tm
     for row in data["planners"].values():
         for key in ("success_rate", "detected_fraction", "first_detection_s_median",
                     "tracked_fraction_median", "track_rmse_m_median"):
-            assert key in row and key in row["scenarios"]["targets"]
-        assert len(row["scenarios"]["targets"]["targets"]) == 3
+            assert key in row and key in row["scenarios"]["short_targets"]
+        assert len(row["scenarios"]["short_targets"]["targets"]) == 2
     adp = data["planners"]["adp"]
     assert adp["success_rate"] == 1.0 and adp["detected_fraction"] == 1.0
     assert adp["track_rmse_m_median"] < 0.5
-    for m in adp["scenarios"]["targets"]["targets"]:  # each found, then met by the UGV
+    for m in adp["scenarios"]["short_targets"]["targets"]:  # each found, then met by the UGV
         assert m["first_detection_s"] <= m["ugv_measured_s"] and m["tracked_fraction"] > 0.0
     # the copter's lawnmower sweep covers the whole arena: every target found
     assert data["planners"]["lawnmower"]["detected_fraction"] == 1.0

@@ -12,6 +12,7 @@ import pytest
 from fusion.bus import encode_payload
 from gcs.log.mcaplog import LogWriter, bus_schema
 from sitl.system.bench_faults import CASES, FaultRow, forged_scan, lost_in_log, print_table
+from short_missions import SHORT
 
 
 def _log(path, scans: dict[str, list[int]], pose_stamps: list[float]):
@@ -66,8 +67,9 @@ def test_every_fault_the_issue_names_has_a_case():
 @pytest.mark.timeout(600)
 def test_the_bench_runs_a_row_and_writes_its_json(tmp_path):
     out = subprocess.run([sys.executable, "-m", "sitl", "bench", "faults", "--faults",
-                          "no fault", "--json", str(tmp_path / "f.json"), "--out",
-                          str(tmp_path / "runs")], capture_output=True, text=True, timeout=560)
+                          "no fault", "--scenario", SHORT, "--json", str(tmp_path / "f.json"),
+                          "--out", str(tmp_path / "runs")], capture_output=True, text=True,
+                         timeout=560)
     assert out.returncode == 0, out.stdout + out.stderr
     assert "1/1 as expected" in out.stdout
     rows = json.loads((tmp_path / "f.json").read_text())["faults"]

@@ -24,8 +24,8 @@ from fusion.schemas import map_from_json, scan_from_json
 from gcs.log.mcaplog import read_log
 from sitl.system.bench_faults import forged_scan
 from sitl.system.launcher import wait_for
-from test_run import (DEADLINE_WALL_S, SCENARIOS, SHORT, SPEEDUP, CoopnavRun, Watch,
-                      _disturbed_after_goal_1)
+from short_missions import SHORT, SHORT_FOUR
+from coopnav_runs import DEADLINE_WALL_S, SPEEDUP, CoopnavRun, Watch, disturbed_after_goal_1
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(600)]
 
@@ -69,7 +69,7 @@ def _killed(pid: int) -> None:
 
 
 def test_a_ugv_killed_mid_mission_ends_it_with_the_reason_and_the_uav_lands(tmp_path):
-    code, stdout, run_dir = _disturbed_after_goal_1(tmp_path, "ugv", _killed)
+    code, stdout, run_dir = disturbed_after_goal_1(tmp_path, "ugv", _killed)
     assert code == 1, stdout
     assert re.search(r"^mission FAILED: ugv: no heartbeat for 30 s; the mission cannot go on "
                      r"without it \(ugv ended unexpectedly\)$", stdout, re.M), stdout
@@ -85,7 +85,7 @@ def killed_run(tmp_path_factory):
     its ground station once goal 2 is, its UAV once goal 3 is: (exit status, output, folder,
     the goal events seen before each kill)."""
     run = CoopnavRun(tmp_path_factory.mktemp("killed"), "--scenario",
-                     str(SCENARIOS / "short_four.toml"), "--speedup", f"{SPEEDUP:g}")
+                     SHORT_FOUR, "--speedup", f"{SPEEDUP:g}")
     watch = None
     try:
         watch = Watch(run.endpoint())

@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from sitl.system import soak as soak_mod
+from short_missions import SHORT
 from sitl.system.soak import (COUNT_LEAK_LIMIT, ChildSampler, MissionSample,
                               growth, own_usage, read_processes, report_lines, sample_line,
                               soak, soak_report, status_mib, trend)
@@ -229,9 +230,10 @@ def test_the_command_line_options():
 @pytest.mark.timeout(600)
 def test_two_real_missions(tmp_path):
     lines: list[str] = []
-    # the paper mission is about 100 simulated s: 0.03 h (108 s) takes two of them
-    report = soak(sim_hours=0.03, out=tmp_path / "runs", json_path=tmp_path / "soak.json",
-                  progress=lines.append)
+    # the short mission is 23 simulated s from its start: 0.008 h (28.8 s) takes two of them
+    # (the soak of the paper's mission, two simulated hours of it, is coopnav bench soak's)
+    report = soak(sim_hours=0.008, scenario=SHORT, out=tmp_path / "runs",
+                  json_path=tmp_path / "soak.json", progress=lines.append)
     doc = json.loads((tmp_path / "soak.json").read_text())
     missions = doc["missions"]
     assert len(missions) == 2 and report.missions == 2, lines
@@ -241,7 +243,7 @@ def test_two_real_missions(tmp_path):
         assert m["os_threads"] >= m["py_threads"]
         assert set(m["child_peak_rss_mib"]) == {"record", "fusion", "uav", "ugv", "gcs"}
         assert all(v > 0 for v in m["child_peak_rss_mib"].values()), m
-    assert report.sim_s >= 0.03 * 3600 and report.rss_first_mib == missions[0]["rss_mib"]
+    assert report.sim_s >= 0.008 * 3600 and report.rss_first_mib == missions[0]["rss_mib"]
     assert doc["report"]["ok"] == report.ok and set(report.child_growth) == set(
         missions[0]["child_peak_rss_mib"])
     assert sum(line.startswith("soak: mission ") for line in lines) == 2
