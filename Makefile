@@ -47,7 +47,7 @@ export COOPNAV_ARDUPILOT
 
 test: $(VENV)/.installed-test
 	$(BIN)/lint-imports --no-logo --no-cache
-	$(BIN)/python -m pytest -n 2 --dist loadfile $(PYTEST_ARGS); rc=$$?; \
+	$(BIN)/python -m pytest -n 2 --dist loadfile --durations=15 $(PYTEST_ARGS); rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; \
 	echo "coopnav is in $(VENV)/bin: run '. $(VENV)/bin/activate' (or $(BIN)/coopnav ...)"; \
 	exit $$rc

@@ -181,7 +181,7 @@ MAX_PUBLISHERS = 1024
 CONGESTION = zenoh.CongestionControl.BLOCK
 
 
-#: how often :meth:`Bus.wait_for_subscriber` looks again (wall s)
+#: how often :func:`wait_for_subscriber` looks again (wall s)
 MATCHING_POLL_WALL_S = 0.01
 
 
@@ -340,27 +340,6 @@ class Bus:
                 self._publishers[key] = publisher
             return publisher
 
-    def wait_for_subscriber(self, key: str, timeout_wall_s: float) -> bool:
-        """Wait until some session subscribes to ``key`` (zenoh's matching status of this
-        bus's publisher on it), at most ``timeout_wall_s``; whether one does. What is put on a
-        key before anyone subscribes to it is lost, as zenoh keeps nothing."""
-        publisher = self._publisher(key)
-        own = isinstance(publisher, _SessionPut)  # beyond MAX_PUBLISHERS: one just to watch
-        deadline = time.monotonic() + timeout_wall_s
-        try:
-            if own:
-                publisher = self.session.declare_publisher(key)
-            while not publisher.matching_status.matching:
-                if time.monotonic() >= deadline:
-                    return False
-                time.sleep(MATCHING_POLL_WALL_S)
-            return True
-        except zenoh.ZError as exc:
-            raise BusError(f"cannot watch {key!r}: {_zenoh_reason(exc)}") from exc
-        finally:
-            if own and not isinstance(publisher, _SessionPut):
-                publisher.undeclare()
-
     def subscribe(self, key_expr: str, callback: MessageCallback, with_bytes: bool = False
                   ) -> None:
         """Call ``callback(key, obj)`` for every JSON object put on a key matching ``key_expr``
@@ -469,6 +448,25 @@ class Bus:
     def __repr__(self) -> str:
         state = "open" if self.is_open else ("closed" if self._closed else "new")
         return f"Bus({self.config!r}, {state})"
+
+
+def wait_for_subscriber(bus: Bus, key: str, timeout_wall_s: float) -> bool:
+    """Wait until some session subscribes to ``key`` (zenoh's matching status of a publisher
+    on it), at most ``timeout_wall_s``; whether one does. What is put on a key before anyone
+    subscribes to it is lost, as zenoh keeps nothing."""
+    deadline = time.monotonic() + timeout_wall_s
+    try:
+        publisher = bus.session.declare_publisher(key)
+    except zenoh.ZError as exc:
+        raise BusError(f"cannot watch {key!r}: {_zenoh_reason(exc)}") from exc
+    try:
+        while not publisher.matching_status.matching:
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(MATCHING_POLL_WALL_S)
+        return True
+    finally:
+        publisher.undeclare()
 
 
 def query(bus: Bus, selector: str, timeout_s: float = 10.0) -> list[bytes]:

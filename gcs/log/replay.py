@@ -548,12 +548,13 @@ def run_replay(opts: ReplayOptions, out: Callable[[str], Any] = print) -> int:
         files = write_csv(run_log, opts.csv_dir)
         out(f"csv: {len(files)} tables in {opts.csv_dir}")
     if opts.publish:
-        from fusion.bus import Bus, BusConfig
+        from fusion.bus import Bus, BusConfig, wait_for_subscriber
 
         with Bus(opts.bus or BusConfig()) as bus:
             first = next((m.topic for m in run_log.messages if m.topic.startswith(BUS_PREFIX)),
                          None)
-            if first is not None and not bus.wait_for_subscriber(first, PUBLISH_SUBSCRIBER_WALL_S):
+            if first is not None and not wait_for_subscriber(bus, first,
+                                                             PUBLISH_SUBSCRIBER_WALL_S):
                 out(f"replay: nobody subscribes to {first} after "
                     f"{PUBLISH_SUBSCRIBER_WALL_S:g} s; playing back all the same")
             n = publish_log(run_log, bus, opts.speedup)

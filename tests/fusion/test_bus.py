@@ -23,7 +23,8 @@ import numpy as np
 import pytest
 import zenoh
 
-from fusion.bus import Bus, BusConfig, BusError, PayloadError, decode_payload, encode_payload
+from fusion.bus import (Bus, BusConfig, BusError, PayloadError, decode_payload, encode_payload,
+                        wait_for_subscriber)
 from sitl.system.launcher import free_port
 
 pytestmark = pytest.mark.timeout(30)
@@ -67,7 +68,7 @@ class Inbox:
 
 def wait_routed(bus: Bus, key: str, timeout_s: float = 20.0) -> None:
     """Wait until ``bus`` knows of a subscriber matching ``key``."""
-    assert bus.wait_for_subscriber(key, timeout_s), \
+    assert wait_for_subscriber(bus, key, timeout_s), \
         f"no subscriber matching {key} reached the publisher in {timeout_s} s"
 
 
@@ -352,9 +353,9 @@ def test_interpreter_exits_after_close():
 def test_a_bus_waits_for_a_subscriber_of_a_key_and_says_when_there_is_none(pair):
     a, b = pair
     # nobody subscribes to it: no, once the time is up
-    assert not b.wait_for_subscriber("coopnav/nobody/listens", 0.2)
+    assert not wait_for_subscriber(b, "coopnav/nobody/listens", 0.2)
     inbox = Inbox()
     a.subscribe("coopnav/uav/*", inbox)
-    assert b.wait_for_subscriber("coopnav/uav/obstacles", 20.0)
+    assert wait_for_subscriber(b, "coopnav/uav/obstacles", 20.0)
     b.publish("coopnav/uav/obstacles", {"seq": 1})
     assert inbox.wait_for(1)[0][1] == {"seq": 1}

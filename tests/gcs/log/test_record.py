@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-from fusion.bus import Bus, BusConfig, encode_payload, query
+from fusion.bus import Bus, BusConfig, encode_payload, query, wait_for_subscriber
 from fusion.history import HISTORY_KEY
 from fusion.obstacle_map import Feature
 from fusion.schemas import map_to_json, pose_to_json
@@ -74,7 +74,7 @@ def test_coopnav_record_writes_what_is_published_and_closes_the_log_on_sigterm(t
             time.sleep(0.1)
         with Bus(BusConfig(connect=(endpoint,))) as bus:
             # the recorder subscribes to everything: once it is seen on one key, on all
-            assert bus.wait_for_subscriber("coopnav/truth/ugv/pose", 120.0), output_so_far(proc)
+            assert wait_for_subscriber(bus, "coopnav/truth/ugv/pose", 120.0), output_so_far(proc)
             for k in range(20):
                 bus.publish("coopnav/truth/ugv/pose", _pose(0.1 * k))
             bus.session.put("coopnav/gcs/events", b"\xff not json")

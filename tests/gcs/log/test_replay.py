@@ -568,11 +568,12 @@ def test_run_replay_publishes_on_the_configured_bus(mission, monkeypatch):
         def __exit__(self, *exc) -> None:
             self.closed = True
 
-        def wait_for_subscriber(self, key: str, timeout_wall_s: float) -> bool:
-            self.awaited = key
-            return True
+    def waited(bus, key: str, timeout_wall_s: float) -> bool:
+        bus.awaited = key
+        return True
 
     monkeypatch.setattr(fusion.bus, "Bus", RecordingBus)
+    monkeypatch.setattr(fusion.bus, "wait_for_subscriber", waited)
     config = fusion.bus.BusConfig(connect=("tcp/127.0.0.1:9",))
     lines: list[str] = []
     assert run_replay(ReplayOptions(log=run_log.path, publish=True, speedup=1e6, bus=config),
@@ -591,7 +592,7 @@ def test_publish_log_over_zenoh(tmp_path):
     import threading
     import time
 
-    from fusion.bus import Bus, BusConfig
+    from fusion.bus import Bus, BusConfig, wait_for_subscriber
     from sitl.system.launcher import free_port
 
     path = tmp_path / "short.mcap"
@@ -615,7 +616,7 @@ def test_publish_log_over_zenoh(tmp_path):
     with Bus(BusConfig(listen=(endpoint,))) as sub, \
             Bus(BusConfig(connect=(endpoint,), listen=("tcp/127.0.0.1:0",))) as pub:
         sub.subscribe("coopnav/**", on_message)
-        assert pub.wait_for_subscriber("coopnav/gcs/events", 60.0), "the sessions did not connect"
+        assert wait_for_subscriber(pub, "coopnav/gcs/events", 60.0), "the sessions did not connect"
         t0 = time.monotonic()
         n = publish_log(run_log, pub, speedup=10.0)
         # paced: 1.9 simulated seconds at speedup 10 take at least 0.19 s (a busy machine, more)
