@@ -151,15 +151,17 @@ def summary_of(stdout: str) -> dict[str, str]:
     return found
 
 
-def disturbed_after_goal_1(tmp_path, name: str, disturb) -> tuple[int, str, Path]:
-    """A paced run of the short mission: ``disturb(pid of child name)`` once goal 1 is reached; its exit
-    status, output and folder."""
+def disturbed_after_goal_1(tmp_path, names: str | tuple[str, ...], disturb
+                           ) -> tuple[int, str, Path]:
+    """A paced run of the short mission: ``disturb(pid of child name)`` for each of ``names``
+    in turn once goal 1 is reached; its exit status, output and folder."""
     run = CoopnavRun(tmp_path, "--scenario", SHORT, "--speedup", f"{SPEEDUP:g}")
     watch = None
     try:
         watch = Watch(run.endpoint())
         watch.wait(lambda w: w.goals() >= 1, "goal 1", run)
-        disturb(run.pids()[name])
+        for name in (names,) if isinstance(names, str) else names:
+            disturb(run.pids()[name])
         code = run.wait(DEADLINE_WALL_S)
         return code, run.stdout, run.run_dir()
     finally:

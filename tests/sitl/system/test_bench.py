@@ -25,14 +25,14 @@ from vehicles.sensors import Scan
 @pytest.mark.integration
 def test_bench_sitl_reports_each_vehicle(tmp_path):
     out = tmp_path / "bench.json"
-    result = subprocess.run(coopnav_argv("bench", "sitl", "--speedups", "10,20", "--json",
+    result = subprocess.run(coopnav_argv("bench", "sitl", "--speedups", "20,40", "--json",
                                          str(out)), capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     data = json.loads(out.read_text())
     assert set(data["summary"]) == {"quadrotor", "rover"}
     runs = data["runs"]
     assert [(r["vehicle"], r["speedup"]) for r in runs] == [
-        ("uav", 10.0), ("uav", 20.0), ("ugv", 10.0), ("ugv", 20.0)]
+        ("uav", 20.0), ("uav", 40.0), ("ugv", 20.0), ("ugv", 40.0)]
     for r in runs:
         assert 0.0 < r["cpu_share"] <= 1.5
         if r["completed"]:

@@ -40,10 +40,11 @@ def _stopped_for_3_wall_s(pid: int) -> None:
         os.kill(pid, signal.SIGCONT)
 
 
-@pytest.mark.parametrize("stopped", ["gcs", "ugv"])
 def test_a_process_stopped_for_a_while_holds_the_world_and_the_mission_flies_the_same(
-        short_run, tmp_path, stopped):
-    code, stdout, run_dir = disturbed_after_goal_1(tmp_path, stopped, _stopped_for_3_wall_s)
+        short_run, tmp_path):
+    # the ground station, then the rover, each stopped for 3 wall s after goal 1
+    code, stdout, run_dir = disturbed_after_goal_1(tmp_path, ("gcs", "ugv"),
+                                                   _stopped_for_3_wall_s)
     assert code == 0 and "goals reached    2/2" in stdout, stdout
     kinds = [m.data["kind"] for m in read_log(run_dir / "run.mcap").on("coopnav/gcs/events")]
     assert "link_lost" not in kinds, kinds

@@ -180,7 +180,7 @@ def _forged_scan() -> dict:
 def test_a_secure_run_lets_no_session_without_its_credentials_in_and_refuses_unsigned_mavlink(
         tmp_path):
     # paced so that the mission is still flying when the intruders have their go
-    run = CoopnavRun(tmp_path, "--scenario", SHORT, "--speedup", "3", "--secure")
+    run = CoopnavRun(tmp_path, "--scenario", SHORT, "--speedup", "5", "--secure")
     intruders: list[Bus] = []
     heard: list[str] = []
     watch = None
