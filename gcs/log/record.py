@@ -197,14 +197,14 @@ def run_recorder(opts: RecordOptions) -> int:
         recording = Recording(writer, scenario)
         recording.start(0.0)
         flush = Flusher(writer, opts.flush_period_s)
+        taker = Taker(recording, flush)
+        clock.subscribe(RECORD_KEY, taker.on_message, with_bytes=True)
         # for a participant that restarts (coopnav/record/history): kept as they arrive, not a
         # round later as recorded, so that the scans of the round a restart holds the world in
-        # are there too
+        # are there too. The queryable last: once it answers, both subscriptions are there
         history = History()
         bus.subscribe(RECORD_KEY, lambda key, obj, data: history.add(key, data), with_bytes=True)
         bus.queryable(HISTORY_KEY, history.payload)
-        taker = Taker(recording, flush)
-        clock.subscribe(RECORD_KEY, taker.on_message, with_bytes=True)
         freeze_heap()
         log.info("recording %s to %s", RECORD_KEY, opts.out)
         log.info("%s ready in %.2f s", "record", process_age_s())

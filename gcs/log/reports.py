@@ -61,11 +61,14 @@ class TrackCheck:
 
 
 def check_track(reports: np.ndarray, scenario: Scenario, vehicle: str,
-                goals_m: Sequence[tuple[float, float]] | None = None) -> TrackCheck:
-    """How the track ``reports`` (:func:`position_reports`) kept to ``scenario``'s mission."""
+                goals_m: Sequence[tuple[float, float]] | None = None,
+                margin_m: float = 0.0) -> TrackCheck:
+    """How the track ``reports`` (:func:`position_reports`) kept to ``scenario``'s mission: a
+    goal counts as passed within its tolerance plus ``margin_m`` (the straight segment between
+    two reports cuts a turn short, or runs wide of it, by a few cm at 4 Hz)."""
     spec = scenario.vehicles[vehicle]
     goals = list(goals_m if goals_m is not None else [g.position_m for g in scenario.goals])
-    tolerance = scenario.mission.goal_tolerance_m
+    tolerance = scenario.mission.goal_tolerance_m + margin_m
     xy = reports[:, 1:3]
     distances, start, in_order = [], 0, True
     for goal in goals:

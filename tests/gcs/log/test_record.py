@@ -73,8 +73,11 @@ def test_coopnav_record_writes_what_is_published_and_closes_the_log_on_sigterm(t
                     break
             time.sleep(0.1)
         with Bus(BusConfig(connect=(endpoint,))) as bus:
-            # the recorder subscribes to everything: once it is seen on one key, on all
+            # the recorder subscribes to everything, and answers on its history once it has
             assert wait_for_subscriber(bus, "coopnav/truth/ugv/pose", 120.0), output_so_far(proc)
+            deadline = time.monotonic() + 120.0
+            while not query(bus, HISTORY_KEY):
+                assert time.monotonic() < deadline, "the recorder's history never answered"
             for k in range(20):
                 bus.publish("coopnav/truth/ugv/pose", _pose(0.1 * k))
             bus.session.put("coopnav/gcs/events", b"\xff not json")

@@ -21,6 +21,10 @@ from sitl.system.launcher import coopnav_argv, free_port, wait_for
 
 pytestmark = pytest.mark.integration
 
+#: how much further than the goal tolerance a goal may lie from the vehicle's own reports'
+#: track (m): 4 Hz reports at 0.25 m/s are 6 cm apart
+REPORTS_MARGIN_M = 0.05
+
 SHORT = str(Path(__file__).parent / "scenarios" / "ardupilot_short.toml")
 #: ArduPilot's own speedup in these tests (its readiness takes about 45 s of its time)
 SPEEDUP = "10"
@@ -35,13 +39,17 @@ def ardupilot():
 
 
 def _check_log(log_path: Path, vehicle: str = "ugv") -> None:
-    """The rover's own reports passed every goal in order within the tolerance, no segment
+    """The rover's own reports passed every goal in order within the tolerance (and the
+    reports' margin), no segment
     between two of them came within its radius of a true obstacle, and it kept to 1.2 times
     its speed limit."""
     log = read_log(log_path)
     scenario = log.scenario()
     reports = position_reports(log, vehicle)
-    check = check_track(reports, scenario, vehicle)
+    # the station counts a goal from LOCAL_POSITION_NED; these GLOBAL_POSITION_INT reports come
+    # at other instants of the wall clock: a segment between two of them at a turn lies a few
+    # cm from the track the station saw
+    check = check_track(reports, scenario, vehicle, margin_m=REPORTS_MARGIN_M)
     assert check.goals_in_order, check
     assert check.min_clearance_m > 0.0, check
     assert check.max_speed_mps <= 1.2 * scenario.vehicles[vehicle].max_speed_mps, check
