@@ -8,6 +8,7 @@ import pytest
 from gcs.planner.planners import OraclePlanner
 from sitl.system.missionsim import run_mission
 from vehicles.scenario import load_scenario
+from short_missions import SHORT
 
 
 @pytest.fixture(scope="module")
@@ -40,9 +41,11 @@ def test_adp_visits_all_four_goals_without_collision_near_the_oracle_time(paper,
     assert sum(lead > 0.0 for lead in leads) > 0.8 * len(leads)
 
 
-def test_the_same_seed_flies_the_same_mission(paper, oracle):
-    a = run_mission(paper, "potential", seed=5, oracle=oracle)
-    b = run_mission(paper, "potential", seed=5, oracle=oracle)
+def test_the_same_seed_flies_the_same_mission():
+    short = load_scenario(SHORT)
+    a = run_mission(short, "adp", seed=5)
+    b = run_mission(short, "adp", seed=5)
+    assert a.goals_reached == 2
     assert (a.reason, a.goal_times_s, a.path_length_m) == (b.reason, b.goal_times_s,
                                                            b.path_length_m)
 
