@@ -14,22 +14,13 @@ import time
 import pytest
 
 from gcs.log.mcaplog import read_log
+from sitl.system.missionsim import run_mission
+from vehicles.scenario import load_scenario
 from short_missions import SHORT
 from coopnav_runs import (DEADLINE_WALL_S, SPEEDUP, SAME_S, STOP_WALL_S, CoopnavRun, Watch,
                           disturbed, disturbed_after_goal_1, goal_times_of, ours)
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(600)]
-
-
-@pytest.fixture(scope="module")
-def short_run(tmp_path_factory):
-    """The short mission at --speedup max: the reference of the disturbed runs."""
-    run = CoopnavRun(tmp_path_factory.mktemp("short"), "--scenario", SHORT, "--speedup", "max")
-    try:
-        code = run.wait(DEADLINE_WALL_S)
-        yield code, run.stdout, run.run_dir()
-    finally:
-        run.close()
 
 
 def _stopped_for_3_wall_s(pid: int) -> None:
@@ -40,16 +31,16 @@ def _stopped_for_3_wall_s(pid: int) -> None:
         os.kill(pid, signal.SIGCONT)
 
 
-def test_a_process_stopped_for_a_while_holds_the_world_and_the_mission_flies_the_same(
-        short_run, tmp_path):
+def test_a_process_stopped_for_a_while_holds_the_world_and_the_mission_flies_the_same(tmp_path):
     # the ground station, then the rover, each stopped for 3 wall s after goal 1
     code, stdout, run_dir = disturbed_after_goal_1(tmp_path, ("gcs", "ugv"),
                                                    _stopped_for_3_wall_s)
     assert code == 0 and "goals reached    2/2" in stdout, stdout
     kinds = [m.data["kind"] for m in read_log(run_dir / "run.mcap").on("coopnav/gcs/events")]
     assert "link_lost" not in kinds, kinds
-    assert short_run[0] == 0, short_run[1]
-    reference = goal_times_of(short_run[2])  # the same mission at --speedup max
+    # the same mission undisturbed: the in-process harness steps the same rounds with the same
+    # code, and flies what `coopnav run --speedup max` flies to the millisecond (test_run.py)
+    reference = run_mission(load_scenario(SHORT), "adp").goal_times_s
     times = goal_times_of(run_dir)
     assert len(times) == len(reference) == 2
     assert max(abs(a - b) for a, b in zip(times, reference)) <= SAME_S, (times, reference)
