@@ -21,3 +21,20 @@ def processes(tmp_path):
         yield group
     finally:
         group.stop_all(timeout_s=5.0)
+
+
+#: the test files that fly whole missions with real processes, the longest first: the two
+#: workers take them at the start and the short tests fill the gaps after, so that neither
+#: ends its share long before the other
+LONG_FIRST = ("tests/sitl/system/test_run_faults.py", "tests/sitl/system/test_run_disturbed.py",
+              "tests/sitl/system/test_run_missions.py", "tests/sitl/system/test_ardupilot.py",
+              "tests/sitl/system/test_run.py", "tests/sitl/system/test_bench.py",
+              "tests/sitl/system/test_soak.py", "tests/sitl/system/test_bench_faults.py")
+
+
+def pytest_collection_modifyitems(session, config, items) -> None:
+    """Run the files of LONG_FIRST before the others (each file's tests kept in order)."""
+    def rank(item) -> int:
+        path = item.nodeid.split("::", 1)[0]
+        return LONG_FIRST.index(path) if path in LONG_FIRST else len(LONG_FIRST)
+    items.sort(key=rank)  # stable: the order within a rank stays

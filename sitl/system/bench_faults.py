@@ -213,7 +213,7 @@ def run_case(case: FaultCase, out: Path, progress: Callable[[str], None] | None 
         if progress is not None:
             progress(line)
     opts = replace(RunOptions(scenario=scenario, planner=PlannerKind.ADP, speedup=math.inf,
-                              out=out, progress=say), **case.options)
+                              out=out, progress=say, analyse_apart=True), **case.options)
     summary = run(opts)
     disturbance.join()
     run_dir = summary.log_path.parent

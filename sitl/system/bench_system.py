@@ -66,7 +66,8 @@ def bench_system(scenario: str, planner: PlannerKind, speedups: Sequence[float],
     progress = Progress(len(speedups))
     rows = []
     for k in speedups:
-        summary = run(RunOptions(scenario, planner, k, out_dir, progress=None))
+        summary = run(RunOptions(scenario, planner, k, out_dir, progress=None,
+                                 analyse_apart=True))
         rows.append(row_of(k, summary))
         progress.step(f"{speedup_text(k)}: {'ok' if summary.success else 'FAILED'}")
     print(f"{scenario}, planner {planner.value}: the multi-process mission at each speedup "

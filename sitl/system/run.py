@@ -86,6 +86,10 @@ class RunOptions:
     #: ``$COOPNAV_ARDUPILOT``)
     autopilot: str = "coopnav"
     ardupilot_dir: Path | None = None
+    #: the log's figure and measures made in a process of their own: for a process that flies
+    #: mission after mission (a soak, a benchmark), whose heap would keep what reading each
+    #: whole log leaves; a run on its own makes them in its own process, which ends after it
+    analyse_apart: bool = False
 
 
 @dataclass
@@ -509,7 +513,8 @@ def summarise(opts: RunOptions, scenario: Scenario, follower: Follower, log_path
         reason += f" ({', '.join(ugv_lost)} ended unexpectedly)"
     success = status == "succeeded" and follower.collisions == 0 and not crashed and \
         not interrupted and not outcome.held_by and gcs_status == 0 and not ugv_lost
-    plot_path, targets = _analysed(log_path, log_path.parent / "run.png", bool(scenario.targets))
+    plot_path, targets = _analysed(log_path, log_path.parent / "run.png", bool(scenario.targets),
+                                   opts.analyse_apart)
     success = success and all(m.detected and m.ugv_measured for m in targets) and \
         len(targets) == len(scenario.targets)
     mission_s = 0.0
@@ -606,11 +611,13 @@ def _wait(mission: MissionRun, master: ClockMaster, follower: Follower, stop: St
         time.sleep(0.05)
 
 
-def _analysed(log_path: Path, png: Path, with_targets: bool
+def _analysed(log_path: Path, png: Path, with_targets: bool, apart: bool
               ) -> tuple[Path | None, tuple[TargetMeasures, ...]]:
-    """The paper's figure drawn from the log, and the per-target measures, made in a process of
-    their own: reading a whole log makes a great many small objects, and the heap of a process
-    that runs mission after mission (a soak, a benchmark) would keep the arenas they leave."""
+    """The paper's figure drawn from the log, and the per-target measures; ``apart``: made in a
+    process of their own (reading a whole log makes a great many small objects, and the heap of
+    a process that runs mission after mission would keep the arenas they leave)."""
+    if not apart:
+        return _analyse(log_path, png, with_targets)
     context = multiprocessing.get_context("spawn")
     with context.Pool(1) as pool:
         return pool.apply(_analyse, (log_path, png, with_targets))

@@ -409,7 +409,7 @@ def fly_one(scenario: str, out: Path, sampler: ChildSampler) -> Flown:
     """One mission at ``--speedup max`` with the ADP planner, ``sampler`` on its progress."""
     try:
         summary = run(RunOptions(scenario=scenario, planner=PlannerKind.ADP, speedup=math.inf,
-                                 out=out, progress=sampler.on_line))
+                                 out=out, progress=sampler.on_line, analyse_apart=True))
     except Exception as exc:  # noqa: BLE001 - a soak reports a failed mission and goes on
         log.exception("the mission could not be flown")
         return Flown(False, f"{type(exc).__name__}: {exc}", 0.0)

@@ -17,3 +17,5 @@ SHORT_CUP = str(SCENARIOS / "short_cup.toml")
 SHORT_PASSAGE = str(SCENARIOS / "short_passage.toml")
 #: two goals and two targets, one of them moving
 SHORT_TARGETS = str(SCENARIOS / "short_targets.toml")
+#: two goals and a stationary target off the rover's way: the UGV alone's search after its goals
+SHORT_SEARCH = str(SCENARIOS / "short_search.toml")

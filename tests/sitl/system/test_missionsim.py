@@ -8,7 +8,7 @@ import pytest
 from gcs.planner.planners import OraclePlanner
 from sitl.system.missionsim import run_mission
 from vehicles.scenario import load_scenario
-from short_missions import SHORT
+from short_missions import SHORT, SHORT_SEARCH
 
 
 @pytest.fixture(scope="module")
@@ -51,10 +51,11 @@ def test_the_same_seed_flies_the_same_mission():
 
 
 def test_the_ugv_alone_searches_for_targets_once_its_goals_are_reached():
-    # (the team and the lawnmower on this scenario: tests/sitl/system/test_bench.py)
-    targets = load_scenario("targets")
-    alone = run_mission(targets, "adp", with_uav=False)
+    # a target in a corner away from the rover's way (the shipped targets scenario alone is
+    # coopnav bench targets' ugv-only row)
+    search = load_scenario(SHORT_SEARCH)
+    alone = run_mission(search, "adp", with_uav=False)
     # no UAV: the UGV's own detections only, and its own search once its goals are reached
-    assert alone.goals_reached == 4
+    assert alone.goals_reached == 2
     last_goal_s = alone.goal_times_s[-1]
     assert any(m.detected and m.first_detection_s > last_goal_s for m in alone.targets)
