@@ -151,6 +151,17 @@ def summary_of(stdout: str) -> dict[str, str]:
     return found
 
 
+def flown(out: Path, *args: str) -> tuple[int, str, Path]:
+    """``coopnav run ARGS`` flown to its end: its exit status, output and run folder (its
+    processes ended by pid, pass or fail)."""
+    run = CoopnavRun(out, *args)
+    try:
+        code = run.wait(DEADLINE_WALL_S)
+        return code, run.stdout, run.run_dir()
+    finally:
+        run.close()
+
+
 def disturbed_after_goal_1(tmp_path, names: str | tuple[str, ...], disturb
                            ) -> tuple[int, str, Path]:
     """A paced run of the short mission: ``disturb(pid of child name)`` for each of ``names``

@@ -16,20 +16,16 @@ import pytest
 from gcs.log.mcaplog import read_log
 from gcs.log.replay import Scene, measures, plot_at
 from sitl.system.missionsim import run_mission
-from coopnav_runs import DEADLINE_WALL_S, TELEMETRY_PERIOD_S, CoopnavRun, goal_times_of, summary_of
+from coopnav_runs import TELEMETRY_PERIOD_S, flown, goal_times_of, summary_of
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(600)]
 
 
 @pytest.fixture(scope="module")
 def adp_run(tmp_path_factory):
-    run = CoopnavRun(tmp_path_factory.mktemp("adp"), "--scenario", "paper", "--planner", "adp",
-                     "--speedup", "max")
-    try:
-        code = run.wait(DEADLINE_WALL_S)
-        yield code, run.stdout, run.run_dir()
-    finally:
-        run.close()
+    """The paper's mission, once, at --speedup max: (exit status, output, run folder)."""
+    return flown(tmp_path_factory.mktemp("adp"), "--scenario", "paper", "--planner", "adp",
+                 "--speedup", "max")
 
 
 def test_the_adp_mission_reaches_every_goal_without_collision(adp_run):

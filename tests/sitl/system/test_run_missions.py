@@ -13,20 +13,15 @@ import pytest
 from gcs.log.mcaplog import read_log
 from gcs.log.replay import measures
 from short_missions import SHORT_CUP, SHORT_PASSAGE, SHORT_TARGETS
-from coopnav_runs import DEADLINE_WALL_S, CoopnavRun
+from coopnav_runs import DEADLINE_WALL_S, flown
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(600)]
 
 
 def test_the_potential_field_ugv_stalls_and_the_run_says_where(tmp_path):
     # the paper's Fig. 3 in little (the paper's own is the harness's and bench planners' test)
-    run = CoopnavRun(tmp_path, "--scenario", SHORT_CUP, "--planner",
-                     "potential", "--speedup", "max")
-    try:
-        code = run.wait(DEADLINE_WALL_S)
-        stdout = run.stdout
-    finally:
-        run.close()
+    code, stdout, _ = flown(tmp_path, "--scenario", SHORT_CUP, "--planner", "potential",
+                            "--speedup", "max")
     assert code == 1, stdout
     assert "mission FAILED: stalled between goal 1 and goal 2" in stdout
 
@@ -35,14 +30,8 @@ def test_a_passage_mission_flies_through_the_opening_its_test_decisions_confirm(
     # a wall whose one opening the UAV's features close: the planner sends the UGV to look,
     # and the opening confirmed is the way the rover goes (the passage family's figures over
     # 50 generated scenarios are coopnav bench planners --scenarios passage:50's)
-    scenario = SHORT_PASSAGE
-    run = CoopnavRun(tmp_path / "run", "--scenario", str(scenario), "--planner", "adp",
-                     "--speedup", "max")
-    try:
-        code = run.wait(DEADLINE_WALL_S)
-        stdout, run_dir = run.stdout, run.run_dir()
-    finally:
-        run.close()
+    code, stdout, run_dir = flown(tmp_path / "run", "--scenario", SHORT_PASSAGE, "--planner",
+                                  "adp", "--speedup", "max")
     assert code == 0, stdout
     events = [m.data for m in read_log(run_dir / "run.mcap").on("coopnav/gcs/events")]
     kinds = [e["kind"] for e in events]
@@ -64,13 +53,8 @@ def test_a_targets_mission_detects_tracks_and_measures_every_target(tmp_path):
     target and the stationary one, the UGV's sensor meets each, and the log holds the truth,
     every look and the tracks, from which replay prints the per-target measures (the shipped
     ``targets`` scenario is bench targets' and make docs')."""
-    run = CoopnavRun(tmp_path / "run", "--scenario", SHORT_TARGETS,
-                     "--planner", "adp", "--speedup", "max")
-    try:
-        code = run.wait(DEADLINE_WALL_S)
-        stdout, run_dir = run.stdout, run.run_dir()
-    finally:
-        run.close()
+    code, stdout, run_dir = flown(tmp_path / "run", "--scenario", SHORT_TARGETS, "--planner",
+                                  "adp", "--speedup", "max")
     assert code == 0, stdout
     assert "mission SUCCEEDED: all goals reached and every target measured" in stdout
     assert re.search(r"targets\s+2/2 detected, 2/2 measured by the UGV", stdout), stdout
