@@ -132,7 +132,7 @@ def _check_passage(s: Scenario) -> None:
     w, h = s.world.size_m
     ugv = s.vehicle_of_kind(VehicleKind.ROVER)
     wall, others, strip, vertical, thickness, gaps, side = _passage_geometry(s)
-    assert len(wall) == 2 and 0.2 <= thickness <= 0.4
+    assert len(wall) == 2 and 0.2 - 1e-9 <= thickness <= 0.4 + 1e-9  # mm coordinates, in floats
     gap, = gaps  # exactly one opening
     gminx, gminy, gmaxx, gmaxy = gap.bounds
     (along, across, length) = ((gmaxy - gminy, gmaxx - gminx, h) if vertical
