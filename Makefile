@@ -14,8 +14,8 @@ $(BIN)/python:
 # the compiled kernels (fused map, C-space checks, roadmap search) are built once here, not by
 # the first process that needs them
 WARM_UP := @echo "coopnav: compiling the numba kernels once (about 20 s)" && \
-	$(BIN)/python -c "import fusion.kernels, gcs.planner.planners; \
-	fusion.kernels.warm_up(); gcs.planner.planners.warm_up()"
+	$(BIN)/python -c "import fusion.mapping.kernels, gcs.planner.planners; \
+	fusion.mapping.kernels.warm_up(); gcs.planner.planners.warm_up()"
 # how to reach the coopnav command once the target is done
 AT_HAND := @echo "coopnav is in $(VENV)/bin: run '. $(VENV)/bin/activate' (or $(BIN)/coopnav ...)"
 

@@ -5,7 +5,7 @@ One implementation for ``coopnav fusion`` (fed from the bus) and the determinist
 in process): scans and looks are applied in the order given (the node takes them by key, then
 as they came). The map is put out when it has changed since the last one, at most once a period
 (the first, empty, at once), and again every REFRESH_S when it has not. The tracks
-(:class:`~fusion.tracker.TargetTracker`, predicted to the time they are put out) once a period
+(:class:`~fusion.tracking.tracker.TargetTracker`, predicted to the time they are put out) once a period
 from the first target look on, changed or not: they move. A scan or look no sensor could have
 made (:func:`implausible`: an absurd pose, sigma or point) is refused, counted and logged, and
 changes nothing.
@@ -21,9 +21,11 @@ import numpy as np
 
 from vehicles.detection import TargetScan
 from vehicles.sensors import Scan
-from fusion.obstacle_map import MapConfig, ObstacleMap, Policy
-from fusion.schemas import map_to_json, tracks_to_json
-from fusion.tracker import TargetTracker, TrackerConfig
+from fusion.mapping.obstacle_map import ObstacleMap
+from fusion.mapping.config import MapConfig
+from fusion.mapping.policy import Policy
+from fusion.bus.codecs import map_to_json, tracks_to_json
+from fusion.tracking.tracker import TargetTracker, TrackerConfig
 
 log = logging.getLogger(__name__)
 

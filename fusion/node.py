@@ -22,14 +22,17 @@ from typing import Any
 
 from vehicles.clock import round_start_s
 from vehicles.signals import StopFlag, freeze_heap, process_age_s
-from fusion.bus import Bus, BusConfig
-from fusion.clocks import LockstepClock, ParticipantClock, WallClock, vehicle_clock
+from fusion.bus.session import Bus
+from fusion.bus.config import BusConfig
+from fusion.clock.participant import LockstepClock, ParticipantClock
+from fusion.clock.wall import WallClock, vehicle_clock
 from fusion.fuser import Fuser
-from fusion.history import fetch_history
-from fusion.kernels import warm_up
-from fusion.obstacle_map import Policy
-from fusion.schemas import (MAP_KEY, TARGETS_KEY_PATTERN, TRACKS_KEY, TRUTH_TARGETS_KEY,
-                            SchemaError, detections_from_json, scan_from_json)
+from fusion.bus.history import fetch_history
+from fusion.mapping.kernels import warm_up
+from fusion.mapping.policy import Policy
+from fusion.bus.schemas import (MAP_KEY, TARGETS_KEY_PATTERN, TRACKS_KEY, TRUTH_TARGETS_KEY,
+                                SchemaError)
+from fusion.bus.codecs import detections_from_json, scan_from_json
 
 log = logging.getLogger(__name__)
 
@@ -50,7 +53,7 @@ class FusionOptions:
     #: on the lockstep clock of a run, else on the wall clock
     lockstep: bool = False
     #: on the lockstep clock, a node restarted in a run: it rejoins the clock and catches up
-    #: on the scans it missed from the run's recorder (:mod:`fusion.history`)
+    #: on the scans it missed from the run's recorder (:mod:`fusion.bus.history`)
     rejoin: bool = False
     #: on the vehicles' own time (``--clock vehicle``), heard on the bus
     vehicle_time: bool = False

@@ -7,7 +7,10 @@ defines.
     coopnav record ...     the MCAP recorder                      (gcs.log.cli)
     coopnav replay ...     measures, figure, tables, playback     (gcs.log.cli)
     coopnav sensors ...    simulated sensors of other vehicles    (sitl.sensors.cli)
-    coopnav run | demo | bench | scenarios ...                   (sitl.system.cli)
+    coopnav run | demo ...   a mission, every part a process    (sitl.run.cli)
+    coopnav linkproxy ...  a MAVLink link with faults             (sitl.link.cli)
+    coopnav bench ...      the benchmarks                         (sitl.bench.cli)
+    coopnav scenarios ...  list, check, generate scenarios        (sitl.scenarios.cli)
 
 A user error (bad argument, bad scenario, a connection that cannot open, a vehicle that refuses)
 is one line on stderr and exit status 2; a mission that fails exits 1.
@@ -24,15 +27,19 @@ from vehicles.cliargs import UsageError
 from vehicles.mavlink import MavlinkConnectionError
 from vehicles.scenario import ScenarioError
 from fusion import cli as fusion_cli
-from fusion.bus import BusError
+from fusion.bus.config import BusError
 from gcs.log import cli as log_cli
 from gcs.station import cli as station_cli
 from sitl.sensors import cli as sensors_cli
-from sitl.system import cli as system_cli
+from sitl.bench import cli as bench_cli
+from sitl.link import cli as link_cli
+from sitl.run import cli as run_cli
+from sitl.scenarios import cli as scenarios_cli
 from sitl.vehicle import cli as vehicle_cli
 
 #: Each package's shell, in the order its subcommands are listed.
-SHELLS = (vehicle_cli, sensors_cli, fusion_cli, station_cli, log_cli, system_cli)
+SHELLS = (vehicle_cli, sensors_cli, fusion_cli, station_cli, log_cli, run_cli, link_cli,
+          bench_cli, scenarios_cli)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -67,13 +74,13 @@ def _configure_logging(verbosity: int, process: bool) -> None:
 def _command_errors() -> tuple[type[Exception], ...]:
     """The one-line errors of the commands' own modules."""
     from gcs.log.mcaplog import LogError
-    from gcs.planner.planners import PlanError
+    from gcs.planner.records import PlanError
     from gcs.station.core import GcsError
-    from gcs.station.mavclient import VehicleError
+    from gcs.station.exchanges import VehicleError
     from gcs.station.signing import SigningError
     from sitl.sensors.process import SensorsError
-    from sitl.system.ardupilot import ArdupilotError
-    from sitl.system.run import RunError
+    from sitl.run.ardupilot import ArdupilotError
+    from sitl.run.options import RunError
 
     return (ArdupilotError, LogError, GcsError, PlanError, RunError, SensorsError,
             SigningError, VehicleError)

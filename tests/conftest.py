@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from vehicles.scenario import load_scenario
-from sitl.system.launcher import ProcessGroup
+from sitl.run.launcher import ProcessGroup
 
 
 @pytest.fixture(scope="session")
@@ -26,10 +26,10 @@ def processes(tmp_path):
 #: the test files that fly whole missions with real processes, the longest first: the two
 #: workers take them at the start and the short tests fill the gaps after, so that neither
 #: ends its share long before the other
-LONG_FIRST = ("tests/sitl/system/test_run_faults.py", "tests/sitl/system/test_run_disturbed.py",
-              "tests/sitl/system/test_run_missions.py", "tests/sitl/system/test_ardupilot.py",
-              "tests/sitl/system/test_run.py", "tests/sitl/system/test_bench.py",
-              "tests/sitl/system/test_soak.py", "tests/sitl/system/test_bench_faults.py")
+LONG_FIRST = ("tests/sitl/run/test_run_faults.py", "tests/sitl/run/test_run_disturbed.py",
+              "tests/sitl/run/test_run_missions.py", "tests/sitl/run/test_ardupilot.py",
+              "tests/sitl/run/test_run.py", "tests/sitl/bench/test_bench.py",
+              "tests/sitl/bench/test_soak.py", "tests/sitl/bench/test_bench_faults.py")
 
 
 def pytest_collection_modifyitems(session, config, items) -> None:

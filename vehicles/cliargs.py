@@ -1,7 +1,7 @@
 """Argument types and options shared by every package's command-line shell.
 
 Each package defines its own ``coopnav`` subcommands (``fusion.cli``, ``gcs.station.cli``,
-``gcs.log.cli``, ``sitl.vehicle.cli``, ``sitl.system.cli``); the root in :mod:`sitl.cli`
+``gcs.log.cli``, ``sitl.vehicle.cli``, ``sitl.run.cli``, ...); the root in :mod:`sitl.cli`
 assembles them. The values here are what they share: a bad value is an
 :class:`argparse.ArgumentTypeError` naming what was expected, which argparse turns into one line.
 """

@@ -11,7 +11,8 @@ from pathlib import Path
 
 from vehicles.cliargs import UsageError, clock_arguments, positive
 from vehicles.scenario import load_scenario
-from fusion.cli import bus_config, has_endpoint, lockstep, vehicle_time, zenoh_arguments
+from fusion.bus.options import bus_config, has_endpoint, zenoh_arguments
+from fusion.clock.options import lockstep, vehicle_time
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:

@@ -6,7 +6,7 @@ across keys), from the moment they arrive: a restart holds the world in the roun
 in, and that round's scans are to be there too. A fusion node
 that restarts mid-run (``coopnav fusion --rejoin``) asks for them on ``coopnav/record/history``
 (a zenoh query; the reply is :func:`history_payload`), applies the first of each key as many
-as its join counted (:func:`fusion.history.take_history`), and so has the map an uninterrupted
+as its join counted (:func:`fusion.bus.history.take_history`), and so has the map an uninterrupted
 node has. :class:`History` is the store, safe to read from zenoh's threads while the recorder
 adds to it.
 """
@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 import threading
 
-from fusion.history import HISTORY_KEY, is_history_key
+from fusion.bus.history import HISTORY_KEY, is_history_key
 
 __all__ = ["HISTORY_KEY", "History"]
 

@@ -5,7 +5,7 @@ Layout
 ------
 - One channel per zenoh key: topic = the key, message encoding ``json``, the payload's bytes as
   they were on the bus. The channel's schema (encoding ``jsonschema``) is the JSON Schema of the
-  key's message kind (:func:`fusion.schemas.kind_of_key`), named by its title
+  key's message kind (:func:`fusion.bus.schemas.kind_of_key`), named by its title
   (``coopnav.ObstacleScan``, ``coopnav.Plan``, ...); a key with no kind of its own gets
   ``coopnav.Json`` (any JSON object).
 - Foxglove channels (``/foxglove/...``, ``/tf``) derived from those, with the schemas of
@@ -37,7 +37,7 @@ from mcap.exceptions import EndOfFile, McapError
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-from fusion.schemas import kind_of_key, schema_of
+from fusion.bus.schemas import kind_of_key, schema_of
 from vehicles.scenario import Scenario, ScenarioError, parse_scenario
 
 log = logging.getLogger(__name__)

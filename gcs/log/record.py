@@ -24,10 +24,12 @@ from typing import Any
 from vehicles.scenario import Scenario, load_scenario, resolve_scenario
 from vehicles.clock import round_start_s
 from vehicles.signals import StopFlag, freeze_heap, process_age_s
-from fusion.bus import Bus, BusConfig, PayloadError, encode_payload
-from fusion.clocks import LockstepClock, ParticipantClock, WallClock, vehicle_clock
+from fusion.bus.session import Bus, PayloadError, encode_payload
+from fusion.bus.config import BusConfig
+from fusion.clock.participant import LockstepClock, ParticipantClock
+from fusion.clock.wall import WallClock, vehicle_clock
 
-from gcs.log import foxglove
+from gcs.log import foxglove, foxglove_schemas
 from gcs.log.history import HISTORY_KEY, History
 from gcs.log.mcaplog import MAX_TIME_S, LogWriter, bus_schema
 
@@ -139,7 +141,7 @@ class Recording:
                 self.conversion_errors += 1
                 log.warning("recorder: %s not written: %s", topic, exc)
                 continue
-            self.writer.write(topic, t_s, data, foxglove.SCHEMAS[foxglove.channel_schema(topic)],
+            self.writer.write(topic, t_s, data, foxglove_schemas.SCHEMAS[foxglove_schemas.channel_schema(topic)],
                               publish)
             self.converted += 1
 

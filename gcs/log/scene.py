@@ -19,7 +19,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from fusion.schemas import EVENTS_KEY, PLAN_KEY, SchemaError, kind_of_key  # noqa: E402
+from fusion.bus.schemas import EVENTS_KEY, PLAN_KEY, SchemaError, kind_of_key  # noqa: E402
 from vehicles.scenario import Scenario, VehicleKind  # noqa: E402
 
 from gcs.log.mcaplog import LogMessage, RunLog  # noqa: E402

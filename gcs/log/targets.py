@@ -29,8 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from fusion.schemas import (TARGETS_KEY_PATTERN, TRACKS_KEY, TRUTH_TARGETS_KEY,
-                            detections_from_json, tracks_from_json, truth_targets_from_json)
+from fusion.bus.schemas import TARGETS_KEY_PATTERN, TRACKS_KEY, TRUTH_TARGETS_KEY
+from fusion.bus.codecs import detections_from_json, tracks_from_json, truth_targets_from_json
 from vehicles.detection import TargetScan, fov_intersects
 
 #: the bus key pattern of the looks (DESIGN section 5)
@@ -291,7 +291,7 @@ def ellipse_m(mean_m: np.ndarray, cov_m2: np.ndarray, n_sigma: float = 2.0,
 
 
 # ============================================================================ payloads
-# decoded by the bus's own codecs (fusion.schemas); these give the measures' records of them
+# decoded by the bus's own codecs (fusion.bus.schemas); these give the measures' records of them
 
 
 def look_from_json(obj: Any) -> TargetScan:

@@ -3,7 +3,7 @@ every way to the goal but the UGV's measurements could open one.
 
 The planners inflate each fused feature by r + margin + k sigma_f (:mod:`gcs.planner.cspace`).
 A feature the UGV measures ``n`` more times with its sensor's sigma_s would have at most the
-Kalman sigma_s / sqrt(n) and the fused map's bias allowance b sigma_s (:mod:`fusion.obstacle_map`,
+Kalman sigma_s / sqrt(n) and the fused map's bias allowance b sigma_s (:mod:`fusion.mapping.obstacle_map`,
 (K3)):
 
     sigma_c = sigma_s sqrt(1 / n + b^2)                                           (T1)
@@ -13,7 +13,7 @@ goal is out of reach on the map's C-obstacles, the *route* is the UGV's piece of
 confirmable free space if that reaches the goal, else of the optimistic one (each feature
 anywhere within k sigma_f, :func:`~gcs.planner.reach.optimistic_radii`: the UAV's features in
 an opening may be noise, which the UGV clears by seeing free ground there, see
-:mod:`fusion.obstacle_map`). The stretches of the route's shortest way that the map's free
+:mod:`fusion.mapping.obstacle_map`). The stretches of the route's shortest way that the map's free
 space lacks are *gates*; the features whose disks close a gate are its *blocking* features;
 the test is to look at them.
 
@@ -46,9 +46,9 @@ import shapely
 from shapely.geometry import Point
 from shapely.geometry.base import BaseGeometry
 
-from fusion.obstacle_map import MapConfig
+from fusion.mapping.config import MapConfig
 from gcs.planner.cspace import CObstacles, CSpaceConfig, disk_radii_m
-from gcs.planner.records import PlannerSetup, PlanRequest
+from gcs.planner.records import PlannerSetup, PlanRequest, TestDecision
 from gcs.planner.reach import (free_space, map_free_space, optimistic_radii, piece_of,
                                shortest_way)
 from vehicles.geometry import FieldOfView
@@ -85,32 +85,6 @@ class DecisionConfig:
     mouth_cells: int = 12
     mouth_step: int = 2
     mouth_ahead: int = 6
-
-
-@dataclass(frozen=True, eq=False)
-class TestDecision:
-    """One test: drive to ``viewpoint_xy_m`` facing ``yaw_rad`` and measure.
-
-    ``blocking`` are the indices (into the request's map) of the features whose disks close the
-    gate at ``gate_xy_m``, the stretch ``closed_m`` (K, 2) of the shortest confirmable way;
-    ``covered`` those of them the viewpoint's field of view holds; ``info_nats`` their expected
-    information (T2); ``travel_s`` the straight-line time to the viewpoint; ``value_s`` =
-    info_weight_s info_nats - travel_s; ``width_m`` the opening as the map measures it
-    (:func:`opening_width_m`) and ``needed_m`` the width the map's inflation asks of it."""
-
-    viewpoint_xy_m: tuple[float, float]
-    yaw_rad: float
-    gate_xy_m: tuple[float, float]
-    blocking: np.ndarray
-    covered: np.ndarray
-    info_nats: float
-    travel_s: float
-    value_s: float
-    closed_m: np.ndarray
-    width_m: float
-    needed_m: float
-
-    __test__ = False  # a record, not a test case
 
 
 def information_gain(covariances_m2: np.ndarray, sigma_c_m: float) -> np.ndarray:

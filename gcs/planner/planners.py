@@ -25,11 +25,10 @@ import networkx as nx
 import numpy as np
 from shapely.geometry.base import BaseGeometry
 
-from fusion.policy import Policy
+from fusion.mapping.policy import Policy
 from gcs.planner.adp import PESSIMISTIC, Adjacency, QConfig, greedy_path, q_learning, warm_start
 from gcs.planner.cspace import CObstacles, CSpaceConfig, CTarget, DiskCTarget
-from gcs.planner.decisions import (SAME_GATE_M, DecisionConfig, TestDecision, approach,
-                                   choose_tests)
+from gcs.planner.decisions import SAME_GATE_M, DecisionConfig, approach, choose_tests
 from gcs.planner.reach import map_free_space, piece_of, shortest_way
 from gcs.planner.adp import warm_up as _warm_up_adp
 from gcs.planner.cspace import warm_up as _warm_up_cspace
@@ -37,7 +36,8 @@ from gcs.planner.potential import PotentialParams, attractive, point_field_gradi
 from gcs.planner.roadmap import (Roadmap, RoadmapChange, RoadmapConfig, polyline_length_m,
                          project_onto, shortcut)
 from gcs.planner.roadmap import warm_up as _warm_up_roadmap
-from gcs.planner.records import Plan, PlanError, PlannerKind, PlannerSetup, PlanRequest
+from gcs.planner.records import (Plan, PlanError, PlannerKind, PlannerSetup, PlanRequest,
+                                 TestDecision)
 from gcs.planner.pursuit import Pursuit
 from gcs.planner.targets import ConeConfig
 from vehicles.scenario import Obstacle, Scenario, VehicleKind

@@ -1,12 +1,11 @@
 """The planners' records: their kinds, what a planner is built from (:class:`PlannerSetup`),
-asked (:class:`PlanRequest`) and answers (:class:`Plan`), and the error of a planner that cannot
-be built. The planners themselves are in :mod:`gcs.planner.planners`, which re-exports these.
+asked (:class:`PlanRequest`) and answers (:class:`Plan`, with the test it makes:
+:class:`TestDecision`), and the error of a planner that cannot be built. The planners themselves are in :mod:`gcs.planner.planners`, which re-exports these.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -16,10 +15,7 @@ from gcs.planner.roadmap import polyline_length_m
 from gcs.planner.targets import ConeCTarget, TargetMotion, TrackEstimate
 from vehicles.scenario import Obstacle, Scenario, SensorSpec
 
-if TYPE_CHECKING:
-    from gcs.planner.decisions import TestDecision
-
-__all__ = ["Plan", "PlanError", "PlanRequest", "PlannerKind", "PlannerSetup"]
+__all__ = ["Plan", "PlanError", "PlanRequest", "PlannerKind", "PlannerSetup", "TestDecision"]
 
 
 class PlanError(ValueError):
@@ -76,6 +72,32 @@ class PlanRequest:
 
 
 @dataclass(frozen=True, eq=False)
+class TestDecision:
+    """One test: drive to ``viewpoint_xy_m`` facing ``yaw_rad`` and measure.
+
+    ``blocking`` are the indices (into the request's map) of the features whose disks close the
+    gate at ``gate_xy_m``, the stretch ``closed_m`` (K, 2) of the shortest confirmable way;
+    ``covered`` those of them the viewpoint's field of view holds; ``info_nats`` their expected
+    information (T2); ``travel_s`` the straight-line time to the viewpoint; ``value_s`` =
+    info_weight_s info_nats - travel_s; ``width_m`` the opening as the map measures it
+    (:func:`opening_width_m`) and ``needed_m`` the width the map's inflation asks of it."""
+
+    viewpoint_xy_m: tuple[float, float]
+    yaw_rad: float
+    gate_xy_m: tuple[float, float]
+    blocking: np.ndarray
+    covered: np.ndarray
+    info_nats: float
+    travel_s: float
+    value_s: float
+    closed_m: np.ndarray
+    width_m: float
+    needed_m: float
+
+    __test__ = False  # a record, not a test case
+
+
+@dataclass(frozen=True, eq=False)
 class Plan:
     """A planner's answer.
 
@@ -95,7 +117,7 @@ class Plan:
     roadmap_nodes: int = 0
     roadmap_edges: int = 0
     sweeps: int = 0
-    test: "TestDecision | None" = None
+    test: TestDecision | None = None
     pursuit: int | None = None
     ctargets: tuple[ConeCTarget, ...] = ()
 

@@ -11,7 +11,8 @@ import logging
 from vehicles.cliargs import (UsageError, clock_arguments, nonnegative, positive,
                               signing_arguments)
 from vehicles.scenario import load_scenario
-from fusion.cli import bus_config, has_endpoint, lockstep, vehicle_time, zenoh_arguments
+from fusion.bus.options import bus_config, has_endpoint, zenoh_arguments
+from fusion.clock.options import lockstep, vehicle_time
 
 log = logging.getLogger("coopnav")
 
@@ -76,7 +77,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
 def _run_gcs(args: argparse.Namespace) -> int:
     from gcs.station.node import GcsOptions, run_gcs
-    from gcs.planner.planners import PlannerKind
+    from gcs.planner.kinds import PlannerKind
 
     load_scenario(args.scenario)
     vehicles = vehicles_of(args)

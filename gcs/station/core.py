@@ -25,17 +25,19 @@ import numpy as np
 
 from vehicles.mavlink import MAVLinkMessage, mavlink
 from vehicles.scenario import Scenario, VehicleKind
-from fusion.schemas import SchemaError, map_from_json, tracks_from_json
+from fusion.bus.schemas import SchemaError
+from fusion.bus.codecs import map_from_json, tracks_from_json
 
 from gcs.station.exchanges import Exchange, StateWait
 from gcs.station.link import Link
-from gcs.station.manager import ManagerConfig, MapSnapshot, MissionManager
+from gcs.station.manager import MissionManager
 from gcs.station.mavclient import ClientGroup, VehicleClient
-from gcs.station.pursuit import TrackSnapshot
+from gcs.station.missionrecords import ManagerConfig, MapSnapshot, TrackSnapshot
 from gcs.station.readiness import Preparation
 from gcs.station.recovery import Recovered
-from gcs.planner.planners import (OraclePlanner, PlannerKind, PlannerSetup, PlanRequest, make_planner,
-                         warm_up as warm_up_planner)
+from gcs.planner.planners import OraclePlanner, make_planner, warm_up as warm_up_planner
+from gcs.planner.records import PlannerSetup, PlanRequest
+from gcs.planner.kinds import PlannerKind
 
 log = logging.getLogger(__name__)
 

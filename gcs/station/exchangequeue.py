@@ -1,11 +1,12 @@
 """The queue of exchanges a client runs with its vehicle, one after another.
 
-Owns :class:`ExchangeQueue`: the :mod:`gcs.station.exchanges` submitted to one
-:class:`~gcs.station.mavclient.VehicleClient`, the running one first, as QGroundControl and
-MAVProxy queue their commands. It starts the next exchange as soon as the one before ends,
-hands the running one each message of the vehicle and each service's time, and ends them all
-on a cancel. It sends nothing itself: the exchanges send through the client they are started
-with.
+Owns :class:`ExchangeQueue`: the :mod:`gcs.station.exchanges` submitted to one client, the
+running one first, as QGroundControl and MAVProxy queue their commands. It starts the next
+exchange as soon as the one before ends, hands the running one each message of the vehicle and
+each service's time, and ends them all on a cancel. It sends nothing itself: the exchanges send
+through the client they are started with, which the queue holds as the narrow
+:class:`~gcs.station.clientport.ClientPort` (the client,
+:class:`~gcs.station.mavclient.VehicleClient`, imports this module, not the other way round).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from gcs.station.exchanges import Exchange, ExchangeStatus, VehicleError
 from vehicles.mavlink import MAVLinkMessage
 
 if TYPE_CHECKING:
-    from gcs.station.mavclient import VehicleClient
+    from gcs.station.clientport import ClientPort
 
 __all__ = ["ExchangeQueue"]
 
@@ -26,7 +27,7 @@ class ExchangeQueue:
     """The exchanges submitted to ``client``, the running one first (see the module
     docstring)."""
 
-    def __init__(self, client: "VehicleClient") -> None:
+    def __init__(self, client: "ClientPort") -> None:
         self._client = client
         self._queue: deque[Exchange] = deque()
 

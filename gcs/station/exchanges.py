@@ -1,17 +1,28 @@
 """MAVLink exchanges with one vehicle as state machines that never wait.
 
+Owns :class:`Exchange` and its kinds (a command, a wait for a state or a message, a request, a
+chain of steps, a mission upload and download), the errors they end with
+(:class:`VehicleError` and its kinds), the protocol's timeouts and retries, and
+:func:`mission_item_message` (a mission item as the vehicle is sent it).
+
 An :class:`Exchange` is one transaction of a ground station with a vehicle: a command and its
 COMMAND_ACK, a mode change until the heartbeat shows it, a take-off, a mission upload or
 download (mavlink.io "Mission Protocol"), a parameter read. It sends its first message when the
-:class:`~gcs.station.mavclient.VehicleClient` starts it, is handed every message the vehicle sends
-(:meth:`Exchange.on_message`) and the time on every service of the client
-(:meth:`Exchange.on_time`), resends on the protocol's timeouts and retries, and ends ``DONE``
-(with a ``result``) or ``FAILED`` (with a :class:`VehicleError`). Times are simulated seconds of
-the clock in use (the lockstep clock of a run, or the wall clock), so the same exchange serves
-both: nothing here reads a clock or a socket.
+client starts it, is handed every message the vehicle sends (:meth:`Exchange.on_message`) and
+the time on every service of the client (:meth:`Exchange.on_time`), resends on the protocol's
+timeouts and retries, and ends ``DONE`` (with a ``result``) or ``FAILED`` (with a
+:class:`VehicleError`). Times are simulated seconds of the clock in use (the lockstep clock of
+a run, or the wall clock), so the same exchange serves both: nothing here reads a clock or a
+socket.
+
+The client an exchange is started with is typed as the narrow
+:class:`~gcs.station.clientport.ClientPort` (its link, ``sysid``, ``target_sysid()``,
+``target_component``, ``state`` and ``last_warning()``), not as the whole
+:class:`~gcs.station.mavclient.VehicleClient`, which this module does not import.
 
 A client runs its exchanges one after another, as QGroundControl and MAVProxy queue their
-commands; a ground-station loop submits them and looks at them again on later periods.
+commands (:mod:`gcs.station.exchangequeue`); a ground-station loop submits them and looks at
+them again on later periods.
 """
 
 from __future__ import annotations
@@ -24,7 +35,9 @@ from typing import TYPE_CHECKING, Any, Callable, Sequence
 from vehicles.mavlink import MAVLinkMessage, mavlink
 
 if TYPE_CHECKING:
-    from gcs.station.mavclient import MissionItemSpec, VehicleClient, VehicleState
+    from gcs.station.clientport import ClientPort
+    from gcs.station.missionitems import MissionItemSpec
+    from gcs.station.telemetry import VehicleState
 
 log = logging.getLogger(__name__)
 
@@ -95,18 +108,18 @@ class Exchange:
     def ok(self) -> bool:
         return self.status is ExchangeStatus.DONE
 
-    def start(self, client: "VehicleClient", t_s: float) -> None:
+    def start(self, client: "ClientPort", t_s: float) -> None:
         self.status = ExchangeStatus.ACTIVE
         self.started_s = t_s
         self.begin(client, t_s)
 
-    def begin(self, client: "VehicleClient", t_s: float) -> None:
+    def begin(self, client: "ClientPort", t_s: float) -> None:
         raise NotImplementedError
 
-    def on_message(self, client: "VehicleClient", msg: MAVLinkMessage, t_s: float) -> None:
+    def on_message(self, client: "ClientPort", msg: MAVLinkMessage, t_s: float) -> None:
         """A message from the vehicle (its state already updated with it)."""
 
-    def on_time(self, client: "VehicleClient", t_s: float) -> None:
+    def on_time(self, client: "ClientPort", t_s: float) -> None:
         """The client's service at ``t_s``: timeouts and retries."""
 
     def succeed(self, t_s: float, result: Any = None) -> None:
@@ -132,7 +145,7 @@ class _Retrying(Exchange):
         self.attempt = 0
         self._deadline_s = math.inf
 
-    def request(self, client: "VehicleClient", msg: MAVLinkMessage, t_s: float) -> None:
+    def request(self, client: "ClientPort", msg: MAVLinkMessage, t_s: float) -> None:
         """Send ``msg`` now and expect an answer within the timeout."""
         client.link.send(msg)
         self._deadline_s = t_s + self.timeout_s
@@ -140,7 +153,7 @@ class _Retrying(Exchange):
     def answered(self) -> None:
         self.attempt = 0
 
-    def on_time(self, client: "VehicleClient", t_s: float) -> None:
+    def on_time(self, client: "ClientPort", t_s: float) -> None:
         if self.finished or t_s < self._deadline_s - 1e-9:
             return
         if self.attempt >= self.retries:
@@ -150,7 +163,7 @@ class _Retrying(Exchange):
         self.attempt += 1
         self.resend(client, t_s)
 
-    def resend(self, client: "VehicleClient", t_s: float) -> None:
+    def resend(self, client: "ClientPort", t_s: float) -> None:
         raise NotImplementedError
 
 
@@ -169,15 +182,15 @@ class Command(_Retrying):
         enum_ = mavlink.enums["MAV_CMD"]
         self.what = what or (enum_[command].name if command in enum_ else f"command {command}")
 
-    def begin(self, client: "VehicleClient", t_s: float) -> None:
+    def begin(self, client: "ClientPort", t_s: float) -> None:
         self.resend(client, t_s)
 
-    def resend(self, client: "VehicleClient", t_s: float) -> None:
+    def resend(self, client: "ClientPort", t_s: float) -> None:
         self.request(client, mavlink.MAVLink_command_long_message(
             client.target_sysid(), client.target_component, self.command,
             min(self.attempt, 255), *self.params), t_s)
 
-    def on_message(self, client: "VehicleClient", msg: MAVLinkMessage, t_s: float) -> None:
+    def on_message(self, client: "ClientPort", msg: MAVLinkMessage, t_s: float) -> None:
         if msg.get_type() != "COMMAND_ACK" or msg.command != self.command or \
                 msg.result == mavlink.MAV_RESULT_IN_PROGRESS:
             return
@@ -198,15 +211,15 @@ class StateWait(Exchange):
         self.timeout_s = timeout_s
         self.what = what
 
-    def begin(self, client: "VehicleClient", t_s: float) -> None:
+    def begin(self, client: "ClientPort", t_s: float) -> None:
         self._deadline_s = t_s + self.timeout_s
         self.on_time(client, t_s)
 
-    def on_message(self, client: "VehicleClient", msg: MAVLinkMessage, t_s: float) -> None:
+    def on_message(self, client: "ClientPort", msg: MAVLinkMessage, t_s: float) -> None:
         if self.condition(client.state):
             self.succeed(t_s, client.state)
 
-    def on_time(self, client: "VehicleClient", t_s: float) -> None:
+    def on_time(self, client: "ClientPort", t_s: float) -> None:
         if self.finished:
             return
         if self.condition(client.state):
@@ -225,14 +238,14 @@ class MessageWait(Exchange):
         super().__init__()
         self.predicate, self.timeout_s, self.what = predicate, timeout_s, what
 
-    def begin(self, client: "VehicleClient", t_s: float) -> None:
+    def begin(self, client: "ClientPort", t_s: float) -> None:
         self._deadline_s = t_s + self.timeout_s
 
-    def on_message(self, client: "VehicleClient", msg: MAVLinkMessage, t_s: float) -> None:
+    def on_message(self, client: "ClientPort", msg: MAVLinkMessage, t_s: float) -> None:
         if self.predicate(msg):
             self.succeed(t_s, msg)
 
-    def on_time(self, client: "VehicleClient", t_s: float) -> None:
+    def on_time(self, client: "ClientPort", t_s: float) -> None:
         if not self.finished and t_s >= self._deadline_s - 1e-9:
             self.fail(t_s, VehicleTimeout(f"vehicle {client.sysid}: {self.what} not sent"))
 
@@ -240,18 +253,18 @@ class MessageWait(Exchange):
 class Request(_Retrying):
     """A request resent until an answer that satisfies ``predicate`` (the result) comes."""
 
-    def __init__(self, message: Callable[["VehicleClient"], MAVLinkMessage],
+    def __init__(self, message: Callable[["ClientPort"], MAVLinkMessage],
                  predicate: Callable[[MAVLinkMessage], bool], what: str) -> None:
         super().__init__()
         self.message, self.predicate, self.what = message, predicate, what
 
-    def begin(self, client: "VehicleClient", t_s: float) -> None:
+    def begin(self, client: "ClientPort", t_s: float) -> None:
         self.resend(client, t_s)
 
-    def resend(self, client: "VehicleClient", t_s: float) -> None:
+    def resend(self, client: "ClientPort", t_s: float) -> None:
         self.request(client, self.message(client), t_s)
 
-    def on_message(self, client: "VehicleClient", msg: MAVLinkMessage, t_s: float) -> None:
+    def on_message(self, client: "ClientPort", msg: MAVLinkMessage, t_s: float) -> None:
         if self.predicate(msg):
             self.succeed(t_s, msg)
 
@@ -272,10 +285,10 @@ class Chain(Exchange):
         #: ``tolerate(index, error)``: a failed step that may be passed over (logged)
         self.tolerate = tolerate
 
-    def begin(self, client: "VehicleClient", t_s: float) -> None:
+    def begin(self, client: "ClientPort", t_s: float) -> None:
         self._next(client, t_s)
 
-    def _next(self, client: "VehicleClient", t_s: float) -> None:
+    def _next(self, client: "ClientPort", t_s: float) -> None:
         while True:
             current = self.current
             if current is not None and not current.finished:
@@ -302,12 +315,12 @@ class Chain(Exchange):
                 self.fail(t_s, exc)
                 return
 
-    def on_message(self, client: "VehicleClient", msg: MAVLinkMessage, t_s: float) -> None:
+    def on_message(self, client: "ClientPort", msg: MAVLinkMessage, t_s: float) -> None:
         if self.current is not None and not self.current.finished:
             self.current.on_message(client, msg, t_s)
         self._next(client, t_s)
 
-    def on_time(self, client: "VehicleClient", t_s: float) -> None:
+    def on_time(self, client: "ClientPort", t_s: float) -> None:
         if self.current is not None and not self.current.finished:
             self.current.on_time(client, t_s)
         self._next(client, t_s)
@@ -315,6 +328,22 @@ class Chain(Exchange):
 
 def _is_mission(msg: MAVLinkMessage) -> bool:
     return getattr(msg, "mission_type", 0) == mavlink.MAV_MISSION_TYPE_MISSION
+
+
+def mission_item_message(target_sysid: int, target_component: int, seq: int,
+                         item: "MissionItemSpec", as_int: bool) -> MAVLinkMessage:
+    """Item ``seq`` of a mission for the vehicle ``target_sysid``/``target_component``, as
+    MISSION_ITEM_INT (``as_int``) or MISSION_ITEM."""
+    p1, p2, p3, p4 = item.params
+    if as_int:
+        x, y = item.int_xy()
+        return mavlink.MAVLink_mission_item_int_message(
+            target_sysid, target_component, seq, item.frame, item.command, 0,
+            item.autocontinue, p1, p2, p3, p4, x, y, item.z, mavlink.MAV_MISSION_TYPE_MISSION)
+    return mavlink.MAVLink_mission_item_message(
+        target_sysid, target_component, seq, item.frame, item.command, 0,
+        item.autocontinue, p1, p2, p3, p4, item.x, item.y, item.z,
+        mavlink.MAV_MISSION_TYPE_MISSION)
 
 
 class MissionUpload(_Retrying):
@@ -333,16 +362,16 @@ class MissionUpload(_Retrying):
         self._last: MAVLinkMessage | None = None
         self._sent_last_item = False
 
-    def begin(self, client: "VehicleClient", t_s: float) -> None:
+    def begin(self, client: "ClientPort", t_s: float) -> None:
         self._last = mavlink.MAVLink_mission_count_message(
             client.target_sysid(), client.target_component, len(self.items),
             mavlink.MAV_MISSION_TYPE_MISSION)
         self.request(client, self._last, t_s)
 
-    def resend(self, client: "VehicleClient", t_s: float) -> None:
+    def resend(self, client: "ClientPort", t_s: float) -> None:
         self.request(client, self._last, t_s)
 
-    def on_message(self, client: "VehicleClient", msg: MAVLinkMessage, t_s: float) -> None:
+    def on_message(self, client: "ClientPort", msg: MAVLinkMessage, t_s: float) -> None:
         kind = msg.get_type()
         if kind not in ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK") or \
                 not _is_mission(msg):
@@ -361,7 +390,8 @@ class MissionUpload(_Retrying):
             return
         # MISSION_ITEM_INT whichever request asked (as the MAVLink mission protocol wants of a
         # ground station): MISSION_ITEM's float latitude is 0.4 m coarse here
-        self._last = client.mission_item_message(msg.seq, self.items[msg.seq], True)
+        self._last = mission_item_message(client.target_sysid(), client.target_component,
+                                          msg.seq, self.items[msg.seq], True)
         self.request(client, self._last, t_s)
         self._sent_last_item = msg.seq == len(self.items) - 1
 
@@ -376,10 +406,10 @@ class MissionDownload(_Retrying):
         self.count: int | None = None
         self.items: list[MAVLinkMessage] = []
 
-    def begin(self, client: "VehicleClient", t_s: float) -> None:
+    def begin(self, client: "ClientPort", t_s: float) -> None:
         self.resend(client, t_s)
 
-    def resend(self, client: "VehicleClient", t_s: float) -> None:
+    def resend(self, client: "ClientPort", t_s: float) -> None:
         sysid, comp = client.target_sysid(), client.target_component
         if self.count is None:
             msg = mavlink.MAVLink_mission_request_list_message(sysid, comp, 0)
@@ -387,7 +417,7 @@ class MissionDownload(_Retrying):
             msg = mavlink.MAVLink_mission_request_int_message(sysid, comp, len(self.items), 0)
         self.request(client, msg, t_s)
 
-    def on_message(self, client: "VehicleClient", msg: MAVLinkMessage, t_s: float) -> None:
+    def on_message(self, client: "ClientPort", msg: MAVLinkMessage, t_s: float) -> None:
         kind = msg.get_type()
         if self.count is None and kind == "MISSION_COUNT" and _is_mission(msg):
             self.count = int(msg.count)

@@ -3,22 +3,24 @@
 A ground station on a lossy link must not steer by where a vehicle was: a position older than
 ``stale_s`` (simulated seconds) is stale, and the mission manager takes no decision on it (the
 UGV's: the mission waits; the UAV's: it is not led). :class:`PositionWatch` says so, and tells
-each time the UGV's position goes stale and comes back as an event.
+each time the UGV's position goes stale and comes back as an event, to the mission's recorder
+(its :class:`~gcs.station.missionrecords.EventLog` port); it knows nothing of the manager.
 """
 
 from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from gcs.station.missionrecords import EventLog
+
 if TYPE_CHECKING:
-    from gcs.station.manager import MissionRecorder
     from gcs.station.mavclient import VehicleClient
 
 
 class PositionWatch:
     """Fresh or stale positions, against ``stale_s`` (see the module docstring)."""
 
-    def __init__(self, stale_s: float, recorder: "MissionRecorder") -> None:
+    def __init__(self, stale_s: float, recorder: EventLog) -> None:
         self.stale_s = stale_s
         self.recorder = recorder
         self.ugv_stale = False  # told as an event when it changes

@@ -4,34 +4,31 @@ Owns :class:`GoalTracker`, the part of the :class:`~gcs.station.manager.MissionM
 follows the UGV's positions to mark the goals it reaches (each timed where its track crossed
 into the goal's tolerance) and says when the mission is over: every goal reached, the time
 limit passed, or the UGV stalled (moved less than the stall distance in the stall window). It
-writes the goals and the stall into the mission's record and tells each goal as an event; the
-manager ends the mission on its verdict.
+tells the goals (each also as an event) and the stall to the mission's recorder, through its
+:class:`~gcs.station.missionrecords.GoalLog` port, never writing the record; the manager ends
+the mission on its verdict. It knows nothing of the manager.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-from gcs.planner.planners import PlannerSetup
+from gcs.planner.records import PlannerSetup
+from gcs.station.missionrecords import GoalLog, ManagerConfig
 from vehicles.clock import reached_by_s
 from vehicles.geometry import disk_entry_time
-
-if TYPE_CHECKING:
-    from gcs.station.manager import ManagerConfig, MissionRecorder
 
 __all__ = ["GoalTracker"]
 
 
 class GoalTracker:
     """Which goals the UGV has reached, and whether the mission has to end (see the module
-    docstring); it writes them down with the mission's ``recorder``."""
+    docstring); it tells them to the mission's ``recorder``."""
 
-    def __init__(self, setup: PlannerSetup, config: "ManagerConfig",
-                 recorder: "MissionRecorder") -> None:
+    def __init__(self, setup: PlannerSetup, config: ManagerConfig, recorder: GoalLog) -> None:
         self.setup = setup
         self.config = config
         self.recorder = recorder
@@ -50,7 +47,7 @@ class GoalTracker:
         started at ``start_s`` and had reached the goals ``reached`` ((index, mission time s),
         in order); told as an event."""
         self.start_s = start_s
-        self.recorder.record.goals_reached.extend(reached)
+        self.recorder.goals_taken_over(reached)
         self.next_goal = len(reached)
         self.recorder.event(t_s, "resume", f"mission resumed: taken over at goal "
                                            f"{self.next_goal + 1} of {len(self.setup.goals_m)} "
@@ -76,8 +73,7 @@ class GoalTracker:
             crossed = sample_t if last is None else disk_entry_time(
                 last[0], last[1], ugv_xy, sample_t, (gx, gy), self.setup.goal_tolerance_m)
             reached_t = max(crossed, reached_t)
-            self.recorder.record.goals_reached.append((self.next_goal,
-                                                       reached_t - self.start_s))
+            self.recorder.goal_reached(self.next_goal, reached_t - self.start_s)
             self.recorder.event(t_s, "goal", f"goal {self.next_goal + 1} reached at "
                                              f"t = {reached_by_s(reached_t):.1f} s, at "
                                              f"({ugv_xy[0]:.2f}, {ugv_xy[1]:.2f})",
@@ -105,7 +101,7 @@ class GoalTracker:
                    targets_done: bool = True, waiting: bool = False) -> str | None:
         """Why the mission ends at ``t_s`` (every goal reached, which :attr:`all_reached` tells,
         and, with targets, each measured by the UGV, ``targets_done``; or it fails: the time
-        limit passed, the UGV stalled, its place then written into the record), or None while
+        limit passed, the UGV stalled, its place then told to the recorder), or None while
         it goes on; the UGV's position joins the stall window, unless it holds on purpose
         (``waiting``: for a target to be found)."""
         if self.all_reached and targets_done:
@@ -125,7 +121,7 @@ class GoalTracker:
         if t_s - self.start_s >= window and t_s - self._trail[0][0] >= window - 0.5 and \
                 len(self._trail) > 1:
             if self._trail_within(self.config.stall_distance_m):
-                self.recorder.record.stalled_at_m = ugv_xy
+                self.recorder.stalled(ugv_xy)
                 between = ("after the last goal" if self.all_reached else
                            f"between goal {self.next_goal} and goal {self.next_goal + 1}"
                            if self.next_goal else "before goal 1")

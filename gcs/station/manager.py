@@ -18,149 +18,46 @@ it done. One ``tick`` is a recipe of named steps:
    copter's position controller (the paper's proportional controller) flies at its own speed,
    so its coarse measurements arrive first.
 
-This module owns the manager's value types (config, map snapshot, status, record, events),
-the :class:`MissionRecorder` through which its parts write the record and tell their events,
-and the manager itself: the start, the period's recipe, replanning, leading the UAV, and the
-end. Its parts are kept beside it: the goals and the end's verdict in :mod:`gcs.station.goals`
-(:class:`~gcs.station.goals.GoalTracker`), the UGV's mission horizon and modes in
-:mod:`gcs.station.ugvdriver` (:class:`~gcs.station.ugvdriver.UgvDriver`), the requests
-whose failures become events in :mod:`gcs.station.watchedrequests`, and the targets (their
-tracks, the search for them and the copter's hand-off) in :mod:`gcs.station.pursuit`.
+This module owns the manager itself: the start, the period's recipe, replanning, leading the
+UAV, and the end. It is the root of its group: it imports its parts and no part imports it.
+Their shared records (config, map and track snapshots, status, events, the record) and the
+:class:`~gcs.station.missionrecords.MissionRecorder`, the record's one writer, are in
+:mod:`gcs.station.missionrecords`, below them all; the manager and its parts tell the recorder
+what happened, and the manager reads the record. The parts are kept beside it, each handed the
+recorder's port of what it tells (and the config), never the manager: the goals and the end's
+verdict in :mod:`gcs.station.goals` (:class:`~gcs.station.goals.GoalTracker`), the UGV's
+mission horizon and modes in :mod:`gcs.station.ugvdriver`
+(:class:`~gcs.station.ugvdriver.UgvDriver`), the requests whose failures become events in
+:mod:`gcs.station.watchedrequests`, the openings under test in :mod:`gcs.station.openings`,
+the freshness of the vehicles' positions in :mod:`gcs.station.freshness`, and the targets
+(their tracks, the search for them and the copter's hand-off) in :mod:`gcs.station.pursuit`.
 """
 
 from __future__ import annotations
 
-import enum
-import logging
 import math
 import time
-from dataclasses import dataclass, field
-
-import numpy as np
 
 from gcs.station.exchanges import Exchange
 from gcs.station.freshness import PositionWatch
 from gcs.station.goals import GoalTracker
 from gcs.station.mavclient import ClientGroup, VehicleClient
+from gcs.station.missionrecords import (ManagerConfig, MapSnapshot, MissionRecord,
+                                        MissionRecorder, MissionStatus, TrackSnapshot)
 from gcs.station.openings import OpeningTracker
-from gcs.station.pursuit import SearchMode, TargetSearch, TrackSnapshot
+from gcs.station.pursuit import TargetSearch
 from gcs.station.recovery import Recovered
 from gcs.station.scout import Coverage
-from gcs.station.start import MissionError, MissionStart  # noqa: F401 (MissionError: theirs)
+from gcs.station.start import MissionStart
 from gcs.station.ugvdriver import UgvDriver
 from gcs.station.watchedrequests import WatchedRequests
-from gcs.planner.planners import Plan, Planner, PlannerSetup, PlanRequest
+from gcs.planner.planners import Planner
+from gcs.planner.records import Plan, PlannerSetup, PlanRequest
 from gcs.planner.reach import goal_reachable
 from gcs.planner.roadmap import Polyline
-from vehicles.mavlink import mavlink
 from vehicles.scenario import GeoOrigin
 
-log = logging.getLogger(__name__)
-
-
-class MissionStatus(enum.Enum):
-    RUNNING = "running"
-    SUCCEEDED = "succeeded"
-    FAILED = "failed"
-
-
-@dataclass(frozen=True)
-class ManagerConfig:
-    #: replan on a changed map at most this often (simulated seconds)
-    replan_period_s: float = 1.0
-    #: the UGV this far off its path triggers a replan
-    deviation_m: float = 0.3
-    #: a new path is uploaded only when it leaves the uploaded one by more than this
-    path_change_m: float = 0.1
-    uav_lead_m: float = 2.0
-    #: the UAV is led on to the first point of the path up to this far ahead of the UGV that
-    #: its sensor has not covered (:mod:`gcs.station.scout`; 0: never beyond ``uav_lead_m``)
-    uav_scout_m: float = 6.0
-    #: the ground within this fraction of the UAV's sensor range counts as covered
-    uav_seen_fraction: float = 0.6
-    uav_target_period_s: float = 0.5
-    search: SearchMode = SearchMode.TEAM
-    #: the lawnmower's lanes apart (each vehicle's: this share of its sensor's range, twice)
-    #: and how near a sweep point counts as reached
-    sweep_share: float = 0.6
-    sweep_reach_m: float = 0.3
-    #: the UGV's mission holds the path's next ``upload_waypoints`` waypoints (0: all of
-    #: them), so that an upload, a round trip of the mission protocol per item, is short; the
-    #: next ones go up as it reaches the first
-    upload_waypoints: int = 2
-    #: the UGV's autopilot counts a waypoint reached within this (the SITL rover's WP_RADIUS):
-    #: the leading waypoints of a path the UGV is already this close to are not uploaded
-    waypoint_reached_m: float = 0.1
-    #: the UGV is stalled when it moved less than ``stall_distance_m`` in ``stall_window_s``
-    stall_window_s: float = 30.0
-    stall_distance_m: float = 0.2
-    #: a vehicle's position older than this (simulated s) is stale: no decision is taken on it
-    #: (the UGV's: the mission waits; the UAV's: it is not led), as a ground station on a
-    #: lossy link must not steer by where a vehicle was. LOCAL_POSITION_NED comes at 4 Hz:
-    #: on a link losing 30% each way, eight in a row are lost about once in 15,000
-    stale_telemetry_s: float = 2.0
-
-
-@dataclass(frozen=True, eq=False)
-class MapSnapshot:
-    """The fused map as the planner sees it: feature positions (N, 2), covariances (N, 2, 2),
-    and a version that changes whenever the map does."""
-
-    points_m: np.ndarray
-    covariances_m2: np.ndarray
-    version: int
-
-    @classmethod
-    def empty(cls) -> "MapSnapshot":
-        return cls(np.empty((0, 2)), np.empty((0, 2, 2)), 0)
-
-
-@dataclass(frozen=True)
-class MissionEvent:
-    """One thing that happened, at simulated time ``t_s``: its kind (start, goal, end,
-    unreachable, vehicle, ...), a line of text, and what it is about (``data``, by kind)."""
-
-    t_s: float
-    kind: str
-    text: str
-    data: dict = field(default_factory=dict)
-
-
-@dataclass
-class MissionRecord:
-    """What happened: the goals reached with their times, why it ended, the planning
-    latencies (wall milliseconds), and the plans' roadmap sizes."""
-
-    goals_reached: list[tuple[int, float]] = field(default_factory=list)
-    status: MissionStatus = MissionStatus.RUNNING
-    reason: str = ""
-    end_s: float | None = None
-    #: the first plan (which builds the roadmap) and every replan after it, wall milliseconds
-    first_plan_ms: float | None = None
-    replan_ms: list[float] = field(default_factory=list)
-    roadmap_nodes: int = 0
-    roadmap_edges: int = 0
-    uploads: int = 0
-    stalled_at_m: tuple[float, float] | None = None
-    events: list[MissionEvent] = field(default_factory=list)
-
-    @property
-    def completion_time_s(self) -> float | None:
-        if self.status is not MissionStatus.SUCCEEDED or not self.goals_reached:
-            return None
-        return self.goals_reached[-1][1]
-
-
-class MissionRecorder:
-    """The record of one mission as it is written: each event appended, and logged, as it
-    happens; the manager's parts write to the record and tell their events through it."""
-
-    def __init__(self, record: MissionRecord) -> None:
-        self.record = record
-
-    def event(self, t_s: float, kind: str, text: str, **data: object) -> None:
-        self.record.events.append(MissionEvent(t_s, kind, text, data))
-        log.info("%7.1f s  %s", t_s, text)
+__all__ = ["MissionManager"]
 
 
 class MissionManager:
@@ -175,8 +72,9 @@ class MissionManager:
         self.ugv, self.uav, self.uav_altitude_m = ugv, uav, uav_altitude_m
         self.time_limit_s = time_limit_s
         self.config = config or ManagerConfig()
+        #: what happened, read here and by the station; written only by ``recorder``
         self.record = MissionRecord()
-        #: how the manager and its parts write the record: events appended and logged
+        #: what the manager and its parts tell what happened: it writes the record
         self.recorder = MissionRecorder(self.record)
         #: whether the vehicles' positions are fresh enough to act on
         self.positions = PositionWatch(self.config.stale_telemetry_s, self.recorder)
@@ -351,12 +249,7 @@ class MissionManager:
         t0 = time.perf_counter()
         plan = self.planner.plan(request)
         elapsed_ms = (time.perf_counter() - t0) * 1000.0
-        if self.record.first_plan_ms is None:
-            self.record.first_plan_ms = elapsed_ms
-        else:
-            self.record.replan_ms.append(elapsed_ms)
-        self.record.roadmap_nodes = max(self.record.roadmap_nodes, plan.roadmap_nodes)
-        self.record.roadmap_edges = max(self.record.roadmap_edges, plan.roadmap_edges)
+        self.recorder.planned(elapsed_ms, plan.roadmap_nodes, plan.roadmap_edges)
         if not plan.reachable and (self.plan is None or self.plan.reachable):
             self.recorder.event(t_s, "unreachable",
                                 f"goal {self.next_goal + 1} unreachable on the map")
@@ -393,10 +286,8 @@ class MissionManager:
 
     # -- the end -------------------------------------------------------------------------------
     def _finish(self, t_s: float, status: MissionStatus, reason: str) -> None:
+        self.recorder.ended(status, reason, t_s - self.goals.start_s)
         record = self.record
-        record.status = status
-        record.reason = reason
-        record.end_s = t_s - self.goals.start_s
         self.recorder.event(t_s, "end", reason, status=status.value,
                             goals_reached=len(record.goals_reached), goals=len(self.setup.goals_m),
                             completion_time_s=record.completion_time_s,

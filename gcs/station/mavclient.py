@@ -24,10 +24,16 @@ period's service, the GCS heartbeat, the ``begin_*`` methods and the guided targ
 
 - :mod:`gcs.station.telemetry`: the vehicle's state followed from its telemetry
   (:class:`VehicleState`, the listeners, the latest warning);
+- :mod:`gcs.station.exchanges`: the exchanges, their errors and the mission item messages;
 - :mod:`gcs.station.exchangequeue`: the exchanges submitted, run one after another;
 - :mod:`gcs.station.procedures`: the exchanges the ``begin_*`` methods submit;
 - :mod:`gcs.station.waiting`: the waiting calls, the base of :class:`VehicleClient`;
 - :mod:`gcs.station.missionitems`: :class:`MissionItemSpec` and :func:`waypoints_from_enu`.
+
+This module is the root of that group: it imports the parts and none of them imports it. The
+parts see the client only through the narrow ports of :mod:`gcs.station.clientport`
+(:class:`~gcs.station.clientport.ClientPort`, which :class:`VehicleClient` satisfies, and
+:class:`~gcs.station.clientport.GroupPort`, which :class:`ClientGroup` satisfies).
 
 The names that moved are imported here too, so that they keep their address.
 """
@@ -45,7 +51,8 @@ from gcs.station import procedures
 from gcs.station.exchangequeue import ExchangeQueue
 from gcs.station.exchanges import (HEARTBEAT_WAIT_S, MAX_RETRIES, RESPONSE_TIMEOUT_S, Command,
                                    CommandRefused, Exchange, ExchangeStatus, MissionDownload,
-                                   MissionRefused, VehicleError, VehicleTimeout)
+                                   MissionRefused, VehicleError, VehicleTimeout,
+                                   mission_item_message)
 from gcs.station.link import Link
 from gcs.station.missionitems import MissionItemSpec, waypoints_from_enu
 from gcs.station.telemetry import VehicleState, VehicleTelemetry
@@ -76,8 +83,9 @@ class ClientGroup:
             client.wait_heartbeat(timeout_s)
         return group, clients
 
-    def service(self, busy: "VehicleClient | None" = None) -> None:
-        """Every client but ``busy``: what has arrived, the heartbeat, the exchanges."""
+    def service(self, busy: object | None = None) -> None:
+        """Every client but ``busy``: what has arrived, the heartbeat, the exchanges (the
+        :class:`~gcs.station.clientport.GroupPort` of the waiting calls)."""
         for client in self.clients:
             if client is not busy:
                 client.pump_once()
@@ -297,13 +305,7 @@ class VehicleClient(WaitingCalls):
 
     def mission_item_message(self, seq: int, item: MissionItemSpec,
                              as_int: bool) -> MAVLinkMessage:
-        p1, p2, p3, p4 = item.params
-        if as_int:
-            x, y = item.int_xy()
-            return mavlink.MAVLink_mission_item_int_message(
-                self.target_sysid(), self.target_component, seq, item.frame, item.command, 0,
-                item.autocontinue, p1, p2, p3, p4, x, y, item.z, mavlink.MAV_MISSION_TYPE_MISSION)
-        return mavlink.MAVLink_mission_item_message(
-            self.target_sysid(), self.target_component, seq, item.frame, item.command, 0,
-            item.autocontinue, p1, p2, p3, p4, item.x, item.y, item.z,
-            mavlink.MAV_MISSION_TYPE_MISSION)
+        """Item ``seq`` for this vehicle (see
+        :func:`~gcs.station.exchanges.mission_item_message`)."""
+        return mission_item_message(self.target_sysid(), self.target_component, seq, item,
+                                    as_int)

@@ -1,5 +1,5 @@
 """What the ground station puts on the bus: its MAVLink traffic, plans, roadmap and events, as
-the payloads of :mod:`fusion.schemas` (MAVLINK_SCHEMA, PLAN_SCHEMA, ROADMAP_SCHEMA,
+the payloads of :mod:`fusion.bus.schemas` (MAVLINK_SCHEMA, PLAN_SCHEMA, ROADMAP_SCHEMA,
 EVENT_SCHEMA). Local frame ENU metres, simulated seconds."""
 
 from __future__ import annotations
@@ -10,10 +10,10 @@ from typing import Any
 import numpy as np
 
 from vehicles.mavlink import MAVLinkMessage
-from fusion.schemas import MAVLINK_PREFIX
+from fusion.bus.schemas import MAVLINK_PREFIX
 
-from gcs.station.manager import MissionEvent
-from gcs.planner.planners import Plan
+from gcs.station.missionrecords import MissionEvent
+from gcs.planner.records import Plan
 from gcs.planner.roadmap import Roadmap
 
 

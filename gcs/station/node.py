@@ -32,19 +32,23 @@ from vehicles.clock import completion_text, round_start_s
 from vehicles.mavlink import MAVLinkMessage, MavlinkConnectionError, any_readable
 from vehicles.scenario import load_scenario
 from vehicles.signals import StopFlag, freeze_heap, process_age_s
-from fusion.bus import Bus, BusConfig, BusError, PayloadError
-from fusion.clocks import (LockstepClock, ParticipantClock, VehicleTimeFeed, WallClock,
-                           mavlink_stream, vehicle_clock)
-from fusion.history import fetch_history
-from fusion.schemas import EVENTS_KEY, MAP_KEY, PLAN_KEY, ROADMAP_KEY, TRACKS_KEY
+from fusion.bus.session import Bus, PayloadError
+from fusion.bus.config import BusConfig, BusError
+from fusion.clock.participant import LockstepClock, ParticipantClock
+from fusion.clock.wall import VehicleTimeFeed, WallClock, vehicle_clock
+from fusion.clock.protocol import mavlink_stream
+from fusion.bus.history import fetch_history
+from fusion.bus.schemas import EVENTS_KEY, MAP_KEY, PLAN_KEY, ROADMAP_KEY, TRACKS_KEY
 
 from gcs.station.link import EndpointLink, open_link_retrying
-from gcs.station.manager import MissionError, MissionStatus
-from gcs.station.mavclient import VehicleClient, VehicleError
+from gcs.station.missionrecords import MissionStatus
+from gcs.station.start import MissionError
+from gcs.station.mavclient import VehicleClient
+from gcs.station.exchanges import VehicleError
 from gcs.station.messages import (event_to_json, mavlink_key, mavlink_to_json, plan_to_json,
                           roadmap_to_json)
 from gcs.station.recovery import recovered_from
-from gcs.planner.planners import PlannerKind
+from gcs.planner.kinds import PlannerKind
 from gcs.station.core import GcsError, Station, StationConfig, vehicle_names
 
 log = logging.getLogger(__name__)

@@ -12,22 +12,22 @@ that follows the test decisions of the plans (:attr:`~gcs.planner.records.Plan.t
   another gate, or none (the features were measured and the width is short of the need), or
   when the way the map opens runs elsewhere.
 
-Pure bookkeeping on the plans and the map: no I/O beyond the recorder.
+Pure bookkeeping on the plans and the map: no I/O beyond the mission's recorder, which it
+tells its events through its :class:`~gcs.station.missionrecords.EventLog` port; it knows
+nothing of the manager.
 """
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 from shapely.geometry import LineString, Point
 
-from gcs.planner.decisions import SAME_GATE_M, TestDecision, opening_width_m
+from gcs.planner.decisions import SAME_GATE_M, opening_width_m
+from gcs.planner.records import TestDecision
 from gcs.planner.records import Plan, PlannerSetup
-
-if TYPE_CHECKING:
-    from gcs.station.manager import MissionRecorder
+from gcs.station.missionrecords import EventLog
 
 __all__ = ["OpeningTracker"]
 
@@ -35,7 +35,7 @@ __all__ = ["OpeningTracker"]
 class OpeningTracker:
     """The gate under test, and the events of its tests, confirmation or abandonment."""
 
-    def __init__(self, setup: PlannerSetup, recorder: "MissionRecorder") -> None:
+    def __init__(self, setup: PlannerSetup, recorder: EventLog) -> None:
         self.setup = setup
         self.recorder = recorder
         #: the test decision of the gate under test (None: no gate)

@@ -1,12 +1,16 @@
 """The ground station's procedures with a vehicle, built as exchanges.
 
-Owns the builders of the exchanges a :class:`~gcs.station.mavclient.VehicleClient` submits
-with its ``begin_*`` methods (and its waiting calls): a mode change until the heartbeat shows
-it, arming and disarming, a copter's take-off, a stream rate, a requested message, a mission
-upload with the vehicle's home as item 0, a mission flown from item 1 in AUTO, a mission
-cleared, a parameter read or set. Each function returns a new, not yet submitted
-:mod:`gcs.station.exchanges` exchange (or its steps, for a :class:`~gcs.station.exchanges.Chain`);
-nothing here sends or reads a clock.
+Owns the builders of the exchanges a client submits with its ``begin_*`` methods (and its
+waiting calls): a mode change until the heartbeat shows it, arming and disarming, a copter's
+take-off, a stream rate, a requested message, a mission upload with the vehicle's home as item
+0, a mission flown from item 1 in AUTO, a mission cleared, a parameter read or set. Each
+function returns a new, not yet submitted :mod:`gcs.station.exchanges` exchange (or its steps,
+for a :class:`~gcs.station.exchanges.Chain`); nothing here sends or reads a clock.
+
+A step that is made when its turn comes is a function of the client typed as the narrow
+:class:`~gcs.station.clientport.ClientPort` (it reads the vehicle's ``state`` and addresses
+``target_sysid()``/``target_component``); this module does not import the client
+(:class:`~gcs.station.mavclient.VehicleClient`), which imports it.
 """
 
 from __future__ import annotations
@@ -22,14 +26,14 @@ from gcs.station.exchanges import (HEARTBEAT_WAIT_S, RESPONSE_TIMEOUT_S, Chain, 
 from gcs.station.missionitems import MissionItemSpec
 
 if TYPE_CHECKING:
-    from gcs.station.mavclient import VehicleClient
+    from gcs.station.clientport import ClientPort
 
 
 # -- modes and arming -------------------------------------------------------------------------
 def mode_steps(name: str, timeout_s: float) -> list:
     """DO_SET_MODE to the ArduPilot mode ``name`` for the vehicle's type, then until the
     heartbeat shows it."""
-    def command(client: "VehicleClient") -> Exchange:
+    def command(client: "ClientPort") -> Exchange:
         number = mode_number(client.state.mav_type, name)
         if number is None:
             raise VehicleError(f"vehicle {client.target_sysid()}: no mode {name!r} for its "
@@ -37,7 +41,7 @@ def mode_steps(name: str, timeout_s: float) -> list:
         return Command(mavlink.MAV_CMD_DO_SET_MODE,
                        (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number))
 
-    def shown(client: "VehicleClient") -> Exchange:
+    def shown(client: "ClientPort") -> Exchange:
         number = mode_number(client.state.mav_type, name)
         return StateWait(lambda s: s.custom_mode == number, timeout_s, f"mode {name}")
     return [command, shown]
@@ -108,7 +112,7 @@ def upload_steps(items: Sequence[MissionItemSpec], home: MissionItemSpec | None,
     if home is None and not vehicle_home_known:
         steps.append(Chain("home", request_message_steps("HOME_POSITION", RESPONSE_TIMEOUT_S)))
 
-    def upload(client: "VehicleClient") -> Exchange:
+    def upload(client: "ClientPort") -> Exchange:
         h = home
         if h is None:
             g = client.state.home or (0.0, 0.0, 0.0)

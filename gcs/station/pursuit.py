@@ -14,51 +14,28 @@ asked (the tracks, or a search point once every goal is reached), whether the ro
 purpose, and where the copter goes: pre-flying the rover's path, over the target the rover
 pursues (the hand-off), or searching the nearest ground its sensor has not covered; and the
 ``lawnmower`` baseline's fixed patterns (:class:`~gcs.station.scout.Sweep`) in place of all
-that.
+that. Both tell their events to the mission's recorder (its
+:class:`~gcs.station.missionrecords.EventLog` port) and know nothing of the manager; the
+snapshot of the tracks they follow (:class:`~gcs.station.missionrecords.TrackSnapshot`) and
+the search mode (:class:`~gcs.station.missionrecords.SearchMode`) are the mission's records.
 """
 
 from __future__ import annotations
 
-import enum
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from gcs.planner.planners import Plan, PlannerSetup
+from gcs.planner.records import Plan, PlannerSetup
 from gcs.planner.roadmap import Polyline
 from gcs.planner.targets import TargetMotion, TrackEstimate
+from gcs.station.missionrecords import EventLog, ManagerConfig, SearchMode, TrackSnapshot
 from gcs.station.scout import Coverage, Sweep, lawnmower, lead_point
 
 if TYPE_CHECKING:
-    from fusion.tracker import Track  # filterpy loads in a second: the tracks' codec loads it
-    from gcs.station.manager import ManagerConfig, MissionRecorder
+    from fusion.bus.tracks import Track  # filterpy loads in a second: the tracks' codec loads it
 
-__all__ = ["SearchMode", "TargetBook", "TargetSearch", "TrackSnapshot"]
-
-
-class SearchMode(enum.Enum):
-    """How the team looks for targets: ``team`` (the UAV searches what is not covered and
-    hands each target to the UGV, which the planner sends to the tracks worth pursuing) or
-    ``lawnmower`` (the baseline: each vehicle sweeps a fixed pattern, the UGV once every goal
-    is reached; no pursuit)."""
-
-    TEAM = "team"
-    LAWNMOWER = "lawnmower"
-
-
-@dataclass(frozen=True, eq=False)
-class TrackSnapshot:
-    """The fused tracks as the ground station last received them: their stamp and a version
-    that changes with every tracks message."""
-
-    stamp_s: float
-    tracks: "tuple[Track, ...]"
-    version: int
-
-    @classmethod
-    def empty(cls) -> "TrackSnapshot":
-        return cls(0.0, (), 0)
+__all__ = ["TargetBook", "TargetSearch"]
 
 
 class TargetBook:
@@ -73,7 +50,7 @@ class TargetBook:
     times the time gone, at most ``same_reach_m``) are taken for one target: the new one is
     measured, and not counted again."""
 
-    def __init__(self, n_targets: int, ugv: str, recorder: "MissionRecorder",
+    def __init__(self, n_targets: int, ugv: str, recorder: EventLog,
                  reach_m: float = 1.0, sure_sigma_m: float = 0.3,
                  motion: TargetMotion | None = None, same_within_s: float = 120.0,
                  same_reach_m: float = 1.0) -> None:
@@ -233,8 +210,8 @@ class TargetSearch:
     tracks, the UGV's own search when it has no UAV (``with_uav`` False), and the
     ``lawnmower`` patterns when ``config.search`` asks for them."""
 
-    def __init__(self, setup: PlannerSetup, config: "ManagerConfig",
-                 recorder: "MissionRecorder", ugv: str, with_uav: bool,
+    def __init__(self, setup: PlannerSetup, config: ManagerConfig,
+                 recorder: EventLog, ugv: str, with_uav: bool,
                  uav_sensor_range_m: float | None) -> None:
         self.config = config
         reach = (setup.sensor.range_m if setup.sensor is not None else 1.0) + \

@@ -4,7 +4,7 @@ A ground station that dies mid-mission and is started again (``coopnav gcs --rej
 ``coopnav run`` does) knows nothing of the mission but the scenario. It learns the rest where
 a ground station can: from the vehicles (their heartbeats, and each one's mission and
 MISSION_CURRENT, downloaded), from the fused map the fusion node puts out, and from its
-predecessor's events, which the run's recorder kept (:mod:`fusion.history`): when the mission
+predecessor's events, which the run's recorder kept (:mod:`fusion.bus.history`): when the mission
 started and which goals were reached when. :func:`recovered_from` reads those events; the
 mission manager takes the mission over with them (:meth:`~gcs.station.manager.MissionManager.
 take_over`): it replans from where the UGV is, on the map as it is, and flies on.

@@ -8,7 +8,9 @@ item 1 and flown in AUTO, and put back in AUTO when something else took it out; 
 that steers by velocity, GUIDED velocity targets; for an unreachable goal without a path, HOLD.
 It keeps one upload in flight at a time, and tells the manager when the mission it uploaded
 calls for a replan: the UGV past the first waypoint of a partial mission (the next ones are to
-go up), or its mission complete short of the goal.
+go up), or its mission complete short of the goal. Each upload the UGV takes, and what it puts
+right, it tells the mission's recorder (its :class:`~gcs.station.missionrecords.UploadLog`
+port); it knows nothing of the manager.
 """
 
 from __future__ import annotations
@@ -17,15 +19,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from gcs.planner.planners import Plan
+from gcs.planner.records import Plan
 from gcs.station.exchanges import Exchange
 from gcs.station.missionitems import waypoints_from_enu
+from gcs.station.missionrecords import ManagerConfig, UploadLog
 from gcs.station.watchedrequests import WatchedRequests
 from vehicles.mavlink import mavlink
 from vehicles.scenario import GeoOrigin
 
 if TYPE_CHECKING:
-    from gcs.station.manager import ManagerConfig, MissionRecorder
     from gcs.station.mavclient import VehicleClient
 
 __all__ = ["UgvDriver"]
@@ -35,8 +37,8 @@ class UgvDriver:
     """The UGV's mission and guided targets from the plan in force (see the module
     docstring); its requests go through ``requests``, its uploads and events to ``recorder``."""
 
-    def __init__(self, ugv: "VehicleClient", origin: GeoOrigin, config: "ManagerConfig",
-                 requests: WatchedRequests, recorder: "MissionRecorder") -> None:
+    def __init__(self, ugv: "VehicleClient", origin: GeoOrigin, config: ManagerConfig,
+                 requests: WatchedRequests, recorder: UploadLog) -> None:
         self.ugv = ugv
         self.origin = origin
         self.config = config
@@ -92,7 +94,7 @@ class UgvDriver:
         self._upload = None
         if exchange.ok:
             self._uploaded, self._settled = waypoints, uploaded_plan
-            self.recorder.record.uploads += 1
+            self.recorder.path_uploaded()
         return True
 
     def _keep_auto(self, t_s: float) -> None:

@@ -6,7 +6,10 @@ the other plain methods submit the same exchange as the ``begin_*`` methods and 
 (``recv``) until it ends, raising its error; ``wait_for``/``wait_until`` pump until a message or
 a state comes. It is written only in terms of what the client offers without waiting (its
 ``link``, ``accept``, ``service``, ``submit``, ``begin_*`` and ``state``), and pumping one
-client services the other clients of its :class:`~gcs.station.mavclient.ClientGroup`.
+client services the other clients of its group, which it holds as the narrow
+:class:`~gcs.station.clientport.GroupPort` (the group,
+:class:`~gcs.station.mavclient.ClientGroup`, lives with the client, which imports this module,
+not the other way round).
 
 All times are simulated seconds of the clock in use.
 """
@@ -24,8 +27,8 @@ from gcs.station.exchanges import (HEARTBEAT_WAIT_S, MAX_RETRIES, RESPONSE_TIMEO
                                    VehicleError, VehicleTimeout)
 
 if TYPE_CHECKING:
+    from gcs.station.clientport import GroupPort
     from gcs.station.link import Link
-    from gcs.station.mavclient import ClientGroup
     from gcs.station.missionitems import MissionItemSpec
     from gcs.station.telemetry import VehicleState
 
@@ -42,7 +45,7 @@ class WaitingCalls:
     the link, the state and the never-waiting methods."""
 
     link: "Link"
-    group: "ClientGroup | None"
+    group: "GroupPort | None"
     sysid: int | None
     t_s: float
     state: "VehicleState"

@@ -4,7 +4,9 @@ Owns :class:`WatchedRequests`: the exchanges the :class:`~gcs.station.manager.Mi
 and its :class:`~gcs.station.ugvdriver.UgvDriver` submit during the mission (mode changes, path
 uploads), watched until they end, each failed one told as a "vehicle" event on the next period;
 the mode changes asked for only when the vehicle is not in the mode and none is under way; and
-the messages that have no answer (guided targets), a failure to send told at once.
+the messages that have no answer (guided targets), a failure to send told at once. The events
+go to the mission's recorder (its :class:`~gcs.station.missionrecords.EventLog` port); it knows
+nothing of the manager.
 """
 
 from __future__ import annotations
@@ -12,9 +14,9 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Callable
 
 from gcs.station.exchanges import Exchange, VehicleError
+from gcs.station.missionrecords import EventLog
 
 if TYPE_CHECKING:
-    from gcs.station.manager import MissionRecorder
     from gcs.station.mavclient import VehicleClient
 
 __all__ = ["WatchedRequests"]
@@ -24,7 +26,7 @@ class WatchedRequests:
     """The watched exchanges, as (role, exchange), and their failures as events told to the
     mission's ``recorder`` (see the module docstring)."""
 
-    def __init__(self, recorder: "MissionRecorder") -> None:
+    def __init__(self, recorder: EventLog) -> None:
         self.recorder = recorder
         #: exchanges whose failure is to be told as an event: (role, exchange)
         self._watched: list[tuple[str, Exchange]] = []

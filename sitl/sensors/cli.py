@@ -10,7 +10,8 @@ import argparse
 
 from vehicles.cliargs import UsageError, clock_arguments, positive, signing_arguments
 from vehicles.scenario import load_scenario
-from fusion.cli import bus_config, vehicle_time, zenoh_arguments
+from fusion.bus.options import bus_config, zenoh_arguments
+from fusion.clock.options import vehicle_time
 from gcs.station.cli import vehicle_arguments, vehicles_of
 
 

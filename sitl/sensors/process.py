@@ -27,10 +27,13 @@ from vehicles.mavlink import MAVLinkMessage, MavlinkConnectionError, any_readabl
 from vehicles.geometry import ObstacleField
 from vehicles.scenario import Scenario, VehicleKind, load_scenario
 from vehicles.signals import StopFlag, process_age_s
-from fusion.bus import Bus, BusConfig, BusError, PayloadError
-from fusion.clocks import ParticipantClock, VehicleTimeFeed, WallClock, vehicle_clock
-from fusion.schemas import (TRUTH_TARGETS_KEY, detections_key, detections_to_json, pose_to_json,
-                            scan_to_json, truth_targets_to_json)
+from fusion.bus.session import Bus, PayloadError
+from fusion.bus.config import BusConfig, BusError
+from fusion.clock.participant import ParticipantClock
+from fusion.clock.wall import VehicleTimeFeed, WallClock, vehicle_clock
+from fusion.bus.schemas import TRUTH_TARGETS_KEY
+from fusion.bus.codecs import (detections_key, detections_to_json, pose_to_json, scan_to_json,
+                               truth_targets_to_json)
 from gcs.station.link import EndpointLink, open_link_retrying
 from gcs.station.mavclient import VehicleClient
 from sitl.sensors.follow import FollowedVehicle, PoseSource, TimedPose

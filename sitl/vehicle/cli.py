@@ -9,7 +9,8 @@ import argparse
 
 from vehicles.cliargs import UsageError, clock_arguments, positive, signing_arguments, sysid
 from vehicles.scenario import VehicleKind, load_scenario
-from fusion.cli import bus_config, has_endpoint, lockstep, zenoh_arguments
+from fusion.bus.options import bus_config, has_endpoint, zenoh_arguments
+from fusion.clock.options import lockstep
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:

@@ -20,10 +20,14 @@ from vehicles.clock import round_start_s
 from vehicles.mavlink import AUTOPILOT_COMPONENT, MavlinkEndpoint
 from vehicles.scenario import VehicleKind, load_scenario
 from vehicles.signals import StopFlag, freeze_heap, process_age_s
-from fusion.bus import Bus, BusConfig
-from fusion.clocks import LockstepClock, ParticipantClock, WallClock, mavlink_stream
-from fusion.schemas import (TRUTH_TARGETS_KEY, detections_key, detections_to_json,
-                            pose_to_json, scan_to_json, truth_targets_to_json)
+from fusion.bus.session import Bus
+from fusion.bus.config import BusConfig
+from fusion.clock.participant import LockstepClock, ParticipantClock
+from fusion.clock.wall import WallClock
+from fusion.clock.protocol import mavlink_stream
+from fusion.bus.schemas import TRUTH_TARGETS_KEY
+from fusion.bus.codecs import (detections_key, detections_to_json, pose_to_json, scan_to_json,
+                               truth_targets_to_json)
 from sitl.vehicle.autopilot import AutopilotConfig
 from sitl.vehicle.simvehicle import DEFAULT_DT_S, SimVehicle, detect_rng, vehicle_rng
 from sitl.vehicle.targets import TargetTruth

@@ -17,7 +17,8 @@ from hypothesis import strategies as st
 from fusion.fuser import (MAX_COORDINATE_M, MAX_FREE_SPACE_TESTS, MAX_POINTS, MAX_RANGE_M,
                           MAX_SIGMA_M, MIN_SIGMA_M, Fuser, implausible)
 from fusion.node import ScanInbox
-from fusion.schemas import detections_to_json, scan_to_json, validate
+from fusion.bus.schemas import validate
+from fusion.bus.codecs import detections_to_json, scan_to_json
 from vehicles.detection import TargetScan
 from vehicles.sensors import Scan
 

@@ -17,17 +17,17 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from fusion.bus import PayloadError, decode_payload
-from fusion.clockproto import (Done, Grant, MalformedClockMessage, Ready, parse_done, parse_grant,
-                               parse_ready)
+from fusion.bus.session import PayloadError, decode_payload
+from fusion.clock.protocol import (Done, Grant, MalformedClockMessage, Ready, parse_done,
+                                   parse_grant, parse_ready)
 from fusion.fuser import Fuser
 from fusion.node import ScanInbox
-from fusion.obstacle_map import Feature
-from fusion.schemas import (MAX_INTEGER, SchemaError, detections_from_json, detections_to_json,
-                            map_from_json, map_to_json, scan_from_json, scan_to_json,
-                            tracks_from_json, tracks_to_json, truth_targets_from_json,
-                            truth_targets_to_json)
-from fusion.tracker import Track
+from fusion.mapping.features import Feature
+from fusion.bus.schemas import MAX_INTEGER, SchemaError
+from fusion.bus.codecs import (detections_from_json, detections_to_json, map_from_json, map_to_json,
+                               scan_from_json, scan_to_json, tracks_from_json, tracks_to_json,
+                               truth_targets_from_json, truth_targets_to_json)
+from fusion.bus.tracks import Track
 from vehicles.detection import TargetScan
 from vehicles.sensors import Scan
 

@@ -17,14 +17,16 @@ import pytest
 from vehicles.clock import SimClock
 from vehicles.geometry import ObstacleField
 from vehicles.scenario import VehicleKind
-from fusion.bus import Bus, BusConfig
-from fusion.clocks import LockstepClock
-from fusion.schemas import (MAP_KEY, TRACKS_KEY, TRUTH_TARGETS_KEY, SchemaError, detections_key,
-                            detections_to_json, truth_targets_to_json, validate)
+from fusion.bus.session import Bus
+from fusion.bus.config import BusConfig
+from fusion.clock.participant import LockstepClock
+from fusion.bus.schemas import MAP_KEY, TRACKS_KEY, TRUTH_TARGETS_KEY, SchemaError, validate
+from fusion.bus.codecs import detections_key, detections_to_json, truth_targets_to_json
 from gcs.station.link import EndpointLink
-from gcs.station.mavclient import ClientGroup, VehicleClient, waypoints_from_enu
-from sitl.system.clockmaster import ClockMaster
-from sitl.system.launcher import coopnav_argv, free_port, sitl_argv
+from gcs.station.mavclient import ClientGroup, VehicleClient
+from gcs.station.missionitems import waypoints_from_enu
+from fusion.clock.master import ClockMaster
+from sitl.run.launcher import coopnav_argv, free_port, sitl_argv
 from vehicles.detection import TargetScan
 
 pytestmark = pytest.mark.integration

@@ -1,15 +1,24 @@
-"""The autopilot state machine of one simulated vehicle (DESIGN section 4): :class:`Autopilot`
-owns the mode (in ArduPilot numbering), the arming state and what the modes share (the hold
-position, the take-off altitude, the speed override, the RTL phase, the time landed, the event
-counters), hands each received message to the part that answers it, and runs the per-step logic:
-the setpoint of each mode (hold, RTL, land here; GUIDED and AUTO from their parts), take-off
-done, mission progress, landing and disarm, the GCS failsafe, and collisions.
+"""The autopilot state machine of one simulated vehicle (DESIGN section 4), the core of the
+autopilot and the only writer of its flight state.
 
-Its parts, each in its own module and each owning its own state: :mod:`.commands` (modes and
-commands), :mod:`.guided` (GUIDED targets), :mod:`.mission_execution` (AUTO through the stored
-mission), :mod:`.streams` (message intervals and telemetry) and :mod:`.failsafe` (the GCS
-failsafe); the mission protocol is :mod:`sitl.vehicle.mission`, the parameters
-:mod:`sitl.vehicle.params`. Every time is simulated seconds.
+:class:`Flight` owns the :class:`FlightState` (the mode in ArduPilot numbering, the arming state
+and what the modes share: the hold position, the take-off in progress, the GUIDED target, the
+speed override, the RTL phase, the time landed) and makes every change to it (entering a mode
+and what that resets, arming, disarming, take-off, ...), and the setpoints of the modes that
+have no part (hold, RTL, land here). :class:`Autopilot` holds it and the event counters, changes
+mode (entering AUTO only when the mission executor allows it), hands each received message to
+the part that answers it, and runs the per-step logic: the setpoint of each mode (GUIDED and
+AUTO from their parts), take-off done, mission progress, landing and disarm, the GCS failsafe,
+and collisions.
+
+Its parts, each in its own module and each owning only its own state: :mod:`.commands` (SET_MODE
+and commands), :mod:`.guided` (GUIDED targets), :mod:`.mission_execution` (AUTO through the
+stored mission), :mod:`.streams` (message intervals and telemetry) and :mod:`.failsafe` (the GCS
+failsafe). The core wires them: each is given a read-only :class:`FlightView` of the flight state
+and the core's narrow callables it needs (``set_mode``, ``disarm``, ``hold_at``, ...), and
+:mod:`.commands` the other parts' command handlers; no part knows the core or another part. The
+mission protocol is :mod:`sitl.vehicle.mission`, the parameters :mod:`sitl.vehicle.params` (in
+force: :mod:`.tuning`). Every time is simulated seconds.
 
 No I/O: the :class:`Autopilot` is fed decoded MAVLink messages and the vehicle's navigation state
 with the simulated time, and returns the messages to send and the setpoint the low-level
@@ -19,155 +28,246 @@ controller should track.
 from __future__ import annotations
 
 import math
-from typing import Any
 
 from vehicles.mavlink import CopterMode, MAVLinkMessage, RoverMode, mav_type, mavlink
 from vehicles.scenario import GeoOrigin, VehicleKind, VehicleSpec, World
 from sitl.vehicle.mission import MissionServer
-from sitl.vehicle.params import ParamServer
 from sitl.vehicle.autopilot.commands import Commands
 from sitl.vehicle.autopilot.failsafe import GcsFailsafe
+from sitl.vehicle.autopilot.flight_state import (FlightState, FlightView, PositionEnuM,
+                                                 SetpointMemo)
 from sitl.vehicle.autopilot.guided import GuidedTargets
 from sitl.vehicle.autopilot.mission_execution import MissionExecutor
-from sitl.vehicle.autopilot.records import (IDLE, AutopilotConfig, NavState, Setpoint,
-                                            SetpointKind, _Counters, note_statustext, statustext)
+from sitl.vehicle.autopilot.records import (IDLE, AutopilotConfig, GuidedTarget, NavState,
+                                            Setpoint, SetpointKind, _Counters, note_statustext,
+                                            statustext)
 from sitl.vehicle.autopilot.streams import Streams
-
-#: the rover's WP_PIVOT_ANGLE before a ground station sets it (deg): its follower's own
-DEFAULT_PIVOT_ANGLE_DEG = 40.0
-#: the rover's PSC_POS_P before a ground station sets it (1/s): its follower's own gain
-DEFAULT_POS_P = 1.0
+from sitl.vehicle.autopilot.tuning import Tuning, default_params
 
 
-class _PartAttribute:
-    """An attribute of the autopilot that one of its parts keeps, read and written through (so
-    that, say, ``autopilot.failsafe`` is the GCS failsafe's ``triggered``)."""
+class Flight:
+    """The flight state of one autopilot, its changes and the setpoints made of it alone.
 
-    def __init__(self, part: str, name: str, doc: str) -> None:
-        self.part, self.name, self.__doc__ = part, name, doc
+    The :class:`Autopilot` passes its bound methods to the parts as their narrow callables
+    (``disarm``, ``hold_at``, ``set_guided``, ...) and its :attr:`view` as what they read."""
 
-    def __get__(self, autopilot: Autopilot | None, owner: type | None = None) -> Any:
-        if autopilot is None:
-            return self
-        return getattr(getattr(autopilot, self.part), self.name)
+    def __init__(self, mode: CopterMode | RoverMode, is_copter: bool,
+                 home_enu_m: PositionEnuM, tuning: Tuning) -> None:
+        self.state = FlightState(mode)
+        #: the read-only view the parts are given
+        self.view = FlightView(self.state)
+        self.is_copter = is_copter
+        self.home_enu_m = home_enu_m
+        self.tuning = tuning
+        self.setpoint_of = SetpointMemo()
 
-    def __set__(self, autopilot: Autopilot, value: Any) -> None:
-        setattr(getattr(autopilot, self.part), self.name, value)
+    # -- changes of the flight state ----------------------------------------------------------
+    def be_in(self, mode: CopterMode | RoverMode) -> None:
+        """Be in ``mode`` (without what entering it resets: see :meth:`enter`)."""
+        self.state.mode = mode
+        self.state.mode_name = mode.name
+
+    def be_armed(self, armed: bool) -> None:
+        """Be armed or not (without what :meth:`arm` and :meth:`disarm` do)."""
+        self.state.armed = armed
+
+    def enter(self, mode: CopterMode | RoverMode, nav: NavState) -> None:
+        """Enter ``mode``: drop the GUIDED target, end the RTL landing, hold where the vehicle
+        is and (but in GUIDED) end the take-off."""
+        self.be_in(mode)
+        state = self.state
+        state.guided = GuidedTarget()
+        state.rtl_phase_land = False
+        state.hold_enu_m = nav.pos_enu_m
+        if mode.name != "GUIDED":
+            state.taking_off_to_m = None
+
+    def arm(self, t_s: float, nav: NavState) -> None:
+        """Arm, holding where the vehicle is (on the ground since now)."""
+        state = self.state
+        state.armed = True
+        state.landed_since_s = t_s
+        state.hold_enu_m = nav.pos_enu_m
+
+    def disarm(self, why: str) -> list[MAVLinkMessage]:
+        """Disarm now (a command, a landing, the failsafe), saying ``why``."""
+        state = self.state
+        state.armed = False
+        state.taking_off_to_m = None
+        state.guided = GuidedTarget()
+        return statustext(mavlink.MAV_SEVERITY_INFO, why)
+
+    def take_off(self, target_enu_m: PositionEnuM) -> None:
+        """Take off in GUIDED to ``target_enu_m`` (its altitude the take-off's)."""
+        self.state.taking_off_to_m = target_enu_m[2]
+        self.state.guided = GuidedTarget(target_enu_m=target_enu_m)
+
+    def hold_at(self, pos_enu_m: PositionEnuM) -> None:
+        self.state.hold_enu_m = pos_enu_m
+
+    def set_guided(self, target: GuidedTarget) -> None:
+        self.state.guided = target
+
+    def set_speed_override(self, speed_mps: float) -> None:
+        self.state.speed_override_mps = speed_mps
+
+    def end_rtl_landing(self) -> None:
+        self.state.rtl_phase_land = False
+
+    def set_landed_since(self, t_s: float | None) -> None:
+        """The vehicle has been on the ground armed since ``t_s`` (None: it is not)."""
+        self.state.landed_since_s = t_s
+
+    def update(self, nav: NavState) -> None:
+        """After a physics step: the take-off ends at its altitude."""
+        state = self.state
+        if state.taking_off_to_m is not None and nav.pos_enu_m[2] >= state.taking_off_to_m - 0.1:
+            state.taking_off_to_m = None
+
+    # -- what the state asks of the vehicle ---------------------------------------------------
+    def speed_mps(self) -> float:
+        """The speed asked of the vehicle now: a DO_CHANGE_SPEED's, else the cruise speed."""
+        return self.state.speed_override_mps or self.tuning.cruise_speed_mps
+
+    def hold_setpoint(self, nav: NavState) -> Setpoint:
+        """Copter: hover where the hold began; rover: stop (ArduPilot Rover HOLD)."""
+        state = self.state
+        if not state.armed or not self.is_copter or \
+                (nav.on_ground and state.taking_off_to_m is None):
+            return IDLE
+        target = state.hold_enu_m or nav.pos_enu_m
+        return self.setpoint_of(SetpointKind.POSITION, target)
+
+    def land_setpoint(self, nav: NavState) -> Setpoint:
+        """LAND: descend where the hold began."""
+        x, y, _ = self.state.hold_enu_m or nav.pos_enu_m
+        return Setpoint(SetpointKind.LAND, (x, y, 0.0))
+
+    def rtl_setpoint(self, nav: NavState) -> Setpoint:
+        """Home: a rover drives there; a copter flies there at ``RTL_ALT`` or above, then lands."""
+        hx, hy, _ = self.home_enu_m
+        if not self.is_copter:
+            return Setpoint(SetpointKind.POSITION, (hx, hy, 0.0))
+        if nav.on_ground:
+            return IDLE
+        state = self.state
+        if state.rtl_phase_land or math.hypot(nav.pos_enu_m[0] - hx, nav.pos_enu_m[1] - hy) \
+                <= self.tuning.wp_radius_m:
+            state.rtl_phase_land = True
+            return Setpoint(SetpointKind.LAND, (hx, hy, 0.0))
+        rtl_alt_m = self.tuning.rtl_alt_m
+        alt = max(nav.pos_enu_m[2], rtl_alt_m) if state.hold_enu_m is None \
+            else max(state.hold_enu_m[2], rtl_alt_m)
+        return Setpoint(SetpointKind.POSITION, (hx, hy, alt))
 
 
 class Autopilot:
     """The autopilot state machine of one simulated vehicle.
 
-    Its parts: :attr:`commands` (modes and commands), :attr:`guided_targets`,
-    :attr:`mission_executor`, :attr:`streams` and :attr:`gcs_failsafe`. ``telemetry(t_s, nav)``
-    (the streamed messages due at ``t_s``) is :meth:`Streams.telemetry` itself, bound in
-    ``__init__``: it is called every step."""
+    Its state: :attr:`flight` (the flight state and its changes; :attr:`mode`, :attr:`armed`,
+    :attr:`guided` and :attr:`speed_override_mps` are fields of it) and :attr:`counters`. Its
+    parts: :attr:`commands`, :attr:`guided_targets`, :attr:`mission_executor`, :attr:`streams`
+    and :attr:`gcs_failsafe`. ``telemetry(t_s, nav)`` (the streamed messages due at ``t_s``) is
+    :meth:`Streams.telemetry` itself, bound in ``__init__``: it is called every step."""
 
     def __init__(self, spec: VehicleSpec, world: World, config: AutopilotConfig,
-                 home_enu_m: tuple[float, float, float] | None = None) -> None:
+                 home_enu_m: PositionEnuM | None = None) -> None:
         self.spec = spec
         self.kind = spec.kind
         self.world = world
         self.origin: GeoOrigin = world.origin
         self.config = config
         self.mav_type = mav_type(spec.kind)
-        self.is_copter = spec.kind is VehicleKind.QUADROTOR
-        self.mode = CopterMode.STABILIZE if self.is_copter else RoverMode.MANUAL
-        self.armed = False
+        self.is_copter = is_copter = spec.kind is VehicleKind.QUADROTOR
         self.home_enu_m = home_enu_m or (spec.start_m[0], spec.start_m[1], 0.0)
         #: where the local frame's origin is in the arena (m ENU)
         self.local_origin_enu_m = self.home_enu_m if config.origin_at_start else (0.0, 0.0, 0.0)
         self.mission = MissionServer(spec.kind, world, self.origin)
-        rtl_alt_m = config.rtl_alt_m or spec.altitude_m or 1.0
-        yaw_rate_deg = math.degrees(spec.max_yaw_rate_radps or math.radians(90.0))
-        self.params = ParamServer(spec.kind, {
-            "SYSID_THISMAV": config.sysid, "FS_GCS_TIMEOUT": config.gcs_timeout_s,
-            "WPNAV_RADIUS": config.wp_radius_m * 100.0, "WP_RADIUS": config.wp_radius_m,
-            "RTL_ALT": rtl_alt_m * 100.0, "DISARM_DELAY": config.disarm_delay_s,
-            "WPNAV_SPEED": spec.max_speed_mps * 100.0, "WP_SPEED": spec.max_speed_mps,
-            "CRUISE_SPEED": spec.max_speed_mps, "WP_PIVOT_ANGLE": DEFAULT_PIVOT_ANGLE_DEG,
-            "WP_PIVOT_RATE": yaw_rate_deg, "PSC_POS_P": DEFAULT_POS_P})
-        self.hold_enu_m: tuple[float, float, float] | None = None
-        self.taking_off_to_m: float | None = None
-        self.speed_override_mps: float | None = None
-        self.rtl_phase_land = False
-        self.landed_since_s: float | None = None
+        self.params = default_params(spec, config)
+        self.tuning = tuning = Tuning(self.params, is_copter)
+        self.flight = fl = Flight(CopterMode.STABILIZE if is_copter else RoverMode.MANUAL,
+                                  is_copter, self.home_enu_m, tuning)
+        self._state = fl.state  # read here, written through self.flight only
+        view = fl.view
         self.counters = _Counters()
-        self._last_setpoint = IDLE  # see setpoint_of
         #: Corrupt datagrams the owner of the link counted (reported in SYS_STATUS.errors_comm).
         self.bad_input_count = 0
-        self.commands = Commands(self)
-        self.guided_targets = GuidedTargets(self)
-        self.mission_executor = MissionExecutor(self)
-        self.streams = Streams(self, self.mission_executor.mission_current)
-        self.gcs_failsafe = GcsFailsafe(self)
+        takeoff_alt_m = spec.altitude_m or 1.0
+        self.guided_targets = GuidedTargets(
+            view, is_copter, world, self.local_origin_enu_m, config.velocity_target_timeout_s,
+            set_guided=fl.set_guided, hold_at=fl.hold_at, setpoint_of=fl.setpoint_of,
+            hold_setpoint=fl.hold_setpoint, speed_mps=fl.speed_mps)
+        self.mission_executor = MissionExecutor(
+            view, tuning, is_copter, self.mission, self.home_enu_m, takeoff_alt_m,
+            set_mode=self.set_mode, hold_at=fl.hold_at, set_speed_override=fl.set_speed_override,
+            end_rtl_landing=fl.end_rtl_landing, setpoint_of=fl.setpoint_of,
+            hold_setpoint=fl.hold_setpoint, rtl_setpoint=fl.rtl_setpoint, speed_mps=fl.speed_mps)
+        self.gcs_failsafe = GcsFailsafe(view, tuning, is_copter, config.gcs_failsafe_rtl,
+                                        self.counters, disarm=fl.disarm, set_mode=self.set_mode)
+        self.streams = Streams(self, mission_current=self.mission_executor.mission_current,
+                               failsafe=self.gcs_failsafe.triggered)
+        self.commands = Commands(
+            view, is_copter, takeoff_alt_m, self.counters, set_mode=self.set_mode, arm=fl.arm,
+            disarm=fl.disarm, take_off=fl.take_off, set_speed_override=fl.set_speed_override,
+            handlers={**self.guided_targets.command_handlers(),
+                      **self.mission_executor.command_handlers(),
+                      **self.streams.command_handlers()})
+        #: the stream intervals by message id (0: off): the streams' own table, to read
+        self.intervals_s = self.streams.intervals_s
         self.telemetry = self.streams.telemetry  # no wrapper: called every step
 
+    # -- the flight state (read by the vehicle, the harness and tests) ------------------------
     @property
     def mode(self) -> CopterMode | RoverMode:
-        return self._mode
+        return self._state.mode
 
     @mode.setter
     def mode(self, mode: CopterMode | RoverMode) -> None:
-        self._mode = mode
-        self.mode_name = mode.name  # read every step, and an enum's name is a slow descriptor
+        """Be in ``mode`` (without what entering it resets: that is :meth:`set_mode`)."""
+        self.flight.be_in(mode)
 
-    # -- the state of the parts, as attributes of the autopilot ---------------------------------
-    guided = _PartAttribute("guided_targets", "current", "The GUIDED target in force.")
-    run = _PartAttribute("mission_executor", "run", "Progress through the stored mission.")
-    gcs_last_heartbeat_s = _PartAttribute("gcs_failsafe", "last_heartbeat_s",
-                                          "When a GCS HEARTBEAT was last heard (None: never).")
-    failsafe = _PartAttribute("gcs_failsafe", "triggered",
-                              "The GCS failsafe has triggered and not yet cleared.")
-    intervals_s = _PartAttribute("streams", "intervals_s",
-                                 "Stream intervals by message id (0: off).")
-    next_due_s = _PartAttribute("streams", "next_due_s",
-                                "When each streamed message is next due, by message id.")
-
-    # -- parameters in force ------------------------------------------------------------------
     @property
-    def gcs_timeout_s(self) -> float:
-        return self.params["FS_GCS_TIMEOUT"]
+    def mode_name(self) -> str:
+        return self._state.mode_name
 
+    @property
+    def armed(self) -> bool:
+        return self._state.armed
+
+    @armed.setter
+    def armed(self, armed: bool) -> None:
+        """Be armed or not (without what arming or disarming does)."""
+        self.flight.be_armed(armed)
+
+    @property
+    def guided(self) -> GuidedTarget:
+        """The GUIDED target in force."""
+        return self._state.guided
+
+    @guided.setter
+    def guided(self, target: GuidedTarget) -> None:
+        self.flight.set_guided(target)
+
+    @property
+    def speed_override_mps(self) -> float | None:
+        return self._state.speed_override_mps
+
+    # -- parameters in force (read by the vehicle's controller) --------------------------------
     @property
     def wp_radius_m(self) -> float:
-        return self.params["WPNAV_RADIUS"] / 100.0 if self.is_copter else self.params["WP_RADIUS"]
-
-    @property
-    def cruise_speed_mps(self) -> float:
-        """The speed of AUTO and GUIDED (a DO_CHANGE_SPEED overrides it): Copter's
-        WPNAV_SPEED; Rover's WP_SPEED, or CRUISE_SPEED where WP_SPEED is 0 (as on ArduPilot)."""
-        if self.is_copter:
-            return self.params["WPNAV_SPEED"] / 100.0
-        return self.params["WP_SPEED"] or self.params["CRUISE_SPEED"]
-
-    @property
-    def speed_mps(self) -> float:
-        """The speed asked of the vehicle now: a DO_CHANGE_SPEED's, else the cruise speed."""
-        return self.speed_override_mps or self.cruise_speed_mps
+        return self.tuning.wp_radius_m
 
     @property
     def pivot_angle_rad(self) -> float:
-        """Rover: the heading error past which it turns in place (WP_PIVOT_ANGLE)."""
-        return math.radians(self.params["WP_PIVOT_ANGLE"]) if not self.is_copter else math.pi
+        return self.tuning.pivot_angle_rad
 
     @property
     def pivot_rate_radps(self) -> float:
-        """Rover: the yaw rate it turns in place at, at the most (WP_PIVOT_RATE)."""
-        return math.radians(self.params["WP_PIVOT_RATE"]) if not self.is_copter else math.inf
+        return self.tuning.pivot_rate_radps
 
     @property
     def pos_p_per_s(self) -> float:
-        """Rover: the position gain, m/s of speed per m from the target (PSC_POS_P)."""
-        return self.params["PSC_POS_P"] if not self.is_copter else DEFAULT_POS_P
-
-    @property
-    def disarm_delay_s(self) -> float:
-        return self.params["DISARM_DELAY"] if self.is_copter else 0.0
-
-    @property
-    def rtl_alt_m(self) -> float:
-        return self.params["RTL_ALT"] / 100.0 if self.is_copter else 0.0
+        return self.tuning.pos_p_per_s
 
     # ==========================================================================================
     # Inputs
@@ -201,62 +301,44 @@ class Autopilot:
             self.streams.on_request_data_stream(msg, t_s)
         return []
 
+    # ==========================================================================================
+    # Mode changes (the parts ask for them through this)
     def set_mode(self, number: int, t_s: float, nav: NavState) -> tuple[bool, str]:
-        """Change mode by ArduPilot number; returns (accepted, the reason or announcement)."""
-        return self.commands.set_mode(number, t_s, nav)
+        """Change mode by ArduPilot number; returns (accepted, the reason or announcement).
+        Entering a mode resets what :meth:`Flight.enter` resets; AUTO resumes the mission."""
+        modes = CopterMode if self.is_copter else RoverMode
+        try:
+            mode = modes(number)
+        except ValueError:
+            return False, f"Mode change to {number} failed: unknown mode"
+        if mode == self._state.mode:
+            return True, ""
+        if mode.name == "AUTO":
+            ok, why = self.mission_executor.can_enter_auto(nav)
+            if not ok:
+                return False, why
+        self.flight.enter(mode, nav)
+        if mode.name == "AUTO":
+            self.mission_executor.enter_auto(nav)
+        return True, f"Mode {mode.name}"
 
     # ==========================================================================================
     # Per-step logic
     def setpoint(self, t_s: float, nav: NavState) -> Setpoint:
         """What the low-level controller tracks during the next physics step."""
-        if not self.armed:
+        state = self._state
+        if not state.armed:
             return IDLE
-        name = self.mode_name
+        name = state.mode_name
         if name == "AUTO":
             return self.mission_executor.setpoint(nav)
         if name == "GUIDED":
             return self.guided_targets.setpoint(t_s, nav)
         if name == "RTL":
-            return self.rtl_setpoint(nav)
+            return self.flight.rtl_setpoint(nav)
         if name == "LAND":
-            x, y, _ = self.hold_enu_m or nav.pos_enu_m
-            return Setpoint(SetpointKind.LAND, (x, y, 0.0))
-        return self.hold_setpoint(nav)
-
-    def setpoint_of(self, kind: SetpointKind,
-                    target_enu_m: tuple[float, float, float] | None = None,
-                    vel_enu_mps: tuple[float, float, float] | None = None,
-                    speed_mps: float | None = None) -> Setpoint:
-        """The setpoint of these values: the previous one again when they are the very same
-        objects (and the same speed), as they are for as long as a target holds (many
-        steps)."""
-        last = self._last_setpoint
-        if last.kind is not kind or last.target_enu_m is not target_enu_m \
-                or last.vel_enu_mps is not vel_enu_mps or last.speed_mps != speed_mps:
-            last = self._last_setpoint = Setpoint(kind, target_enu_m, vel_enu_mps, speed_mps)
-        return last
-
-    def hold_setpoint(self, nav: NavState) -> Setpoint:
-        """Copter: hover where the hold began; rover: stop (ArduPilot Rover HOLD)."""
-        if not self.armed or not self.is_copter or (nav.on_ground and self.taking_off_to_m is None):
-            return IDLE
-        target = self.hold_enu_m or nav.pos_enu_m
-        return self.setpoint_of(SetpointKind.POSITION, target)
-
-    def rtl_setpoint(self, nav: NavState) -> Setpoint:
-        """Home: a rover drives there; a copter flies there at ``RTL_ALT`` or above, then lands."""
-        hx, hy, _ = self.home_enu_m
-        if not self.is_copter:
-            return Setpoint(SetpointKind.POSITION, (hx, hy, 0.0))
-        if nav.on_ground:
-            return IDLE
-        if self.rtl_phase_land or math.hypot(nav.pos_enu_m[0] - hx, nav.pos_enu_m[1] - hy) \
-                <= self.wp_radius_m:
-            self.rtl_phase_land = True
-            return Setpoint(SetpointKind.LAND, (hx, hy, 0.0))
-        alt = max(nav.pos_enu_m[2], self.rtl_alt_m) if self.hold_enu_m is None \
-            else max(self.hold_enu_m[2], self.rtl_alt_m)
-        return Setpoint(SetpointKind.POSITION, (hx, hy, alt))
+            return self.flight.land_setpoint(nav)
+        return self.flight.hold_setpoint(nav)
 
     def update(self, t_s: float, nav: NavState) -> list[MAVLinkMessage]:
         """After a physics step: mission progress, take-off and landing, expiries, failsafes."""
@@ -265,14 +347,37 @@ class Autopilot:
         out += retry
         if note:
             out += statustext(mavlink.MAV_SEVERITY_WARNING, note)
-        if self.taking_off_to_m is not None and nav.pos_enu_m[2] >= self.taking_off_to_m - 0.1:
-            self.taking_off_to_m = None
-        if self.armed and self.mode_name == "AUTO":
+        self.flight.update(nav)
+        state = self._state
+        if state.armed and state.mode_name == "AUTO":
             out += self.mission_executor.progress(t_s, nav)
-        if self.armed and self.is_copter:
-            out += self.mission_executor.landing_and_disarm(t_s, nav)
+        if state.armed and self.is_copter:
+            out += self._landing_and_disarm(t_s, nav)
         out += self.gcs_failsafe.update(t_s, nav)
         return out
+
+    def _landing_and_disarm(self, t_s: float, nav: NavState) -> list[MAVLinkMessage]:
+        """Copter: disarm after a landing, or after ``DISARM_DELAY`` seconds armed on the
+        ground."""
+        state, flight = self._state, self.flight
+        if not nav.on_ground or state.taking_off_to_m is not None:
+            flight.set_landed_since(None)
+            return []
+        run = self.mission_executor.run
+        auto = state.mode_name == "AUTO"
+        landing = state.mode_name in ("LAND", "RTL") or run.landing or \
+            (auto and run.complete and state.rtl_phase_land)
+        if auto and self.mission_executor.at_takeoff():
+            flight.set_landed_since(None)
+            return []
+        if landing and nav.vel_enu_mps[2] >= -1e-3:
+            return flight.disarm("Land complete: disarming")
+        if state.landed_since_s is None:
+            flight.set_landed_since(t_s)
+        delay_s = self.tuning.disarm_delay_s
+        if delay_s > 0 and t_s - state.landed_since_s >= delay_s:
+            return flight.disarm("Auto disarmed")
+        return []
 
     def collided(self, t_s: float, obstacle_indices: tuple[int, ...],
                  nav: NavState) -> list[MAVLinkMessage]:
@@ -282,8 +387,8 @@ class Autopilot:
         names = ",".join(str(i) for i in obstacle_indices)
         out = statustext(mavlink.MAV_SEVERITY_CRITICAL,
                          f"Collision: obstacle {names} at ({x:.2f},{y:.2f})")
-        if not self.is_copter and self.mode != RoverMode.HOLD:  # as ArduPilot's crash check
-            ok, note = self.commands.set_mode(RoverMode.HOLD, t_s, nav)
+        if not self.is_copter and self._state.mode != RoverMode.HOLD:  # as ArduPilot's crash check
+            ok, note = self.set_mode(RoverMode.HOLD, t_s, nav)
             out += note_statustext(note, ok)
         return out
 
@@ -291,8 +396,6 @@ class Autopilot:
         """Mission items reached since the last call (for harness bookkeeping)."""
         return self.mission_executor.take_reached()
 
-    # ==========================================================================================
-    # Telemetry (streamed by ``telemetry``, bound in __init__)
     def build(self, msg_id: int, t_s: float, nav: NavState) -> MAVLinkMessage | None:
         """The current value of one message by id (None if this vehicle does not send it)."""
         return self.streams.build(msg_id, t_s, nav)

@@ -1,8 +1,9 @@
 """The autopilot's records and constants: what it hands the low-level controller
 (:class:`Setpoint` of a :class:`SetpointKind`, :data:`IDLE`), what it is told of its vehicle
-(:class:`NavState`), how it is configured (:class:`AutopilotConfig`), its event counters, the mode
-sets and magic numbers of ArduPilot it follows, and the STATUSTEXT messages it says things with
-(:func:`statustext`, :func:`note_statustext`).
+(:class:`NavState`), the GUIDED target in force (:class:`GuidedTarget`), how it is configured
+(:class:`AutopilotConfig`), its event counters, the mode sets and magic numbers of ArduPilot it
+follows, and the STATUSTEXT messages it says things with (:func:`statustext`,
+:func:`note_statustext`).
 
 Every time is simulated seconds.
 """
@@ -50,6 +51,16 @@ class NavState:
 
 
 @dataclass(frozen=True)
+class GuidedTarget:
+    """The GUIDED target in force: a position, or a velocity until ``vel_expiry_s``; neither
+    (the default) holds."""
+
+    target_enu_m: tuple[float, float, float] | None = None
+    vel_enu_mps: tuple[float, float, float] | None = None
+    vel_expiry_s: float = 0.0
+
+
+@dataclass(frozen=True)
 class AutopilotConfig:
     sysid: int
     gcs_timeout_s: float = 5.0
@@ -92,6 +103,8 @@ def note_statustext(note: str, ok: bool) -> list[MAVLinkMessage]:
 
 @dataclass
 class _Counters:
+    """The autopilot's event counts (the core and the parts that count are given this one)."""
+
     commands: int = 0
     unsupported_commands: int = 0
     collisions: int = 0

@@ -5,7 +5,8 @@ positions, attitude, home, origin, AUTOPILOT_VERSION; MISSION_CURRENT comes from
 executor).
 
 :class:`Streams` owns the intervals and the next-due times; it builds from a read-only view of the
-autopilot (:class:`AutopilotView`). Every time is simulated seconds.
+autopilot (:class:`AutopilotView`), asks the GCS failsafe whether it has triggered and the mission
+executor for MISSION_CURRENT through callables the core passes. Every time is simulated seconds.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from vehicles.frames import enu_to_geodetic, enu_to_ned, yaw_enu_to_heading
 from vehicles.mavlink import (CopterMode, MAVLinkMessage, RoverMode, mavlink, message_id,
                               message_name)
 from vehicles.scenario import GeoOrigin, VehicleSpec
+from sitl.vehicle.autopilot.flight_state import CommandHandler, CommandPosition
 from sitl.vehicle.autopilot.records import SW_VERSION, AutopilotConfig, NavState
 
 #: the largest int32, MESSAGE_INTERVAL.interval_us's type [us]
@@ -80,24 +82,68 @@ class AutopilotView(Protocol):
     mav_type: int
     home_enu_m: tuple[float, float, float]
     local_origin_enu_m: tuple[float, float, float]
-    mode: CopterMode | RoverMode
-    mode_name: str
-    armed: bool
-    failsafe: bool
     bad_input_count: int
+
+    @property
+    def mode(self) -> CopterMode | RoverMode: ...
+
+    @property
+    def mode_name(self) -> str: ...
+
+    @property
+    def armed(self) -> bool: ...
 
 
 class Streams:
     """The streamed messages of one autopilot: their intervals, when each is next due, and how
-    each message is built."""
+    each message is built.
 
-    def __init__(self, autopilot: AutopilotView,
-                 mission_current: Callable[[], MAVLinkMessage]) -> None:
+    Its ports: ``autopilot`` (read only), ``mission_current`` (MISSION_CURRENT, built by the
+    mission executor) and ``failsafe`` (whether the GCS failsafe has triggered)."""
+
+    def __init__(self, autopilot: AutopilotView, *,
+                 mission_current: Callable[[], MAVLinkMessage],
+                 failsafe: Callable[[], bool]) -> None:
         self.ap = autopilot
-        self._mission_current = mission_current  # MISSION_CURRENT, built by the mission executor
+        self._mission_current = mission_current
+        self._failsafe = failsafe
         self.intervals_s = {message_id(n): v for n, v in DEFAULT_INTERVALS_S.items()}
         self.next_due_s: dict[int, float] = {}
         self._earliest_due_s = -math.inf
+
+    def command_handlers(self) -> dict[int, CommandHandler]:
+        """The commands this part answers (handed on by :mod:`.commands`)."""
+        R = mavlink
+        return {R.MAV_CMD_SET_MESSAGE_INTERVAL: self._cmd_set_interval,
+                R.MAV_CMD_GET_MESSAGE_INTERVAL: self._cmd_get_interval,
+                R.MAV_CMD_REQUEST_MESSAGE: self._cmd_request_message,
+                R.MAV_CMD_GET_HOME_POSITION: self._cmd_get_home_position,
+                R.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self._cmd_autopilot_capabilities}
+
+    # -- commands -----------------------------------------------------------------------------
+    def _cmd_set_interval(self, params: list[float], pos: CommandPosition, t_s: float,
+                          nav: NavState) -> tuple[int, list[MAVLinkMessage]]:
+        return self.set_interval(int(params[0]), params[1], t_s), []
+
+    def _cmd_get_interval(self, params: list[float], pos: CommandPosition, t_s: float,
+                          nav: NavState) -> tuple[int, list[MAVLinkMessage]]:
+        return self.get_interval(int(params[0]))
+
+    def _cmd_request_message(self, params: list[float], pos: CommandPosition, t_s: float,
+                             nav: NavState) -> tuple[int, list[MAVLinkMessage]]:
+        msg = self.build(int(params[0]), t_s, nav)
+        return (mavlink.MAV_RESULT_ACCEPTED, [msg]) if msg is not None \
+            else (mavlink.MAV_RESULT_UNSUPPORTED, [])
+
+    def _cmd_get_home_position(self, params: list[float], pos: CommandPosition, t_s: float,
+                               nav: NavState) -> tuple[int, list[MAVLinkMessage]]:
+        return mavlink.MAV_RESULT_ACCEPTED, [self.build(mavlink.MAVLINK_MSG_ID_HOME_POSITION,
+                                                        t_s, nav)]
+
+    def _cmd_autopilot_capabilities(self, params: list[float], pos: CommandPosition, t_s: float,
+                                    nav: NavState) -> tuple[int, list[MAVLinkMessage]]:
+        return mavlink.MAV_RESULT_ACCEPTED, [self.build(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                                                        t_s, nav)]
 
     # -- intervals ----------------------------------------------------------------------------
     def set_interval(self, msg_id: int, interval_us: float, t_s: float) -> int:
@@ -183,7 +229,7 @@ class Streams:
             base |= R.MAV_MODE_FLAG_GUIDED_ENABLED | R.MAV_MODE_FLAG_STABILIZE_ENABLED
         if ap.mode_name == "AUTO":
             base |= R.MAV_MODE_FLAG_AUTO_ENABLED
-        if ap.failsafe:
+        if self._failsafe():
             status = R.MAV_STATE_CRITICAL
         else:
             status = R.MAV_STATE_ACTIVE if ap.armed else R.MAV_STATE_STANDBY

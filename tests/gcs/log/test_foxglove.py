@@ -12,15 +12,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fusion.schemas import map_to_json, pose_to_json
+from fusion.bus.codecs import map_to_json, pose_to_json
 from gcs.log import foxglove as fx
+from gcs.log import foxglove_schemas as fxs
 
-VALIDATORS = {name: jsonschema.Draft202012Validator(s) for name, s in fx.SCHEMAS.items()}
+VALIDATORS = {name: jsonschema.Draft202012Validator(s) for name, s in fxs.SCHEMAS.items()}
 SYSIDS = {1: "uav", 2: "ugv"}
 
 
 def _check(topic, msg):
-    VALIDATORS[fx.channel_schema(topic)].validate(msg)
+    VALIDATORS[fxs.channel_schema(topic)].validate(msg)
 
 
 def _feature(fid, sigma, sources, x=1.0, y=2.0):
@@ -81,16 +82,16 @@ def _xy(points):
 
 
 def test_schemas_are_valid_and_named():
-    assert set(fx.SCHEMAS) == {"foxglove.SceneUpdate", "foxglove.PosesInFrame",
+    assert set(fxs.SCHEMAS) == {"foxglove.SceneUpdate", "foxglove.PosesInFrame",
                                "foxglove.FrameTransform", "foxglove.LocationFix", "foxglove.Log"}
-    for name, schema in fx.SCHEMAS.items():
+    for name, schema in fxs.SCHEMAS.items():
         jsonschema.Draft202012Validator.check_schema(schema)
         assert schema["title"] == name
-    for ch in fx.CHANNELS:
-        assert fx.channel_schema(ch.topic) == ch.schema_name in fx.SCHEMAS
-    assert fx.channel_schema("/foxglove/uav/location") == "foxglove.LocationFix"
+    for ch in fxs.CHANNELS:
+        assert fxs.channel_schema(ch.topic) == ch.schema_name in fxs.SCHEMAS
+    assert fxs.channel_schema("/foxglove/uav/location") == "foxglove.LocationFix"
     with pytest.raises(KeyError):
-        fx.channel_schema("/foxglove/nope")
+        fxs.channel_schema("/foxglove/nope")
 
 
 def test_every_builder_validates(paper):
@@ -118,17 +119,17 @@ def test_scene_entities_carry_every_array(paper):
 @settings(max_examples=300)
 @given(st.floats(min_value=0.0, max_value=1e6, allow_nan=False))
 def test_timestamp_round_trip(t):
-    ts = fx.timestamp(t)
+    ts = fxs.timestamp(t)
     assert isinstance(ts["sec"], int) and isinstance(ts["nsec"], int)
     assert 0 <= ts["nsec"] < 1_000_000_000
     assert abs(ts["sec"] + ts["nsec"] / 1e9 - t) <= 1e-9
 
 
 def test_timestamp_carries_and_rejects():
-    assert fx.timestamp(1.9999999999) == {"sec": 2, "nsec": 0}
+    assert fxs.timestamp(1.9999999999) == {"sec": 2, "nsec": 0}
     for bad in (-1.0, math.nan, math.inf):
         with pytest.raises(ValueError):
-            fx.timestamp(bad)
+            fxs.timestamp(bad)
 
 
 def test_yaw_90_rotates_x_onto_y_and_transform_is_the_pose():

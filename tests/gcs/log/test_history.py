@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fusion.history import HistoryError, is_history_key, is_scan_key, take_history
+from fusion.bus.history import HistoryError, is_history_key, is_scan_key, take_history
 from gcs.log.history import History
 
 KEYS = ["coopnav/uav/obstacles", "coopnav/ugv/obstacles", "coopnav/uav/targets",

@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fusion.bus import encode_payload
-from fusion.schemas import pose_to_json
+from fusion.bus.session import encode_payload
+from fusion.bus.codecs import pose_to_json
 from gcs.log.mcaplog import (ANY_JSON_SCHEMA, RUN_METADATA, LogError, LogWriter, bus_schema,
                          read_log)
 from vehicles.scenario import resolve_scenario

@@ -11,13 +11,14 @@ import time
 import numpy as np
 import pytest
 
-from fusion.bus import Bus, BusConfig, encode_payload, query, wait_for_subscriber
-from fusion.history import HISTORY_KEY
-from fusion.obstacle_map import Feature
-from fusion.schemas import map_to_json, pose_to_json
+from fusion.bus.session import Bus, encode_payload, query, wait_for_subscriber
+from fusion.bus.config import BusConfig
+from fusion.bus.history import HISTORY_KEY
+from fusion.mapping.features import Feature
+from fusion.bus.codecs import map_to_json, pose_to_json
 from gcs.log.mcaplog import LogWriter, read_log
 from gcs.log.record import Recording
-from sitl.system.launcher import coopnav_argv, free_port
+from sitl.run.launcher import coopnav_argv, free_port
 from vehicles.scenario import load_scenario, resolve_scenario
 
 

@@ -12,15 +12,16 @@ import numpy as np
 import pytest
 from shapely.geometry import Point
 
-from fusion.bus import encode_payload
-from fusion.obstacle_map import Feature
-from fusion.schemas import map_to_json, pose_to_json, scan_to_json
+from fusion.bus.session import encode_payload
+from fusion.mapping.features import Feature
+from fusion.bus.codecs import map_to_json, pose_to_json, scan_to_json
 from vehicles.scenario import load_scenario, resolve_scenario
 from vehicles.sensors import Scan
 
 from gcs.log.mcaplog import LogWriter, bus_schema, read_log
-from gcs.log.replay import (ReplayOptions, Scene, csv_name, format_measures, measures, plot_at,
-                        publish_log, run_replay, scene_at, write_csv)
+from gcs.log.replay import ReplayOptions, csv_name, publish_log, run_replay, write_csv
+from gcs.log.measures import format_measures, measures
+from gcs.log.scene import Scene, plot_at, scene_at
 
 SPEED = 0.25        # m/s, the UGV's
 RATE = 10.0         # truth poses per simulated second
@@ -551,7 +552,8 @@ def test_run_replay_propagates_a_log_error(tmp_path):
 
 
 def test_run_replay_publishes_on_the_configured_bus(mission, monkeypatch):
-    import fusion.bus
+    import fusion.bus.config
+    import fusion.bus.session
 
     run_log, _ = mission
     opened: list = []
@@ -572,9 +574,9 @@ def test_run_replay_publishes_on_the_configured_bus(mission, monkeypatch):
         bus.awaited = key
         return True
 
-    monkeypatch.setattr(fusion.bus, "Bus", RecordingBus)
-    monkeypatch.setattr(fusion.bus, "wait_for_subscriber", waited)
-    config = fusion.bus.BusConfig(connect=("tcp/127.0.0.1:9",))
+    monkeypatch.setattr(fusion.bus.session, "Bus", RecordingBus)
+    monkeypatch.setattr(fusion.bus.session, "wait_for_subscriber", waited)
+    config = fusion.bus.config.BusConfig(connect=("tcp/127.0.0.1:9",))
     lines: list[str] = []
     assert run_replay(ReplayOptions(log=run_log.path, publish=True, speedup=1e6, bus=config),
                       out=lines.append) == 0
@@ -592,8 +594,9 @@ def test_publish_log_over_zenoh(tmp_path):
     import threading
     import time
 
-    from fusion.bus import Bus, BusConfig, wait_for_subscriber
-    from sitl.system.launcher import free_port
+    from fusion.bus.session import Bus, wait_for_subscriber
+    from fusion.bus.config import BusConfig
+    from sitl.run.launcher import free_port
 
     path = tmp_path / "short.mcap"
     with LogWriter(path, {"scenario": "paper", "planner": "adp"},

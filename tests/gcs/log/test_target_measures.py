@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fusion.schemas import SchemaError
+from fusion.bus.schemas import SchemaError
 from vehicles.detection import TargetScan
 
 from gcs.log.targets import (TargetMeasures, TrackFrame, TruthSample,

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from gcs.planner.cspace import CObstacles
-from gcs.planner.planners import (AdpConfig, AdpPlanner, PlanError, PlannerKind, PlannerSetup,
-                         PlanRequest, make_planner, straight_route)
+from gcs.planner.planners import AdpConfig, AdpPlanner, make_planner, straight_route
+from gcs.planner.records import PlanError, PlannerSetup, PlanRequest
+from gcs.planner.kinds import PlannerKind
 from vehicles.geometry import ObstacleField
 from vehicles.sensors import Boundaries
 

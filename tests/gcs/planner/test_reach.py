@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gcs.planner.planners import PlannerSetup, PlanRequest
+from gcs.planner.records import PlannerSetup, PlanRequest
 from gcs.planner.reach import free_space, goal_reachable
 from vehicles.scenario import RectangleObstacle
 

@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from gcs.planner.planners import AdpPlanner, PlannerSetup, PlanRequest
+from gcs.planner.planners import AdpPlanner
+from gcs.planner.records import PlannerSetup, PlanRequest
 from gcs.planner.targets import (ConeConfig, TargetMotion, TrackEstimate, cone_of,
                                  information_value, pursuit_value)
 from sitl.vehicle.targets import TargetTrajectory

@@ -4,12 +4,20 @@ stepped a round at a time."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field, replace
+
 import pytest
 
-from gcs.station.exchanges import (COMMAND_RETRIES, CommandRefused, ExchangeStatus, VehicleError,
-                                   VehicleTimeout)
-from gcs.station.mavclient import VehicleClient, waypoints_from_enu
-from sitl.system.harness import Harness
+from gcs.station import procedures
+from gcs.station.clientport import ClientPort
+from gcs.station.exchangequeue import ExchangeQueue
+from gcs.station.exchanges import (COMMAND_RETRIES, Command, CommandRefused, ExchangeStatus,
+                                   MissionUpload, VehicleError, VehicleTimeout)
+from gcs.station.mavclient import VehicleClient
+from gcs.station.missionitems import waypoints_from_enu
+from gcs.station.missionitems import MissionItemSpec
+from gcs.station.telemetry import VehicleState
+from sitl.sim.harness import Harness
 from vehicles.clock import round_time_s
 from vehicles.mavlink import mavlink
 
@@ -90,6 +98,57 @@ def test_exchanges_run_one_after_another_and_a_cancel_ends_them_all(client):
     assert _commands(client)[-1].command == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT
     client.cancel("the mission ended")
     assert isinstance(second.error, VehicleError) and not client.busy
+
+
+@dataclass(slots=True)
+class PortOnly:
+    """The six members of :class:`ClientPort` and nothing else: no ``accept``, ``service``,
+    ``submit`` or ``begin_*``, no telemetry, no clock."""
+
+    link: Wire = field(default_factory=Wire)
+    sysid: int | None = 2
+    target_component: int = mavlink.MAV_COMP_ID_AUTOPILOT1
+    state: VehicleState = field(
+        default_factory=lambda: VehicleState(sysid=2, mav_type=mavlink.MAV_TYPE_GROUND_ROVER))
+
+    def target_sysid(self) -> int:
+        assert self.sysid is not None
+        return self.sysid
+
+    def last_warning(self) -> str:
+        return "PreArm: hold"
+
+
+def test_exchanges_and_procedures_need_only_the_narrow_client_port():
+    port = PortOnly()
+    typed: ClientPort = port  # what the parts are typed against
+    queue = ExchangeQueue(typed)
+    # a procedure (a chain: DO_SET_MODE, then until the heartbeat shows it), queued
+    mode = queue.submit(procedures.mode_change("GUIDED"), 0.0)
+    upload = queue.submit(MissionUpload([MissionItemSpec.waypoint(1.0, 2.0, 3.0)],
+                                        MissionItemSpec.waypoint(0.0, 0.0, 0.0)), 0.0)
+    set_mode, = port.link.sent
+    assert set_mode.target_system == 2 and set_mode.param2 == 15  # rover GUIDED
+    queue.on_message(_ack(mavlink.MAV_CMD_DO_SET_MODE), 0.1)
+    assert not mode.finished and upload.status is ExchangeStatus.WAITING
+    port.state = replace(port.state, custom_mode=15)
+    queue.on_message(_heartbeat(15), 0.5)
+    assert mode.ok and upload.status is ExchangeStatus.ACTIVE
+    assert port.link.sent[-1].get_type() == "MISSION_COUNT"
+    for seq in (0, 1):
+        queue.on_message(_from_vehicle(mavlink.MAVLink_mission_request_int_message(
+            255, 190, seq, mavlink.MAV_MISSION_TYPE_MISSION)), 0.6 + seq / 10)
+    queue.on_time(5.0)  # no answer to the last item for a while: it goes again
+    queue.on_message(_from_vehicle(mavlink.MAVLink_mission_ack_message(
+        255, 190, mavlink.MAV_MISSION_ACCEPTED, mavlink.MAV_MISSION_TYPE_MISSION)), 5.1)
+    assert upload.ok and not queue
+    items = [m for m in port.link.sent if m.get_type() == "MISSION_ITEM_INT"]
+    assert [m.seq for m in items] == [0, 1, 1] and items[1].x == 10_000_000
+    assert all(m.target_system == 2 for m in items)
+    # a refusal carries the vehicle's latest warning
+    arm = queue.submit(Command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1,)), 6.0)
+    queue.on_message(_ack(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, mavlink.MAV_RESULT_DENIED), 6.1)
+    assert isinstance(arm.error, CommandRefused) and "PreArm: hold" in str(arm.error)
 
 
 def test_a_path_flown_by_exchanges_stepped_a_round_at_a_time(paper):

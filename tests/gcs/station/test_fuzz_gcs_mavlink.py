@@ -18,10 +18,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from fusion.bus import encode_payload
-from fusion.schemas import validate
+from fusion.bus.session import encode_payload
+from fusion.bus.schemas import validate
 from gcs.station.exchanges import ExchangeStatus, VehicleError
-from gcs.station.mavclient import MissionItemSpec, VehicleClient
+from gcs.station.mavclient import VehicleClient
+from gcs.station.missionitems import MissionItemSpec
 from gcs.station.messages import mavlink_to_json
 from vehicles.mavlink import GCS_COMPONENT, GCS_SYSID, Codec, RoverMode, mavlink
 

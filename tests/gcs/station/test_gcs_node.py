@@ -11,15 +11,16 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from fusion.obstacle_map import Feature
-from fusion.schemas import map_to_json, validate
-from gcs.station.manager import MissionEvent
+from fusion.mapping.features import Feature
+from fusion.bus.schemas import validate
+from fusion.bus.codecs import map_to_json
+from gcs.station.missionrecords import MissionEvent
 from gcs.planner.targets import ConeCTarget
 from gcs.station.messages import (event_to_json, mavlink_key, mavlink_to_json, plan_to_json,
                           roadmap_to_json)
 from gcs.station.node import MirroredLink, Publisher
 from gcs.station.core import LINK_LOSS_S, GcsError, LinkWatch, MapInbox, vehicle_names
-from gcs.planner.planners import Plan
+from gcs.planner.records import Plan
 from gcs.planner.roadmap import Roadmap
 from vehicles.mavlink import mavlink
 from vehicles.scenario import load_scenario

@@ -11,7 +11,7 @@ import time
 import pytest
 
 from vehicles.scenario import VehicleKind
-from sitl.system.launcher import coopnav_argv, free_port, sitl_argv
+from sitl.run.launcher import coopnav_argv, free_port, sitl_argv
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(300)]
 

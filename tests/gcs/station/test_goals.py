@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from gcs.planner.planners import PlannerSetup
+from gcs.planner.records import PlannerSetup
 from gcs.planner.targets import TargetMotion
 from gcs.station.goals import GoalTracker
-from gcs.station.manager import ManagerConfig, MissionRecord, MissionRecorder
+from gcs.station.missionrecords import ManagerConfig, MissionRecord, MissionRecorder
 
 SETUP = PlannerSetup((10.0, 10.0), 0.15, 0.25, ((1.0, 1.0),), 0.2, n_targets=2,
                      target_motion=TargetMotion(0.08, 10.0, 0.15))

@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 
 from vehicles.mavlink import mavlink
-from gcs.station.manager import ManagerConfig, MapSnapshot, MissionManager, MissionStatus
+from gcs.station.manager import MissionManager
+from gcs.station.missionrecords import ManagerConfig, MapSnapshot, MissionStatus
 from gcs.station.exchanges import Exchange
-from gcs.station.mavclient import VehicleError
-from gcs.planner.planners import Plan, PlannerSetup, PlanRequest
+from gcs.station.exchanges import VehicleError
+from gcs.planner.records import Plan, PlannerSetup, PlanRequest
 from gcs.planner.roadmap import point_along, project_onto
 from vehicles.scenario import GeoOrigin
 
@@ -332,3 +333,74 @@ def test_no_decision_is_taken_on_a_stale_position():
     assert len(uav.targets) == 2
     assert [e.text for e in manager.record.events][-1] == \
         "ugv: position fresh again; the mission goes on"
+
+
+class Told:
+    """A recorder that only hears what it is told, in order: it has no record for a part to
+    write into (its slots take nothing else)."""
+
+    __slots__ = ("told",)
+
+    def __init__(self) -> None:
+        self.told: list[tuple] = []
+
+    def event(self, t_s: float, kind: str, text: str, **data: object) -> None:
+        self.told.append(("event", kind))
+
+    def goals_taken_over(self, reached) -> None:
+        self.told.append(("goals_taken_over", tuple(reached)))
+
+    def goal_reached(self, goal: int, mission_time_s: float) -> None:
+        self.told.append(("goal_reached", goal, mission_time_s))
+
+    def stalled(self, at_m: tuple[float, float]) -> None:
+        self.told.append(("stalled", at_m))
+
+    def path_uploaded(self) -> None:
+        self.told.append(("path_uploaded",))
+
+
+def test_the_parts_tell_the_recorder_what_happened_and_never_write_the_record():
+    from gcs.station.goals import GoalTracker
+    from gcs.station.missionrecords import MissionRecord, MissionRecorder
+    from gcs.station.ugvdriver import UgvDriver
+    from gcs.station.watchedrequests import WatchedRequests
+
+    # the goals: a goal reached (then its event), the stall, the goals of a mission taken over
+    told = Told()
+    goals = GoalTracker(SETUP, ManagerConfig(stall_window_s=2.0), told)
+    goals.start_s = 1.0
+    assert goals.mark(3.0, SETUP.goals_m[0], None)
+    assert told.told == [("goal_reached", 0, 2.0), ("event", "goal")]
+    goals = GoalTracker(SETUP, ManagerConfig(stall_window_s=2.0), told)
+    reason = None
+    for k in range(20):
+        reason = reason or goals.end_reason(0.2 * k, (1.0, 1.0), 600.0)
+    assert reason.startswith("stalled before goal 1") and told.told[-1] == ("stalled", (1.0, 1.0))
+    goals.take_over(5.0, 1.0, ((0, 4.0),))
+    assert told.told[-2:] == [("goals_taken_over", ((0, 4.0),)), ("event", "resume")]
+    # the UGV's driver: an upload counted once the UGV has taken it
+    told, ugv = Told(), FakeVehicle()
+    driver = UgvDriver(ugv, ORIGIN, ManagerConfig(), WatchedRequests(told), told)
+    plan = Plan(np.array([(1.0, 1.0), (9.0, 9.0)]), (1,), True)
+    driver.drive(0.0, plan)
+    assert told.told == [] and len(ugv.missions) == 1
+    driver.drive(0.2, plan)
+    assert told.told == [("path_uploaded",)]
+
+    # the recorder is the record's one writer, and hands out no way to write it
+    record = MissionRecord()
+    recorder = MissionRecorder(record)
+    assert not hasattr(recorder, "record")
+    with pytest.raises(AttributeError):
+        recorder.record = record
+    recorder.goal_reached(0, 12.5)
+    recorder.path_uploaded()
+    assert record.goals_reached == [(0, 12.5)] and record.uploads == 1
+    # a manager's parts hold its recorder (or a part of theirs), never its record
+    manager, _ = _manager(ListPlanner([(1.0, 1.0), (9.0, 9.0)]), FakeVehicle())
+    parts = (manager.goals, manager.driver, manager.openings, manager.search, manager.targets,
+             manager.positions, manager.requests)
+    assert all(value is not manager.record for part in parts for value in vars(part).values())
+    assert manager.goals.recorder is manager.recorder and \
+        manager.targets.recorder is manager.recorder

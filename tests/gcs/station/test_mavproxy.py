@@ -17,7 +17,7 @@ import pytest
 
 from vehicles.frames import enu_to_geodetic
 from vehicles.scenario import VehicleKind
-from sitl.system.launcher import free_port, sitl_argv
+from sitl.run.launcher import free_port, sitl_argv
 
 pytestmark = pytest.mark.integration
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from gcs.planner.decisions import TestDecision
+from gcs.planner.records import TestDecision
 from gcs.planner.records import Plan, PlannerSetup
-from gcs.station.manager import MissionRecord, MissionRecorder
+from gcs.station.missionrecords import MissionRecord, MissionRecorder
 from gcs.station.openings import OpeningTracker
 
 SETUP = PlannerSetup((10.0, 10.0), 0.15, 0.25, ((8.0, 5.0),), 0.2)

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fusion.tracker import Track
-from gcs.station.manager import MissionRecord, MissionRecorder
+from fusion.bus.tracks import Track
+from gcs.station.missionrecords import MissionRecord, MissionRecorder, TrackSnapshot
 from gcs.planner.targets import TargetMotion
-from gcs.station.pursuit import TargetBook, TrackSnapshot
+from gcs.station.pursuit import TargetBook
 
 
 def track(track_id, xy, v=(0.0, 0.0), sources=("uav",), t_s=10.0):

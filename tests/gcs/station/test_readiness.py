@@ -21,8 +21,8 @@ from gcs.station.readiness import EKF_NEEDED, not_ready
 from gcs.station.start import MissionError, MissionStart
 from gcs.station.telemetry import VehicleState, VehicleTelemetry
 from gcs.station.vehicleparams import AutopilotKind, param_settings
-from gcs.planner.planners import PlannerKind
-from sitl.system.harness import Harness, default_sysids
+from gcs.planner.kinds import PlannerKind
+from sitl.sim.harness import Harness, default_sysids
 from sitl.vehicle.autopilot import AutopilotConfig
 
 READY = VehicleState(sysid=1, gps_fix_type=mavlink.GPS_FIX_TYPE_3D_FIX, ekf_flags=EKF_NEEDED,

@@ -12,7 +12,7 @@ from vehicles.frames import enu_to_geodetic, yaw_enu_to_heading
 from vehicles.geometry import ObstacleField
 from vehicles.mavlink import mavlink
 from sitl.sensors.follow import FollowedVehicle, PoseSource
-from sitl.system.harness import Harness
+from sitl.sim.harness import Harness
 from sitl.vehicle.sensing import ContactWatch, Sensing, vehicle_rng
 
 

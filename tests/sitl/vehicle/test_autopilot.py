@@ -8,11 +8,13 @@ import math
 import pytest
 
 from vehicles.frames import geodetic_to_enu, ned_to_enu
-from vehicles.mavlink import mavlink
-from gcs.station.mavclient import (ClientGroup, CommandRefused, MissionRefused,
-                           VehicleError, waypoints_from_enu)
-from sitl.system.demo import start_missions
-from sitl.system.harness import Harness
+from vehicles.mavlink import CopterMode, mavlink
+from gcs.station.mavclient import ClientGroup
+from gcs.station.exchanges import CommandRefused, MissionRefused, VehicleError
+from gcs.station.missionitems import waypoints_from_enu
+from sitl.run.demo import start_missions
+from sitl.sim.harness import Harness
+from sitl.vehicle.autopilot import Autopilot, FlightState, FlightView
 
 WAYPOINTS = ((1.0, 2.0), (2.2, 4.5), (3.8, 2.4), (1.5, 2.0))
 
@@ -278,3 +280,26 @@ def test_parameters_list_read_and_set(harness, clients):
     silent_from = harness.t_s
     ugv.wait_until(lambda s: s.mode == "HOLD", 4.0, "failsafe at the new timeout")
     assert harness.t_s - silent_from <= 2.0 + 1.0 + 0.3
+
+
+def test_the_parts_read_the_flight_state_and_only_the_core_writes_it(harness):
+    """Each part is given a read-only view of the flight state (no setters, no new attributes)
+    and holds neither the core nor another part: a mode change it asks for is the core's."""
+    vehicle = harness.vehicles["uav"]
+    autopilot = vehicle.autopilot
+    parts = (autopilot.commands, autopilot.guided_targets, autopilot.mission_executor,
+             autopilot.gcs_failsafe)
+    for part in parts:
+        view = part.flight
+        assert isinstance(view, FlightView) and view.mode is CopterMode.STABILIZE
+        for name, value in (("mode", CopterMode.GUIDED), ("mode_name", "GUIDED"),
+                            ("armed", True), ("hold_enu_m", (1.0, 1.0, 1.0)), ("extra", 1)):
+            with pytest.raises(AttributeError):
+                setattr(view, name, value)
+        assert not any(isinstance(v, Autopilot) or v in parts for v in vars(part).values())
+    assert autopilot.mode is CopterMode.STABILIZE and not autopilot.armed
+    ok, note = autopilot.set_mode(CopterMode.GUIDED, vehicle.t_s, vehicle.nav())
+    assert ok and note == "Mode GUIDED"
+    assert all(part.flight.mode_name == "GUIDED" for part in parts)  # the view is live
+    with pytest.raises(AttributeError):
+        FlightView(FlightState(CopterMode.LAND)).mode = CopterMode.AUTO

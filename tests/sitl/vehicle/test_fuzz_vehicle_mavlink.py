@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 from vehicles.frames import enu_to_geodetic
 from vehicles.mavlink import (AUTOPILOT_COMPONENT, GCS_COMPONENT, GCS_SYSID, POSITION_ONLY_MASK,
                               VELOCITY_ONLY_MASK, Codec, CopterMode, RoverMode, mavlink)
-from sitl.system.harness import Harness
+from sitl.sim.harness import Harness
 from sitl.vehicle.autopilot.commands import FINITE_PARAMS
 
 FUZZ = settings(max_examples=100, deadline=None,

@@ -16,10 +16,11 @@ from vehicles.frames import geodetic_to_enu, ned_to_enu
 from vehicles.mavlink import mavlink, mavutil
 from vehicles.scenario import VehicleKind
 from gcs.station.link import EndpointLink
-from gcs.station.mavclient import (ClientGroup, MissionRefused, VehicleClient, VehicleTimeout,
-                           waypoints_from_enu)
-from sitl.system.demo import start_missions
-from sitl.system.launcher import coopnav_argv, free_port, sitl_argv
+from gcs.station.mavclient import ClientGroup, VehicleClient
+from gcs.station.exchanges import MissionRefused, VehicleTimeout
+from gcs.station.missionitems import waypoints_from_enu
+from sitl.run.demo import start_missions
+from sitl.run.launcher import coopnav_argv, free_port, sitl_argv
 
 pytestmark = pytest.mark.integration
 

@@ -10,7 +10,7 @@ import pytest
 
 from vehicles.geometry import ObstacleField
 from gcs.station.mavclient import ClientGroup
-from sitl.system.harness import Harness
+from sitl.sim.harness import Harness
 
 
 def boundary_distance(paper, points):

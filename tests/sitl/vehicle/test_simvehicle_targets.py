@@ -12,9 +12,9 @@ import pytest
 
 from vehicles.detection import detection_probability
 from vehicles.scenario import VehicleKind, parse_scenario, resolve_scenario
-from sitl.system.harness import Harness
+from sitl.sim.harness import Harness
 from sitl.vehicle.autopilot import AutopilotConfig
-from sitl.system.launcher import free_port
+from sitl.run.launcher import free_port
 from sitl.vehicle.process import SitlOptions, build_vehicle
 from sitl.vehicle.simvehicle import SimVehicle, detect_rng, sight_blocked, vehicle_rng
 from sitl.vehicle.targets import TargetTruth

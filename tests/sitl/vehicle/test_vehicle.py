@@ -9,8 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gcs.station.mavclient import ClientGroup
-from sitl.vehicle.autopilot import _Guided
-from sitl.system.harness import Harness
+from sitl.vehicle.autopilot.records import GuidedTarget
+from sitl.sim.harness import Harness
 from sitl.vehicle.simvehicle import CONTACT_CLEAR_M, FreeDisk
 from vehicles.mavlink import RoverMode
 
@@ -38,12 +38,12 @@ def test_a_rover_moved_into_an_obstacle_collides(paper):
     h = Harness(paper)
     rover = h.vehicles["ugv"]
     rover.autopilot.armed, rover.autopilot.mode = True, RoverMode.GUIDED
-    rover.autopilot.guided = _Guided(target_enu_m=(0.5, 3.0, 0.0))
+    rover.autopilot.guided = GuidedTarget(target_enu_m=(0.5, 3.0, 0.0))
     for _ in range(10):  # driving in the open: the free disk covers it
         rover.step()
     assert rover.free_disk.radius_m > 0.5 and not rover.collisions
     rover.state = replace(rover.state, x_m=1.8, y_m=1.2)  # 0.3 m west of rectangle 0
-    rover.autopilot.guided = _Guided(target_enu_m=(3.0, 1.2, 0.0))
+    rover.autopilot.guided = GuidedTarget(target_enu_m=(3.0, 1.2, 0.0))
     while not rover.collisions and rover.t_s < 30.0:
         rover.step()
     assert len(rover.collisions) == 1 and rover.collisions[0].obstacles == (0,)
