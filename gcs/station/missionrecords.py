@@ -22,12 +22,11 @@ from __future__ import annotations
 import enum
 import logging
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Protocol, Sequence
+from typing import Protocol, Sequence
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from fusion.bus.tracks import Track  # filterpy loads in a second: the tracks' codec loads it
+from fusion.bus.tracks import Track
 
 __all__ = ["EventLog", "GoalLog", "ManagerConfig", "MapSnapshot", "MissionEvent",
            "MissionRecord", "MissionRecorder", "MissionStatus", "SearchMode", "TrackSnapshot",

@@ -22,18 +22,15 @@ the search mode (:class:`~gcs.station.missionrecords.SearchMode`) are the missio
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
+from fusion.bus.tracks import Track
 from gcs.planner.records import Plan, PlannerSetup
 from gcs.planner.roadmap import Polyline
 from gcs.planner.targets import TargetMotion, TrackEstimate
 from gcs.station.missionrecords import EventLog, ManagerConfig, SearchMode, TrackSnapshot
 from gcs.station.scout import Coverage, Sweep, lawnmower, lead_point
 
-if TYPE_CHECKING:
-    from fusion.bus.tracks import Track  # filterpy loads in a second: the tracks' codec loads it
 
 __all__ = ["TargetBook", "TargetSearch"]
 
