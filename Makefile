@@ -16,6 +16,10 @@ $(BIN)/python:
 WARM_UP := @echo "coopnav: compiling the numba kernels once (about 20 s)" && \
 	$(BIN)/python -c "import fusion.mapping.kernels, gcs.planner.planners; \
 	fusion.mapping.kernels.warm_up(); gcs.planner.planners.warm_up()"
+# coopnav's own modules compiled to bytecode before its processes start: where the environment
+# says not to write bytecode (PYTHONDONTWRITEBYTECODE, as in many CI images), every process of a
+# run would compile them again at its start; compileall writes only what changed
+BYTECODE := @$(BIN)/python -m compileall -q -j 0 vehicles fusion gcs sitl > /dev/null
 # how to reach the coopnav command once the target is done
 AT_HAND := @echo "coopnav is in $(VENV)/bin: run '. $(VENV)/bin/activate' (or $(BIN)/coopnav ...)"
 
@@ -33,6 +37,7 @@ $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 	touch $@ $(VENV)/.installed
 
 run: $(VENV)/.installed
+	$(BYTECODE)
 	$(BIN)/coopnav run --scenario paper --planner adp --speedup $(SPEEDUP) --out $(OUT)
 	$(AT_HAND)
 
@@ -46,6 +51,7 @@ COOPNAV_ARDUPILOT ?= $(if $(wildcard ../shared/ardupilot/bin/arducopter),$(abspa
 export COOPNAV_ARDUPILOT
 
 test: $(VENV)/.installed-test
+	$(BYTECODE)
 	$(BIN)/lint-imports --no-logo --no-cache
 	$(BIN)/python -m pytest -n 2 --dist loadfile --durations=15 $(PYTEST_ARGS); rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; \
