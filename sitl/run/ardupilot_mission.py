@@ -25,7 +25,7 @@ from fusion.bus.session import Bus
 from fusion.bus.config import BusConfig
 from fusion.bus.schemas import EVENTS_KEY
 from gcs.log.record import speedup_text
-from gcs.planner.planners import map_policy_of
+from gcs.planner.kinds import map_policy_name
 from sitl.run.ardupilot import ArdupilotVehicle, ardupilot_argv, find_ardupilot
 from gcs.station.signing import setup_signing
 from sitl.run.launcher import ProcessGroup, coopnav_argv, free_port, wait_for
@@ -77,9 +77,9 @@ class ArdupilotRun(RunChildren):
         if not wait_for(lambda: tcp_port_open(self.zenoh_port) or
                         not self.procs.processes[0].alive(), 30.0):
             raise RunError("the recorder did not open its zenoh port within 30 s")
-        policy = map_policy_of(o.planner)
+        policy = map_policy_name(o.planner)
         if policy is not None:
-            self.procs.start("fusion", coopnav_argv("fusion", "--policy", policy.value,
+            self.procs.start("fusion", coopnav_argv("fusion", "--policy", policy,
                                                     *connect, *clock))
         for v in self.vehicles:
             v.workdir.mkdir(parents=True, exist_ok=True)

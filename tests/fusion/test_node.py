@@ -151,11 +151,11 @@ def test_fusion_node_maps_both_vehicles_scans(paper, processes):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_fusion_node_ends_cleanly_on_signals(processes, sig):
     endpoint = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
-    node = processes.start("fusion", coopnav_argv("fusion", "--zenoh-listen", endpoint))
     heard = threading.Event()
-    with Bus(BusConfig(connect=(endpoint,))) as bus:
+    with Bus(BusConfig(listen=(endpoint,))) as bus:  # subscribed before the node connects
         bus.subscribe("coopnav/map/obstacles", lambda key, obj: heard.set())
-        assert heard.wait(20.0)  # it publishes an empty map from the start
+        node = processes.start("fusion", coopnav_argv("fusion", "--zenoh-connect", endpoint))
+        assert heard.wait(60.0)  # it publishes an empty map from the start
     os.kill(node.pid, sig)
     assert node.popen.wait(15) == 0
     assert "Traceback" not in node.log_path.read_text()

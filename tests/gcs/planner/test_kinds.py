@@ -19,7 +19,7 @@ def test_each_planners_map_is_the_one_its_name_says(kind):
 
 
 def test_choosing_a_planner_loads_none_of_them():
-    done = subprocess.run([sys.executable, "-c", "import sys, gcs.planner.kinds, sitl.run.mission; "
+    done = subprocess.run([sys.executable, "-c", "import sys, gcs.planner.kinds, sitl.run.main; "
                            "print('gcs.planner.planners' in sys.modules, 'numba' in sys.modules)"],
                           capture_output=True, text=True, timeout=120)
     assert done.stdout.split() == ["False", "False"], done.stdout + done.stderr

@@ -15,6 +15,7 @@ import pytest
 from fusion.mapping.config import MapConfig
 from sitl.bench.fusion_sitl import truth_association
 from sitl.bench.planners import bench_planners, resolve_scenarios
+from sitl.cli import main
 from sitl.run.launcher import coopnav_argv
 from short_missions import SHORT, SHORT_TARGETS
 from sitl.scenarios.generator import scenario_toml
@@ -112,11 +113,11 @@ def test_bench_planners_prints_a_row_per_planner_and_writes_json(tmp_path):
     (("--scenarios", "passage:0"), "expected passage:N with N >= 1"),
     (("--scenarios", "nosuch.toml"), "nosuch.toml"),
 ])
-def test_bench_planners_refuses_bad_arguments_in_one_line(args, message):
-    result = subprocess.run(coopnav_argv("bench", "planners", *args), capture_output=True,
-                            text=True, timeout=60)
-    assert result.returncode == 2
-    assert message in result.stderr and len(result.stderr.strip().splitlines()) == 1
+def test_bench_planners_refuses_bad_arguments_in_one_line(args, message, capsys):
+    # the command line's own entry, in this process (the next test runs it as a process)
+    assert main(["bench", "planners", *args]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
 
 
 def test_bench_planners_names_the_bad_file_in_a_directory(tmp_path, paper):

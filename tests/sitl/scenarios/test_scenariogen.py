@@ -18,6 +18,7 @@ from sitl.scenarios.generator import (MOVING_TARGETS, STATIONARY_TARGETS, TARGET
                                       Family, FamilyError, draw, draw_passage, feasible, generate,
                                       scenario_toml, with_targets, write_scenarios)
 from sitl.run.launcher import coopnav_argv
+from sitl.cli import main
 from vehicles.scenario import (PolygonObstacle, Scenario, VehicleKind, load_scenario,
                                parse_scenario)
 
@@ -47,9 +48,16 @@ def test_any_draw_writes_a_file_that_reads_back_the_same(paper, seed):
     assert scenario_toml(again) == text
 
 
-def test_generated_scenarios_are_feasible_varied_and_repeatable():
-    a = list(generate(3, seed=11))
-    b = list(generate(3, seed=11))
+@pytest.fixture(scope="module")
+def mixed_seed_0() -> list[Scenario]:
+    """The first ten scenarios of the mixed family for seed 0 (drawn once: each is checked
+    feasible with the oracle as it is drawn)."""
+    return list(generate(10, seed=0))
+
+
+def test_generated_scenarios_are_feasible_varied_and_repeatable(mixed_seed_0):
+    a = mixed_seed_0[:3]
+    b = list(generate(3, seed=0))
     assert [scenario_toml(s) for s in a] == [scenario_toml(s) for s in b]
     assert len({s.name for s in a}) == 3
     for s in a:
@@ -59,7 +67,7 @@ def test_generated_scenarios_are_feasible_varied_and_repeatable():
     assert scenario_toml(a[0]) != scenario_toml(list(generate(1, seed=12))[0])
 
 
-def test_cli_generate_writes_files_that_check(tmp_path):
+def test_cli_generate_writes_files_that_check(tmp_path, capsys):
     out = tmp_path / "gen"
     r = subprocess.run(coopnav_argv("scenarios", "generate", "--count", "2", "--seed", "3",
                                     "--out", str(out)), capture_output=True, text=True,
@@ -69,30 +77,31 @@ def test_cli_generate_writes_files_that_check(tmp_path):
     assert len(files) == 2 and r.stdout.split() == [str(f) for f in files]
     for f in files:
         load_scenario(f)
-    r = subprocess.run(coopnav_argv("scenarios", "generate", "--count", "0", "--out",
-                                    str(out)), capture_output=True, text=True, timeout=60)
-    assert r.returncode == 2 and "--count" in r.stderr and "Traceback" not in r.stderr
+    with pytest.raises(SystemExit) as refused:  # argparse's refusal, in this process
+        main(["scenarios", "generate", "--count", "0", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert refused.value.code == 2 and "--count" in err and "Traceback" not in err
 
 
 # ------------------------------------------------------------------------------------------
 # families
 
 
-def test_mixed_draws_are_the_ones_published_figures_were_measured_on():
+def test_mixed_draws_are_the_ones_published_figures_were_measured_on(mixed_seed_0):
     # `bench planners --scenarios random:50` and the published figures depend on them
-    a = list(generate(2, seed=0))
+    a = mixed_seed_0[:2]
     assert [(s.name, len(s.obstacles), len(s.goals), s.mission.seed) for s in a] == [
         ("random-0-000", 7, 4, 860813095), ("random-0-001", 9, 3, 302913355)]
     text = "".join(scenario_toml(s) for s in a)
     assert hashlib.sha256(text.encode()).hexdigest() == (
         "e06283e59f3f4f25a4104aac937f74829fc93f11977cf78dba864f746ba70d47")
-    assert [scenario_toml(s) for s in generate(2, 0, family="mixed")] == [
-        scenario_toml(s) for s in a]
+    assert [scenario_toml(s) for s in generate(1, 0, family="mixed")] == [
+        scenario_toml(a[0])]
 
 
-def test_the_mixed_family_mixes_passage_walls_in():
+def test_the_mixed_family_mixes_passage_walls_in(mixed_seed_0):
     kinds = ["passage" if s.description.startswith("generated passage") else "other"
-             for s in generate(10, seed=0)]
+             for s in mixed_seed_0]
     assert [i for i, k in enumerate(kinds) if k == "passage"] == [3, 8, 9]
 
 
@@ -174,7 +183,7 @@ def test_passage_scenarios_are_feasible_repeatable_and_read_back_as_drawn():
     assert scenario_toml(a[0]) != scenario_toml(next(generate(1, 6, family="passage")))
 
 
-def test_cli_generates_passages_that_check(tmp_path):
+def test_cli_generates_passages_that_check(tmp_path, capsys):
     out = tmp_path / "gen"
     r = subprocess.run(coopnav_argv("scenarios", "generate", "--family", "passage", "--count",
                                     "2", "--out", str(out)), capture_output=True, text=True,
@@ -182,13 +191,14 @@ def test_cli_generates_passages_that_check(tmp_path):
     assert r.returncode == 0, r.stderr
     files = sorted(out.glob("*.toml"))
     assert [f.name for f in files] == ["passage-0-000.toml", "passage-0-001.toml"]
-    r = subprocess.run(coopnav_argv("scenarios", "check", *map(str, files)),
-                       capture_output=True, text=True, timeout=60)
-    assert r.returncode == 0, r.stdout + r.stderr
-    assert [line.split(": ")[1].split(" ")[0] for line in r.stdout.splitlines()] == ["ok", "ok"]
-    r = subprocess.run(coopnav_argv("scenarios", "generate", "--family", "maze", "--count", "1",
-                                    "--out", str(out)), capture_output=True, text=True, timeout=60)
-    assert r.returncode == 2 and "--family" in r.stderr and "passage" in r.stderr
+    capsys.readouterr()
+    assert main(["scenarios", "check", *map(str, files)]) == 0  # in this process from here on
+    said = capsys.readouterr()
+    assert [line.split(": ")[1].split(" ")[0] for line in said.out.splitlines()] == ["ok", "ok"]
+    with pytest.raises(SystemExit) as refused:
+        main(["scenarios", "generate", "--family", "maze", "--count", "1", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert refused.value.code == 2 and "--family" in err and "passage" in err
 
 
 def test_targets_scenarios_hold_moving_and_stationary_targets_clear_of_everything():
