@@ -34,7 +34,7 @@ from vehicles.scenario import GeoOrigin, VehicleKind, VehicleSpec, World
 from sitl.vehicle.mission import MissionServer
 from sitl.vehicle.autopilot.commands import Commands
 from sitl.vehicle.autopilot.failsafe import GcsFailsafe
-from sitl.vehicle.autopilot.flight_state import (FlightState, FlightView, PositionEnuM,
+from sitl.vehicle.autopilot.flight_state import (FlightState, FlightView, PositionEnuM, read_only,
                                                  SetpointMemo)
 from sitl.vehicle.autopilot.guided import GuidedTargets
 from sitl.vehicle.autopilot.mission_execution import MissionExecutor
@@ -226,9 +226,7 @@ class Autopilot:
         """Be in ``mode`` (without what entering it resets: that is :meth:`set_mode`)."""
         self.flight.be_in(mode)
 
-    @property
-    def mode_name(self) -> str:
-        return self._state.mode_name
+    mode_name: str = read_only("_state.mode_name")  # type: ignore[assignment]
 
     @property
     def armed(self) -> bool:
@@ -248,26 +246,14 @@ class Autopilot:
     def guided(self, target: GuidedTarget) -> None:
         self.flight.set_guided(target)
 
-    @property
-    def speed_override_mps(self) -> float | None:
-        return self._state.speed_override_mps
+    speed_override_mps: float | None = read_only(
+        "_state.speed_override_mps")  # type: ignore[assignment]
 
     # -- parameters in force (read by the vehicle's controller) --------------------------------
-    @property
-    def wp_radius_m(self) -> float:
-        return self.tuning.wp_radius_m
-
-    @property
-    def pivot_angle_rad(self) -> float:
-        return self.tuning.pivot_angle_rad
-
-    @property
-    def pivot_rate_radps(self) -> float:
-        return self.tuning.pivot_rate_radps
-
-    @property
-    def pos_p_per_s(self) -> float:
-        return self.tuning.pos_p_per_s
+    wp_radius_m: float = read_only("tuning.wp_radius_m")  # type: ignore[assignment]
+    pivot_angle_rad: float = read_only("tuning.pivot_angle_rad")  # type: ignore[assignment]
+    pivot_rate_radps: float = read_only("tuning.pivot_rate_radps")  # type: ignore[assignment]
+    pos_p_per_s: float = read_only("tuning.pos_p_per_s")  # type: ignore[assignment]
 
     # ==========================================================================================
     # Inputs

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from operator import attrgetter
 from typing import Protocol
 
 from vehicles.mavlink import CopterMode, MAVLinkMessage, RoverMode
@@ -80,49 +81,31 @@ class FlightState:
         self.mode_name = self.mode.name
 
 
+def read_only(path: str) -> property:
+    """A property that reads ``self.<path>`` (a dotted path of attributes) and has no setter:
+    how a view, or the core, shows a state it does not let its reader write."""
+    return property(attrgetter(path), doc=f"``{path}``, read-only")
+
+
 class FlightView:
-    """A :class:`FlightState` as a part sees it: every field can be read, none written."""
+    """A :class:`FlightState` as a part sees it: every field can be read, none written (each
+    field below is the state's own, typed as there)."""
 
     __slots__ = ("_state",)
 
     def __init__(self, state: FlightState) -> None:
         self._state = state
 
-    @property
-    def mode(self) -> CopterMode | RoverMode:
-        return self._state.mode
-
-    @property
-    def mode_name(self) -> str:
-        return self._state.mode_name
-
-    @property
-    def armed(self) -> bool:
-        return self._state.armed
-
-    @property
-    def hold_enu_m(self) -> PositionEnuM | None:
-        return self._state.hold_enu_m
-
-    @property
-    def taking_off_to_m(self) -> float | None:
-        return self._state.taking_off_to_m
-
-    @property
-    def guided(self) -> GuidedTarget:
-        return self._state.guided
-
-    @property
-    def speed_override_mps(self) -> float | None:
-        return self._state.speed_override_mps
-
-    @property
-    def rtl_phase_land(self) -> bool:
-        return self._state.rtl_phase_land
-
-    @property
-    def landed_since_s(self) -> float | None:
-        return self._state.landed_since_s
+    mode: CopterMode | RoverMode = read_only("_state.mode")  # type: ignore[assignment]
+    mode_name: str = read_only("_state.mode_name")  # type: ignore[assignment]
+    armed: bool = read_only("_state.armed")  # type: ignore[assignment]
+    hold_enu_m: PositionEnuM | None = read_only("_state.hold_enu_m")  # type: ignore[assignment]
+    taking_off_to_m: float | None = read_only("_state.taking_off_to_m")  # type: ignore[assignment]
+    guided: GuidedTarget = read_only("_state.guided")  # type: ignore[assignment]
+    speed_override_mps: float | None = read_only(
+        "_state.speed_override_mps")  # type: ignore[assignment]
+    rtl_phase_land: bool = read_only("_state.rtl_phase_land")  # type: ignore[assignment]
+    landed_since_s: float | None = read_only("_state.landed_since_s")  # type: ignore[assignment]
 
 
 class SetpointMemo:
