@@ -177,11 +177,16 @@ class SensorsNode:
         t_s = self.clock.advance(lambda: stop.requested)
         if t_s is None:
             return False
+        # on the vehicles' own time, a round before their time was first heard is at no time
+        # of theirs (t = 0): the vehicles are served (asked for their streams), but nothing is
+        # sensed or put out stamped with it
+        timeless = self.feed is not None and self.feed.time.heard_s is None
         self.take_messages(t_s)
         for vehicle in self.vehicles.values():
             vehicle.service(t_s)
-            self.sense(vehicle, t_s)
-            self.publish_truth(vehicle, t_s)
+            if not timeless:
+                self.sense(vehicle, t_s)
+                self.publish_truth(vehicle, t_s)
         self.clock.done(t_s)
         return True
 

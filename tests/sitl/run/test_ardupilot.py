@@ -79,7 +79,11 @@ def test_coopnav_run_flies_the_mission_with_ardupilots_copter_and_rover(ardupilo
     _check_log(run_dir / "run.mcap")
     log = read_log(run_dir / "run.mcap")
     poses = log.on("coopnav/truth/ugv/pose")
-    assert poses and {m.data.get("source") for m in poses} == {"simstate"}
+    # the simulator's truth from its first SIMSTATE on (a position report heard before it is
+    # the fallback), never stamped before the vehicles' time was heard
+    sources = [m.data.get("source") for m in poses]
+    assert "simstate" in sources and set(sources[sources.index("simstate"):]) == {"simstate"}
+    assert all(m.data["stamp_s"] > 0.0 for m in poses)
 
 
 def test_vehicles_started_by_hand_fly_with_sensors_fusion_record_and_gcs(ardupilot, tmp_path,
