@@ -80,8 +80,8 @@ import numpy as np
 import zenoh
 
 from fusion.bus.config import (LOOPBACK_LISTEN, BusConfig, BusError, Mode, ZenohCredentials,
-                               read_credentials_file, write_credentials_file)
-from fusion.bus.config import zenoh_reason as _zenoh_reason
+                               read_credentials_file, write_credentials_file,
+                               zenoh_reason as _zenoh_reason)
 
 __all__ = [
     "LOOPBACK_LISTEN",

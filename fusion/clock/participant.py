@@ -43,12 +43,11 @@ from typing import Any, Protocol, Self
 
 from fusion.bus.session import Bus
 from fusion.bus.config import BusError
-from fusion.clock.inbox import Due, Handler, Inbox
+from fusion.clock.inbox import Due, Handler, Inbox, call_handler, handler_name
 from fusion.clock.protocol import (GRANT_KEY, TRIM_KEYS, READY_REPEAT_WALL_S, T_EPS_S, ClockError,
                                    MalformedClockMessage, check_counts, check_name, check_time,
                                    done_key, is_clock_key, join_key, parse_grant, parse_join,
                                    ready_key)
-from fusion.clock.inbox import call_handler, handler_name
 
 __all__ = ["LockstepClock", "ParticipantClock", "ReadyRepeater"]
 

@@ -22,11 +22,10 @@ from typing import Any, Self
 
 from fusion.bus.session import Bus
 from fusion.bus.config import BusError
-from fusion.clock.inbox import Handler
+from fusion.clock.inbox import Handler, call_handler, handler_name
 from fusion.clock.protocol import (T_EPS_S, ClockError, MalformedClockMessage, is_clock_key,
                                    VEHICLE_TIME_KEY, parse_vehicle_time, vehicle_time_to_json)
 from vehicles.clock import SimClock, VehicleTime
-from fusion.clock.inbox import call_handler, handler_name
 
 log = logging.getLogger(__name__)
 

@@ -26,16 +26,15 @@ import numpy as np
 from shapely.geometry.base import BaseGeometry
 
 from fusion.mapping.policy import Policy
-from gcs.planner.adp import PESSIMISTIC, Adjacency, QConfig, greedy_path, q_learning, warm_start
-from gcs.planner.cspace import CObstacles, CSpaceConfig, CTarget, DiskCTarget
+from gcs.planner.adp import (PESSIMISTIC, Adjacency, QConfig, greedy_path, q_learning, warm_start,
+                             warm_up as _warm_up_adp)
+from gcs.planner.cspace import (CObstacles, CSpaceConfig, CTarget, DiskCTarget,
+                                warm_up as _warm_up_cspace)
 from gcs.planner.decisions import SAME_GATE_M, DecisionConfig, approach, choose_tests
 from gcs.planner.reach import map_free_space, piece_of, shortest_way
-from gcs.planner.adp import warm_up as _warm_up_adp
-from gcs.planner.cspace import warm_up as _warm_up_cspace
 from gcs.planner.potential import PotentialParams, attractive, point_field_gradient, repulsive
 from gcs.planner.roadmap import (Roadmap, RoadmapChange, RoadmapConfig, polyline_length_m,
-                         project_onto, shortcut)
-from gcs.planner.roadmap import warm_up as _warm_up_roadmap
+                                 project_onto, shortcut, warm_up as _warm_up_roadmap)
 from gcs.planner.records import (Plan, PlanError, PlannerKind, PlannerSetup, PlanRequest,
                                  TestDecision)
 from gcs.planner.pursuit import Pursuit

@@ -51,8 +51,7 @@ from gcs.station import procedures
 from gcs.station.exchangequeue import ExchangeQueue
 from gcs.station.exchanges import (HEARTBEAT_WAIT_S, MAX_RETRIES, RESPONSE_TIMEOUT_S, Command,
                                    CommandRefused, Exchange, ExchangeStatus, MissionDownload,
-                                   MissionRefused, VehicleError, VehicleTimeout,
-                                   mission_item_message)
+                                   MissionRefused, VehicleError, VehicleTimeout)
 from gcs.station.link import Link
 from gcs.station.missionitems import MissionItemSpec, waypoints_from_enu
 from gcs.station.telemetry import VehicleState, VehicleTelemetry
@@ -302,10 +301,3 @@ class VehicleClient(WaitingCalls):
 
     def _boot_ms(self) -> int:
         return int(self.t_s * 1000.0) & 0xFFFFFFFF
-
-    def mission_item_message(self, seq: int, item: MissionItemSpec,
-                             as_int: bool) -> MAVLinkMessage:
-        """Item ``seq`` for this vehicle (see
-        :func:`~gcs.station.exchanges.mission_item_message`)."""
-        return mission_item_message(self.target_sysid(), self.target_component, seq, item,
-                                    as_int)

@@ -25,8 +25,7 @@ import numpy as np
 from shapely.geometry import LineString, Point
 
 from gcs.planner.decisions import SAME_GATE_M, opening_width_m
-from gcs.planner.records import TestDecision
-from gcs.planner.records import Plan, PlannerSetup
+from gcs.planner.records import Plan, PlannerSetup, TestDecision
 from gcs.station.missionrecords import EventLog
 
 __all__ = ["OpeningTracker"]

@@ -33,8 +33,7 @@ from gcs.log.targets import TargetMeasures, summary
 from gcs.planner.planners import OraclePlanner
 from gcs.planner.records import PlanError
 from gcs.planner.kinds import PlannerKind
-from gcs.station.missionrecords import ManagerConfig
-from gcs.station.missionrecords import SearchMode
+from gcs.station.missionrecords import ManagerConfig, SearchMode
 from sitl.bench.planners import ScenarioSource, Skipped, _json_default, fly_all, resolve_scenarios
 from sitl.sim.missionsim import MissionResult, run_mission
 from sitl.scenarios.generator import scenario_toml, with_targets

@@ -24,9 +24,8 @@ from fusion.bus.schemas import MAP_KEY, TRACKS_KEY
 from gcs.log.targets import (TargetMeasures, TrackFrame, TruthSeries, target_measures,
                              track_frame_from_json)
 from gcs.station.missionrecords import ManagerConfig, MissionStatus
-from gcs.planner.planners import OraclePlanner
+from gcs.planner.planners import OraclePlanner, warm_up as warm_up_planner
 from gcs.planner.kinds import PlannerKind
-from gcs.planner.planners import warm_up as warm_up_planner
 from gcs.station.core import Station, StationConfig
 from sitl.sim.harness import Harness
 from sitl.vehicle.process import TRUTH_PERIOD_S

@@ -24,9 +24,8 @@ from typing import Any
 import pytest
 
 from fusion.bus.session import Bus
-from fusion.bus.config import (BusConfig, BusError, ZenohCredentials, read_credentials_file,
-                               write_credentials_file)
-from fusion.bus.config import GOSSIP_STRATEGY, GOSSIP_STRATEGY_KEY
+from fusion.bus.config import (GOSSIP_STRATEGY, GOSSIP_STRATEGY_KEY, BusConfig, BusError,
+                               ZenohCredentials, read_credentials_file, write_credentials_file)
 from fusion.bus.options import bus_config, zenoh_arguments
 
 pytestmark = pytest.mark.timeout(60)

@@ -22,10 +22,9 @@ import zenoh
 from fusion.bus.session import Bus
 from fusion.bus.config import BusConfig
 from fusion.clock.participant import LockstepClock
-from fusion.clock.protocol import GRANT_KEY
+from fusion.clock.protocol import GRANT_KEY, ClockError
 from fusion.clock.master import ClockMaster, Rejoins
 from fusion.clock.barrier import Barrier
-from fusion.clock.protocol import ClockError
 from sitl.run.launcher import free_port, wait_for
 
 pytestmark = pytest.mark.timeout(60)

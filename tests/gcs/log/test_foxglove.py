@@ -13,8 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fusion.bus.codecs import map_to_json, pose_to_json
-from gcs.log import foxglove as fx
-from gcs.log import foxglove_schemas as fxs
+from gcs.log import foxglove as fx, foxglove_schemas as fxs
 
 VALIDATORS = {name: jsonschema.Draft202012Validator(s) for name, s in fxs.SCHEMAS.items()}
 SYSIDS = {1: "uav", 2: "ugv"}

@@ -10,8 +10,7 @@ from shapely.geometry import Point
 
 from gcs.planner.cspace import CSpaceConfig
 from gcs.planner.decisions import DecisionConfig, choose_tests, information_gain
-from gcs.planner.records import TestDecision
-from gcs.planner.records import PlannerSetup, PlanRequest
+from gcs.planner.records import PlanRequest, PlannerSetup, TestDecision
 from gcs.planner.reach import free_space
 from vehicles.geometry import FieldOfView
 from vehicles.scenario import SensorSpec

@@ -14,8 +14,7 @@ from gcs.station.exchangequeue import ExchangeQueue
 from gcs.station.exchanges import (COMMAND_RETRIES, Command, CommandRefused, ExchangeStatus,
                                    MissionUpload, VehicleError, VehicleTimeout)
 from gcs.station.mavclient import VehicleClient
-from gcs.station.missionitems import waypoints_from_enu
-from gcs.station.missionitems import MissionItemSpec
+from gcs.station.missionitems import MissionItemSpec, waypoints_from_enu
 from gcs.station.telemetry import VehicleState
 from sitl.sim.harness import Harness
 from vehicles.clock import round_time_s

@@ -11,8 +11,7 @@ import pytest
 from vehicles.mavlink import mavlink
 from gcs.station.manager import MissionManager
 from gcs.station.missionrecords import ManagerConfig, MapSnapshot, MissionStatus
-from gcs.station.exchanges import Exchange
-from gcs.station.exchanges import VehicleError
+from gcs.station.exchanges import Exchange, VehicleError
 from gcs.planner.records import Plan, PlannerSetup, PlanRequest
 from gcs.planner.roadmap import point_along, project_onto
 from vehicles.scenario import GeoOrigin

@@ -5,8 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gcs.planner.records import TestDecision
-from gcs.planner.records import Plan, PlannerSetup
+from gcs.planner.records import Plan, PlannerSetup, TestDecision
 from gcs.station.missionrecords import MissionRecord, MissionRecorder
 from gcs.station.openings import OpeningTracker
 
