@@ -230,7 +230,7 @@ def check_time(value: object, what: str) -> float:
         finite = False
     if not finite:
         raise MalformedClockMessage(f"{what} must be a finite number >= 0, not "
-                                    f"{str(value)[:40]}")
+                                    f"{repr(value)[:40]}")
     return float(value)
 
 
