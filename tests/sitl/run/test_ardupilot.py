@@ -29,6 +29,12 @@ REPORTS_MARGIN_M = 0.05
 SHORT = str(SCENARIOS / "ardupilot_short.toml")
 #: ArduPilot's own speedup in these tests (its readiness takes about 45 s of its time)
 SPEEDUP = "10"
+#: ArduPilot's speedup where the rover flies alone, on its own clock: nothing maps its way
+#: ahead, so it sees the obstacle only with its own narrow sensor, 0.6 m (2.4 s of its time)
+#: before its disk would meet it; at 10x that is 0.24 wall seconds for the scan, the fused map,
+#: the replan and the mission upload, which a busy machine does not always give (the rover's
+#: own physics has no obstacles: it drove into one). At 5x it has twice that.
+ALONE_SPEEDUP = "5"
 
 
 @pytest.fixture(scope="module")
@@ -97,7 +103,7 @@ def test_vehicles_started_by_hand_fly_with_sensors_fusion_record_and_gcs(ardupil
     rover.workdir.mkdir()
     zenoh_port = free_port(socket.SOCK_STREAM)
     endpoint = f"tcp/127.0.0.1:{zenoh_port}"
-    clock = ("--clock", "vehicle", "--speedup", SPEEDUP)
+    clock = ("--clock", "vehicle", "--speedup", ALONE_SPEEDUP)
     log_path = tmp_path / "run.mcap"
     processes.start("record", coopnav_argv("record", "--out", str(log_path), "--scenario", SHORT,
                                            "--zenoh-listen", endpoint, *clock))
@@ -106,7 +112,8 @@ def test_vehicles_started_by_hand_fly_with_sensors_fusion_record_and_gcs(ardupil
     processes.start("sensors", coopnav_argv("sensors", "--scenario", SHORT, "--vehicle",
                                             f"ugv=udpin:127.0.0.1:{sensors_port}", *connect,
                                             *clock))
-    processes.start("ardurover", ardupilot_argv(ardupilot, rover, scenario, float(SPEEDUP)),
+    processes.start("ardurover", ardupilot_argv(ardupilot, rover, scenario,
+                                                 float(ALONE_SPEEDUP)),
                     cwd=rover.workdir)
     gcs = processes.start("gcs", coopnav_argv("gcs", "--scenario", SHORT, "--planner", "adp",
                                               "--vehicle", f"ugv=udpin:127.0.0.1:{gcs_port}",
