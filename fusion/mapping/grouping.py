@@ -8,11 +8,13 @@ import math
 
 import numpy as np
 from scipy.ndimage import maximum_filter
+from scipy.special import chdtri
 
 from fusion.mapping.kernels import (absorb_seeds, assign_cells, ridge_shift, ridge_shift_some,
                                     two_boundaries)
 from fusion.mapping.cells import packed_keys
-from fusion.mapping.config import KERNEL_REACH, KERNEL_SCALE, RIDGE_GAIN, RIDGE_TOL, SEED_FRACTION, MapConfig
+from fusion.mapping.config import (KERNEL_REACH, KERNEL_SCALE, NORMAL_SCALE, RIDGE_GAIN,
+                                   RIDGE_TOL, SEED_FRACTION, MapConfig)
 from fusion.mapping.features import Ragged
 
 def ridge_modes(z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
@@ -63,7 +65,8 @@ def ridge_modes(z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
     if memo is None:
         seeds, normals, density = ridge_shift(
             seeds, z, info, point_var, grid, grid_origin, config.feature_spacing_m, reach,
-            KERNEL_SCALE, RIDGE_GAIN, RIDGE_TOL * config.feature_spacing_m, iterations)
+            KERNEL_SCALE, RIDGE_GAIN, RIDGE_TOL * config.feature_spacing_m, iterations,
+            NORMAL_SCALE)
     else:
         seeds, normals, density = _ridge_shift_reusing(
             memo, packed[first], keys, z, info, point_var, is_seed, grid, grid_origin, reach,
@@ -83,7 +86,8 @@ def _ridge_shift_reusing(memo: dict, sq_packed: np.ndarray, keys: np.ndarray, z:
     the result of every seed that starts where it did at the last call and none of whose
     squares (the box it looked at) has changed, appeared or vanished since. ``sq_packed`` (Q,)
     are the squares' ascending packed keys, ``keys`` (Q, 2) their indices."""
-    params = (reach, config.feature_spacing_m, KERNEL_SCALE, RIDGE_GAIN, RIDGE_TOL, iterations)
+    params = (reach, config.feature_spacing_m, KERNEL_SCALE, RIDGE_GAIN, RIDGE_TOL, iterations,
+              NORMAL_SCALE)
     values = np.column_stack([z, info, point_var]).view(np.int64)  # compared bit for bit
     n_seeds = int(is_seed.sum())
     todo = np.ones(n_seeds, dtype=bool)
@@ -118,7 +122,8 @@ def _ridge_shift_reusing(memo: dict, sq_packed: np.ndarray, keys: np.ndarray, z:
             todo = ~(was & (n_dirty == 0))
     out, normals, density, box = ridge_shift_some(
         z[seed_rows], z, info, point_var, grid, grid_origin, config.feature_spacing_m, reach,
-        KERNEL_SCALE, RIDGE_GAIN, RIDGE_TOL * config.feature_spacing_m, iterations, todo)
+        KERNEL_SCALE, RIDGE_GAIN, RIDGE_TOL * config.feature_spacing_m, iterations, todo,
+        NORMAL_SCALE)
     if not todo.all():
         kept = ~todo
         out[kept], normals[kept], density[kept] = p_out[at[kept]], p_normals[at[kept]], \
@@ -156,12 +161,17 @@ def assign_cells_to_centres(z: np.ndarray, point_var: np.ndarray, centres: np.nd
 
 
 #: in choosing among the centres that pass the gate, the weight of the distance across the
-#: boundary against the distance along it (a tie-breaker where two boundaries meet)
-ACROSS_WEIGHT = 0.1
+#: boundary against the distance along it (where two boundaries meet, and across a thin wall
+#: where a centre on each face and one between them stand at about the same place along it:
+#: 0.1 left the faces' cells to the centre between them, 0.3 gives them to their own face's)
+ACROSS_WEIGHT = 0.3
 
-#: A feature whose cells scatter across the boundary this many times more than their noise
-#: explains holds two boundaries (the two sides of a thin obstacle, or a corner): it is split.
-SPLIT_RATIO = 2.0
+#: A feature whose cells scatter across the boundary more than their noise explains at this
+#: significance (their NIS beyond chi-square's 1 - SPLIT_ALPHA quantile) holds two boundaries
+#: (the two sides of a thin obstacle, or a corner): it is split. A fixed ratio of NIS to its
+#: degrees of freedom (2 was used) is far too lax for a feature of 80 points (chi-square's
+#: 99.9% point is 1.5 times its 80 degrees) and too strict for one of 5 (4.1 times)
+SPLIT_ALPHA = 1e-3
 #: the two-boundary mixture fit stops when neither boundary moves more than this (m)
 MIXTURE_TOL_M = 1e-4
 MIXTURE_MAX_ITER = 100
@@ -176,8 +186,8 @@ def split_mixed(groups: "Ragged", owner: np.ndarray, z: np.ndarray, info: np.nda
 
     Across the boundary (along the centre's normal) a feature's cells should scatter as their
     noise says: NIS = sum_c I_c (a_c - a_bar)^2 ~ chi-square(points - 1) (a cell holds points
-    that fell at about the same place, so each point adds one degree). When NIS exceeds
-    SPLIT_RATIO times its degrees of freedom, the cells are shared between two boundaries by
+    that fell at about the same place, so each point adds one degree). When NIS exceeds that
+    distribution's 1 - SPLIT_ALPHA quantile, the cells are shared between two boundaries by
     :func:`_two_boundaries`, so that the noise band of each is not cut off where they overlap.
     """
     flat, sizes, starts = groups.cells, groups.sizes, groups.starts
@@ -189,7 +199,9 @@ def split_mixed(groups: "Ragged", owner: np.ndarray, z: np.ndarray, info: np.nda
     a_bar = np.bincount(gid, weights=w * a, minlength=n_groups) / w_sum
     nis = np.bincount(gid, weights=w * (a - a_bar[gid]) ** 2, minlength=n_groups)
     dof = np.bincount(gid, weights=count[flat], minlength=n_groups) - 1
-    mixed = np.flatnonzero((owner >= 0) & (sizes >= 4) & (nis > SPLIT_RATIO * dof))
+    # P(chi-square(dof) > NIS) < SPLIT_ALPHA: chdtri is chi-square's inverse survival function
+    beyond = nis > chdtri(np.maximum(dof, 1), SPLIT_ALPHA)
+    mixed = np.flatnonzero((owner >= 0) & (sizes >= 4) & beyond)
     # the groups between mixed ones are kept whole; each mixed one becomes two shared ones
     cells, weights, new_sizes = [], [], []
     done = 0

@@ -173,6 +173,36 @@ class FusionBench:
     bias_by_source: "dict[str, FeatureBias]"
     #: and against the Kalman part of the covariance alone (what the C-space had before)
     bias_kalman: "FeatureBias | None" = None
+    #: per true obstacle (by its index in the scenario): where the map's error is
+    by_obstacle: "list[ObstacleError]" = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class ObstacleError:
+    """The features nearest one true obstacle: how many, and their RMS distance to its
+    boundary, for the Kalman map and for the truth association."""
+
+    obstacle: int
+    kind: str
+    features: int
+    rmse_kalman_m: float
+    truth_features: int
+    rmse_truth_association_m: float
+
+
+def obstacle_errors(scenario, truth: ObstacleField, kalman_m: np.ndarray,
+                    truth_m: np.ndarray) -> list[ObstacleError]:
+    """:class:`ObstacleError` of each obstacle, from the Kalman features ``kalman_m`` (N, 2)
+    and the truth association's ``truth_m`` (M, 2), each counted at its nearest boundary."""
+    def per_obstacle(points: np.ndarray) -> dict[int, tuple[int, float]]:
+        index, _ = truth.boundary_coordinates_m(points)
+        d = truth.boundary_distances_m(points)
+        return {int(k): (int(np.count_nonzero(index == k)),
+                         float(np.sqrt(np.mean(d[index == k] ** 2)))) for k in set(index)}
+    mine, best = per_obstacle(kalman_m), per_obstacle(truth_m)
+    return [ObstacleError(k, type(ob).__name__.removesuffix("Obstacle").lower(),
+                          *mine.get(k, (0, math.nan)), *best.get(k, (0, math.nan)))
+            for k, ob in enumerate(scenario.obstacles)]
 
 
 @dataclass(frozen=True)
@@ -241,8 +271,16 @@ def fusion_passes(scenario_name: str = "paper"):
 
 
 def truth_association(scans, truth: ObstacleField, config: MapConfig) -> tuple[float, float]:
-    """RMS distance to the true boundary, and the Cramer-Rao figure, of features formed with
-    the truth: every measured point joins the bin of ``config.feature_spacing_m`` of arc length
+    """RMS distance to the true boundary, and the Cramer-Rao figure, of the features of
+    :func:`truth_features`."""
+    est, sigma = truth_features(scans, truth, config)
+    d = truth.boundary_distances_m(est)
+    return float(np.sqrt(np.mean(d ** 2))), float(np.sqrt(np.mean(sigma ** 2)))
+
+
+def truth_features(scans, truth: ObstacleField, config: MapConfig
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """The positions (M, 2) and sigmas (M,) of the published features formed with the truth: every measured point joins the bin of ``config.feature_spacing_m`` of arc length
     along the true boundary nearest it, and each bin's estimate is the information-weighted
     mean of its points (K1), published under the map's confirmation rule.
 
@@ -264,16 +302,14 @@ def truth_association(scans, truth: ObstacleField, config: MapConfig) -> tuple[f
     sigma = 1.0 / np.sqrt(info)
     confirmed = (np.bincount(inverse) >= config.min_count) & \
         (sigma <= config.max_sigma_m + 1e-12)
-    d = truth.boundary_distances_m(est[confirmed])
-    return (float(np.sqrt(np.mean(d ** 2))),
-            float(np.sqrt(np.mean(sigma[confirmed] ** 2))))
+    return est[confirmed], sigma[confirmed]
 
 
 def bench_fusion(json_path: Path | None) -> int:
     scenario, scans, collisions = fusion_passes()
     truth = ObstacleField(scenario.obstacles)
     rmse, crlb, rate, n_features, bias, bias_by_source = {}, 0.0, 0.0, 0, None, {}
-    bias_kalman = None
+    bias_kalman, kalman_m = None, np.empty((0, 2))
     warm_up()  # the throughput is of the fusion, not of loading its kernels
     for policy in (Policy.KALMAN, Policy.LAST):
         fmap = ObstacleMap(policy)
@@ -292,22 +328,34 @@ def bench_fusion(json_path: Path | None) -> int:
             crlb = float(np.sqrt(np.mean(np.trace(kalman, axis1=1, axis2=2) / 2)))
             bias_kalman = feature_bias(pts, kalman, truth, CSpaceConfig(margin_m=0.15))
             rate = fmap.points_applied / elapsed
-            n_features = len(pts)
+            n_features, kalman_m = len(pts), pts
             sources = np.array(["+".join(f.sources) for f in feats])
             bias = feature_bias(pts, cov, truth)
             bias_by_source = {name: feature_bias(pts[sources == name], cov[sources == name],
                                                  truth) for name in sorted(set(sources))}
-    rmse_truth, crlb_truth = truth_association(scans, truth, MapConfig())
+    truth_m, truth_sigma = truth_features(scans, truth, MapConfig())
+    rmse_truth = float(np.sqrt(np.mean(truth.boundary_distances_m(truth_m) ** 2)))
+    crlb_truth = float(np.sqrt(np.mean(truth_sigma ** 2)))
     result = FusionBench(len(scans), sum(len(s.points_m) for s in scans), n_features,
                          rmse[Policy.KALMAN], rmse[Policy.LAST], crlb, rmse_truth, crlb_truth,
-                         rate, collisions, bias, bias_by_source, bias_kalman)
-    print(f"fusion on {scenario.name}: a UAV pass then a UGV pass, {result.scans} scans, "
+                         rate, collisions, bias, bias_by_source, bias_kalman,
+                         obstacle_errors(scenario, truth, kalman_m, truth_m))
+    _print_fusion(scenario.name, result)
+    if json_path is not None:
+        json_path.write_text(json.dumps(asdict(result), indent=2))
+    return 0
+
+
+def _print_fusion(scenario_name: str, result: FusionBench) -> None:
+    print(f"fusion on {scenario_name}: a UAV pass then a UGV pass, {result.scans} scans, "
           f"{result.points} points, {result.features} features")
     print(f"{'':24s}{'kalman':>10s}{'last':>10s}{'CRLB':>10s}{'truth-assoc':>13s}"
           f"{'its CRLB':>10s}")
     print(f"{'RMS to true boundary':24s}{result.rmse_kalman_m:9.3f}m{result.rmse_last_m:9.3f}m"
           f"{result.crlb_m:9.3f}m{result.rmse_truth_association_m:12.3f}m"
           f"{result.crlb_truth_association_m:9.3f}m")
+    print(f"kalman / truth-association  "
+          f"{result.rmse_kalman_m / result.rmse_truth_association_m:5.2f}  (at most 1.4, goal 1.2)")
     print(f"kalman / last  {result.rmse_kalman_m / result.rmse_last_m:5.2f}  (goal <= 0.5)")
     print(f"kalman / CRLB  {result.rmse_kalman_m / result.crlb_m:5.2f}  (goal <= 1.5)")
     print(f"truth-association / its CRLB  "
@@ -329,6 +377,10 @@ def bench_fusion(json_path: Path | None) -> int:
         print(f"  {name + ' features':22s}{one.features:4d}: deepest {one.max_inside_m:.3f} m "
               f"inside, {one.beyond_k_sigma:3d} beyond {one.k_sigma:g} sigma_f, margin "
               f"needed {one.margin_needed_m:.3f} m")
-    if json_path is not None:
-        json_path.write_text(json.dumps(asdict(result), indent=2))
-    return 0
+    print("per obstacle (features at their nearest true boundary):")
+    print(f"  {'obstacle':16s}{'features':>9s}{'kalman':>9s}{'truth':>7s}{'truth-assoc':>13s}"
+          f"{'ratio':>7s}")
+    for e in result.by_obstacle:
+        print(f"  {f'{e.obstacle} {e.kind}':16s}{e.features:9d}{e.rmse_kalman_m:8.3f}m"
+              f"{e.truth_features:7d}{e.rmse_truth_association_m:12.3f}m"
+              f"{e.rmse_kalman_m / e.rmse_truth_association_m:7.2f}")

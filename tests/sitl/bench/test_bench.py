@@ -58,7 +58,11 @@ def test_bench_fusion_prints_and_writes_its_figures(tmp_path):
     assert data["rmse_kalman_m"] < data["rmse_last_m"]
     assert data["rmse_kalman_m"] > data["crlb_m"]
     assert data["rmse_truth_association_m"] > data["crlb_truth_association_m"]
-    assert "kalman / CRLB" in result.stdout and "truth-association" in result.stdout
+    assert "kalman / CRLB" in result.stdout and "kalman / truth-association" in result.stdout
+    # where the error is: each of paper's five obstacles, with both estimates' features
+    assert [e["obstacle"] for e in data["by_obstacle"]] == [0, 1, 2, 3, 4]
+    assert all(e["features"] > 10 and e["truth_features"] > 10 for e in data["by_obstacle"])
+    assert "per obstacle" in result.stdout and "2 polygon" in result.stdout
     # the Kalman covariance alone does not know the bias where noise bands overlap: a margin
     # had to cover it; with the bias allowance (K3) the C-space's small margin does
     by, bias, kalman = data["bias_by_source"], data["bias"], data["bias_kalman"]
