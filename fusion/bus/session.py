@@ -221,6 +221,7 @@ class Bus:
         self._callback_errors: dict[str, int] = {}
         #: key -> number of payloads this bus has put on it (see :meth:`sent_counts`)
         self._sent: dict[str, int] = {}
+        self._publish_wall_s = 0.0
 
     # ---------------------------------------------------------------- lifecycle
 
@@ -316,11 +317,14 @@ class Bus:
                 :func:`encode_payload`).
             BusError: the bus is not open, or ``key`` is not a valid zenoh key.
         """
+        wall0 = time.perf_counter()
         data = encode_payload(payload)
         try:
             self._publisher(key).put(data)
         except zenoh.ZError as exc:
             raise BusError(f"cannot publish on {key!r}: {_zenoh_reason(exc)}") from exc
+        finally:
+            self._publish_wall_s += time.perf_counter() - wall0
         with self._counter_lock:  # counted once zenoh has taken it (the lockstep clock's sent)
             self._sent[key] = self._sent.get(key, 0) + 1
 
@@ -419,6 +423,12 @@ class Bus:
         log.warning("bus: dropped malformed payload on %s: %s", key, reason)
 
     # ---------------------------------------------------------------- counters
+
+    @property
+    def publish_wall_s(self) -> float:
+        """Wall seconds spent in :meth:`publish` so far (encoding and zenoh's put): what a
+        participant's rounds spend sending."""
+        return self._publish_wall_s
 
     def sent_counts(self) -> dict[str, int]:
         """Key -> number of payloads :meth:`publish` has put on it since the bus was created

@@ -11,9 +11,9 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
-from fusion.clock.protocol import T_EPS_S, ClockError, check_name
+from fusion.clock.protocol import T_EPS_S, ClockError, RoundWall, check_name
 from vehicles.clock import QUANTUM_S, round_time_s
 
 __all__ = ["Barrier", "ClockStats", "GrantDelta"]
@@ -34,6 +34,9 @@ class ClockStats:
     grants: int
     granted_s: float | None
     wall_s: float
+    #: each participant's rounds and where their wall time went (from its dones; the master
+    #: fills it in)
+    rounds: dict[str, RoundWall] = field(default_factory=dict)
 
     @property
     def grants_per_wall_s(self) -> float:

@@ -14,14 +14,15 @@ import math
 import threading
 import time
 from collections.abc import Iterable
+from dataclasses import replace
 from types import TracebackType
 from typing import Any, Self
 
 from fusion.bus.session import Bus
 from fusion.bus.config import BusError
 from fusion.clock.protocol import (DONE_KEYS, GRANT_KEY, READY_KEYS, T_EPS_S, ClockError,
-                                   MalformedClockMessage, join_key, parse_done, parse_ready,
-                                   trim_key)
+                                   MalformedClockMessage, RoundWall, join_key, parse_done,
+                                   parse_ready, trim_key)
 from vehicles.clock import QUANTUM_S
 from fusion.clock.barrier import Barrier, ClockStats
 
@@ -83,6 +84,7 @@ class ClockMaster:
         self._publish_errors = 0
         self._rejoins = Rejoins(self._barrier)
         self._joins_wanted: set[str] = set()  # readies of rejoiners whose join is not out
+        self._walls: dict[str, RoundWall] = {}  # each participant's last done's time split
         self._pacer: threading.Thread | None = None
         bus.subscribe(READY_KEYS, self._on_ready)
         bus.subscribe(DONE_KEYS, self._on_done)
@@ -133,6 +135,8 @@ class ClockMaster:
                 self._malformed[key] = self._malformed.get(key, 0) + 1
                 log.warning("clock: dropped done on %s: %s", key, exc)
                 return
+            if done.wall is not None:
+                self._walls[done.name] = done.wall
             if accepted:
                 self._rejoins.done(done.name)
                 self._send_joins()
@@ -292,9 +296,10 @@ class ClockMaster:
         return self._publish_errors
 
     def stats(self) -> ClockStats:
-        """Grants, last grant, wall seconds from grant 0 to the last grant."""
+        """Grants, last grant, wall seconds from grant 0 to the last grant, and where each
+        participant's wall time went (as of its last done; a restarted one's counts anew)."""
         with self._cond:
-            return self._barrier.stats()
+            return replace(self._barrier.stats(), rounds=dict(self._walls))
 
     def close(self) -> None:
         """Issue no more grants and stop the pacing thread. The bus stays open (it is the

@@ -173,11 +173,14 @@ class LockstepClock:
         self._inbox = Inbox(bus, self.name, self._cond)
         self._granted_s: float | None = None
         #: rounds advanced, and the wall seconds spent waiting in :meth:`advance` (for grants
-        #: and inputs) and working between two calls of it: where a participant's time goes
+        #: and inputs), and working and sending (publishing on the bus, dones included) between
+        #: two calls of it: where a participant's time goes
         self.rounds = 0
         self.wait_wall_s = 0.0
         self.work_wall_s = 0.0
+        self.send_wall_s = 0.0
         self._left_wall_s: float | None = None
+        self._send_mark_s = 0.0  # the bus's publish wall seconds when the round's work began
         self._now_s: float | None = None
         self._reported: dict[str, int] = {}  # the counts of the streams sent in dones so far
         self._ready = False
@@ -293,7 +296,9 @@ class LockstepClock:
             raise ClockError(f"poll_wall_s must be > 0, not {poll_wall_s!r}")
         wall0 = time.perf_counter()
         if self._left_wall_s is not None:
-            self.work_wall_s += wall0 - self._left_wall_s
+            sent_s = self._bus.publish_wall_s - self._send_mark_s
+            self.send_wall_s += sent_s
+            self.work_wall_s += wall0 - self._left_wall_s - sent_s
         with self._cond:
             if not self._ready:
                 raise ClockError(f"{self.name}: advance() before ready()")
@@ -310,6 +315,7 @@ class LockstepClock:
             assert self._granted_s is not None
             self._now_s = now = self._granted_s
         self._left_wall_s = time.perf_counter()
+        self._send_mark_s = self._bus.publish_wall_s
         self.wait_wall_s += self._left_wall_s - wall0
         self.rounds += 1
         if done_first:
@@ -364,8 +370,15 @@ class LockstepClock:
         if t > granted + T_EPS_S:
             raise ClockError(f"{self.name}: done at t_s={t} beyond the last grant {granted}")
         delta = _changed_counts(self.name, self._bus, sent, self._sent_base, self._reported)
-        self._bus.publish(done_key(self.name), {"name": self.name, "t_s": t, "sent": delta})
+        self._bus.publish(done_key(self.name), {"name": self.name, "t_s": t, "sent": delta,
+                                                "wall": self._round_wall()})
         self._reported.update(delta)
+
+    def _round_wall(self) -> dict[str, float | int]:
+        """The done's ``wall`` field: the rounds so far and their split, up to the last
+        :meth:`advance` (:class:`fusion.clock.protocol.RoundWall`)."""
+        return {"rounds": self.rounds, "wait_s": round(self.wait_wall_s, 6),
+                "work_s": round(self.work_wall_s, 6), "send_s": round(self.send_wall_s, 6)}
 
     # ---------------------------------------------------------------- state
 
@@ -402,8 +415,9 @@ class LockstepClock:
         messages are ignored. The bus stays open (it is the caller's). Idempotent."""
         with self._cond:
             if not self._closed and self.rounds:
-                log.info("clock %s: %d rounds, %.2f s wall waiting, %.2f s working", self.name,
-                         self.rounds, self.wait_wall_s, self.work_wall_s)
+                log.info("clock %s: %d rounds, %.2f s wall waiting, %.2f s working, %.2f s "
+                         "sending", self.name, self.rounds, self.wait_wall_s, self.work_wall_s,
+                         self.send_wall_s)
             self._closed = True
             self._inbox.closed = True
             self._cond.notify_all()

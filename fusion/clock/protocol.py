@@ -15,10 +15,13 @@ keys, with JSON payloads:
     participant's session, so the participant repeats it every :data:`READY_REPEAT_WALL_S` wall
     seconds until it has seen its first grant.
 
-``coopnav/clock/done/<name>`` ``{"name": str, "t_s": float, "sent": {stream: count}}``
+``coopnav/clock/done/<name>`` ``{"name": str, "t_s": float, "sent": {stream: count}, "wall": {...}}``
     The participant has done all its work up to simulated ``t_s``. ``sent`` holds the
     *cumulative* number of messages it has sent on each *stream*, only for the streams whose
-    count changed since its previous done. A stream is a zenoh key it published on (every
+    count changed since its previous done. ``wall`` (optional, for measuring only: nothing
+    depends on it) holds the participant's cumulative ``rounds`` and the wall seconds it has
+    spent waiting for grants and inputs (``wait_s``), working (``work_s``) and publishing
+    (``send_s``) in them (:class:`RoundWall`). A stream is a zenoh key it published on (every
     coopnav key has exactly one publisher; the ``coopnav/clock/**`` keys are not streams) or a
     named MAVLink stream such as ``mavlink/ugv/up`` that the caller counts itself.
 
@@ -81,6 +84,7 @@ __all__ = [
     "T_EPS_S",
     "ClockError",
     "Done",
+    "RoundWall",
     "Grant",
     "MalformedClockMessage",
     "Ready",
@@ -191,13 +195,32 @@ class Ready:
 
 
 @dataclass(frozen=True)
+class RoundWall:
+    """Where a participant's wall time went, cumulative: ``rounds`` advanced, and the wall
+    seconds spent waiting in them (for the grant and the inputs it counts), working (its own
+    computation) and sending (its publishes, its done's included)."""
+
+    rounds: int
+    wait_s: float
+    work_s: float
+    send_s: float
+
+    def per_round_ms(self) -> dict[str, float]:
+        """``wait_ms``, ``work_ms`` and ``send_ms``: each, per round, in wall milliseconds."""
+        n = max(self.rounds, 1)
+        return {"wait_ms": 1e3 * self.wait_s / n, "work_ms": 1e3 * self.work_s / n,
+                "send_ms": 1e3 * self.send_s / n}
+
+
+@dataclass(frozen=True)
 class Done:
     """A participant's done: all its work up to simulated ``t_s`` is done; ``sent`` holds
-    cumulative per-stream message counts (only changed streams)."""
+    cumulative per-stream message counts (only changed streams); ``wall`` its time so far."""
 
     name: str
     t_s: float
     sent: dict[str, int] = field(default_factory=dict)
+    wall: RoundWall | None = None
 
 
 @dataclass(frozen=True)
@@ -277,7 +300,21 @@ def parse_done(key: str, obj: Mapping[str, Any]) -> Done:
         MalformedClockMessage: a missing or wrong field, or a name other than the key's.
     """
     name = _payload_name(key, obj)
-    return Done(name, check_time(obj.get("t_s"), "t_s"), check_counts(obj.get("sent", {}), "sent"))
+    return Done(name, check_time(obj.get("t_s"), "t_s"), check_counts(obj.get("sent", {}), "sent"),
+                _round_wall(obj.get("wall")))
+
+
+def _round_wall(value: object) -> RoundWall | None:
+    """A done's optional ``wall`` field as a :class:`RoundWall` (None when absent)."""
+    if value is None:
+        return None
+    if not isinstance(value, dict):
+        raise MalformedClockMessage(f"wall must be an object, not {type(value).__name__}")
+    rounds = value.get("rounds")
+    if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 0:
+        raise MalformedClockMessage(f"wall['rounds'] must be an integer >= 0, not {rounds!r}")
+    seconds = [check_time(value.get(k), f"wall[{k!r}]") for k in ("wait_s", "work_s", "send_s")]
+    return RoundWall(rounds, *seconds)
 
 
 def parse_grant(obj: Mapping[str, Any]) -> Grant:

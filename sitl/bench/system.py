@@ -43,6 +43,9 @@ class SystemRow:
     startup_wall_s: float | None
     reason: str
     log: str
+    #: per process: its rounds and, per round, the wall milliseconds it spent waiting (for the
+    #: grant and its inputs), working and sending (publishing, its done included)
+    rounds: dict[str, dict[str, float]]
 
 
 def row_of(speedup: float, s: RunSummary) -> SystemRow:
@@ -52,7 +55,25 @@ def row_of(speedup: float, s: RunSummary) -> SystemRow:
     return SystemRow(speedup, s.success, s.goals_reached, s.goals, s.completion_time_s,
                      list(s.goal_times_s), s.collisions, s.realtime_factor, s.wall_s, share,
                      grants, s.master_cpu_s / s.wall_s if s.wall_s > 0 else math.nan,
-                     s.startup_wall_s, s.reason, str(s.log_path))
+                     s.startup_wall_s, s.reason, str(s.log_path),
+                     {name: {"rounds": w.rounds, **w.per_round_ms()}
+                      for name, w in sorted(s.rounds.items())})
+
+
+def _print_rounds(rows: Sequence[SystemRow], out: TextIO) -> None:
+    """Per speedup, each process's wall milliseconds per round spent waiting, working and
+    sending."""
+    print("a round, per process: wall ms waiting / working / sending", file=out)
+    print(f"speedup  {'':>6s}" + "".join(f"{n:>19s}" for n in PROCESSES), file=out)
+    for r in rows:
+        k = speedup_text(r.speedup)
+        cells = []
+        for n in PROCESSES:
+            split = r.rounds.get(n)
+            cells.append(f"{split['wait_ms']:5.2f} /{split['work_ms']:5.2f} /{split['send_ms']:5.2f}"
+                         if split else f"{'-':>17s}")
+        print(f"{k if k == 'max' else k + 'x':>7s}  {'':>6s}" + "".join(f"{c:>19s}" for c in cells),
+              file=out)
 
 
 def goal_spread_s(row: SystemRow, first: SystemRow) -> float:
@@ -86,6 +107,7 @@ def bench_system(scenario: str, planner: PlannerKind, speedups: Sequence[float],
               f"{r.goals_reached}/{r.goals}  {done}  {spread:6.3f}  {r.collisions:7d}  "
               f"{r.realtime_factor:7.1f}x  {r.wall_s:7.1f}  {r.grants_per_wall_s:8.0f}  "
               f"{r.master_share:5.0%}      {cpu}", file=out)
+    _print_rounds(rows, out)
     for r in rows:
         if not r.success:
             print(f"  {speedup_text(r.speedup)}: {r.reason} ({r.log})", file=out)

@@ -11,6 +11,7 @@ from pathlib import Path
 
 from vehicles.scenario import Scenario
 from vehicles.clock import completion_text, goal_times_text
+from fusion.clock.protocol import RoundWall
 
 from gcs.log.mcaplog import LogError, read_log
 from gcs.log.targets import TargetMeasures
@@ -64,6 +65,8 @@ class RunSummary:
     secure: bool = False
     #: when the mission started (t; None: it never did)
     start_s: float | None = None
+    #: each lockstep participant's rounds and where their wall time went
+    rounds: dict[str, RoundWall] = field(default_factory=dict)
 
     def _span(self) -> str:
         if self.start_s is None:
@@ -152,7 +155,7 @@ def summarise(opts: RunOptions, scenario: Scenario, follower: Follower, log_path
                       outcome.held_by, stats.grants if stats else 0,
                       stats.wall_s if stats else 0.0, master_cpu_s,
                       follower.goal_times_s(), targets, outcome.lost, outcome.restarts,
-                      opts.secure, follower.started_s)
+                      opts.secure, follower.started_s, dict(stats.rounds) if stats else {})
 
 
 def _analysed(log_path: Path, png: Path, with_targets: bool, apart: bool

@@ -25,7 +25,8 @@ from fusion.clock.participant import LockstepClock, ParticipantClock
 from fusion.clock.wall import WallClock
 from fusion.clock.protocol import (GRANT_KEY, READY_REPEAT_WALL_S, ClockError, Done, Grant,
                                    MalformedClockMessage, Ready, check_name, done_key, is_clock_key,
-                                   parse_done, parse_grant, parse_ready, ready_key)
+                                   parse_done, parse_grant, parse_ready, ready_key,
+                                   RoundWall)
 from sitl.run.launcher import free_port, wait_for
 
 pytestmark = pytest.mark.timeout(60)
@@ -126,6 +127,11 @@ def test_parse_valid_messages():
     assert parse_done("coopnav/clock/done/uav", {"name": "uav", "t_s": 0.3, "sent": {"k": 2}}) \
         == Done("uav", 0.3, {"k": 2})
     assert parse_grant({"t_s": 1, "totals": {"k": 5}}) == Grant(1.0, {"k": 5})
+    wall = {"rounds": 4, "wait_s": 0.02, "work_s": 0.01, "send_s": 0.004}
+    done = parse_done("coopnav/clock/done/uav", {"name": "uav", "t_s": 0.3, "wall": wall})
+    assert done.wall == RoundWall(4, 0.02, 0.01, 0.004)
+    assert done.wall.per_round_ms() == pytest.approx({"wait_ms": 5.0, "work_ms": 2.5,
+                                                      "send_ms": 1.0})
 
 
 @pytest.mark.parametrize("key, obj", [
@@ -137,6 +143,12 @@ def test_parse_valid_messages():
     ("coopnav/clock/done/uav", {"name": "uav", "t_s": 0.0, "sent": {"k": 1.5}}),
     ("coopnav/clock/done/uav", {"name": "uav", "t_s": 0.0, "sent": []}),
     ("coopnav/clock/done/uav", {"t_s": 0.0}),
+    ("coopnav/clock/done/uav", {"name": "uav", "t_s": 0.0, "wall": [1, 2]}),
+    ("coopnav/clock/done/uav", {"name": "uav", "t_s": 0.0,
+                                "wall": {"rounds": 1.5, "wait_s": 0, "work_s": 0, "send_s": 0}}),
+    ("coopnav/clock/done/uav", {"name": "uav", "t_s": 0.0,
+                                "wall": {"rounds": 1, "wait_s": -1, "work_s": 0, "send_s": 0}}),
+    ("coopnav/clock/done/uav", {"name": "uav", "t_s": 0.0, "wall": {"rounds": 1}}),
 ])
 def test_parse_done_rejects_nonsense(key, obj):
     with pytest.raises(MalformedClockMessage):

@@ -179,6 +179,12 @@ def test_bench_system_runs_the_multi_process_mission_at_each_speedup(tmp_path):
     assert run["realtime_factor"] > 1.0 and Path(run["log"]).is_file()
     assert set(run["cpu_share"]) == {"record", "fusion", "uav", "ugv", "gcs"}
     assert "achieved" in result.stdout and " 20x" in result.stdout
+    # where each process's round went: its rounds, and wall ms waiting, working and sending
+    assert set(run["rounds"]) == {"record", "fusion", "uav", "ugv", "gcs"}
+    for name, split in run["rounds"].items():
+        assert split["rounds"] > 10, name
+        assert split["wait_ms"] > 0.0 and split["work_ms"] > 0.0 and split["send_ms"] > 0.0
+    assert "wall ms waiting / working / sending" in result.stdout
 
 
 def test_feature_bias_measures_depth_inside_against_k_sigma():
