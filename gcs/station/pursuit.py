@@ -22,7 +22,11 @@ the search mode (:class:`~gcs.station.missionrecords.SearchMode`) are the missio
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import maximum_bipartite_matching
 
 from fusion.bus.tracks import Track
 from gcs.planner.records import Plan, PlannerSetup
@@ -33,6 +37,10 @@ from gcs.station.scout import Coverage, Sweep, lawnmower, lead_point
 
 
 __all__ = ["TargetBook", "TargetSearch"]
+
+#: two tracks seen apart count as two targets only when each was detected within this long
+#: (s; the fusion node's period) before the tracks were put out
+APART_FRESH_S = 1.0
 
 
 class TargetBook:
@@ -45,7 +53,17 @@ class TargetBook:
     away, took in does not count. A measured track that is lost and a new track born soon
     after (``same_within_s``) where its target can have got to since (``motion``: v_max
     times the time gone, at most ``same_reach_m``) are taken for one target: the new one is
-    measured, and not counted again."""
+    measured, not pursued and not counted again.
+
+    The count of targets measured never claims more than the tracks prove: tracks are of
+    one target unless they were once seen at the same time further apart than their gates,
+    or one was born further from where the other
+    was lost than its target can have got to in the time between (v_max times it, with no
+    cap: the cap above says which new track is worth the UGV's detour, not that it is
+    another target), or more than ``same_within_s`` after. The targets measured are the
+    fewest targets that can account for the measured tracks (:func:`fewest_targets`); a
+    track re-found far from where it was lost is pursued and measured, but counts only once
+    it cannot be one measured before."""
 
     def __init__(self, n_targets: int, ugv: str, recorder: EventLog,
                  reach_m: float = 1.0, sure_sigma_m: float = 0.3,
@@ -67,11 +85,21 @@ class TargetBook:
         #: every track id seen, and those the UGV has measured
         self.seen: set[int] = set()
         self.measured: set[int] = set()
+        #: each track's life: where and when it was first and last seen, with its sigma; and
+        #: the pairs of tracks (ids, lowest first) once seen live at once and surely apart
+        self._lives: dict[int, TrackLife] = {}
+        self._apart: set[tuple[int, int]] = set()
 
     @property
     def targets_measured(self) -> int:
-        """How many targets the UGV has measured (tracks taken for one target count once)."""
-        return len(self.measured) - len(self.same_as)
+        """How many targets the UGV has surely measured: the fewest targets that can account
+        for the tracks it measured (:func:`fewest_targets`)."""
+        return self._fewest(self.measured)
+
+    def _fewest(self, track_ids: set[int]) -> int:
+        v_max = self.motion.v_max_mps if self.motion is not None else 0.0
+        return fewest_targets({k: self._lives[k] for k in track_ids if k in self._lives},
+                              self._apart, v_max, self.same_within_s, self.sure_sigma_m)
 
     @property
     def done(self) -> bool:
@@ -84,8 +112,8 @@ class TargetBook:
         """Whether the team accounts for every target: those the UGV has measured and the live
         tracks still to be measured (a track lost before the UGV measured it is to be found
         again)."""
-        live = {t.track_id for t in self.snapshot.tracks} - self.measured
-        return self.targets_measured + len(live) >= self.n_targets
+        live = {t.track_id for t in self.snapshot.tracks}
+        return self._fewest(self.measured | live) >= self.n_targets
 
     def follow(self, t_s: float, snapshot: TrackSnapshot,
                ugv_xy_m: tuple[float, float] | None = None) -> bool:
@@ -99,6 +127,9 @@ class TargetBook:
                 self._gone[track.track_id] = (np.asarray(track.position_m, dtype=float),
                                               self.snapshot.stamp_s, _sigma_m(track))
         self.snapshot = snapshot
+        for track in snapshot.tracks:
+            self._lived(track, snapshot.stamp_s)
+        self._note_apart(snapshot.tracks, snapshot.stamp_s)
         self._take_up_new(t_s)
         for track in snapshot.tracks:
             x, y = (float(v) for v in track.position_m)
@@ -121,6 +152,27 @@ class TargetBook:
                                     f"({x:.2f}, {y:.2f}) ({self.targets_measured} of "
                                     f"{self.n_targets})", track=track.track_id, x_m=x, y_m=y)
         return True
+
+    def _lived(self, track: Track, stamp_s: float) -> None:
+        """Note that ``track`` was live at ``stamp_s``."""
+        p, sigma = np.asarray(track.position_m, dtype=float), _sigma_m(track)
+        life = self._lives.get(track.track_id)
+        if life is None:
+            self._lives[track.track_id] = TrackLife(stamp_s, p, sigma, stamp_s, p, sigma)
+        else:
+            self._lives[track.track_id] = TrackLife(life.first_s, life.first_m,
+                                                    life.first_sigma_m, stamp_s, p, sigma)
+
+    def _note_apart(self, tracks: "tuple[Track, ...]", stamp_s: float) -> None:
+        """The pairs of ``tracks`` (live at once, at ``stamp_s``), each detected within the
+        last APART_FRESH_S, further apart than their gates: two targets. A track coasting on
+        its velocity estimate, undetected, may drift off its target: no evidence."""
+        fresh = [t for t in tracks if stamp_s - t.last_seen_s <= APART_FRESH_S + 1e-9]
+        for x, a in enumerate(fresh):
+            for b in fresh[x + 1:]:
+                gap = float(np.hypot(*(np.asarray(a.position_m) - np.asarray(b.position_m))))
+                if gap > 3.0 * (_sigma_m(a) + _sigma_m(b)) + self.sure_sigma_m:
+                    self._apart.add((min(a.track_id, b.track_id), max(a.track_id, b.track_id)))
 
     def _take_up_new(self, t_s: float) -> None:
         """A track born before the measured one it stands for was lost (the target found again
@@ -194,6 +246,85 @@ class TargetBook:
                 return est.position_m
         return None
 
+
+
+@dataclass(frozen=True)
+class TrackLife:
+    """When and where a track was first and last seen (s, m (2,)), and its sigma then (m)."""
+
+    first_s: float
+    first_m: np.ndarray
+    first_sigma_m: float
+    last_s: float
+    last_m: np.ndarray
+    last_sigma_m: float
+
+
+def fewest_targets(lives: "dict[int, TrackLife]", apart: "set[tuple[int, int]]",
+                   v_max_mps: float, within_s: float, tolerance_m: float) -> int:
+    """The fewest targets that can account for the tracks of ``lives`` (by track id).
+
+    Two tracks live at once are of two targets only if they were once seen further apart
+    than 3 (sigma_i + sigma_j) + ``tolerance_m`` (their ids, lowest first, in ``apart``);
+    otherwise they may be one target tracked twice, and are taken as one group (its life
+    from the first's start to the last's end). Then a minimum path cover of the graph where
+    group i -> group j when j can be i's target found again: j born after i was last seen,
+    within ``within_s``, no further than
+
+        |p_j - p_i| <= v_max (t_j - t_i) + 3 (sigma_i + sigma_j) + tolerance
+
+    from where i was last seen; its size is the number of groups less a maximum matching of
+    the graph (Fulkerson; scipy's Hopcroft-Karp)."""
+    groups = _maybe_one(lives, apart)
+    n = len(groups)
+    if n < 2:
+        return n
+    rows, cols = [], []
+    for i, a in enumerate(groups):
+        for j, b in enumerate(groups):
+            gap_s = b.first_s - a.last_s
+            if i == j or gap_s <= 0.0 or gap_s > within_s:
+                continue  # live at once (or the same one), or too long after
+            reach_m = v_max_mps * gap_s + 3.0 * (a.last_sigma_m + b.first_sigma_m) + \
+                tolerance_m
+            if float(np.hypot(*(b.first_m - a.last_m))) <= reach_m:
+                rows.append(i)
+                cols.append(j)
+    if not rows:
+        return n
+    graph = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+    matched = maximum_bipartite_matching(graph, perm_type="column")
+    return n - int(np.count_nonzero(matched >= 0))
+
+
+def _maybe_one(lives: "dict[int, TrackLife]", apart: "set[tuple[int, int]]"
+               ) -> "list[TrackLife]":
+    """The tracks of ``lives`` in groups of those live at once and never seen apart (union
+    of such pairs), each group's life from its earliest start to its latest end."""
+    ids = sorted(lives)
+    parent = {k: k for k in ids}
+
+    def root(k: int) -> int:
+        while parent[k] != k:
+            parent[k] = parent[parent[k]]
+            k = parent[k]
+        return k
+
+    for x, i in enumerate(ids):
+        for j in ids[x + 1:]:
+            a, b = lives[i], lives[j]
+            if a.first_s <= b.last_s and b.first_s <= a.last_s and (i, j) not in apart:
+                parent[root(j)] = root(i)
+    members: dict[int, list[TrackLife]] = {}
+    for k in ids:
+        members.setdefault(root(k), []).append(lives[k])
+    out = []
+    for group in members.values():
+        first = min(group, key=lambda life: life.first_s)
+        last = max(group, key=lambda life: life.last_s)
+        out.append(TrackLife(first.first_s, first.first_m, first.first_sigma_m, last.last_s,
+                             last.last_m, last.last_sigma_m))
+    return out
 
 
 def _sigma_m(track: Track) -> float:

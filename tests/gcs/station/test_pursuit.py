@@ -87,3 +87,56 @@ def test_a_lost_measured_target_found_again_is_not_counted_twice():
     # one far from anywhere the lost one can be: another target
     targets.follow(31.0, TrackSnapshot(31.0, (track(3, (8.0, 8.0), t_s=31.0),), 4))
     assert 3 not in targets.measured and targets.all_found
+
+
+def test_a_track_found_again_far_from_where_it_was_lost_counts_only_once_it_cannot_be_it():
+    # the UGV measures track 1, which is lost; 60 s later track 2 is born 2.9 m away: further
+    # than the 1 m that takes it for track 1's target, so it is pursued and measured, but its
+    # target (v_max 0.1 m/s: 6 m in 60 s) may be track 1's: the station does not claim two
+    record = MissionRecord()
+    targets = TargetBook(2, "ugv", MissionRecorder(record),
+                         motion=TargetMotion(0.1, 10.0, 0.15))
+    ugv = ("ugv",)
+    targets.follow(10.0, TrackSnapshot(10.0, (track(1, (2.0, 3.0), sources=ugv),), 1),
+                   ugv_xy_m=(2.0, 2.5))
+    targets.follow(20.0, TrackSnapshot(20.0, (), 2))
+    targets.follow(80.0, TrackSnapshot(80.0, (track(2, (4.9, 3.0), sources=ugv, t_s=80.0),),
+                                       3), ugv_xy_m=(4.5, 3.0))
+    assert targets.measured == {1, 2} and not targets.same_as
+    assert targets.targets_measured == 1 and not targets.done
+    assert "(1 of 2)" in record.events[-1].text
+    # a third track live beside track 2, seen apart from it, measured too: two targets
+    both = (track(2, (4.9, 3.0), sources=ugv, t_s=81.0), track(3, (6.5, 3.0), sources=ugv,
+                                                              t_s=81.0))
+    targets.follow(81.0, TrackSnapshot(81.0, both, 4), ugv_xy_m=(5.7, 3.0))
+    assert targets.targets_measured == 2 and targets.done
+
+
+def test_two_tracks_live_at_once_but_never_apart_may_be_one_target_tracked_twice():
+    targets, _ = book(n_targets=2)
+    twins = (track(1, (5.70, 3.30), sources=("ugv",)), track(4, (5.67, 3.35), sources=("ugv",)))
+    targets.follow(51.0, TrackSnapshot(51.0, twins, 1), ugv_xy_m=(5.5, 3.0))
+    assert targets.measured == {1, 4}
+    assert targets.targets_measured == 1 and not targets.done
+
+
+def test_the_fewest_targets_of_tracks_is_a_minimum_path_cover_of_their_lives():
+    from gcs.station.pursuit import TrackLife, fewest_targets
+
+    def life(t0, p0, t1, p1):
+        return TrackLife(t0, np.array(p0, float), 0.05, t1, np.array(p1, float), 0.05)
+
+    a = life(0.0, (0, 0), 10.0, (1, 0))
+    b = life(20.0, (2, 0), 30.0, (3, 0))      # 1 m on in 10 s: a's target again
+    c = life(25.0, (9, 9), 40.0, (9, 9))      # live beside b, and seen apart from it: another
+    d = life(50.0, (3.5, 0), 60.0, (4, 0))    # after b or c: one of them again
+
+    def fewest(lives, apart=frozenset({(2, 3)}), v_max=0.1, within_s=120.0):
+        return fewest_targets(dict(enumerate(lives, 1)), set(apart), v_max, within_s, 0.3)
+
+    assert fewest([]) == 0 and fewest([a]) == 1
+    assert fewest([a, b]) == 1
+    assert fewest([a, b, c, d]) == 2
+    assert fewest([a, b], v_max=0.01) == 2      # too far for a slow target
+    assert fewest([a, b], within_s=5.0) == 2    # found again too long after
+    assert fewest([a, b, c], apart=()) == 1     # b and c never seen apart: maybe one, twice
