@@ -56,7 +56,7 @@ class TargetBook:
     measured, not pursued and not counted again.
 
     The count of targets measured never claims more than the tracks prove: tracks are of
-    one target unless they were once seen at the same time further apart than their gates,
+    one target unless they were once detected at the same time further apart than their gates,
     or one was born further from where the other
     was lost than its target can have got to in the time between (v_max times it, with no
     cap: the cap above says which new track is worth the UGV's detour, not that it is
@@ -85,7 +85,7 @@ class TargetBook:
         #: every track id seen, and those the UGV has measured
         self.seen: set[int] = set()
         self.measured: set[int] = set()
-        #: each track's life: where and when it was first and last seen, with its sigma; and
+        #: each track's life: where and when it was first and last detected, with its sigma;
         #: the pairs of tracks (ids, lowest first) once seen live at once and surely apart
         self._lives: dict[int, TrackLife] = {}
         self._apart: set[tuple[int, int]] = set()
@@ -128,7 +128,7 @@ class TargetBook:
                                               self.snapshot.stamp_s, _sigma_m(track))
         self.snapshot = snapshot
         for track in snapshot.tracks:
-            self._lived(track, snapshot.stamp_s)
+            self._lived(track)
         self._note_apart(snapshot.tracks, snapshot.stamp_s)
         self._take_up_new(t_s)
         for track in snapshot.tracks:
@@ -153,15 +153,18 @@ class TargetBook:
                                     f"{self.n_targets})", track=track.track_id, x_m=x, y_m=y)
         return True
 
-    def _lived(self, track: Track, stamp_s: float) -> None:
-        """Note that ``track`` was live at ``stamp_s``."""
+    def _lived(self, track: Track) -> None:
+        """Note where ``track`` was when it was last detected: a track's life runs from its
+        first detection to its last (coasting on, undetected, it may drift off its target)."""
         p, sigma = np.asarray(track.position_m, dtype=float), _sigma_m(track)
         life = self._lives.get(track.track_id)
         if life is None:
-            self._lives[track.track_id] = TrackLife(stamp_s, p, sigma, stamp_s, p, sigma)
-        else:
+            self._lives[track.track_id] = TrackLife(track.first_seen_s, p, sigma,
+                                                    track.last_seen_s, p, sigma)
+        elif track.last_seen_s > life.last_s:
             self._lives[track.track_id] = TrackLife(life.first_s, life.first_m,
-                                                    life.first_sigma_m, stamp_s, p, sigma)
+                                                    life.first_sigma_m, track.last_seen_s, p,
+                                                    sigma)
 
     def _note_apart(self, tracks: "tuple[Track, ...]", stamp_s: float) -> None:
         """The pairs of ``tracks`` (live at once, at ``stamp_s``), each detected within the
@@ -250,7 +253,8 @@ class TargetBook:
 
 @dataclass(frozen=True)
 class TrackLife:
-    """When and where a track was first and last seen (s, m (2,)), and its sigma then (m)."""
+    """When and where a track was first and last detected (s, m (2,)), and its sigma then
+    (m)."""
 
     first_s: float
     first_m: np.ndarray
@@ -383,7 +387,10 @@ class TargetSearch:
         if not goals_done:
             return None
         if self.ugv_sweep is not None:
-            self.ugv_sweep.follow(ugv_xy_m, self.config.sweep_reach_m)
+            # the plan ends within sweep_reach_m of the point, and the UGV's autopilot counts
+            # its last waypoint reached within waypoint_reached_m of that
+            self.ugv_sweep.follow(ugv_xy_m, self.config.sweep_reach_m +
+                                  self.config.waypoint_reached_m)
             return self.ugv_sweep.current
         if self.ugv_coverage is not None and not self.book.all_found:
             return self.ugv_coverage.nearest_uncovered(ugv_xy_m)
@@ -424,23 +431,28 @@ class TargetSearch:
                   ugv_xy_m: tuple[float, float], uav_enu_m: tuple[float, float, float] | None,
                   coverage: Coverage | None) -> tuple[float, float]:
         """Where the UAV goes: ahead of the UGV on its ``path``, on to unseen ground of it
-        (:func:`~gcs.station.scout.lead_point`, ``coverage`` the UAV's); with targets to
-        find, over the target the UGV pursues (the hand-off: its track kept fresh until the
-        UGV has measured it), else, while the team knows fewer targets than it has to find
-        and the path ahead is seen, to the nearest ground not yet covered (the search); the
-        lawnmower's next point instead of all that."""
+        (:func:`~gcs.station.scout.lead_point`, ``coverage`` the UAV's), first while that
+        is unseen; then, with targets to find, over the target the UGV pursues (the
+        hand-off: its track kept fresh until the UGV has measured it), else, while the team
+        knows fewer targets than it has to find, to the nearest ground not yet covered (the
+        search); the lawnmower's next point instead of those two."""
         config = self.config
+        lead = lead_point(path, ugv_xy_m, coverage, config.uav_lead_m, config.uav_scout_m)
+        # the UGV's own sensor sees too little ahead for its speed: where its way ahead is
+        # unseen, scouting it comes first, whatever the search or the pursuit
+        unseen_ahead = coverage is not None and not coverage.is_covered(np.array([lead]))[0]
         if self.uav_sweep is not None and uav_enu_m is not None:
+            if unseen_ahead:
+                return lead
             self.uav_sweep.follow((uav_enu_m[0], uav_enu_m[1]), config.sweep_reach_m)
             return self.uav_sweep.current
-        lead = lead_point(path, ugv_xy_m, coverage, config.uav_lead_m, config.uav_scout_m)
-        if self.book.done or coverage is None or uav_enu_m is None:
+        if self.book.done or coverage is None or uav_enu_m is None or unseen_ahead:
             return lead
         pursued = plan.pursuit if plan is not None else None
         over = self.book.position_of(pursued, t_s) if pursued is not None else None
         if over is not None:
             return over
-        if not coverage.is_covered(np.array([lead]))[0] or self.book.all_found:
-            return lead  # the UGV's way ahead is unseen: scouting it comes first
+        if self.book.all_found:
+            return lead
         search = coverage.nearest_uncovered((uav_enu_m[0], uav_enu_m[1]))
         return lead if search is None else search

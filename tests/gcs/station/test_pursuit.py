@@ -11,10 +11,13 @@ from gcs.planner.targets import TargetMotion
 from gcs.station.pursuit import TargetBook
 
 
-def track(track_id, xy, v=(0.0, 0.0), sources=("uav",), t_s=10.0):
+def track(track_id, xy, v=(0.0, 0.0), sources=("uav",), t_s=10.0, first_s=None):
+    """A track put out at ``t_s``, first detected at ``first_s`` (``t_s``) and last at
+    ``t_s``."""
     cov = np.diag([0.01, 0.01, 0.0004, 0.0004])
     cov[0, 2] = cov[2, 0] = cov[1, 3] = cov[3, 1] = 0.001
-    return Track(track_id, t_s, np.array([*xy, *v]), cov, 5, 1.0, t_s, tuple(sources))
+    return Track(track_id, t_s, np.array([*xy, *v]), cov, 5, t_s if first_s is None else first_s,
+                 t_s, tuple(sources))
 
 
 def book(n_targets=2):
@@ -113,11 +116,23 @@ def test_a_track_found_again_far_from_where_it_was_lost_counts_only_once_it_cann
 
 
 def test_two_tracks_live_at_once_but_never_apart_may_be_one_target_tracked_twice():
+    # a static target's track coasting off on a wrong velocity (undetected since t = 40 s)
+    # and a new one born where the UGV measured the first: one target
     targets, _ = book(n_targets=2)
-    twins = (track(1, (5.70, 3.30), sources=("ugv",)), track(4, (5.67, 3.35), sources=("ugv",)))
-    targets.follow(51.0, TrackSnapshot(51.0, twins, 1), ugv_xy_m=(5.5, 3.0))
+    first = track(1, (5.65, 3.26), sources=("ugv",), t_s=40.0, first_s=17.0)
+    targets.follow(40.0, TrackSnapshot(40.0, (first,), 1), ugv_xy_m=(5.5, 3.0))
+    drifted = Track(1, 51.0, np.array([4.2, 3.9, -0.1, 0.05]), np.diag([0.04, 0.04, 0.01, 0.01]),
+                    5, 17.0, 40.0, ("ugv",))
+    twins = (drifted, track(4, (5.67, 3.35), sources=("ugv",), t_s=51.0))
+    targets.follow(51.0, TrackSnapshot(51.0, twins, 2), ugv_xy_m=(5.5, 3.0))
     assert targets.measured == {1, 4}
     assert targets.targets_measured == 1 and not targets.done
+    # two tracks detected at once, far apart: two targets
+    targets.follow(52.0, TrackSnapshot(52.0, (track(4, (5.67, 3.35), sources=("ugv",), t_s=52.0,
+                                                    first_s=51.0),
+                                              track(6, (6.6, 3.35), sources=("ugv",), t_s=52.0)),
+                                       3), ugv_xy_m=(6.1, 3.3))
+    assert targets.targets_measured == 2 and targets.done
 
 
 def test_the_fewest_targets_of_tracks_is_a_minimum_path_cover_of_their_lives():
@@ -140,3 +155,44 @@ def test_the_fewest_targets_of_tracks_is_a_minimum_path_cover_of_their_lives():
     assert fewest([a, b], v_max=0.01) == 2      # too far for a slow target
     assert fewest([a, b], within_s=5.0) == 2    # found again too long after
     assert fewest([a, b, c], apart=()) == 1     # b and c never seen apart: maybe one, twice
+
+
+def _lawnmower_search():
+    from gcs.planner.records import PlannerSetup
+    from gcs.station.missionrecords import ManagerConfig, SearchMode
+    from gcs.station.pursuit import TargetSearch
+    from vehicles.scenario import SensorSpec
+
+    sensor = SensorSpec(1.0, np.radians(45.0), 0.05, 5.0)
+    setup = PlannerSetup((10.0, 10.0), 0.15, 0.25, ((2.0, 2.0),), 0.2, (), sensor, 1,
+                         TargetMotion(0.08, 10.0, 0.15))
+    config = ManagerConfig(search=SearchMode.LAWNMOWER)
+    return TargetSearch(setup, config, MissionRecorder(MissionRecord()), "ugv", True, 2.0), config
+
+
+def test_the_lawnmower_ugv_takes_a_sweep_point_as_reached_where_its_plan_and_autopilot_end():
+    # the plan ends within sweep_reach_m of the point, the autopilot within its waypoint
+    # radius of that: 0.38 m short of the point is reached, and the sweep goes on
+    search, config = _lawnmower_search()
+    first = search.search_point(True, (0.0, 0.0))
+    x, y = first
+    near = (x - (config.sweep_reach_m + 0.08), y)
+    assert search.search_point(True, near) != first
+    search2, _ = _lawnmower_search()
+    far = (x - (config.sweep_reach_m + config.waypoint_reached_m + 0.05), y)
+    assert search2.search_point(True, far) == first
+
+
+def test_the_lawnmower_uav_scouts_the_ugvs_unseen_way_ahead_before_it_sweeps():
+    from gcs.planner.roadmap import Polyline
+    from gcs.station.scout import Coverage
+
+    search, config = _lawnmower_search()
+    path = Polyline(np.array([[1.0, 5.0], [9.0, 5.0]]))
+    coverage = Coverage((10.0, 10.0), 1.2)
+    ahead = search.uav_point(10.0, None, path, (1.0, 5.0), (5.0, 9.0, 2.0), coverage)
+    assert ahead[1] == pytest.approx(5.0) and 1.0 <= ahead[0] <= 1.0 + config.uav_scout_m
+    for x in np.arange(0.0, 10.01, 0.25):  # the whole way seen: the sweep's point
+        coverage.see((float(x), 5.0))
+    swept = search.uav_point(11.0, None, path, (1.0, 5.0), (5.0, 9.0, 2.0), coverage)
+    assert swept == search.uav_sweep.current
