@@ -16,13 +16,6 @@ KERNEL_SCALE = 1.0
 SEED_FRACTION = 0.25
 #: the kernel is summed out to this many kernel widths
 KERNEL_REACH = 2.0
-#: the window whose covariance gives a seed's normal is this many times the kernel, in width
-#: and in reach. Across a thin wall the UAV's noise bands of its two faces (0.4 m apart, 2.7
-#: sigma) spread wider than the kernel reaches along the wall, and the kernel's own covariance
-#: turned the normal along the wall on the C-shape of ``paper`` (``bench fusion``: its features
-#: 0.083 m RMS from the truth, against 0.037 m for the truth association); with 2 the window
-#: sees enough of the wall
-NORMAL_SCALE = 2.0
 #: the mean-shift step is this many times the mean-shift vector. Across a lone Gaussian noise
 #: band of the kernel's width twice the vector is the whole way to the ridge, but where the bands
 #: of two boundaries overlap (thin walls, their ends) the longer step settles elsewhere: with 2

@@ -13,8 +13,8 @@ from scipy.special import chdtri
 from fusion.mapping.kernels import (absorb_seeds, assign_cells, ridge_shift, ridge_shift_some,
                                     two_boundaries)
 from fusion.mapping.cells import packed_keys
-from fusion.mapping.config import (KERNEL_REACH, KERNEL_SCALE, NORMAL_SCALE, RIDGE_GAIN,
-                                   RIDGE_TOL, SEED_FRACTION, MapConfig)
+from fusion.mapping.config import (KERNEL_REACH, KERNEL_SCALE, RIDGE_GAIN, RIDGE_TOL,
+                                   SEED_FRACTION, MapConfig)
 from fusion.mapping.features import Ragged
 
 def ridge_modes(z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
@@ -65,8 +65,7 @@ def ridge_modes(z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
     if memo is None:
         seeds, normals, density = ridge_shift(
             seeds, z, info, point_var, grid, grid_origin, config.feature_spacing_m, reach,
-            KERNEL_SCALE, RIDGE_GAIN, RIDGE_TOL * config.feature_spacing_m, iterations,
-            NORMAL_SCALE)
+            KERNEL_SCALE, RIDGE_GAIN, RIDGE_TOL * config.feature_spacing_m, iterations)
     else:
         seeds, normals, density = _ridge_shift_reusing(
             memo, packed[first], keys, z, info, point_var, is_seed, grid, grid_origin, reach,
@@ -86,8 +85,7 @@ def _ridge_shift_reusing(memo: dict, sq_packed: np.ndarray, keys: np.ndarray, z:
     the result of every seed that starts where it did at the last call and none of whose
     squares (the box it looked at) has changed, appeared or vanished since. ``sq_packed`` (Q,)
     are the squares' ascending packed keys, ``keys`` (Q, 2) their indices."""
-    params = (reach, config.feature_spacing_m, KERNEL_SCALE, RIDGE_GAIN, RIDGE_TOL, iterations,
-              NORMAL_SCALE)
+    params = (reach, config.feature_spacing_m, KERNEL_SCALE, RIDGE_GAIN, RIDGE_TOL, iterations)
     values = np.column_stack([z, info, point_var]).view(np.int64)  # compared bit for bit
     n_seeds = int(is_seed.sum())
     todo = np.ones(n_seeds, dtype=bool)
@@ -122,8 +120,7 @@ def _ridge_shift_reusing(memo: dict, sq_packed: np.ndarray, keys: np.ndarray, z:
             todo = ~(was & (n_dirty == 0))
     out, normals, density, box = ridge_shift_some(
         z[seed_rows], z, info, point_var, grid, grid_origin, config.feature_spacing_m, reach,
-        KERNEL_SCALE, RIDGE_GAIN, RIDGE_TOL * config.feature_spacing_m, iterations, todo,
-        NORMAL_SCALE)
+        KERNEL_SCALE, RIDGE_GAIN, RIDGE_TOL * config.feature_spacing_m, iterations, todo)
     if not todo.all():
         kept = ~todo
         out[kept], normals[kept], density[kept] = p_out[at[kept]], p_normals[at[kept]], \
@@ -179,6 +176,13 @@ MIXTURE_MAX_ITER = 100
 MIN_RESPONSIBILITY = 1e-3
 
 
+def scatter_beyond_noise(nis: np.ndarray, dof: np.ndarray) -> np.ndarray:
+    """Whether each feature's cells scatter across the boundary more than their noise explains
+    (G,): P(chi-square(dof) > NIS) < SPLIT_ALPHA, chdtri being chi-square's inverse survival
+    function."""
+    return np.asarray(nis) > chdtri(np.maximum(np.asarray(dof, dtype=float), 1.0), SPLIT_ALPHA)
+
+
 def split_mixed(groups: "Ragged", owner: np.ndarray, z: np.ndarray, info: np.ndarray,
                  count: np.ndarray, point_var: np.ndarray, normals: np.ndarray) -> "Ragged":
     """Split the features that mix two boundaries; returns each feature's cells and the weight
@@ -199,9 +203,7 @@ def split_mixed(groups: "Ragged", owner: np.ndarray, z: np.ndarray, info: np.nda
     a_bar = np.bincount(gid, weights=w * a, minlength=n_groups) / w_sum
     nis = np.bincount(gid, weights=w * (a - a_bar[gid]) ** 2, minlength=n_groups)
     dof = np.bincount(gid, weights=count[flat], minlength=n_groups) - 1
-    # P(chi-square(dof) > NIS) < SPLIT_ALPHA: chdtri is chi-square's inverse survival function
-    beyond = nis > chdtri(np.maximum(dof, 1), SPLIT_ALPHA)
-    mixed = np.flatnonzero((owner >= 0) & (sizes >= 4) & beyond)
+    mixed = np.flatnonzero((owner >= 0) & (sizes >= 4) & scatter_beyond_noise(nis, dof))
     # the groups between mixed ones are kept whole; each mixed one becomes two shared ones
     cells, weights, new_sizes = [], [], []
     done = 0

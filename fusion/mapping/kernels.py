@@ -19,15 +19,14 @@ from numba import njit
 def ridge_shift_some(seeds: np.ndarray, z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
                      grid: np.ndarray, grid_origin: np.ndarray, square_m: float, reach_m: float,
                      kernel_scale: float, gain: float, tol_m: float, iterations: int,
-                     todo: np.ndarray, normal_scale: float):
+                     todo: np.ndarray):
     """Subspace-constrained mean shift of every seed, each until its step is below ``tol_m``.
 
     ``seeds`` (S, 2) start positions; ``z`` (Q, 2), ``info`` (Q,), ``point_var`` (Q,) the
     squares of measurement density; ``grid`` (GX, GY) the index of the square at grid cell
     ``grid_origin + (i, j)`` (-1 for none), cells of ``square_m``. The kernel reaches
-    ``reach_m``; the window whose covariance gives the normal is ``normal_scale`` times the
-    kernel, in width and in reach. Returns the moved seeds (S, 2), the unit normals (S, 2) of
-    the last evaluation and the kernel-weighted information (density) there (S,).
+    ``reach_m``. Returns the moved seeds (S, 2), the unit normals (S, 2) of the last
+    evaluation and the kernel-weighted information (density) there (S,).
 
     Only the seeds marked in ``todo`` (S,) are moved (the others are returned as given, with
     zero normal and density). Also returns, per seed, the box (S, 4) of absolute square
@@ -39,16 +38,12 @@ def ridge_shift_some(seeds: np.ndarray, z: np.ndarray, info: np.ndarray, point_v
     normals[:, 1] = 1.0
     density = np.zeros(len(seeds))
     box = np.zeros((len(seeds), 4), dtype=np.int64)
-    look_m = reach_m * max(normal_scale, 1.0)  # the shift's reach, or the normal window's
-    span = int(math.ceil(look_m / square_m)) + 1  # squares each side that can be in reach
+    span = int(math.ceil(reach_m / square_m)) + 1  # squares each side that can be in reach
     gx, gy = grid.shape
     reach2 = reach_m * reach_m
-    look2 = look_m * look_m
     inv_k2 = 1.0 / (kernel_scale * kernel_scale)
-    inv_n2 = inv_k2 / (normal_scale * normal_scale)
     near = np.empty((2 * span + 1) ** 2, dtype=np.int64)  # the squares within reach
     weight = np.empty((2 * span + 1) ** 2)                 # and their kernel weights
-    nweight = np.empty((2 * span + 1) ** 2)                # and their normal window weights
     for s in range(len(seeds)):
         if not todo[s]:
             normals[s, 1] = 0.0
@@ -58,10 +53,10 @@ def ridge_shift_some(seeds: np.ndarray, z: np.ndarray, info: np.ndarray, point_v
         box[s, 1], box[s, 3] = -(1 << 62), -(1 << 62)
         for _ in range(iterations):
             # a square's mean lies inside it, so only squares from (p - reach) to (p + reach)
-            a0 = int(math.floor((px - look_m) / square_m))
-            a1 = int(math.floor((px + look_m) / square_m))
-            b0 = int(math.floor((py - look_m) / square_m))
-            b1 = int(math.floor((py + look_m) / square_m))
+            a0 = int(math.floor((px - reach_m) / square_m))
+            a1 = int(math.floor((px + reach_m) / square_m))
+            b0 = int(math.floor((py - reach_m) / square_m))
+            b1 = int(math.floor((py + reach_m) / square_m))
             box[s, 0], box[s, 1] = min(box[s, 0], a0), max(box[s, 1], a1)
             box[s, 2], box[s, 3] = min(box[s, 2], b0), max(box[s, 3], b1)
             i0 = max(a0 - grid_origin[0], 0)
@@ -72,9 +67,6 @@ def ridge_shift_some(seeds: np.ndarray, z: np.ndarray, info: np.ndarray, point_v
             total = 0.0
             wx = 0.0
             wy = 0.0
-            n_total = 0.0
-            nx_sum = 0.0
-            ny_sum = 0.0
             for i in range(i0, i1):
                 for j in range(j0, j1):
                     q = grid[i, j]
@@ -82,40 +74,30 @@ def ridge_shift_some(seeds: np.ndarray, z: np.ndarray, info: np.ndarray, point_v
                         continue
                     dx, dy = z[q, 0] - px, z[q, 1] - py
                     d2 = dx * dx + dy * dy
-                    if d2 > look2:
+                    if d2 > reach2:
                         continue
-                    k = 0.0
-                    if d2 <= reach2:
-                        k = info[q] * math.exp(-0.5 * d2 * inv_k2 / point_var[q])
-                    kn = info[q] * math.exp(-0.5 * d2 * inv_n2 / point_var[q])
-                    near[m], weight[m], nweight[m] = q, k, kn
+                    k = info[q] * math.exp(-0.5 * d2 * inv_k2 / point_var[q])
+                    near[m], weight[m] = q, k
                     m += 1
                     total += k
                     wx += k * z[q, 0]
                     wy += k * z[q, 1]
-                    n_total += kn
-                    nx_sum += kn * z[q, 0]
-                    ny_sum += kn * z[q, 1]
             density[s] = total
             if total <= 0.0:
                 break
             mx, my = wx / total, wy / total
-            # the normal from the covariance of the wider window about its own mean: across a
-            # thin wall the two faces' noise bands spread wider than the kernel reaches along
-            # it, and the kernel's own covariance would turn the normal along the wall
-            cx, cy = nx_sum / n_total, ny_sum / n_total
             sxx = 0.0
             sxy = 0.0
             syy = 0.0
             for t in range(m):
-                q, k = near[t], nweight[t]
-                ex, ey = z[q, 0] - cx, z[q, 1] - cy
+                q, k = near[t], weight[t]
+                ex, ey = z[q, 0] - mx, z[q, 1] - my
                 sxx += k * ex * ex
                 sxy += k * ex * ey
                 syy += k * ey * ey
-            sxx /= n_total
-            sxy /= n_total
-            syy /= n_total
+            sxx /= total
+            sxy /= total
+            syy /= total
             theta = 0.5 * math.atan2(2.0 * sxy, sxx - syy)  # the larger eigenvalue's axis
             nx, ny = -math.sin(theta), math.cos(theta)
             normals[s, 0], normals[s, 1] = nx, ny
@@ -131,15 +113,18 @@ def ridge_shift_some(seeds: np.ndarray, z: np.ndarray, info: np.ndarray, point_v
 @njit(cache=True, error_model="numpy")
 def ridge_shift(seeds: np.ndarray, z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
                 grid: np.ndarray, grid_origin: np.ndarray, square_m: float, reach_m: float,
-                kernel_scale: float, gain: float, tol_m: float, iterations: int,
-                normal_scale: float):
-    """Subspace-constrained mean shift of every seed, each until its step is below ``tol_m``
-    (:func:`ridge_shift_some` of all of them). Returns the moved seeds (S, 2), the unit normals
-    (S, 2) of the last evaluation and the kernel-weighted information (density) there (S,).
+                kernel_scale: float, gain: float, tol_m: float, iterations: int):
+    """Subspace-constrained mean shift of every seed, each until its step is below ``tol_m``.
+
+    ``seeds`` (S, 2) start positions; ``z`` (Q, 2), ``info`` (Q,), ``point_var`` (Q,) the
+    squares of measurement density; ``grid`` (GX, GY) the index of the square at grid cell
+    ``grid_origin + (i, j)`` (-1 for none), cells of ``square_m``. The kernel reaches
+    ``reach_m``. Returns the moved seeds (S, 2), the unit normals (S, 2) of the last
+    evaluation and the kernel-weighted information (density) there (S,).
     """
     out, normals, density, _ = ridge_shift_some(
         seeds, z, info, point_var, grid, grid_origin, square_m, reach_m, kernel_scale, gain,
-        tol_m, iterations, np.ones(len(seeds), dtype=np.bool_), normal_scale)
+        tol_m, iterations, np.ones(len(seeds), dtype=np.bool_))
     return out, normals, density
 
 
@@ -377,9 +362,9 @@ def warm_up() -> None:
     grid = np.arange(len(z), dtype=np.int64).reshape(-1, 1)
     seeds, normals, density = ridge_shift(z.copy(), z, ones, ones, grid,
                                           np.zeros(2, dtype=np.int64), 0.05, 0.1, 1.0, 2.0,
-                                          1e-4, 2, 2.0)
+                                          1e-4, 2)
     ridge_shift_some(z.copy(), z, ones, ones, grid, np.zeros(2, dtype=np.int64), 0.05, 0.1,
-                     1.0, 2.0, 1e-4, 2, np.ones(len(z), dtype=np.bool_), 2.0)
+                     1.0, 2.0, 1e-4, 2, np.ones(len(z), dtype=np.bool_))
     absorb_seeds(seeds, normals, np.argsort(-density), 0.1, 0.05)
     assign_cells(z, ones, seeds, normals, 9.0, 0.05, 0.1, 8)
     two_boundaries(z[:, 0].copy(), ones, ones, ones, 1e-4, 10)

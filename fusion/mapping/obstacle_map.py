@@ -19,9 +19,7 @@ not matter):
    among those, the latest (paper Section V).
 2. ``features()`` turns the cells into features, in a fixed order:
    a. centres on the ridge of measurement density (subspace-constrained mean shift: seeds
-      move only across the boundary, its normal taken from a window twice the kernel's, so
-      that a thin wall's two overlapping noise bands do not turn it along the wall),
-      ``feature_spacing_m`` apart along it;
+      move only across the boundary), ``feature_spacing_m`` apart along it;
    b. each cell's pseudo-measurement z_c = w_c / I_c joins a centre whose gate it passes,
 
           d^2 = |z_c - x|^2 / sigma_c^2  <  gate (chi-square, 2 dof)              (K2)

@@ -29,7 +29,7 @@ def test_ridge_shift_moves_seeds_across_a_band_onto_its_line():
     grid, origin = _squares(z, 0.1)
     seeds = z[(z[:, 0] > 0.5) & (z[:, 0] < 1.5)].copy()
     moved, normals, density = ridge_shift(seeds, z, info, var, grid, origin, 0.1, 2 * sigma,
-                                          1.0, 2.0, 1e-5, 50, 1.0)
+                                          1.0, 2.0, 1e-5, 50)
     assert np.all(np.abs(moved[:, 1] - 1.0) < 0.03)          # onto the line y = 1
     along = np.abs(moved[:, 0] - seeds[:, 0])  # and hardly along it
     assert np.median(along) < 0.02 and along.max() < 1.5 * 0.1  # within about a spacing
@@ -64,33 +64,3 @@ def test_absorb_seeds_takes_the_seeds_near_along_the_boundary_in_order():
     assert kept.tolist() == [0, 2, 4]
     # in another order the first of each cluster is the one kept
     assert absorb_seeds(seeds, normals, np.array([1, 0, 2, 3, 4]), 0.3, 0.05).tolist() == [1, 2, 4]
-
-
-def _thin_wall_squares(rng, sigma: float):
-    """The squares of a 0.4 m wall's two faces (y = 1.0 and 1.4), each a noise band of
-    ``sigma``."""
-    x = rng.uniform(0.0, 3.0, 16000)
-    y = np.where(rng.random(len(x)) < 0.5, 1.0, 1.4) + rng.normal(0.0, sigma, len(x))
-    keys = np.floor(np.column_stack([x, y]) / 0.1).astype(np.int64)
-    _, inverse = np.unique(keys, axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1)
-    n = np.bincount(inverse).astype(float)
-    z = np.column_stack([np.bincount(inverse, weights=x), np.bincount(inverse, weights=y)]) / n[:, None]
-    return z, n / sigma ** 2, np.full(len(z), sigma ** 2)
-
-
-def test_the_normal_across_a_thin_wall_comes_from_a_window_wider_than_the_kernel():
-    # the faces' bands spread across wider than the kernel (sigma, out to 2 sigma) reaches
-    # along the wall: its own covariance turns the normal along it; twice the window does not
-    rng = np.random.default_rng(5)
-    sigma = 0.15
-    z, info, var = _thin_wall_squares(rng, sigma)
-    grid, origin = _squares(z, 0.1)
-    seeds = z[(z[:, 0] > 0.5) & (z[:, 0] < 2.5)].copy()
-    across = {}
-    for scale in (1.0, 2.0):
-        _, normals, _ = ridge_shift(seeds, z, info, var, grid, origin, 0.1, 2 * sigma, 1.0, 1.0,
-                                    1e-4, 20, scale)
-        across[scale] = np.mean(np.abs(normals[:, 1]) > 0.9)  # the normal along y
-    assert across[2.0] > 0.95
-    assert across[1.0] < 0.8  # the kernel's own window gets it wrong for many seeds

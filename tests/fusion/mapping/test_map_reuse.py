@@ -71,9 +71,9 @@ def test_ridge_shift_some_is_ridge_shift_for_the_seeds_it_moves():
     z, keys, grid, origin = _squares(rng)
     info, var = rng.uniform(50, 400, len(z)), np.full(len(z), 0.05 ** 2)
     args = (z, info, var, grid, origin, 0.1, 0.1, 1.0, 1.0, 1e-4, 20)
-    out, normals, density = ridge_shift(z.copy(), *args, 2.0)
+    out, normals, density = ridge_shift(z.copy(), *args)
     todo = rng.random(len(z)) < 0.5
-    out2, normals2, density2, box = ridge_shift_some(z.copy(), *args, todo, 2.0)
+    out2, normals2, density2, box = ridge_shift_some(z.copy(), *args, todo)
     assert _bits_equal(out2[todo], out[todo]) and _bits_equal(normals2[todo], normals[todo])
     assert _bits_equal(density2[todo], density[todo])
     assert _bits_equal(out2[~todo], z[~todo]) and (density2[~todo] == 0).all()

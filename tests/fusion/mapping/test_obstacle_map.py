@@ -12,7 +12,7 @@ from filterpy.kalman import KalmanFilter
 
 from fusion.mapping.obstacle_map import ObstacleMap
 from fusion.mapping.config import MapConfig
-from fusion.mapping.grouping import _two_boundaries
+from fusion.mapping.grouping import _two_boundaries, scatter_beyond_noise
 from fusion.mapping.policy import Policy
 from vehicles.sensors import Scan
 
@@ -162,24 +162,11 @@ def test_two_overlapping_boundaries_are_shared_without_cutting_their_noise_bands
     assert resp.sum(axis=0) == pytest.approx([4000, 4000], rel=0.05)
 
 
-def test_a_thin_wall_the_uav_measured_has_features_on_both_faces_not_between_them():
-    # a 0.4 m wall, 3 m long, its two faces measured by the UAV (sigma 0.15 m): the faces'
-    # noise bands overlap into one ridge between them, wider across than the kernel reaches
-    # along; the features sit on the faces, not on the midline (where the normals turned along
-    # the wall: 0.081 m RMS, a fifth of the features between the faces)
-    rng = np.random.default_rng(7)
-    x = np.arange(0.0, 3.0, 0.025)
-    faces = np.vstack([np.column_stack([x, np.full(len(x), 2.0)]),
-                       np.column_stack([x, np.full(len(x), 2.4)])])
-    m = ObstacleMap(Policy.KALMAN)
-    for seq in range(20):
-        m.apply(scan("uav", seq, faces + rng.normal(0.0, 0.15, faces.shape), 0.15))
-    y = np.array([f.position_m[1] for f in m.features()
-                  if 0.3 < f.position_m[0] < 2.7])  # away from the wall's ends
-    assert len(y) >= 40  # both faces, a feature every 0.1 m or so
-    to_face_m = np.minimum(np.abs(y - 2.0), np.abs(y - 2.4))
-    assert np.sqrt(np.mean(to_face_m ** 2)) < 0.07
-    assert np.count_nonzero(np.abs(y - 2.2) < 0.08) <= 0.1 * len(y)  # hardly any between
+def test_a_feature_is_split_when_its_scatter_is_beyond_chi_square_at_its_degrees():
+    # 80 points scattered 1.7 times their noise hold two boundaries (chi-square's 99.9% point
+    # is 1.5 times 80 degrees); 5 points 3 times it may be noise (its point is 4.1 times 5)
+    assert list(scatter_beyond_noise(np.array([1.7 * 80, 1.3 * 80, 3.0 * 5, 4.5 * 5]),
+                                     np.array([80, 80, 5, 5]))) == [True, False, False, True]
 
 
 def test_two_boundaries_need_cells_on_both_sides():
