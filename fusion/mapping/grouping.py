@@ -8,13 +8,11 @@ import math
 
 import numpy as np
 from scipy.ndimage import maximum_filter
-from scipy.special import chdtri
 
 from fusion.mapping.kernels import (absorb_seeds, assign_cells, ridge_shift, ridge_shift_some,
                                     two_boundaries)
 from fusion.mapping.cells import packed_keys
-from fusion.mapping.config import (KERNEL_REACH, KERNEL_SCALE, RIDGE_GAIN, RIDGE_TOL,
-                                   SEED_FRACTION, MapConfig)
+from fusion.mapping.config import KERNEL_REACH, KERNEL_SCALE, RIDGE_GAIN, RIDGE_TOL, SEED_FRACTION, MapConfig
 from fusion.mapping.features import Ragged
 
 def ridge_modes(z: np.ndarray, info: np.ndarray, point_var: np.ndarray,
@@ -158,29 +156,17 @@ def assign_cells_to_centres(z: np.ndarray, point_var: np.ndarray, centres: np.nd
 
 
 #: in choosing among the centres that pass the gate, the weight of the distance across the
-#: boundary against the distance along it (where two boundaries meet, and across a thin wall
-#: where a centre on each face and one between them stand at about the same place along it:
-#: 0.1 left the faces' cells to the centre between them, 0.3 gives them to their own face's)
-ACROSS_WEIGHT = 0.3
+#: boundary against the distance along it (a tie-breaker where two boundaries meet)
+ACROSS_WEIGHT = 0.1
 
-#: A feature whose cells scatter across the boundary more than their noise explains at this
-#: significance (their NIS beyond chi-square's 1 - SPLIT_ALPHA quantile) holds two boundaries
-#: (the two sides of a thin obstacle, or a corner): it is split. A fixed ratio of NIS to its
-#: degrees of freedom (2 was used) is far too lax for a feature of 80 points (chi-square's
-#: 99.9% point is 1.5 times its 80 degrees) and too strict for one of 5 (4.1 times)
-SPLIT_ALPHA = 1e-3
+#: A feature whose cells scatter across the boundary this many times more than their noise
+#: explains holds two boundaries (the two sides of a thin obstacle, or a corner): it is split.
+SPLIT_RATIO = 2.0
 #: the two-boundary mixture fit stops when neither boundary moves more than this (m)
 MIXTURE_TOL_M = 1e-4
 MIXTURE_MAX_ITER = 100
 #: a cell holding less than this share of a boundary's responsibility is left out of it
 MIN_RESPONSIBILITY = 1e-3
-
-
-def scatter_beyond_noise(nis: np.ndarray, dof: np.ndarray) -> np.ndarray:
-    """Whether each feature's cells scatter across the boundary more than their noise explains
-    (G,): P(chi-square(dof) > NIS) < SPLIT_ALPHA, chdtri being chi-square's inverse survival
-    function."""
-    return np.asarray(nis) > chdtri(np.maximum(np.asarray(dof, dtype=float), 1.0), SPLIT_ALPHA)
 
 
 def split_mixed(groups: "Ragged", owner: np.ndarray, z: np.ndarray, info: np.ndarray,
@@ -190,8 +176,8 @@ def split_mixed(groups: "Ragged", owner: np.ndarray, z: np.ndarray, info: np.nda
 
     Across the boundary (along the centre's normal) a feature's cells should scatter as their
     noise says: NIS = sum_c I_c (a_c - a_bar)^2 ~ chi-square(points - 1) (a cell holds points
-    that fell at about the same place, so each point adds one degree). When NIS exceeds that
-    distribution's 1 - SPLIT_ALPHA quantile, the cells are shared between two boundaries by
+    that fell at about the same place, so each point adds one degree). When NIS exceeds
+    SPLIT_RATIO times its degrees of freedom, the cells are shared between two boundaries by
     :func:`_two_boundaries`, so that the noise band of each is not cut off where they overlap.
     """
     flat, sizes, starts = groups.cells, groups.sizes, groups.starts
@@ -203,7 +189,7 @@ def split_mixed(groups: "Ragged", owner: np.ndarray, z: np.ndarray, info: np.nda
     a_bar = np.bincount(gid, weights=w * a, minlength=n_groups) / w_sum
     nis = np.bincount(gid, weights=w * (a - a_bar[gid]) ** 2, minlength=n_groups)
     dof = np.bincount(gid, weights=count[flat], minlength=n_groups) - 1
-    mixed = np.flatnonzero((owner >= 0) & (sizes >= 4) & scatter_beyond_noise(nis, dof))
+    mixed = np.flatnonzero((owner >= 0) & (sizes >= 4) & (nis > SPLIT_RATIO * dof))
     # the groups between mixed ones are kept whole; each mixed one becomes two shared ones
     cells, weights, new_sizes = [], [], []
     done = 0

@@ -26,8 +26,8 @@ not matter):
 
       (sigma_c its points' sensor sigma), the one nearest along the boundary; a cell no centre
       takes starts a feature of its own;
-   c. a feature whose cells scatter across the boundary more than their noise explains (a
-      chi-square test of its NIS) holds two boundaries: its cells are shared between the two by a two-component mixture fit
+   c. a feature whose cells scatter across the boundary more than their noise explains holds
+      two boundaries: its cells are shared between the two by a two-component mixture fit
       across the boundary (EM), each cell's information weighted by its responsibility, so
       neither noise band is cut off where they overlap;
    d. a feature is published once it holds ``min_count`` measurements and its sigma is down to

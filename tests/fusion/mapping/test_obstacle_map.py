@@ -12,7 +12,7 @@ from filterpy.kalman import KalmanFilter
 
 from fusion.mapping.obstacle_map import ObstacleMap
 from fusion.mapping.config import MapConfig
-from fusion.mapping.grouping import _two_boundaries, scatter_beyond_noise
+from fusion.mapping.grouping import _two_boundaries
 from fusion.mapping.policy import Policy
 from vehicles.sensors import Scan
 
@@ -160,13 +160,6 @@ def test_two_overlapping_boundaries_are_shared_without_cutting_their_noise_bands
     means = (resp * a[:, None]).sum(axis=0) / resp.sum(axis=0)
     assert means == pytest.approx([0.0, 0.4], abs=0.007)
     assert resp.sum(axis=0) == pytest.approx([4000, 4000], rel=0.05)
-
-
-def test_a_feature_is_split_when_its_scatter_is_beyond_chi_square_at_its_degrees():
-    # 80 points scattered 1.7 times their noise hold two boundaries (chi-square's 99.9% point
-    # is 1.5 times 80 degrees); 5 points 3 times it may be noise (its point is 4.1 times 5)
-    assert list(scatter_beyond_noise(np.array([1.7 * 80, 1.3 * 80, 3.0 * 5, 4.5 * 5]),
-                                     np.array([80, 80, 5, 5]))) == [True, False, False, True]
 
 
 def test_two_boundaries_need_cells_on_both_sides():
