@@ -64,15 +64,15 @@ def _print_rounds(rows: Sequence[SystemRow], out: TextIO) -> None:
     """Per speedup, each process's wall milliseconds per round spent waiting, working and
     sending."""
     print("a round, per process: wall ms waiting / working / sending", file=out)
-    print(f"speedup  {'':>6s}" + "".join(f"{n:>19s}" for n in PROCESSES), file=out)
+    print("speedup" + "".join(f"  {n:>20s}" for n in PROCESSES), file=out)
     for r in rows:
         k = speedup_text(r.speedup)
         cells = []
         for n in PROCESSES:
             split = r.rounds.get(n)
-            cells.append(f"{split['wait_ms']:5.2f} /{split['work_ms']:5.2f} /{split['send_ms']:5.2f}"
-                         if split else f"{'-':>17s}")
-        print(f"{k if k == 'max' else k + 'x':>7s}  {'':>6s}" + "".join(f"{c:>19s}" for c in cells),
+            cells.append(f"{split['wait_ms']:6.2f} / {split['work_ms']:4.2f} / "
+                         f"{split['send_ms']:4.2f}" if split else "-")
+        print(f"{k if k == 'max' else k + 'x':>7s}" + "".join(f"  {c:>20s}" for c in cells),
               file=out)
 
 
