@@ -221,7 +221,8 @@ class Bus:
         self._callback_errors: dict[str, int] = {}
         #: key -> number of payloads this bus has put on it (see :meth:`sent_counts`)
         self._sent: dict[str, int] = {}
-        self._publish_wall_s = 0.0
+        #: wall seconds spent in :meth:`publish` so far (encoding and zenoh's put)
+        self.publish_wall_s = 0.0
 
     # ---------------------------------------------------------------- lifecycle
 
@@ -324,7 +325,7 @@ class Bus:
         except zenoh.ZError as exc:
             raise BusError(f"cannot publish on {key!r}: {_zenoh_reason(exc)}") from exc
         finally:
-            self._publish_wall_s += time.perf_counter() - wall0
+            self.publish_wall_s += time.perf_counter() - wall0
         with self._counter_lock:  # counted once zenoh has taken it (the lockstep clock's sent)
             self._sent[key] = self._sent.get(key, 0) + 1
 
@@ -423,12 +424,6 @@ class Bus:
         log.warning("bus: dropped malformed payload on %s: %s", key, reason)
 
     # ---------------------------------------------------------------- counters
-
-    @property
-    def publish_wall_s(self) -> float:
-        """Wall seconds spent in :meth:`publish` so far (encoding and zenoh's put): what a
-        participant's rounds spend sending."""
-        return self._publish_wall_s
 
     def sent_counts(self) -> dict[str, int]:
         """Key -> number of payloads :meth:`publish` has put on it since the bus was created

@@ -49,7 +49,7 @@ from fusion.clock.protocol import (GRANT_KEY, TRIM_KEYS, READY_REPEAT_WALL_S, T_
                                    done_key, is_clock_key, join_key, parse_grant, parse_join,
                                    ready_key)
 
-__all__ = ["LockstepClock", "ParticipantClock", "ReadyRepeater"]
+__all__ = ["LockstepClock", "ParticipantClock", "ReadyRepeater", "RoundTimer"]
 
 log = logging.getLogger(__name__)
 
@@ -158,6 +158,41 @@ class ReadyRepeater:
             thread.join()
 
 
+class RoundTimer:
+    """Where a participant's wall time goes: its rounds, and the wall seconds spent waiting in
+    :meth:`LockstepClock.advance` (for the grant and its inputs), and working and sending
+    (``bus``'s publish wall seconds meanwhile, dones included) between two calls of it."""
+
+    def __init__(self, bus: Bus) -> None:
+        self._bus = bus
+        self.rounds = 0
+        self.wait_s = self.work_s = self.send_s = 0.0
+        self._left_s: float | None = None
+        self._send_mark_s = 0.0  # the bus's publish wall seconds when the round's work began
+
+    def waiting(self) -> float:
+        """A round's work is over and the wait begins: returns the wall time (perf_counter)."""
+        now = time.perf_counter()
+        if self._left_s is not None:
+            sent_s = self._bus.publish_wall_s - self._send_mark_s
+            self.send_s += sent_s
+            self.work_s += now - self._left_s - sent_s
+        return now
+
+    def working(self, waiting_since: float) -> None:
+        """The wait begun at ``waiting_since`` is over: a round's work begins."""
+        self._left_s = time.perf_counter()
+        self._send_mark_s = self._bus.publish_wall_s
+        self.wait_s += self._left_s - waiting_since
+        self.rounds += 1
+
+    def as_wall(self) -> dict[str, float | int]:
+        """A done's ``wall`` field: the rounds and their split up to the last
+        :meth:`LockstepClock.advance` (:class:`fusion.clock.protocol.RoundWall`)."""
+        return {"rounds": self.rounds, "wait_s": round(self.wait_s, 6),
+                "work_s": round(self.work_s, 6), "send_s": round(self.send_s, 6)}
+
+
 class LockstepClock:
     """A lockstep participant named ``name`` on ``bus`` (module documentation).
 
@@ -172,15 +207,8 @@ class LockstepClock:
         # the receiving side: subscriptions, queued messages and the totals that say what is due
         self._inbox = Inbox(bus, self.name, self._cond)
         self._granted_s: float | None = None
-        #: rounds advanced, and the wall seconds spent waiting in :meth:`advance` (for grants
-        #: and inputs), and working and sending (publishing on the bus, dones included) between
-        #: two calls of it: where a participant's time goes
-        self.rounds = 0
-        self.wait_wall_s = 0.0
-        self.work_wall_s = 0.0
-        self.send_wall_s = 0.0
-        self._left_wall_s: float | None = None
-        self._send_mark_s = 0.0  # the bus's publish wall seconds when the round's work began
+        #: where the participant's wall time goes, round by round
+        self.timer = RoundTimer(bus)
         self._now_s: float | None = None
         self._reported: dict[str, int] = {}  # the counts of the streams sent in dones so far
         self._ready = False
@@ -294,11 +322,7 @@ class LockstepClock:
         """
         if not poll_wall_s > 0:
             raise ClockError(f"poll_wall_s must be > 0, not {poll_wall_s!r}")
-        wall0 = time.perf_counter()
-        if self._left_wall_s is not None:
-            sent_s = self._bus.publish_wall_s - self._send_mark_s
-            self.send_wall_s += sent_s
-            self.work_wall_s += wall0 - self._left_wall_s - sent_s
+        wall0 = self.timer.waiting()
         with self._cond:
             if not self._ready:
                 raise ClockError(f"{self.name}: advance() before ready()")
@@ -314,10 +338,7 @@ class LockstepClock:
             batch = self._inbox.take_due()
             assert self._granted_s is not None
             self._now_s = now = self._granted_s
-        self._left_wall_s = time.perf_counter()
-        self._send_mark_s = self._bus.publish_wall_s
-        self.wait_wall_s += self._left_wall_s - wall0
-        self.rounds += 1
+        self.timer.working(wall0)
         if done_first:
             self.done(now)
         self._dispatch(batch)
@@ -371,14 +392,8 @@ class LockstepClock:
             raise ClockError(f"{self.name}: done at t_s={t} beyond the last grant {granted}")
         delta = _changed_counts(self.name, self._bus, sent, self._sent_base, self._reported)
         self._bus.publish(done_key(self.name), {"name": self.name, "t_s": t, "sent": delta,
-                                                "wall": self._round_wall()})
+                                                "wall": self.timer.as_wall()})
         self._reported.update(delta)
-
-    def _round_wall(self) -> dict[str, float | int]:
-        """The done's ``wall`` field: the rounds so far and their split, up to the last
-        :meth:`advance` (:class:`fusion.clock.protocol.RoundWall`)."""
-        return {"rounds": self.rounds, "wait_s": round(self.wait_wall_s, 6),
-                "work_s": round(self.work_wall_s, 6), "send_s": round(self.send_wall_s, 6)}
 
     # ---------------------------------------------------------------- state
 
@@ -414,10 +429,11 @@ class LockstepClock:
         """Stop repeating ready and wake a waiting :meth:`advance` (it returns None). Later
         messages are ignored. The bus stays open (it is the caller's). Idempotent."""
         with self._cond:
-            if not self._closed and self.rounds:
+            timer = self.timer
+            if not self._closed and timer.rounds:
                 log.info("clock %s: %d rounds, %.2f s wall waiting, %.2f s working, %.2f s "
-                         "sending", self.name, self.rounds, self.wait_wall_s, self.work_wall_s,
-                         self.send_wall_s)
+                         "sending", self.name, timer.rounds, timer.wait_s, timer.work_s,
+                         timer.send_s)
             self._closed = True
             self._inbox.closed = True
             self._cond.notify_all()

@@ -46,6 +46,7 @@ class FakeBus:
         self.subs: list[tuple[zenoh.KeyExpr, Callable[..., None], bool]] = []
         self.published: list[tuple[str, dict[str, Any]]] = []
         self._sent: dict[str, int] = {}
+        self.publish_wall_s = 0.0  # the wall seconds spent publishing, as the Bus keeps them
 
     def subscribe(self, key_expr: str, callback: Callable[..., None], with_bytes: bool = False
                   ) -> None:
@@ -53,10 +54,12 @@ class FakeBus:
             self.subs.append((zenoh.KeyExpr(key_expr), callback, with_bytes))
 
     def publish(self, key: str, payload: dict[str, Any]) -> None:
+        wall0 = time.perf_counter()
         data = json.dumps(payload)
         with self._lock:
             self.published.append((key, json.loads(data)))
             self._sent[key] = self._sent.get(key, 0) + 1
+            self.publish_wall_s += time.perf_counter() - wall0
         self.deliver(key, json.loads(data))
 
     def deliver(self, key: str, obj: dict[str, Any]) -> None:
@@ -224,9 +227,10 @@ def test_done_reports_changed_cumulative_counts_without_clock_keys(fake, clock):
     fake.publish("coopnav/fusion/a", {"i": 2})
     fake.publish("coopnav/fusion/b", {"i": 1})
     clock.done(0.0, sent={"mavlink/gcs/up": 3})
-    assert fake.on("coopnav/clock/done/fusion")[-1] == {
-        "name": "fusion", "t_s": 0.0,
-        "sent": {"coopnav/fusion/a": 2, "coopnav/fusion/b": 1, "mavlink/gcs/up": 3}}
+    done = fake.on("coopnav/clock/done/fusion")[-1]
+    assert done.pop("wall")["rounds"] == 1  # where its time went, up to the last advance
+    assert done == {"name": "fusion", "t_s": 0.0,
+                    "sent": {"coopnav/fusion/a": 2, "coopnav/fusion/b": 1, "mavlink/gcs/up": 3}}
     grant(fake, 0.1)
     assert clock.advance() == 0.1
     fake.publish("coopnav/fusion/b", {"i": 2})
@@ -525,3 +529,25 @@ def test_the_vehicles_time_is_its_latest_report_carried_on_a_little_at_the_speed
     assert vt.now() == pytest.approx(20.25)  # and the time never goes back
     assert vt.observe(21.0) and vt.now() == pytest.approx(21.0)
     assert not vt.observe(float("nan"))
+
+
+def test_a_round_timer_splits_the_wall_time_into_waiting_working_and_sending():
+    from fusion.clock.participant import RoundTimer
+
+    class Sends:
+        publish_wall_s = 0.0
+
+    bus = Sends()
+    timer = RoundTimer(bus)  # type: ignore[arg-type]
+    since = timer.waiting()
+    time.sleep(0.02)                      # waiting for the grant
+    timer.working(since)
+    time.sleep(0.01)                      # working
+    bus.publish_wall_s += 0.004           # of which 4 ms in the bus's publish
+    time.sleep(0.004)
+    timer.waiting()
+    assert timer.rounds == 1
+    assert timer.wait_s >= 0.02 and timer.send_s == pytest.approx(0.004)
+    assert timer.work_s >= 0.01 - 1e-3  # the round's span less what it spent sending
+    wall = timer.as_wall()
+    assert wall["rounds"] == 1 and wall["send_s"] == pytest.approx(0.004)
