@@ -36,7 +36,7 @@ from gcs.station.missionrecords import EventLog, ManagerConfig, SearchMode, Trac
 from gcs.station.scout import Coverage, Sweep, lawnmower, lead_point
 
 
-__all__ = ["TargetBook", "TargetSearch"]
+__all__ = ["TargetBook", "TargetSearch", "TrackLife", "fewest_targets"]
 
 #: two tracks seen apart count as two targets only when each was detected within this long
 #: (s; the fusion node's period) before the tracks were put out
