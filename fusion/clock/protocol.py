@@ -310,9 +310,7 @@ def _round_wall(value: object) -> RoundWall | None:
         return None
     if not isinstance(value, dict):
         raise MalformedClockMessage(f"wall must be an object, not {type(value).__name__}")
-    rounds = value.get("rounds")
-    if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 0:
-        raise MalformedClockMessage(f"wall['rounds'] must be an integer >= 0, not {rounds!r}")
+    rounds = check_counts({"rounds": value.get("rounds")}, "wall")["rounds"]
     seconds = [check_time(value.get(k), f"wall[{k!r}]") for k in ("wait_s", "work_s", "send_s")]
     return RoundWall(rounds, *seconds)
 

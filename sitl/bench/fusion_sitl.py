@@ -273,14 +273,21 @@ def fusion_passes(scenario_name: str = "paper"):
 def truth_association(scans, truth: ObstacleField, config: MapConfig) -> tuple[float, float]:
     """RMS distance to the true boundary, and the Cramer-Rao figure, of the features of
     :func:`truth_features`."""
-    est, sigma = truth_features(scans, truth, config)
-    d = truth.boundary_distances_m(est)
-    return float(np.sqrt(np.mean(d ** 2))), float(np.sqrt(np.mean(sigma ** 2)))
+    return _rms_and_crlb(truth, *truth_features(scans, truth, config))
+
+
+def _rms_and_crlb(truth: ObstacleField, est_m: np.ndarray, sigma_m: np.ndarray
+                  ) -> tuple[float, float]:
+    """RMS distance of features ``est_m`` (M, 2) to the true boundary, and the RMS of their
+    sigmas ``sigma_m`` (M,): the Cramer-Rao figure."""
+    d = truth.boundary_distances_m(est_m)
+    return float(np.sqrt(np.mean(d ** 2))), float(np.sqrt(np.mean(sigma_m ** 2)))
 
 
 def truth_features(scans, truth: ObstacleField, config: MapConfig
                    ) -> tuple[np.ndarray, np.ndarray]:
-    """The positions (M, 2) and sigmas (M,) of the published features formed with the truth: every measured point joins the bin of ``config.feature_spacing_m`` of arc length
+    """The positions (M, 2) and sigmas (M,) of the published features formed with the truth:
+    every measured point joins the bin of ``config.feature_spacing_m`` of arc length
     along the true boundary nearest it, and each bin's estimate is the information-weighted
     mean of its points (K1), published under the map's confirmation rule.
 
@@ -334,8 +341,7 @@ def bench_fusion(json_path: Path | None) -> int:
             bias_by_source = {name: feature_bias(pts[sources == name], cov[sources == name],
                                                  truth) for name in sorted(set(sources))}
     truth_m, truth_sigma = truth_features(scans, truth, MapConfig())
-    rmse_truth = float(np.sqrt(np.mean(truth.boundary_distances_m(truth_m) ** 2)))
-    crlb_truth = float(np.sqrt(np.mean(truth_sigma ** 2)))
+    rmse_truth, crlb_truth = _rms_and_crlb(truth, truth_m, truth_sigma)
     result = FusionBench(len(scans), sum(len(s.points_m) for s in scans), n_features,
                          rmse[Policy.KALMAN], rmse[Policy.LAST], crlb, rmse_truth, crlb_truth,
                          rate, collisions, bias, bias_by_source, bias_kalman,
